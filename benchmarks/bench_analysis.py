@@ -81,6 +81,19 @@ def main() -> int:
     spec = best(lambda: lyapunov(cfg, spectrum=True, transient_periods=0, periods=periods), repeats=5)
     results.update(plain_run_s=plain, lle_s=lle, spectrum_s=spec)
 
+    # continuation: one Newton (corrector) iteration = the variational period map plus two plain ones for G_p
+    from ridechaos.analysis.continuation import FlowMap, car_builder, continue_orbits, _Problem
+
+    pmap = FlowMap(car_builder(cfg, "road.frequency"), cfg.solver.steps_per_period)
+    x1 = pmap.iterate(np.zeros(8), 2.5, 200)[0]
+    one_period = best(lambda: pmap.iterate(x1, 2.5, 1, True), repeats=20)
+    newton = best(lambda: _Problem(pmap, 1, 2.5).evaluate(x1, 2.5), repeats=20)
+    branch_down = best(lambda: continue_orbits(cfg, start=6.0, stop=1.0, ds=0.02, ds_max=0.05), repeats=2)
+    branch_up = best(lambda: continue_orbits(cfg, start=1.0, stop=6.0, ds=0.02, ds_max=0.05), repeats=2)
+    br = continue_orbits(cfg, start=6.0, stop=1.0, ds=0.02, ds_max=0.05)
+    results.update(variational_period_s=one_period, newton_iteration_s=newton, branch_6_to_1_s=branch_down,
+                   branch_1_to_6_s=branch_up)
+
     print(f"ridechaos analysis benchmark  {time.strftime('%Y-%m-%dT%H:%M:%S%z')}")
     sw, _ = results["sweep_s"]
     print(f"  W2 up/down sweep, 201 x 100 periods x 400 steps ({steps / 1e6:.2f} M steps): best {sw:.2f} s, "
@@ -94,6 +107,11 @@ def main() -> int:
           f"{'met' if lle[0] / p <= 3 else 'NOT met'}")
     print(f"  full spectrum (8 + 64 states):     {spec[0] * 1e3:8.1f} ms  = {spec[0] / p:5.2f}x plain   target <= 12x: "
           f"{'met' if spec[0] / p <= 12 else 'NOT met'}")
+    print(f"  one period, 8 + 64 variational:    {one_period[0] * 1e3:8.2f} ms;  one Newton iteration "
+          f"{newton[0] * 1e3:.2f} ms = {newton[0] / one_period[0]:.2f} periods")
+    print(f"  period-1 branch 6 -> 1 Hz ({br.p.size} points, {len(br.bifurcations)} bifurcations refined): "
+          f"best {branch_down[0]:.2f} s   target < 30 s: {'met' if branch_down[0] < 30 else 'NOT met'}")
+    print(f"  period-1 branch from 1 Hz (folds at 1.065 Hz, leaves the range):  best {branch_up[0]:.2f} s")
     if args.json:
         args.json.write_text(json.dumps({k: {"best": v[0], "median": v[1]} for k, v in results.items()}, indent=2))
     return 0

@@ -155,3 +155,44 @@ def test_branch_switching_at_period_doubling(cfg):
         assert np.max(np.abs(once - x)) > 1e-6  # ... and not period 1
     # born at the period doubling: the branch starts within a step of it
     assert abs(two.p[0] - pd.p) < 0.05
+
+
+def test_logistic_period_doubling_cascade_at_published_values():
+    """The logistic map x -> r x (1 - x): continuation with branch switching finds the first four period
+    doublings at r1 = 3, r2 = 1 + sqrt(6) (exact), r3 = 3.544090, r4 = 3.564407 (Feigenbaum, J. Stat. Phys. 19
+    (1978) 25; Strogatz, Nonlinear Dynamics and Chaos, Table 10.2.1), published to 6 decimals: tolerance 1e-6
+    (1e-9 for the exact ones); the refined points have a multiplier -1 to 1e-8."""
+    from ridechaos.analysis.continuation import DiscreteMap, continue_periodic, switch_period_doubling
+
+    logistic = DiscreteMap(lambda x, r: r * x * (1 - x), lambda x, r: np.array([[r * (1 - 2 * x[0])]]))
+    br = continue_periodic(logistic, np.array([0.6]), 2.5, p_min=2.5, p_max=3.2, ds=0.02, ds_max=0.05)
+    found = []
+    for k, p_max in ((1, 3.5), (2, 3.556), (4, 3.566), (8, None)):  # p_max: of the period-2k branch
+        assert br.success and br.k == k
+        pd = next(b for b in br.bifurcations if b.kind == "period-doubling")
+        assert pd.refined
+        mu = logistic.iterate(pd.x, pd.p, k, True)[1][0, 0]
+        assert abs(mu + 1) < 1e-8
+        found.append(pd.p)
+        if k < 8:
+            br = switch_period_doubling(logistic, br, pd, p_min=2.5, p_max=p_max, ds=1e-3,
+                                        ds_max=2e-3 / k, max_points=4000)
+    assert found[0] == pytest.approx(3.0, abs=1e-9)
+    assert found[1] == pytest.approx(1 + math.sqrt(6), abs=1e-9)
+    assert found[2] == pytest.approx(3.544090, abs=1e-6)
+    assert found[3] == pytest.approx(3.564407, abs=1e-6)
+
+
+def test_refined_fold_has_multiplier_one():
+    """Hardening Duffing: the refined folds are true limit points, a multiplier +1 to 1e-7."""
+    from ridechaos.analysis.continuation import FlowMap, continue_periodic
+
+    from .test_sweep import DUFFING
+
+    pmap = FlowMap(lambda w: ((DUFFING.tag, np.array([w])), 2 * math.pi / w), 200)
+    br = continue_periodic(pmap, np.zeros(2), 0.9, p_min=0.9, p_max=1.4, ds=0.01, ds_max=0.05)
+    folds = [b for b in br.bifurcations if b.kind == "fold"]
+    assert len(folds) == 2 and all(b.refined for b in folds)
+    for b in folds:
+        mu = np.linalg.eigvals(pmap.iterate(b.x, b.p, 1, True)[1])
+        assert np.min(np.abs(mu - 1)) < 1e-7

@@ -1,25 +1,32 @@
 """Pseudo-arclength continuation of periodic orbits through folds, with stability and bifurcations.
 
-Unknowns z = (x, p): the orbit's state at phase 0 and the parameter.  A branch
-of period-k orbits solves G(x, p) = P_p^k(x) - x = 0.  From a point z with unit
-tangent tau (the null vector of [G_x | G_p], oriented along the previous one),
-the predictor is z + ds tau and the corrector Newton's method on
+Unknowns z = (x, p): a point of the orbit (the state at phase 0 for a forced
+flow) and the parameter.  A branch of period-k orbits solves
+G(x, p) = P_p^k(x) - x = 0, where P_p is the stroboscopic map of a
+T-periodically forced flow (``FlowMap``) or any map x -> f(x, p)
+(``DiscreteMap``).  From a point z with unit tangent tau (the null vector of
+[G_x | G_p], oriented along the previous one), the predictor is z + ds tau and
+the corrector Newton's method on
 
     G(z) = 0,    tau . (z - z_pred) = 0,
 
-with G_x = M - I from the variational monodromy M and G_p by central
-differences of the map.  The step ds grows after easy corrections and halves
-after failed ones.  Along the branch:
+with G_x = M - I from the monodromy M (variational equations for flows, the
+chain rule for maps) and G_p by central differences.  The step ds grows after
+easy corrections and halves after failed ones.  Along the branch the test
+functions
 
-* fold (limit point, saddle-node): the p-component of tau changes sign;
-* period doubling: a real multiplier crosses -1 (det(M + I) changes sign);
-* Neimark-Sacker: a complex pair crosses the unit circle;
+* fold (limit point, saddle-node): phi = tau_p, the p-component of the tangent;
+* period doubling: phi = det(M + I) (a real multiplier crosses -1);
+* Neimark-Sacker: phi = |mu| - 1 of the complex pair nearest the unit circle;
 
-each located by linear interpolation between the bracketing points.
+change sign between two points; each zero is then refined by the secant
+(Illinois) method in arclength s on the corrected curve z(s) between them,
+to |Delta s| < 1e-10 (relative), so a bifurcation is located to the
+corrector's accuracy, not to the step size.
 
 References
 ----------
-E. L. Allgower, K. Georg, Introduction to Numerical Continuation Methods, SIAM (2003), ch. 2,
+E. L. Allgower, K. Georg, Introduction to Numerical Continuation Methods, SIAM (2003), ch. 2 and 9,
 doi:10.1137/1.9780898719154.
 Yu. A. Kuznetsov, Elements of Applied Bifurcation Theory, 3rd ed., Springer (2004), ch. 10.
 """
@@ -33,9 +40,10 @@ from typing import Callable
 import numpy as np
 
 from ..config import Config, ConfigError
-from .orbits import flow_map, shoot
+from .orbits import flow_map
 
-__all__ = ["Bifurcation", "Branch", "continue_periodic", "continue_orbits", "switch_period_doubling"]
+__all__ = ["Bifurcation", "Branch", "DiscreteMap", "FlowMap", "continue_periodic", "continue_orbits",
+           "switch_period_doubling"]
 
 #: Corrector iteration limit; steps grow after at most ``EASY_ITERATIONS`` iterations.
 MAX_CORRECTOR = 8
@@ -43,6 +51,72 @@ EASY_ITERATIONS = 3
 GROW = 1.3
 #: Forcing periods a trajectory is given to settle onto a period-2k orbit after a doubling.
 SETTLE_PERIODS = 300
+#: Secant iterations refining a bifurcation, and their relative tolerance in arclength.
+MAX_REFINE = 40
+REFINE_RTOL = 1e-10
+
+
+class FlowMap:
+    """The stroboscopic map of a T(p)-periodic flow: ``build(p) -> (system, T)``, RK4 with ``steps_per_period``."""
+
+    def __init__(self, build: Callable[[float], tuple], steps_per_period: int):
+        self.build = build
+        self.steps_per_period = int(steps_per_period)
+
+    def iterate(self, x, p, k, jac=False):
+        """(P^k(x), dP^k/dx or None), or None when the flow fails."""
+        system, T = self.build(p)
+        xe, M, st = flow_map(system, np.asarray(x, dtype=float), t0=0.0, h=T / self.steps_per_period,
+                             n_steps=k * self.steps_per_period, monodromy=jac)
+        if not st.success or not np.all(np.isfinite(xe)) or (jac and not np.all(np.isfinite(M))):
+            return None
+        return xe, M
+
+    def amplitude(self, x, p, k, index):
+        """max |x[index]| over the k periods of the orbit through x."""
+        from ..integrate.observers import Recorder
+        from ..integrate.rk import integrate_fixed
+        from ..integrate.tableau import RK4
+
+        system, T = self.build(p)
+        rec = Recorder(n_states=x.size, window=(0.0, k * T))
+        y = np.array(x, dtype=float)
+        integrate_fixed(system, rec.state, RK4, y, 0.0, T / self.steps_per_period, k * self.steps_per_period)
+        return float(max(rec.window_stats()["max_abs"][index], abs(x[index])))
+
+
+class DiscreteMap:
+    """A map x -> f(x, p) with Jacobian ``dfdx(x, p)`` ((n, n) array), for continuation of its period-k points."""
+
+    def __init__(self, f: Callable, dfdx: Callable):
+        self.f = f
+        self.dfdx = dfdx
+
+    def iterate(self, x, p, k, jac=False):
+        x = np.array(x, dtype=float)
+        M = np.eye(x.size) if jac else None
+        for _ in range(k):
+            if jac:
+                M = np.atleast_2d(self.dfdx(x, p)) @ M
+            x = np.atleast_1d(np.asarray(self.f(x, p), dtype=float))
+        if not np.all(np.isfinite(x)):
+            return None
+        return x, M
+
+    def amplitude(self, x, p, k, index):
+        best = abs(x[index])
+        for _ in range(k):
+            x = np.atleast_1d(self.f(x, p))
+            best = max(best, abs(x[index]))
+        return float(best)
+
+
+def _as_map(build, steps_per_period):
+    if isinstance(build, (FlowMap, DiscreteMap)):
+        return build
+    if steps_per_period is None:
+        raise ConfigError("steps_per_period: needed to continue the orbits of a flow")
+    return FlowMap(build, steps_per_period)
 
 
 @dataclass(frozen=True)
@@ -50,10 +124,12 @@ class Bifurcation:
     kind: str  # "fold", "period-doubling", "neimark-sacker"
     p: float
     index: int  # branch point just before it
+    x: np.ndarray | None = None  # orbit state at the refined point
+    refined: bool = False  # located by the secant refinement (else linear interpolation)
 
     def as_dict(self, param: str) -> dict:
         key = "frequency_hz" if param == "road.frequency" else "value"
-        return {"kind": self.kind, key: self.p, "param": param, "index": self.index}
+        return {"kind": self.kind, key: self.p, "param": param, "index": self.index, "refined": self.refined}
 
 
 @dataclass(frozen=True)
@@ -103,78 +179,117 @@ class Branch:
             attrs={"param": self.param, "k": self.k, "success": int(self.success), "message": self.message})
 
 
-def continue_periodic(build: Callable[[float], tuple], x0: np.ndarray, p0: float, *, steps_per_period: int,
-                      p_min: float, p_max: float, k: int = 1, ds: float = 0.01, ds_min: float = 1e-5,
-                      ds_max: float = 0.1, max_points: int = 500, tol: float = 1e-10, direction: float = 1.0,
-                      amplitude_index: int | None = 0) -> Branch:
-    """Continue the period-k orbit through (x0, p0); ``build(p) -> (system, period)`` for any registered system."""
-    n = x0.size
-    dp = 1e-6 * max(1.0, abs(p0))
+class _Problem:
+    """G(x, p) = P^k(x) - x with its derivatives, for one period map and k."""
 
-    def evaluate(x, p, jac=True):
-        system, T = build(p)
-        h = T / steps_per_period
-        xe, M, st = flow_map(system, x, t0=0.0, h=h, n_steps=k * steps_per_period, monodromy=jac)
-        if not st.success:
+    def __init__(self, pmap, k, p_scale):
+        self.pmap = pmap
+        self.k = k
+        self.dp = 1e-6 * max(1.0, abs(p_scale))
+
+    def evaluate(self, x, p, jac=True):
+        r = self.pmap.iterate(x, p, self.k, jac)
+        if r is None:
             return None
+        xe, M = r
         G = xe - x
         if not jac:
             return G, None, None
-        sp, Tp = build(p + dp)
-        sm, Tm = build(p - dp)
-        xp, _, s1 = flow_map(sp, x, t0=0.0, h=Tp / steps_per_period, n_steps=k * steps_per_period, monodromy=False)
-        xm, _, s2 = flow_map(sm, x, t0=0.0, h=Tm / steps_per_period, n_steps=k * steps_per_period, monodromy=False)
-        if not (s1.success and s2.success):
+        rp = self.pmap.iterate(x, p + self.dp, self.k)
+        rm = self.pmap.iterate(x, p - self.dp, self.k)
+        if rp is None or rm is None:
             return None
-        return G, M, (xp - xm) / (2 * dp)
+        return G, M, (rp[0] - rm[0]) / (2 * self.dp)
 
-    system0, T0 = build(p0)
-    first = shoot(system0, x0, period=T0, steps_per_period=steps_per_period, k=k, tol=tol)
-    if not first.success:
-        return Branch("", k, np.empty(0), np.empty((0, n)), np.empty((0, n), complex), np.empty(0, bool),
-                      np.empty(0), [], False, f"no orbit at the start: {first.message}")
-    z = np.append(first.x0, p0)
-    ev = evaluate(z[:n], z[n])
-    _, M, Gp = ev
-    tau = np.zeros(n + 1)
-    tau[n] = direction
-    tau = _tangent(M - np.eye(n), Gp, tau)
-    ps, xs, mus = [z[n]], [z[:n].copy()], [_eig(M)]
-    taus = [tau]
-    message = "completed"
-    while len(ps) < max_points:
-        z_pred = z + ds * tau
+    def correct(self, z_pred, tau, tol):
+        """Newton on G = 0, tau.(z - z_pred) = 0; (z, M, Gp, iterations) or None."""
+        n = z_pred.size - 1
         zc = z_pred.copy()
-        ok = False
         for it in range(MAX_CORRECTOR):
-            ev = evaluate(zc[:n], zc[n])
+            ev = self.evaluate(zc[:n], zc[n])
             if ev is None:
-                break
+                return None
             G, M, Gp = ev
             if np.max(np.abs(G)) <= tol:
-                ok = True
-                break
+                return zc, M, Gp, it
             A = np.zeros((n + 1, n + 1))
             A[:n, :n] = M - np.eye(n)
             A[:n, n] = Gp
             A[n] = tau
-            rhs = -np.append(G, tau @ (zc - z_pred))
             try:
-                zc = zc + np.linalg.solve(A, rhs)
+                zc = zc + np.linalg.solve(A, -np.append(G, tau @ (zc - z_pred)))
             except np.linalg.LinAlgError:
-                break
-        if not ok:
+                return None
+        return None
+
+    def newton(self, x, p, tol, max_iter=40):
+        """A period-k point at fixed p by damped Newton; x or None."""
+        x = np.array(x, dtype=float)
+        n = x.size
+        for _ in range(max_iter):
+            r = self.pmap.iterate(x, p, self.k, True)
+            if r is None:
+                return None
+            G = r[0] - x
+            res = np.max(np.abs(G))
+            if res <= tol:
+                return x
+            try:
+                dx = np.linalg.solve(r[1] - np.eye(n), -G)
+            except np.linalg.LinAlgError:
+                return None
+            s = 1.0
+            for _ in range(30):
+                rt = self.pmap.iterate(x + s * dx, p, self.k)
+                if rt is not None and np.max(np.abs(rt[0] - x - s * dx)) < res:
+                    break
+                s *= 0.5
+            x = x + s * dx
+        return None
+
+
+def continue_periodic(build, x0: np.ndarray, p0: float, *, steps_per_period: int | None = None,
+                      p_min: float, p_max: float, k: int = 1, ds: float = 0.01, ds_min: float = 1e-5,
+                      ds_max: float = 0.1, max_points: int = 500, tol: float = 1e-10, direction: float = 1.0,
+                      amplitude_index: int | None = 0, refine: bool = True) -> Branch:
+    """Continue the period-k orbit through (x0, p0).
+
+    ``build`` is a ``FlowMap``, a ``DiscreteMap``, or ``build(p) -> (system, period)`` for any registered
+    T-periodic system (then ``steps_per_period`` is needed).  Bifurcations are refined unless
+    ``refine=False``.
+    """
+    pmap = _as_map(build, steps_per_period)
+    prob = _Problem(pmap, k, p0)
+    x0 = np.atleast_1d(np.asarray(x0, dtype=float))
+    n = x0.size
+    xs0 = prob.newton(x0, p0, tol)
+    if xs0 is None:
+        return Branch("", k, np.empty(0), np.empty((0, n)), np.empty((0, n), complex), np.empty(0, bool),
+                      np.empty(0), [], False, "no orbit at the start: Newton did not converge")
+    z = np.append(xs0, p0)
+    _, M, Gp = prob.evaluate(z[:n], z[n])
+    tau = np.zeros(n + 1)
+    tau[n] = direction
+    tau = _tangent(M - np.eye(n), Gp, tau)
+    ps, xs, mus, taus, Ms, dss = [z[n]], [z[:n].copy()], [_eig(M)], [tau], [M], []
+    message = "completed"
+    while len(ps) < max_points:
+        c = prob.correct(z + ds * tau, tau, tol)
+        if c is None:
             ds *= 0.5
             if ds < ds_min:
                 message = f"step size below ds_min = {ds_min:g} at p = {z[n]:.6g}"
                 break
             continue
+        zc, M, Gp, it = c
+        dss.append(ds)
         tau = _tangent(M - np.eye(n), Gp, tau)
         z = zc
         ps.append(z[n])
         xs.append(z[:n].copy())
         mus.append(_eig(M))
         taus.append(tau)
+        Ms.append(M)
         if it <= EASY_ITERATIONS:
             ds = min(ds * GROW, ds_max)
         if not (p_min <= z[n] <= p_max):
@@ -186,8 +301,11 @@ def continue_periodic(build: Callable[[float], tuple], x0: np.ndarray, p0: float
     amp = np.full(p.size, np.nan)
     if amplitude_index is not None:
         for i in range(p.size):
-            amp[i] = _orbit_amplitude(build, x[i], p[i], steps_per_period, k, amplitude_index)
-    bifs = _detect(p, np.array(taus), mu)
+            amp[i] = pmap.amplitude(x[i], p[i], k, amplitude_index)
+    bifs = _detect(p, np.array(taus), mu, Ms)
+    if refine:
+        bifs = [_refine(prob, b, np.append(x[b.index], p[b.index]), taus[b.index], dss[b.index], taus[b.index],
+                        tol) for b in bifs]
     return Branch("", k, p, x, mu, stable, amp, bifs, True, message)
 
 
@@ -209,109 +327,151 @@ def _eig(M):
     return mu[np.argsort(-np.abs(mu), kind="stable")]
 
 
-def _orbit_amplitude(build, x, p, spp, k, index):
-    from ..integrate.observers import Recorder
-    from ..integrate.rk import integrate_fixed
-    from ..integrate.tableau import RK4
-
-    system, T = build(p)
-    rec = Recorder(n_states=x.size, window=(0.0, k * T))
-    y = np.array(x, dtype=float)
-    integrate_fixed(system, rec.state, RK4, y, 0.0, T / spp, k * spp)
-    return float(max(rec.window_stats()["max_abs"][index], abs(x[index])))
-
-
 def _crossing(a, b, fa, fb):
     return a + (b - a) * fa / (fa - fb) if fa != fb else 0.5 * (a + b)
 
 
-def _detect(p, taus, mu):
+def _pd_test(M):
+    return float(np.linalg.det(M + np.eye(M.shape[0])))
+
+
+def _ns_test(mu):
+    pairs = [z for z in mu if z.imag > 1e-9]
+    return abs(min(pairs, key=lambda z: abs(abs(z) - 1))) - 1 if pairs else None
+
+
+def _detect(p, taus, mu, Ms):
     out = []
-    n = mu.shape[1]
     for i in range(p.size - 1):
         if taus[i, -1] * taus[i + 1, -1] < 0:
             out.append(Bifurcation("fold", float(_crossing(p[i], p[i + 1], taus[i, -1], taus[i + 1, -1])), i))
         # det(M + I) = prod(mu + 1): complex pairs contribute |mu + 1|^2 > 0, so it changes sign
         # exactly when a real multiplier crosses -1
-        da = np.real(np.prod(mu[i] + 1))
-        db = np.real(np.prod(mu[i + 1] + 1))
+        da, db = _pd_test(Ms[i]), _pd_test(Ms[i + 1])
         if da * db < 0:
             out.append(Bifurcation("period-doubling", float(_crossing(p[i], p[i + 1], da, db)), i))
-        ca = [abs(z) - 1 for z in mu[i] if z.imag > 1e-9]
-        cb = [abs(z) - 1 for z in mu[i + 1] if z.imag > 1e-9]
-        if ca and cb and ca[0] * cb[0] < 0:
-            out.append(Bifurcation("neimark-sacker", float(_crossing(p[i], p[i + 1], ca[0], cb[0])), i))
+        ca, cb = _ns_test(mu[i]), _ns_test(mu[i + 1])
+        if ca is not None and cb is not None and ca * cb < 0:
+            out.append(Bifurcation("neimark-sacker", float(_crossing(p[i], p[i + 1], ca, cb)), i))
     return out
+
+
+def _refine(prob, bif, z0, tau0, ds, tau_ref, tol):
+    """Secant (Illinois) in arclength s in (0, ds) on the corrected curve z(s) from z0 along tau0."""
+    n = z0.size - 1
+
+    def phi(s):
+        c = prob.correct(z0 + s * tau0, tau0, tol)
+        if c is None:
+            return None
+        z, M, Gp, _ = c
+        if bif.kind == "fold":
+            v = _tangent(M - np.eye(n), Gp, tau_ref)[n]
+        elif bif.kind == "period-doubling":
+            v = _pd_test(M)
+        else:
+            v = _ns_test(_eig(M))
+            if v is None:
+                return None
+        return v, z
+
+    a, b = 0.0, ds
+    ra, rb = phi(a), phi(b)
+    if ra is None or rb is None or ra[0] * rb[0] > 0:
+        return bif
+    fa, fb = ra[0], rb[0]
+    zbest = ra[1] if abs(fa) < abs(fb) else rb[1]
+    for _ in range(MAX_REFINE):
+        s = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if not (min(a, b) < s < max(a, b)):
+            s = 0.5 * (a + b)
+        r = phi(s)
+        if r is None:
+            return bif
+        fs, zbest = r
+        if fs * fb < 0:
+            a, fa = b, fb
+        else:
+            fa *= 0.5  # Illinois: halve the retained end's value
+        b, fb = s, fs
+        if abs(a - b) <= REFINE_RTOL * ds or fs == 0.0:
+            break
+    return Bifurcation(bif.kind, float(zbest[n]), bif.index, zbest[:n].copy(), True)
 
 
 def continue_orbits(config: Config, *, param: str = "road.frequency", start: float | None = None,
                     stop: float | None = None, k: int = 1, ds: float = 0.01, ds_max: float = 0.05,
-                    max_points: int = 2000, tol: float = 1e-10, from_run_periods: int = 300) -> Branch:
-    """The car's branch of period-k orbits in ``param`` from ``start`` (default sweep.fmin) to ``stop``."""
+                    max_points: int = 2000, tol: float = 1e-10, from_run_periods: int = 300,
+                    refine: bool = True, margin: float = 0.05) -> Branch:
+    """The car's branch of period-k orbits in ``param`` from ``start`` (default sweep.fmin) to ``stop``.
+
+    The branch starts on the orbit a run of ``from_run_periods`` from rest settles on, and ends when it
+    leaves [min, max] of (start, stop) widened by ``margin`` of its width on each side (so folds just
+    outside are turned), or after ``max_points``.
+    """
     if param not in config.as_dict() or isinstance(config[param], str):
         raise ConfigError(f"--param: {param!r} is not a numeric configuration key")
     start = config.sweep.fmin if start is None else float(start)
     stop = config.sweep.fmax if stop is None else float(stop)
     lo, hi = min(start, stop), max(start, stop)
 
-    build = car_builder(config, param)
-    system, T = build(start)
-    spp = config.solver.steps_per_period
-    x, _, st = flow_map(system, np.zeros(8), t0=0.0, h=T / spp, n_steps=from_run_periods * spp, monodromy=False)
-    br = continue_periodic(build, x, start, steps_per_period=spp, p_min=lo, p_max=hi, k=k, ds=ds, ds_max=ds_max,
-                           max_points=max_points, tol=tol, direction=1.0 if stop >= start else -1.0)
+    pmap = FlowMap(car_builder(config, param), config.solver.steps_per_period)
+    r = pmap.iterate(np.zeros(8), start, from_run_periods)
+    if r is None:
+        raise ConfigError(f"the initial run at {param} = {start:g} failed")
+    pad = margin * (hi - lo)
+    br = continue_periodic(pmap, r[0], start, p_min=lo - pad, p_max=hi + pad, k=k, ds=ds, ds_max=ds_max,
+                           max_points=max_points, tol=tol, direction=1.0 if stop >= start else -1.0, refine=refine)
     return Branch(param, br.k, br.p, br.x, br.multipliers, br.stable, br.amplitude, br.bifurcations, br.success,
                   br.message)
 
 
-def switch_period_doubling(build: Callable[[float], tuple], branch: Branch, bifurcation: Bifurcation, *,
-                           steps_per_period: int, p_min: float, p_max: float, eps: float = 1e-3,
+def switch_period_doubling(build, branch: Branch, bifurcation: Bifurcation, *,
+                           steps_per_period: int | None = None, p_min: float, p_max: float, eps: float = 1e-3,
                            ds: float = 0.005, ds_max: float = 0.05, max_points: int = 500,
-                           tol: float = 1e-10) -> Branch:
+                           tol: float = 1e-10, refine: bool = True) -> Branch:
     """Branch switching at a period doubling onto the period-2k branch.
 
     At the branch point nearest the bifurcation on each side, the period-2k orbit is sought by
-    shooting from x +- e |x| v for e = eps, 10 eps, 30 eps, 100 eps (the new orbit's distance grows
+    Newton from x +- e |x| v for e = eps, 10 eps, ..., 300 eps (the new orbit's distance grows
     like the square root of the distance to the bifurcation), v the eigenvector of the multiplier
     nearest -1; then from where a trajectory started there settles after SETTLE_PERIODS periods
     (a supercritical doubling's stable period-2k orbit); the first guess
     that converges to an orbit that is not the period-k orbit starts the continuation of the
-    period-2k branch, away from the bifurcation.
+    period-2k branch, away from the bifurcation.  ``build`` as in ``continue_periodic``.
     """
-    from .orbits import flow_map, shoot
-
+    pmap = _as_map(build, steps_per_period)
     k = branch.k
     n = branch.x.shape[1]
     i0 = bifurcation.index
+    doubled = _Problem(pmap, 2 * k, bifurcation.p)
     for i, side in ((i0 + 1, 1.0), (i0, -1.0)):
         if not 0 <= i < branch.p.size:
             continue
         p = float(branch.p[i])
-        system, T = build(p)
-        _, M, _ = flow_map(system, branch.x[i], t0=0.0, h=T / steps_per_period, n_steps=k * steps_per_period,
-                           monodromy=True)
-        w, V = np.linalg.eig(M)
+        r = pmap.iterate(branch.x[i], p, k, True)
+        if r is None:
+            continue
+        w, V = np.linalg.eig(r[1])
         v = np.real(V[:, np.argmin(np.abs(w + 1))])
         v /= np.linalg.norm(v)
         size = max(np.linalg.norm(branch.x[i]), 1e-6)
-        guesses = [branch.x[i] + s * size * e * v for e in (eps, 10 * eps, 30 * eps) for s in (1.0, -1.0)]
+        guesses = [branch.x[i] + s * size * e * v for e in (eps, 10 * eps, 30 * eps, 100 * eps, 300 * eps)
+                   for s in (1.0, -1.0)]
         for s in (1.0, -1.0):  # a supercritical doubling: the period-2k orbit attracts the unstable side
-            y, _, st = flow_map(system, branch.x[i] + s * size * eps * v, t0=0.0, h=T / steps_per_period,
-                                n_steps=SETTLE_PERIODS * k * steps_per_period, monodromy=False)
-            if st.success:
-                guesses.append(y)
+            settled = pmap.iterate(branch.x[i] + s * size * eps * v, p, SETTLE_PERIODS * k)
+            if settled is not None:
+                guesses.append(settled[0])
         for guess in guesses:
-            orb = shoot(system, guess, period=T, steps_per_period=steps_per_period, k=2 * k, tol=tol)
-            if not orb.success:
+            x2 = doubled.newton(guess, p, tol)
+            if x2 is None:
                 continue
-            once, _, _ = flow_map(system, orb.x0, t0=0.0, h=T / steps_per_period, n_steps=k * steps_per_period,
-                                  monodromy=False)
-            if np.max(np.abs(once - orb.x0)) <= 1e3 * tol:  # fell back onto the period-k orbit
+            once = pmap.iterate(x2, p, k)
+            if once is None or np.max(np.abs(once[0] - x2)) <= 1e3 * tol:  # fell back onto the period-k orbit
                 continue
             direction = side if p != bifurcation.p else 1.0
-            new = continue_periodic(build, orb.x0, p, steps_per_period=steps_per_period, p_min=p_min, p_max=p_max,
-                                    k=2 * k, ds=ds, ds_max=ds_max, max_points=max_points, tol=tol,
-                                    direction=direction)
+            new = continue_periodic(pmap, x2, p, p_min=p_min, p_max=p_max, k=2 * k, ds=ds, ds_max=ds_max,
+                                    max_points=max_points, tol=tol, direction=direction, refine=refine)
             return Branch(branch.param, new.k, new.p, new.x, new.multipliers, new.stable, new.amplitude,
                           new.bifurcations, new.success, new.message)
     return Branch(branch.param, 2 * k, np.empty(0), np.empty((0, n)), np.empty((0, n), complex), np.empty(0, bool),
