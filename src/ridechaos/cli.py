@@ -512,6 +512,141 @@ def upo_cmd(
                    + ", ".join(f"{z.real:+.4f}{z.imag:+.4f}j" for z in mu))
 
 
+#: The default chaotic case of ``ridechaos control`` when neither --config nor --set gives the frequency [Hz].
+CONTROL_DEFAULT_FREQUENCY = 4.2
+METRIC_TABLE_KEYS = ("settling_time_s", "settling_time_orbit_s", "overshoot", "force_rms_n", "force_peak_n",
+                     "sws_peak_m", "power_paper_eq14_w", "mechanical_power_mean_w", "energy_j", "chattering_index_n2",
+                     "iso2631_wk_rms_m_s2", "dynamic_tire_load_rms", "liftoff_fraction", "largest_lyapunov_exponent",
+                     "chaos_removed")
+
+
+def _control_config(config, set_):
+    cfg = _load(config, set_)
+    given = any(s.strip().startswith("road.frequency") for s in (set_ or []))
+    if config is not None:
+        import tomllib
+
+        try:
+            given = given or "frequency" in tomllib.loads(Path(config).read_text()).get("road", {})
+        except (OSError, tomllib.TOMLDecodeError):
+            pass  # load_config has already reported a bad file
+    return cfg if given else cfg.replace({"road.frequency": CONTROL_DEFAULT_FREQUENCY})
+
+
+def _flat_metrics(m: dict) -> dict:
+    row = {}
+    for k in METRIC_TABLE_KEYS:
+        v = m.get(k)
+        if isinstance(v, dict):
+            for side, x in v.items():
+                row[f"{k}_{side}"] = x
+        else:
+            row[k] = v
+    return row
+
+
+def _write_table(rows: list, stem: Path) -> None:
+    import csv
+
+    from .io import atomic_path
+
+    keys = list(rows[0].keys())
+    with atomic_path(stem.with_suffix(".csv")) as tmp, open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+
+    def fmt(v):
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    lines += ["| " + " | ".join(fmt(r[k]) for k in keys) + " |" for r in rows]
+    with atomic_path(stem.with_suffix(".md")) as tmp:
+        Path(tmp).write_text("\n".join(lines) + "\n")
+    _info(f"wrote {stem.with_suffix('.csv')} and {stem.with_suffix('.md')}")
+
+
+@app.command("control")
+def control_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    controller: Optional[str] = typer.Option(None, "--controller", help="passive | pyragas | sliding-delayed | "
+                                             "fuzzy-sliding-delayed (default: control.kind)."),
+    compare: Optional[str] = typer.Option(None, "--compare", help="Comma-separated controllers run on the same "
+                                          "case; writes the metrics table (CSV, Markdown) and Figures 4-6."),
+    lle: bool = typer.Option(False, "--lle", help="Also estimate the closed loop's largest Lyapunov exponent."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="NetCDF file (with --compare: a folder)."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Figure (PNG/SVG/PDF by suffix)."),
+    json_: bool = JsonOpt,
+) -> None:
+    """Chaos control on the active suspension: the uncontrolled (default: chaotic, 4.2 Hz) run, the switch-on
+    after control.on_periods, the metrics (settling, forces, power by the paper's eq. 14, chattering, ISO 2631).
+
+    Examples: ridechaos control --controller fuzzy-sliding-delayed --out ctl.nc --plot ctl.png --json
+              ridechaos control --compare passive,pyragas,sliding-delayed,fuzzy-sliding-delayed --out cmp/
+    """
+    cfg = _control_config(config, set_)
+    from .control.closedloop import CONTROLLERS, closed_loop_lle, simulate_controlled
+
+    names = [c.strip() for c in compare.split(",")] if compare else [controller or cfg.control.kind]
+    for n in names:
+        if n not in CONTROLLERS:
+            raise ConfigError(f"--controller: {n!r} is not one of {', '.join(CONTROLLERS)}")
+    runs = []
+    for n in names:
+        _info(f"running {n} at road.frequency = {cfg.road.frequency:g} Hz ...")
+        run = simulate_controlled(cfg, n)
+        if lle:
+            run.metrics["largest_lyapunov_exponent"] = closed_loop_lle(cfg, n)
+            run.metrics["chaos_removed"] = bool(run.metrics["strobe_converged"]
+                                                and run.metrics["largest_lyapunov_exponent"] < 0)
+        runs.append(run)
+    if compare:
+        if out is not None:
+            from .io import write_netcdf
+
+            out.mkdir(parents=True, exist_ok=True)
+            for r in runs:
+                write_netcdf(r.to_dataset(), out / f"{r.controller}.nc", command_line=["ridechaos"] + sys.argv[1:])
+            _write_table([_flat_metrics(r.metrics) | {"controller": r.controller} for r in runs], out / "metrics")
+            from .plots import plot_control_comparison
+
+            plot_control_comparison(runs, out / "figures_4_6.png")
+            _info(f"wrote {out / 'figures_4_6.png'}")
+        if plot is not None:
+            from .plots import plot_control_comparison
+
+            plot_control_comparison(runs, plot)
+        if json_:
+            _json_out(_finite({"runs": [r.metrics for r in runs],
+                               "success": all(r.success for r in runs)}))
+        else:
+            for r in runs:
+                m = r.metrics
+                typer.echo(f"{r.controller:<24} chaos removed: {m['chaos_removed']!s:<5}  settling "
+                           f"{m.get('settling_time_s', float('nan')):7.2f} s  force RMS "
+                           f"{m['force_rms_n']['front']:8.1f} / {m['force_rms_n']['rear']:8.1f} N")
+        if not all(r.success for r in runs):
+            raise typer.Exit(EXIT_FAILED)
+        return
+    run = runs[0]
+    from .plots import plot_control
+
+    _write(run, out, plot, plot_control)
+    if json_:
+        _json_out(_finite(run.metrics))
+    else:
+        m = run.metrics
+        typer.echo(f"{run.controller}: {run.status.message}; control on at {run.t_on:.2f} s")
+        typer.echo(f"  chaos removed: {m['chaos_removed']}  (strobe increment {m.get('strobe_increment_last_m')})")
+        typer.echo(f"  settling time {m.get('settling_time_s')} s; force RMS front {m['force_rms_n']['front']:.1f} N, "
+                   f"rear {m['force_rms_n']['rear']:.1f} N")
+        typer.echo(f"  power (paper eq. 14) front {m['power_paper_eq14_w']['front']:.1f} W, "
+                   f"rear {m['power_paper_eq14_w']['rear']:.1f} W (paper: 1211.7 W, 411.4 W)")
+    if not run.success:
+        raise typer.Exit(EXIT_FAILED)
+
+
 @app.command("reproduce")
 def reproduce_cmd(
     out: Path = typer.Option(Path("report"), "--out", "-o", help="Output folder."),

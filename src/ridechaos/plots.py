@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .io import atomic_path
 
-__all__ = ["plot_branch", "plot_bifurcation", "plot_lyapunov", "plot_poincare", "plot_simulation", "plot_spectrum", "plot_sweep", "save_figure"]
+__all__ = ["plot_branch", "plot_control", "plot_control_comparison", "plot_bifurcation", "plot_lyapunov", "plot_poincare", "plot_simulation", "plot_spectrum", "plot_sweep", "save_figure"]
 
 _STYLE = {"font.size": 9, "axes.grid": True, "grid.alpha": 0.3, "figure.dpi": 120, "savefig.bbox": "tight"}
 
@@ -215,6 +215,63 @@ def plot_branch(branch, path: str | os.PathLike, *, sweep=None, channel: str = "
     ax.set_ylabel(f"max $|{channel}|$ over the orbit")
     ax.legend(fontsize=7)
     ax.set_title("Continuation of periodic orbits (pseudo-arclength)", fontsize=9)
+    path = save_figure(fig, path)
+    plt.close(fig)
+    return path
+
+
+def plot_control(run, path: str | os.PathLike) -> Path:
+    """A controlled run: x_b and theta (chaos, then its removal), actuator forces (the paper's Fig. 4),
+    suspension working space (Fig. 5), power U * SWS (Fig. 6), sliding surface and gain."""
+    plt = _pyplot()
+    t = run.t
+    fig, ax = plt.subplots(5, 1, figsize=(9, 11), sharex=True)
+    ax[0].plot(t, run.y[:, 0], lw=0.6, label="x_b [m]")
+    ax[0].plot(t, run.y[:, 1], lw=0.6, label="theta [rad]")
+    ax[0].set_ylabel("body")
+    for k, (name, lab) in enumerate((("u_f", "front"), ("u_r", "rear"))):
+        ax[1].plot(t, run.output(name) / 1e3, lw=0.5, label=lab)
+        sws = run.output("suspension_deflection_" + name[-1])
+        ax[2].plot(t, sws, lw=0.5, label=lab)
+        ax[3].plot(t, run.output(name) * sws / 1e3, lw=0.5, label=lab)
+    ax[1].set_ylabel("actuator force [kN]")
+    ax[2].set_ylabel("suspension working space [m]")
+    ax[3].set_ylabel("U * SWS [kN m]")
+    ax[4].plot(t, run.output("sliding_surface_heave"), lw=0.6, label="S heave [m/s]")
+    ax[4].plot(t, run.output("sliding_surface_pitch"), lw=0.6, label="S pitch [rad/s]")
+    ax4b = ax[4].twinx()
+    ax4b.plot(t, run.output("switching_gain_heave"), lw=0.6, color="k", alpha=0.5, label="K heave")
+    ax4b.set_ylabel("switching gain K")
+    ax[4].set_ylabel("sliding surface")
+    ax[4].set_xlabel("time [s]")
+    for a in ax:
+        a.axvline(run.t_on, color="r", lw=0.8, ls="--")
+        a.legend(loc="upper right", fontsize=7)
+    ax[0].set_title(f"{run.controller}: control on at t = {run.t_on:.2f} s (dashed)")
+    path = save_figure(fig, path)
+    plt.close(fig)
+    return path
+
+
+def plot_control_comparison(runs, path: str | os.PathLike) -> Path:
+    """Figures 4-6 side by side: one column per controller (forces, SWS, power U * SWS)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(4, len(runs), figsize=(3.2 * len(runs), 9), sharex=True, squeeze=False)
+    for j, run in enumerate(runs):
+        t = run.t
+        ax[0, j].plot(t, run.y[:, 0], lw=0.5)
+        for name, lab in (("u_f", "front"), ("u_r", "rear")):
+            sws = run.output("suspension_deflection_" + name[-1])
+            ax[1, j].plot(t, run.output(name) / 1e3, lw=0.5, label=lab)
+            ax[2, j].plot(t, sws, lw=0.5, label=lab)
+            ax[3, j].plot(t, run.output(name) * sws / 1e3, lw=0.5, label=lab)
+        ax[0, j].set_title(run.controller, fontsize=9)
+        ax[3, j].set_xlabel("time [s]")
+        for a in ax[:, j]:
+            a.axvline(run.t_on, color="r", lw=0.8, ls="--")
+    for i, lab in enumerate(("x_b [m]", "force [kN] (Fig. 4)", "SWS [m] (Fig. 5)", "U * SWS [kN m] (Fig. 6)")):
+        ax[i, 0].set_ylabel(lab)
+    ax[1, 0].legend(fontsize=7)
     path = save_figure(fig, path)
     plt.close(fig)
     return path

@@ -64,8 +64,11 @@ class FlowMap:
         self.steps_per_period = int(steps_per_period)
 
     def iterate(self, x, p, k, jac=False):
-        """(P^k(x), dP^k/dx or None), or None when the flow fails."""
-        system, T = self.build(p)
+        """(P^k(x), dP^k/dx or None), or None when the flow fails or p is not a valid value."""
+        try:
+            system, T = self.build(p)
+        except ConfigError:
+            return None
         xe, M, st = flow_map(system, np.asarray(x, dtype=float), t0=0.0, h=T / self.steps_per_period,
                              n_steps=k * self.steps_per_period, monodromy=jac)
         if not st.success or not np.all(np.isfinite(xe)) or (jac and not np.all(np.isfinite(M))):

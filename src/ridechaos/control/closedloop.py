@@ -1,0 +1,264 @@
+"""Run the car with a controller: the closed loop as a delay equation in the stepping kernels.
+
+The loop runs ``control.on_periods`` forcing periods with the controller off (the history then holds
+the uncontrolled, typically chaotic, motion), switches it on at t_on on the step grid and runs
+``control.periods`` more.  Before t = 0 the history is the initial state (constant).  The plant may
+differ from the controller's nominal model (``plant``: a perturbed configuration), which is how the
+robustness studies use it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._jit import njit
+from ..config import Config, ConfigError
+from ..integrate.observers import Recorder
+from ..integrate.plugins import rhs_of
+from ..integrate.rk import RunStatus, integrate_adaptive, integrate_fixed
+from ..integrate.tableau import DOPRI5, RK4
+from . import fuzzy_sliding_delayed, passive, pyragas, sliding_delayed
+from .common import CL_OUTPUT_NAMES, CL_OUTPUT_UNITS, C_ACTIVE, C_TAU, N_CL_OUTPUTS, W_SIZE
+from .history import delay_observer, hist_eval, history_start, make_history
+
+__all__ = ["CONTROLLERS", "ControlledRun", "closed_loop", "closed_loop_lle", "simulate_controlled"]
+
+CONTROLLERS = {"passive": passive, "pyragas": pyragas, "sliding-delayed": sliding_delayed,
+               "fuzzy-sliding-delayed": fuzzy_sliding_delayed}
+CONTROLLER_STATE_NAMES = {
+    "passive": (), "pyragas": (),
+    "sliding-delayed": ("error_integral_heave", "error_integral_pitch", "sdot_filter_heave", "sdot_filter_pitch"),
+    "fuzzy-sliding-delayed": ("error_integral_heave", "error_integral_pitch", "sdot_filter_heave",
+                              "sdot_filter_pitch"),
+}
+
+
+@njit(cache=True)
+def _eval_rhs(system, t, y, out):
+    rhs_of(system, t, y, out)
+
+
+@njit(cache=True)
+def _eval_history(H, s, out):
+    hist_eval(H, s, out, 0, out.shape[0])
+
+
+@dataclass
+class ClosedLoop:
+    """The assembled loop: ``system`` for the kernels, its history ``H`` and parameters ``cp``."""
+
+    controller: str
+    system: tuple
+    H: tuple
+    cp: np.ndarray
+    n: int
+    h: float
+    T: float
+    tau: float
+    model: object
+    nominal: object
+
+    def derivative(self, t: float, y: np.ndarray) -> np.ndarray:
+        out = np.empty(self.n)
+        _eval_rhs(self.system, float(t), np.ascontiguousarray(y, dtype=np.float64), out)
+        return out
+
+    def delayed(self, s: float) -> np.ndarray:
+        out = np.empty(self.n)
+        _eval_history(self.H, float(s), out)
+        return out
+
+    def switch_on(self, t: float, y: np.ndarray) -> None:
+        if hasattr(CONTROLLERS[self.controller], "switch_on"):
+            CONTROLLERS[self.controller].switch_on(self.cp, y, self.delayed(t - self.tau))
+        self.cp[C_ACTIVE] = 1.0
+
+
+def closed_loop(config: Config, controller: str | None = None, *, plant: Config | None = None) -> ClosedLoop:
+    """Assemble the loop of ``controller`` (default ``control.kind``) designed on ``config``, driving ``plant``."""
+    from ..models.halfcar import HalfCar
+
+    name = config.control.kind if controller is None else controller
+    if name not in CONTROLLERS:
+        raise ConfigError(f"--controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
+    mod = CONTROLLERS[name]
+    nominal = HalfCar.from_config(config)
+    model = nominal if plant is None else HalfCar.from_config(plant)
+    T = model.road.period
+    if T is None:
+        if config.control.tau <= 0:
+            raise ConfigError("control.tau: the road is not periodic, so the delay must be given (> 0)")
+        T = config.control.tau
+    h = T / config.solver.steps_per_period if model.road.period is not None else config.solver.dt
+    tau = config.control.tau if config.control.tau > 0 else T
+    if tau < h:
+        raise ConfigError(f"control.tau: the delay {tau:g} s must be at least one solver step ({h:g} s)")
+    n = 8 + mod.N_STATES
+    cp = mod.parameters(config, nominal)
+    cp[C_TAU] = tau
+    cp[C_ACTIVE] = 0.0
+    adaptive = config.solver.method != "rk4"
+    n_aux = N_CL_OUTPUTS if getattr(mod, "KEEPS_FORCE_HISTORY", False) else 0
+    H = make_history(n, tau, h, np.zeros(n), uniform=not adaptive, h_min=h / 20 if adaptive else None,
+                     n_aux=n_aux)
+    system = (mod.SYSTEM.tag, model.p, model.road.rp, cp, H, np.zeros(W_SIZE), nominal.p)
+    return ClosedLoop(name, system, H, cp, n, h, T, tau, model, nominal)
+
+
+@dataclass
+class ControlledRun:
+    """A controlled run: trajectory, outputs, stroboscopic samples, metrics.
+
+    ``t`` [s], ``y`` (m, n) states (car, then controller), ``outputs`` (m, 15) channels
+    :data:`~ridechaos.control.common.CL_OUTPUT_NAMES`; ``strobe_t``, ``strobe_y`` once per period.
+    """
+
+    config: Config
+    controller: str
+    t_on: float
+    T: float
+    tau: float
+    h: float
+    t: np.ndarray
+    y: np.ndarray
+    outputs: np.ndarray
+    strobe_t: np.ndarray
+    strobe_y: np.ndarray
+    status: RunStatus
+    metrics: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.status.code == 0
+
+    def output(self, name: str) -> np.ndarray:
+        return self.outputs[:, CL_OUTPUT_NAMES.index(name)]
+
+    def to_dataset(self):
+        import json
+
+        import xarray as xr
+
+        from ..models.halfcar import STATE_NAMES, STATE_UNITS
+
+        names = STATE_NAMES + CONTROLLER_STATE_NAMES[self.controller]
+        units = STATE_UNITS + ("m s", "rad s", "m/s", "rad/s")[: len(names) - 8]
+        data = {nm: ("time", self.y[:, i], {"units": units[i]}) for i, nm in enumerate(names)}
+        data.update({nm: ("time", self.outputs[:, i], {"units": CL_OUTPUT_UNITS[i]})
+                     for i, nm in enumerate(CL_OUTPUT_NAMES)})
+        data["strobe_x_b"] = ("period", self.strobe_y[:, 0], {"units": "m"})
+        data["strobe_theta"] = ("period", self.strobe_y[:, 1], {"units": "rad"})
+        return xr.Dataset(data, coords={"time": ("time", self.t, {"units": "s"}),
+                                        "period": ("period", self.strobe_t, {"units": "s"})},
+                          attrs={"controller": self.controller, "t_on_s": self.t_on, "forcing_period_s": self.T,
+                                 "tau_s": self.tau, "status": self.status.code, "message": self.status.message,
+                                 "metrics_json": json.dumps(self.metrics)})
+
+
+def simulate_controlled(config: Config, controller: str | None = None, *, plant: Config | None = None,
+                        on_periods: int | None = None, periods: int | None = None,
+                        output_stride: int | None = None, metrics: bool = True) -> ControlledRun:
+    """Run the loop: ``on_periods`` uncontrolled, then ``periods`` controlled (defaults from [control])."""
+    loop = closed_loop(config, controller, plant=plant)
+    c = config.control
+    on_periods = c.on_periods if on_periods is None else int(on_periods)
+    periods = c.periods if periods is None else int(periods)
+    stride = c.output_stride if output_stride is None else int(output_stride)
+    spp = config.solver.steps_per_period
+    h, T, n = loop.h, loop.T, loop.n
+    steps_per_T = round(T / h)
+    n_on = on_periods * steps_per_T
+    n_ctrl = periods * steps_per_T
+    total = n_on + n_ctrl
+    count = total // stride + 1
+    est = count * (n + len(CL_OUTPUT_NAMES)) * 8
+    if est > 4 * 2**30:
+        raise ConfigError(f"control.output_stride: the trajectory would take {est / 2**30:.1f} GiB; "
+                          f"keep fewer samples (a larger stride)")
+    rec = Recorder(n_states=n, n_monitor=len(CL_OUTPUT_NAMES), traj_t0=0.0, traj_dt=stride * h, traj_count=count,
+                   strobe_t0=0.0, strobe_period=T, strobe_count=on_periods + periods + 1,
+                   bound=config.solver.divergence_bound)
+    y = np.zeros(n)
+    history_start(loop.H, 0.0, y, loop.derivative(0.0, y))
+    obs = delay_observer(loop.H, rec.state, N_CL_OUTPUTS)
+    t_on = n_on * h
+    if config.solver.method == "rk4":
+        st = integrate_fixed(loop.system, obs, RK4, y, 0.0, h, n_on)
+        if st.code == 0:
+            loop.switch_on(t_on, y)
+            st2 = integrate_fixed(loop.system, obs, RK4, y, t_on, h, n_ctrl)
+            st = RunStatus(st2.code, st.steps + st2.steps, st2.t_end, 0, st2.message)
+    else:
+        s = config.solver
+        hmax = min(loop.tau, T / 8)
+        st = integrate_adaptive(loop.system, obs, DOPRI5, y, 0.0, t_on, rtol=s.rtol, atol=s.atol, h_max=hmax,
+                                max_steps=s.max_steps) if n_on else RunStatus(0, 0, 0.0, 0, "completed")
+        if st.code == 0:
+            loop.switch_on(t_on, y)
+            st2 = integrate_adaptive(loop.system, obs, DOPRI5, y, t_on, t_on + n_ctrl * h, rtol=s.rtol,
+                                     atol=s.atol, h_max=hmax, max_steps=s.max_steps)
+            st = RunStatus(st2.code, st.steps + st2.steps, st2.t_end, st.rejected + st2.rejected, st2.message)
+    t, yy, out = rec.trajectory()
+    ts, ys = rec.strobe()
+    run = ControlledRun(config, loop.controller, t_on, T, loop.tau, h, t.copy(), yy.copy(), out.copy(), ts.copy(),
+                        ys.copy(), st)
+    if metrics:
+        from ..metrics import control_metrics
+
+        run.metrics = control_metrics(run, nominal=loop.nominal)
+    return run
+
+
+def closed_loop_lle(config: Config, controller: str | None = None, *, settle_periods: int | None = None,
+                    periods: int | None = None, separation: float = 1e-8) -> float:
+    """Largest Lyapunov exponent [1/s] of the controlled loop (a delay equation), two-trajectory method.
+
+    A twin loop starts from the reference's state at the switch-on plus ``separation`` in every car
+    state.  After every forcing period the distance d of the car states is measured and the twin's
+    *whole* state, its history segment included (the state of a delay equation is the function on
+    [t - tau, t]), is pulled back to distance ``separation`` along the same direction (Benettin et al.,
+    Meccanica 15 (1980) 9; Farmer, Physica D 4 (1982) 366 for delay equations).  The mean of log(d /
+    separation) per unit time over ``periods`` periods after ``settle_periods`` is the estimate; negative
+    when the controlled orbit is stable.
+    """
+    c = config.control
+    periods = max(c.periods // 2, 10) if periods is None else int(periods)
+    settle = max(c.periods - periods, 0) if settle_periods is None else int(settle_periods)
+    a = closed_loop(config, controller)
+    b = closed_loop(config, controller)
+    n, h, T = a.n, a.h, a.T
+    spT = round(T / h)
+    y = np.zeros(n)
+    history_start(a.H, 0.0, y, a.derivative(0.0, y))
+    obs_a = delay_observer(a.H, Recorder(n_states=n).state, N_CL_OUTPUTS)
+    obs_b = delay_observer(b.H, Recorder(n_states=n).state, N_CL_OUTPUTS)
+    st = integrate_fixed(a.system, obs_a, RK4, y, 0.0, h, c.on_periods * spT)
+    if st.code != 0:
+        return math.nan
+    t = c.on_periods * spT * h
+    a.switch_on(t, y)
+    for x, z in zip(a.H, b.H):
+        np.copyto(z, x)
+    np.copyto(b.cp, a.cp)
+    yb = y.copy()
+    yb[:8] += separation
+    total = 0.0
+    for k in range(settle + periods):
+        s1 = integrate_fixed(a.system, obs_a, RK4, y, t, h, spT)
+        s2 = integrate_fixed(b.system, obs_b, RK4, yb, t, h, spT)
+        t += spT * h
+        if s1.code != 0 or s2.code != 0:
+            return math.nan
+        d = float(np.linalg.norm(yb[:8] - y[:8]))
+        if not (d > 0 and math.isfinite(d)):
+            return -math.inf if d == 0 else math.nan
+        if k >= settle:
+            total += math.log(d / separation)
+        f = separation / d
+        yb[:] = y + f * (yb - y)
+        for i in (1, 2, 5):  # states, derivatives, auxiliary outputs of the history
+            b.H[i][:] = a.H[i] + f * (b.H[i] - a.H[i])
+    return total / (periods * spT * h)

@@ -1,0 +1,190 @@
+"""Delay-differential integration in the ordinary stepping kernels: a ring-buffer history.
+
+A delay equation y'(t) = f(t, y(t), y(t - tau)) is stepped by the same
+compiled Runge-Kutta kernels as an ODE.  The system tuple carries a history
+``H`` of the accepted steps: times t_j, states y_j and derivatives
+d_j = f(t_j, y_j) (the kernels' end-of-step evaluation, reused as the next
+step's first stage, so storing it costs nothing).  The delayed state at any
+time s is the cubic Hermite interpolant on the step [t_j, t_j+1] holding s,
+
+    y(s) = h00 y_j + h10 dt d_j + h01 y_j+1 + h11 dt d_j+1,   theta = (s - t_j) / dt,
+    h00 = (1 + 2 theta)(1 - theta)^2, h10 = theta (1 - theta)^2, h01 = theta^2 (3 - 2 theta),
+    h11 = theta^2 (theta - 1),
+
+whose error O(dt^4) keeps RK4's global order 4 (Hairer, Norsett & Wanner,
+Solving ODE I, 2nd ed., sec. II.17; Bellen & Zennaro, Numerical Methods for
+Delay Differential Equations, OUP 2003, ch. 4).  Before the first stored point
+the history is a constant vector (``hconst``, by default the initial state);
+"the uncontrolled run" as history is obtained by running the loop with the
+controller off for at least tau before switching it on.
+
+The observer :data:`DELAY` pushes every accepted step into ``H`` and then
+hands the step to an inner observer (a :class:`~ridechaos.integrate.observers.Recorder`).
+Every stage time of a step lies at most one step after the last stored point,
+so a delay tau >= dt reads stored data only (checked by :func:`make_history`).
+Fixed steps use a direct index; variable steps (the adaptive solver with
+``h_max <= tau / 2``) a binary search in the ring.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import njit
+from ..integrate.plugins import observe_of, outputs_of, register_observer
+
+__all__ = ["DELAY", "make_history", "history_start", "hist_eval", "hist_aux_eval", "hist_push", "delay_observer"]
+
+# meta slots
+M_COUNT, M_NBUF, M_UNIFORM, M_T0, M_H, M_SIZE = range(6)
+
+
+def make_history(n: int, tau_max: float, h: float, hconst: np.ndarray, *, uniform: bool = True,
+                 h_min: float | None = None, n_aux: int = 0) -> tuple:
+    """An empty history for an n-state loop with delays up to ``tau_max`` [s] and steps ``h`` [s].
+
+    ``h_min`` (variable steps): the smallest step expected, which sizes the ring.  ``n_aux`` > 0 also
+    keeps the system's first ``n_aux`` outputs at every point (a controller's own past force), read
+    back by linear interpolation (:func:`hist_aux_eval`; zero before the first point).
+    """
+    if not tau_max >= h:
+        raise ValueError(f"the delay {tau_max:g} s must be at least one step ({h:g} s)")
+    hmin = h if h_min is None else h_min
+    nbuf = int(math.ceil(tau_max / hmin)) + 4
+    meta = np.zeros(M_SIZE)
+    meta[M_NBUF] = nbuf
+    meta[M_UNIFORM] = 1.0 if uniform else 0.0
+    meta[M_H] = h
+    return (np.zeros(nbuf), np.zeros((nbuf, n)), np.zeros((nbuf, n)), meta,
+            np.ascontiguousarray(hconst, dtype=np.float64), np.zeros((nbuf, n_aux)), np.zeros(max(n_aux, 1)))
+
+
+@njit
+def hist_push(H, t, y, d):
+    """Append the point (t, y, d = y'(t))."""
+    tb, yb, db, meta = H[0], H[1], H[2], H[3]
+    count = int(meta[M_COUNT])
+    nbuf = int(meta[M_NBUF])
+    i = count % nbuf
+    tb[i] = t
+    for m in range(yb.shape[1]):
+        yb[i, m] = y[m]
+        db[i, m] = d[m]
+    if count == 0:
+        meta[M_T0] = t
+    meta[M_COUNT] = count + 1
+
+
+def history_start(H, t0: float, y0: np.ndarray, d0: np.ndarray) -> None:
+    """Store the initial point; the kernels then push every accepted step through :data:`DELAY`."""
+    hist_push(H, float(t0), np.ascontiguousarray(y0, dtype=np.float64), np.ascontiguousarray(d0, dtype=np.float64))
+
+
+@njit
+def _hermite(tb, yb, db, j0, j1, s, out, lo, hi):
+    dt = tb[j1] - tb[j0]
+    th = (s - tb[j0]) / dt
+    if th == 0.0:
+        for m in range(lo, hi):
+            out[m - lo] = yb[j0, m]
+        return
+    if th == 1.0:
+        for m in range(lo, hi):
+            out[m - lo] = yb[j1, m]
+        return
+    u = 1.0 - th
+    h00 = (1.0 + 2.0 * th) * u * u
+    h10 = th * u * u * dt
+    h01 = th * th * (3.0 - 2.0 * th)
+    h11 = th * th * (th - 1.0) * dt
+    for m in range(lo, hi):
+        out[m - lo] = h00 * yb[j0, m] + h10 * db[j0, m] + h01 * yb[j1, m] + h11 * db[j1, m]
+
+
+@njit
+def _locate(H, s):
+    """Global index j of the stored step [t_j, t_j+1] holding s (clipped to the kept range)."""
+    tb, meta = H[0], H[3]
+    count = int(meta[M_COUNT])
+    nbuf = int(meta[M_NBUF])
+    first = max(0, count - nbuf)
+    last = count - 1
+    if meta[M_UNIFORM] != 0.0:
+        j = int((s - meta[M_T0]) / meta[M_H])
+    else:
+        a = first
+        b = last
+        while b - a > 1:  # tb increases with the global index
+            mid = (a + b) // 2
+            if tb[mid % nbuf] <= s:
+                a = mid
+            else:
+                b = mid
+        j = a
+    if j < first:
+        j = first
+    if j > last - 1:
+        j = last - 1
+    return j
+
+
+@njit
+def hist_aux_eval(H, s, out, lo, hi):
+    """Auxiliary channels lo..hi-1 at time s, linear between stored points (0 before the first)."""
+    tb, meta, ab = H[0], H[3], H[5]
+    count = int(meta[M_COUNT])
+    if count < 2 or s <= meta[M_T0]:
+        for m in range(lo, hi):
+            out[m - lo] = 0.0
+        return
+    nbuf = int(meta[M_NBUF])
+    j = _locate(H, s)
+    i0 = j % nbuf
+    i1 = (j + 1) % nbuf
+    th = (s - tb[i0]) / (tb[i1] - tb[i0])
+    for m in range(lo, hi):
+        out[m - lo] = ab[i0, m] + th * (ab[i1, m] - ab[i0, m])
+
+
+@njit
+def hist_eval(H, s, out, lo, hi):
+    """Components lo..hi-1 of y(s) into out[0:hi-lo]: Hermite on the stored step holding s, the constant
+    history before the first point, the last step's extrapolation after the last (never for tau >= 2 dt)."""
+    tb, yb, db, meta, hc = H[0], H[1], H[2], H[3], H[4]
+    count = int(meta[M_COUNT])
+    if count == 0 or s <= meta[M_T0]:
+        for m in range(lo, hi):
+            out[m - lo] = hc[m]
+        return
+    if count == 1:
+        for m in range(lo, hi):
+            out[m - lo] = yb[0, m]
+        return
+    nbuf = int(meta[M_NBUF])
+    j = _locate(H, s)
+    _hermite(tb, yb, db, j % nbuf, (j + 1) % nbuf, s, out, lo, hi)
+
+
+@njit(inline="always")
+def _delay_observe(ostate, system, t0, h, y0, y1, K, P):
+    H = ostate[1]
+    ab = H[5]
+    if ab.shape[1] > 0:
+        i = int(H[3][M_COUNT]) % int(H[3][M_NBUF])
+        buf = ostate[3]
+        outputs_of(system, t0 + h, y1, buf)
+        for m in range(ab.shape[1]):
+            ab[i, m] = buf[m]
+    hist_push(H, t0 + h, y1, K[K.shape[0] - 1])
+    return observe_of(ostate[2], system, t0, h, y0, y1, K, P)
+
+
+#: The history-recording observer: state ``(DELAY.tag, H, inner_observer_state)``.
+DELAY = register_observer("delay_history", _delay_observe)
+
+
+def delay_observer(H: tuple, inner: tuple, n_outputs: int = 0) -> tuple:
+    """The observer state; ``n_outputs``: the system's output count when the history keeps auxiliaries."""
+    return (DELAY.tag, H, inner, np.zeros(max(n_outputs, 1)))

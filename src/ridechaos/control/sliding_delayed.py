@@ -1,0 +1,182 @@
+"""``sliding-delayed``: the nonlinear delayed-feedback sliding-mode controller of Salarieh & Alasty (2009),
+as the source paper writes it in its eqs. (7)-(13), derived for the half car's body heave and pitch.
+
+Channels q = (x_b, theta), each of second order (n = 2): q'' = f(t, y) + B(theta) u with the
+actuator map B (``common.forces_for``).  Per channel, with the delayed state y~ = y(t - T):
+
+    e = q - q~,  e_1 = e,  e_2 = e'                            (tracking error of the T-periodic orbit)
+    e^_1 = int_{t_on}^t e ds,  e^_2 = e - e(t_on),  e^_3 = e' - e'(t_on)         (the paper's e^_i, eq. 11)
+    S = a_1 e^_1 + a_2 e^_2 + a_3 e^_3                          (eq. 11; S = 0 at the switch-on)
+    dS/dt = a_1 e + a_2 e' + a_3 (q'' - q~'')
+
+and the commanded body acceleration (eq. 12, with the paper's alpha_n read as the highest
+coefficient a_3 and g_m = 1 after the nominal inversion of B):
+
+    a = f^(t - T, y~) + B^(y~) u(t - T) - f^(t, y) - (a_1 e + a_2 e' + K sign(S)) / a_3,
+
+mapped to (u_f, u_r) through the nominal B.  On S = 0 the error obeys a_3 e'' + a_2 e' + a_1 e = 0:
+the default coefficients put its roots at the paper's closed-loop eigenvalues, -0.56 and -7.87
+(heave) and -4.6 +- 0.343j (pitch).  The delayed force u(t - T) is the controller's own output one
+period ago, known exactly, and is cancelled (``control.delayed_force = cancel``, the default): then
+the nominal error dynamics are exactly a_3 e'' + a_2 e' + a_1 e = -K sign(S).  The paper's eq. (12)
+omits it and its bound (13) treats it as a disturbance the switching gain K must dominate
+(``delayed_force = disturbance``; docs/paper-notes.md shows why that loop diverges on this car):
+
+    K >= (g_M / g_m - 1) |a_1 e + a_2 e' + a_3 (f^ - f^~)| + a_3 (F + F~) + a_3 g_M |B~ u~| + eta,
+
+with g_M / g_m the spread of the input gain (mass uncertainty ``control.uncertainty``) and F the
+model-error bound; :func:`ridechaos.metrics.gain_bound` evaluates it along a run.  The derivation is
+in docs/paper-notes.md.
+
+H. Salarieh, A. Alasty, "Chaos control in uncertain dynamical systems using nonlinear delayed
+feedback", Chaos Solitons Fractals 41 (2009) 67-71, doi:10.1016/j.chaos.2007.11.012.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import njit
+from ..integrate.plugins import register_system
+from ..models.halfcar import P_J, P_LF, P_LR, P_MB, rhs_actuated
+from . import fuzzy
+from .common import (C_ACTIVE, C_OWN, C_TAU, N_CL_OUTPUTS, W_AUX, W_DZ, W_FZ, W_T1, W_T2, W_U, W_YD, cl_outputs, forces_for,
+                     nominal_accel)
+from .history import hist_aux_eval, hist_eval
+
+#: Internal states: the error integrals e^_1 (heave, pitch) and the dS/dt filter states (heave, pitch).
+N_STATES = 4
+CP_ALPHA = C_OWN  # a1h a2h a3h a1p a2p a3p
+CP_K = CP_ALPHA + 6  # K_h [m/s^2], K_p [rad/s^2] (K_max when fuzzy)
+CP_EON = CP_K + 2  # e_h(t_on), e'_h(t_on), e_p(t_on), e'_p(t_on)
+CP_MODE = CP_EON + 4  # 0 sign, 1 boundary layer, 2 fuzzy gain
+CP_PHI = CP_MODE + 1  # boundary-layer widths (heave, pitch) [units of S]
+CP_TAUF = CP_PHI + 2  # dS/dt filter time constant [s]
+CP_KMIN = CP_TAUF + 1  # fuzzy K_min (heave, pitch)
+CP_SREF = CP_KMIN + 2  # fuzzy |S| scale (heave, pitch)
+CP_SDREF = CP_SREF + 2  # fuzzy |dS/dt| scale (heave, pitch)
+CP_UDELAY = CP_SDREF + 2  # share R of the delayed switching term cancelled (1 all, 0 none: the paper)
+CP_FMAX = CP_UDELAY + 1  # actuator saturation [N]; 0: none
+CP_MODEL = CP_FMAX + 1  # weight of the model terms
+CP_FUZZY = CP_MODEL + 1
+CP_SIZE = CP_FUZZY + fuzzy.F_SIZE
+MODE_SIGN, MODE_LAYER, MODE_FUZZY = 0.0, 1.0, 2.0
+
+
+@njit
+def _law(t, y, system, dz):
+    """Forces into w[W_U:W_U+2], S and K into w[W_AUX:W_AUX+4], internal-state derivatives into dz (4)."""
+    p, rp, cp, H, w, pn = system[1], system[2], system[3], system[4], system[5], system[6]
+    for m in range(8):
+        w[W_U + m] = 0.0
+    for m in range(4):
+        dz[m] = 0.0
+    if cp[C_ACTIVE] == 0.0:
+        return
+    tau = cp[C_TAU]
+    yd = w[W_YD:W_YD + 8]
+    hist_eval(H, t - tau, yd, 0, 8)
+    fh, fp = nominal_accel(t, y, pn, rp, w[W_T1:W_T1 + 8])
+    fhd, fpd = nominal_accel(t - tau, yd, pn, rp, w[W_T2:W_T2 + 8])
+    R = cp[CP_UDELAY]
+    sd = w[W_T2:W_T2 + 2]  # the switching terms K~ sign(S~) / a_3 of one period ago
+    if R != 0.0:
+        hist_aux_eval(H, t - tau, sd, 15, 17)
+    acc0 = 0.0
+    acc1 = 0.0
+    for c in range(2):
+        a1 = cp[CP_ALPHA + 3 * c]
+        a2 = cp[CP_ALPHA + 3 * c + 1]
+        a3 = cp[CP_ALPHA + 3 * c + 2]
+        e = y[c] - yd[c]
+        ed = y[c + 4] - yd[c + 4]
+        S = a1 * y[8 + c] + a2 * (e - cp[CP_EON + 2 * c]) + a3 * (ed - cp[CP_EON + 2 * c + 1])
+        mode = cp[CP_MODE]
+        K = cp[CP_K + c]
+        if mode == MODE_FUZZY:
+            tf = cp[CP_TAUF]
+            sdot = (S - y[10 + c]) / tf
+            dz[2 + c] = sdot
+            x1 = abs(S) / cp[CP_SREF + c]
+            x2 = abs(sdot) / cp[CP_SDREF + c]
+            kmin = cp[CP_KMIN + c]
+            K = kmin + (K - kmin) * fuzzy.infer(x1, x2, cp, CP_FUZZY, w[W_FZ:W_FZ + 10])
+            sw = 1.0 if S > 0.0 else (-1.0 if S < 0.0 else 0.0)
+        elif mode == MODE_LAYER:
+            sw = min(max(S / cp[CP_PHI + c], -1.0), 1.0)
+        else:
+            sw = 1.0 if S > 0.0 else (-1.0 if S < 0.0 else 0.0)
+        dz[c] = e
+        f_now = fh if c == 0 else fp
+        f_del = fhd if c == 0 else fpd
+        a = cp[CP_MODEL] * (f_del - f_now) - (a1 * e + a2 * ed + K * sw) / a3
+        if R != 0.0:  # cancel the delayed switching term: it reaches this error through q~''
+            a -= R * sd[c]
+        if c == 0:
+            acc0 = a
+        else:
+            acc1 = a
+        w[W_AUX + c] = S
+        w[W_AUX + 2 + c] = K
+        w[W_AUX + 4 + c] = K * sw / a3
+    forces_for(acc0, acc1, y, pn, w[W_U:W_U + 2])
+    fmax = cp[CP_FMAX]
+    if fmax > 0.0:
+        for m in range(2):
+            w[W_U + m] = min(max(w[W_U + m], -fmax), fmax)
+
+
+@njit(inline="always")
+def closed_loop_rhs(t, y, system, out):
+    w = system[5]
+    _law(t, y, system, out[8:12])
+    rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
+
+
+@njit(inline="always")
+def closed_loop_outputs(t, y, system, out):
+    w = system[5]
+    _law(t, y, system, w[W_DZ:W_DZ + 4])
+    cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out)
+
+
+KEEPS_FORCE_HISTORY = True
+SYSTEM = register_system("closed_loop_sliding_delayed", closed_loop_rhs, outputs=closed_loop_outputs,
+                         n_outputs=N_CL_OUTPUTS)
+
+
+def parameters(config, model, mode: float = MODE_SIGN) -> np.ndarray:
+    c = config.control
+    cp = np.zeros(CP_SIZE)
+    cp[CP_ALPHA:CP_ALPHA + 6] = [c.alpha1_heave, c.alpha2_heave, c.alpha3_heave,
+                                 c.alpha1_pitch, c.alpha2_pitch, c.alpha3_pitch]
+    cp[CP_K:CP_K + 2] = [c.switching_gain_heave, c.switching_gain_pitch]
+    cp[CP_MODE] = mode
+    cp[CP_PHI:CP_PHI + 2] = [c.boundary_layer_heave, c.boundary_layer_pitch]
+    cp[CP_TAUF] = c.fuzzy_filter_tau
+    cp[CP_KMIN:CP_KMIN + 2] = [c.fuzzy_gain_min_fraction * c.switching_gain_heave,
+                               c.fuzzy_gain_min_fraction * c.switching_gain_pitch]
+    cp[CP_SREF:CP_SREF + 2] = [c.fuzzy_s_ref_heave, c.fuzzy_s_ref_pitch]
+    cp[CP_SDREF:CP_SDREF + 2] = [c.fuzzy_sdot_ref_heave, c.fuzzy_sdot_ref_pitch]
+    cp[CP_UDELAY] = c.delayed_switching
+    cp[CP_FMAX] = c.force_limit
+    cp[CP_MODEL] = c.model_terms
+    cp[CP_FUZZY:CP_FUZZY + fuzzy.F_SIZE] = fuzzy_system(config)
+    return cp
+
+
+def fuzzy_system(config) -> np.ndarray:
+    c = config.control
+    return fuzzy.pack(fuzzy.parse_mf(c.fuzzy_input_mf, 3, "control.fuzzy_input_mf"),
+                      fuzzy.parse_mf(c.fuzzy_input_mf, 3, "control.fuzzy_input_mf"),
+                      fuzzy.parse_mf(c.fuzzy_output_mf, 5, "control.fuzzy_output_mf"),
+                      fuzzy.parse_rules(c.fuzzy_rules), c.fuzzy_universe)
+
+
+def switch_on(cp: np.ndarray, y: np.ndarray, y_delayed: np.ndarray) -> None:
+    """Record e(t_on), e'(t_on) so that S(t_on) = 0."""
+    for c in range(2):
+        cp[CP_EON + 2 * c] = y[c] - y_delayed[c]
+        cp[CP_EON + 2 * c + 1] = y[c + 4] - y_delayed[c + 4]
