@@ -11,9 +11,15 @@ can never reuse a stale cached kernel.
 from __future__ import annotations
 
 import hashlib
+import warnings
 from pathlib import Path
 
 import numba
+from numba.core.errors import NumbaIRAssumptionWarning
+
+# numba's IR-inliner emits this internal "pedantic check" warning for the inlined road and plug-in code;
+# it is not actionable for users (the kernels are checked against a C loop bit for bit).
+warnings.filterwarnings("ignore", category=NumbaIRAssumptionWarning)
 
 __all__ = ["SOURCE_HASH", "njit"]
 

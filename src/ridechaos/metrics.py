@@ -37,7 +37,8 @@ def iso2631_wk(f: np.ndarray) -> np.ndarray:
     W = H_h H_l H_t H_s with s = j 2 pi f:
     H_h = s^2 / (s^2 + w1 s sqrt2 + w1^2) (high pass), H_l = w2^2 / (s^2 + w2 s sqrt2 + w2^2) (low pass),
     H_t = (1 + s / w3) / (1 + s / (w4 Q4) + s^2 / w4^2) (acceleration-velocity transition),
-    H_s = (s^2 + s w5 / Q5 + w5^2) w6^2 / ((s^2 + s w6 / Q6 + w6^2) w5^2) (upward step).
+    H_s = (s^2 + s w5 / Q5 + w5^2) / (s^2 + s w6 / Q6 + w6^2) (upward step: (f5 / f6)^2 below f5, 1 above f6),
+    which gives the standard's tabulated |Wk| (0.482 at 1 Hz, 0.967 at 4 Hz, 1.036 at 8 Hz, 0.769 at 16 Hz).
     """
     s = 2j * math.pi * np.asarray(f, dtype=float)
     w = {k: 2 * math.pi * v for k, v in WK.items() if k.startswith("f")}
@@ -46,7 +47,7 @@ def iso2631_wk(f: np.ndarray) -> np.ndarray:
     hh = s**2 / (s**2 + w["f1"] * s * r2 + w["f1"] ** 2)
     hl = w["f2"] ** 2 / (s**2 + w["f2"] * s * r2 + w["f2"] ** 2)
     ht = (1 + s / w["f3"]) / (1 + s / (w["f4"] * q4) + s**2 / w["f4"] ** 2)
-    hs = (s**2 + s * w["f5"] / q5 + w["f5"] ** 2) * w["f6"] ** 2 / ((s**2 + s * w["f6"] / q6 + w["f6"] ** 2) * w["f5"] ** 2)
+    hs = (s**2 + s * w["f5"] / q5 + w["f5"] ** 2) / (s**2 + s * w["f6"] / q6 + w["f6"] ** 2)
     return hh * hl * ht * hs
 
 
