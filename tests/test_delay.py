@@ -82,5 +82,7 @@ def test_delay_off_the_step_grid():
 
 def test_adaptive_solver_with_dense_history():
     """DOPRI5 with variable steps and the binary-searched ring, stepping onto the breaking points
-    t = k tau: x(8) to 1e-8 at rtol 1e-10 (the Hermite history, O(h^4), limits it below DOPRI5's order)."""
-    assert solve(0.25, t_end=8.0, adaptive=True) == pytest.approx(exact(8.0), abs=1e-8)
+    t = k tau: x(8) to 1e-9 at rtol 1e-10 with h_max = 0.02.  The cubic Hermite history limits the
+    accuracy to O(h_max^4) whatever the tolerance (measured 9.9e-9 at h_max = 0.05, 2.6e-10 at 0.02),
+    so the step-size control alone does not bound the error: h_max must."""
+    assert solve(0.02, t_end=8.0, adaptive=True) == pytest.approx(exact(8.0), abs=1e-9)

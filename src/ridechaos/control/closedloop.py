@@ -193,7 +193,9 @@ def simulate_controlled(config: Config, controller: str | None = None, *, plant:
             st = RunStatus(st2.code, st.steps + st2.steps, st2.t_end, 0, st2.message)
     else:
         s = config.solver
-        hmax = min(loop.tau, T / 8)
+        # the Hermite history is O(h^4) on each stored step, which the error control does not see:
+        # bound the steps by the RK4 step (tests/test_delay.py)
+        hmax = min(loop.tau, h)
         st = integrate_adaptive(loop.system, obs, DOPRI5, y, 0.0, t_on, rtol=s.rtol, atol=s.atol, h_max=hmax,
                                 max_steps=s.max_steps) if n_on else RunStatus(0, 0, 0.0, 0, "completed")
         if st.code == 0:

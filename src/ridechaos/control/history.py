@@ -82,7 +82,7 @@ def history_start(H, t0: float, y0: np.ndarray, d0: np.ndarray) -> None:
     hist_push(H, float(t0), np.ascontiguousarray(y0, dtype=np.float64), np.ascontiguousarray(d0, dtype=np.float64))
 
 
-@njit
+@njit(inline="always")
 def _hermite(tb, yb, db, j0, j1, s, out, lo, hi):
     dt = tb[j1] - tb[j0]
     th = (s - tb[j0]) / dt
@@ -103,7 +103,7 @@ def _hermite(tb, yb, db, j0, j1, s, out, lo, hi):
         out[m - lo] = h00 * yb[j0, m] + h10 * db[j0, m] + h01 * yb[j1, m] + h11 * db[j1, m]
 
 
-@njit
+@njit(inline="always")
 def _locate(H, s):
     """Global index j of the stored step [t_j, t_j+1] holding s (clipped to the kept range)."""
     tb, meta = H[0], H[3]
@@ -130,7 +130,7 @@ def _locate(H, s):
     return j
 
 
-@njit
+@njit(inline="always")
 def hist_aux_eval(H, s, out, lo, hi):
     """Auxiliary channels lo..hi-1 at time s, linear between stored points (0 before the first)."""
     tb, meta, ab = H[0], H[3], H[5]
@@ -148,7 +148,7 @@ def hist_aux_eval(H, s, out, lo, hi):
         out[m - lo] = ab[i0, m] + th * (ab[i1, m] - ab[i0, m])
 
 
-@njit
+@njit(inline="always")
 def hist_eval(H, s, out, lo, hi):
     """Components lo..hi-1 of y(s) into out[0:hi-lo]: Hermite on the stored step holding s, the constant
     history before the first point, the last step's extrapolation after the last (never for tau >= 2 dt)."""

@@ -35,49 +35,51 @@ CP_K = C_OWN + 1  # 8 entries, row-major (2, 4)
 CP_SIZE = CP_K + 8
 
 
-@njit
-def _signal(y, p, mode, i):
-    if mode == 0.0:
-        return y[i] if i < 2 else y[i + 2]
-    lf = p[P_LF]
-    lr = p[P_LR]
-    if i == 0:
-        return y[0] - y[2] - lf * math.sin(y[1])
-    if i == 1:
-        return y[0] - y[3] + lr * math.sin(y[1])
-    if i == 2:
-        return y[4] - y[6] - lf * math.cos(y[1]) * y[5]
-    return y[4] - y[7] + lr * math.cos(y[1]) * y[5]
-
-
-@njit
-def _law(t, y, system):
-    p, cp, H, w = system[1], system[3], system[4], system[5]
-    uf = 0.0
-    ur = 0.0
-    if cp[C_ACTIVE] != 0.0:
-        yd = w[W_YD:W_YD + 8]
-        hist_eval(H, t - cp[C_TAU], yd, 0, 8)
-        mode = cp[CP_MODE]
-        for i in range(4):
-            ds = _signal(yd, p, mode, i) - _signal(y, p, mode, i)
-            uf += cp[CP_K + i] * ds
-            ur += cp[CP_K + 4 + i] * ds
-    w[W_U] = uf
-    w[W_U + 1] = ur
-    return uf, ur
+@njit(inline="always")
+def _law(t, y, p, cp, H, w):
+    """u = K [s(t - tau) - s(t)] into w[W_U], w[W_U + 1] (writes only: no return value)."""
+    if cp[C_ACTIVE] == 0.0:
+        w[W_U] = 0.0
+        w[W_U + 1] = 0.0
+        return
+    yd = w[W_YD:W_YD + 8]
+    s = t - cp[C_TAU]
+    if w[W_YD + 9] == 0.0 or w[W_YD + 8] != s:  # RK4's two mid-step stages share one delayed time
+        hist_eval(H, s, yd, 0, 8)
+        w[W_YD + 8] = s
+        w[W_YD + 9] = 1.0
+    if cp[CP_MODE] == 0.0:
+        d0 = yd[0] - y[0]
+        d1 = yd[1] - y[1]
+        d2 = yd[4] - y[4]
+        d3 = yd[5] - y[5]
+    else:
+        lf = p[P_LF]
+        lr = p[P_LR]
+        s1 = math.sin(y[1])
+        c1 = math.cos(y[1])
+        s2 = math.sin(yd[1])
+        c2 = math.cos(yd[1])
+        d0 = (yd[0] - yd[2] - lf * s2) - (y[0] - y[2] - lf * s1)
+        d1 = (yd[0] - yd[3] + lr * s2) - (y[0] - y[3] + lr * s1)
+        d2 = (yd[4] - yd[6] - lf * c2 * yd[5]) - (y[4] - y[6] - lf * c1 * y[5])
+        d3 = (yd[4] - yd[7] + lr * c2 * yd[5]) - (y[4] - y[7] + lr * c1 * y[5])
+    k = CP_K
+    w[W_U] = cp[k] * d0 + cp[k + 1] * d1 + cp[k + 2] * d2 + cp[k + 3] * d3
+    w[W_U + 1] = cp[k + 4] * d0 + cp[k + 5] * d1 + cp[k + 6] * d2 + cp[k + 7] * d3
 
 
 @njit(inline="always")
 def _rhs(t, y, system, out):
-    uf, ur = _law(t, y, system)
-    rhs_actuated(t, y, system[1], system[2], uf, ur, out)
+    w = system[5]
+    _law(t, y, system[1], system[3], system[4], w)
+    rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
 
 
 @njit(inline="always")
 def _outputs(t, y, system, out):
     w = system[5]
-    _law(t, y, system)
+    _law(t, y, system[1], system[3], system[4], w)
     for m in range(6):
         w[W_AUX + m] = 0.0
     cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out)
