@@ -132,6 +132,15 @@ def test_controlled_run_records_everything(runs, tmp_path):
     assert json.loads(ds.attrs["metrics_json"])["controller"] == "fuzzy-sliding-delayed"
 
 
+def test_gain_bound_eq13_is_reported(runs):
+    """Eq. (13) along the fixed-gain run: a positive bound per channel; the default K = 2 m/s^2 meets it only
+    part of the time (the bound is sufficient, not necessary: the chaos is removed anyway)."""
+    g = runs["sliding-delayed"].metrics["gain_bound_eq13"]
+    for ch in ("heave", "pitch"):
+        assert 0 < g[ch]["bound_p95"] <= g[ch]["bound_max"] and 0 <= g[ch]["satisfied_fraction"] <= 1
+        assert g[ch]["gain_max"] == pytest.approx(2.0)
+
+
 def test_cli_control_json_and_bad_input(tmp_path, capsys):
     rc_ = main(["control", "--controller", "pyragas", "--set", "control.on_periods=20", "--set", "control.periods=60",
                 "--out", str(tmp_path / "c.nc"), "--json", "-q"])

@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-__all__ = ["iso2631_wk", "wk_weighted_rms", "settling_time", "chattering_index", "control_metrics"]
+__all__ = ["iso2631_wk", "wk_weighted_rms", "settling_time", "chattering_index", "control_metrics", "gain_bound"]
 
 #: ISO 2631-1:1997 Annex A, weighting Wk (vertical, seated): band limits and weighting poles.
 WK = dict(f1=0.4, f2=100.0, f3=12.5, f4=12.5, q4=0.63, f5=2.37, q5=0.91, f6=3.35, q6=0.91)
@@ -158,7 +158,52 @@ def control_metrics(run, *, nominal=None, cutoff_hz: float = CHATTER_CUTOFF_HZ) 
         out["strobe_increment_last_m"] = float(inc[-1])
         conv = bool(inc[-q:].max() <= tol and run.success)
     out["strobe_converged"] = conv
+    if run.controller in ("sliding-delayed", "fuzzy-sliding-delayed") and nominal is not None and run.success:
+        out["gain_bound_eq13"] = gain_bound(run, nominal)
     lle = run.metrics.get("largest_lyapunov_exponent") if run.metrics else None
     out["largest_lyapunov_exponent"] = lle
     out["chaos_removed"] = bool(conv and (lle is None or lle < 0))
+    return out
+
+
+def gain_bound(run, nominal) -> dict:
+    """The switching-gain bound of the paper's eq. (13) along a sliding-mode run, per channel (heave, pitch):
+
+        K_13(t) = (g_M / g_m - 1) |a_1 e + a_2 e' + a_3 M (f^ - f^~)| + a_3 (F + F~) + a_3 g_M |a~_s| + eta,
+
+    with g_M / g_m = (1 + d) / (1 - d) for the relative mass/inertia uncertainty d, F the model-error bound
+    (``control.model_error_*``, the same now and one period ago), a~_s the smooth part of the commanded
+    body acceleration one period ago (its switching part is cancelled by the law) and eta
+    ``control.reaching_margin``.  Returns, per channel, the largest K_13 after the switch-on, its 95th
+    percentile, the gain used (max) and the fraction of samples where the gain used meets the bound.
+    """
+    from .models.halfcar import P_J, P_LF, P_LR, P_MB
+
+    c = run.config.control
+    d = c.uncertainty
+    gM, gm = 1 / (1 - d), 1 / (1 + d)
+    p = nominal.p
+    t, y = run.t, run.y
+    dt = float(t[1] - t[0])
+    lag = int(round(run.T / dt))
+    k = np.nonzero(t >= run.t_on - 1e-12)[0]
+    k = k[k >= lag]
+    alphas = ((c.alpha1_heave, c.alpha2_heave, c.alpha3_heave), (c.alpha1_pitch, c.alpha2_pitch, c.alpha3_pitch))
+    F = (c.model_error_heave, c.model_error_pitch)
+    uf, ur = run.output("u_f"), run.output("u_r")
+    acc = np.stack([(uf + ur) / p[P_MB], (-uf * p[P_LF] + ur * p[P_LR]) * np.cos(y[:, 1]) / p[P_J]], axis=1)
+    sw = np.stack([run.output("switching_term_heave"), run.output("switching_term_pitch")], axis=1)
+    smooth = acc + sw  # a = ... - K sign(S) / a_3: add the switching term back
+    f_now = np.array([nominal.derivative(y[i, :8], t[i])[4:6] for i in k])
+    f_del = np.array([nominal.derivative(y[i - lag, :8], t[i] - run.T)[4:6] for i in k])
+    out = {}
+    for ch, name in enumerate(("heave", "pitch")):
+        a1, a2, a3 = alphas[ch]
+        e = y[k, ch] - y[k - lag, ch]
+        ed = y[k, ch + 4] - y[k - lag, ch + 4]
+        bound = ((gM / gm - 1) * np.abs(a1 * e + a2 * ed + a3 * c.model_terms * (f_del[:, ch] - f_now[:, ch]))
+                 + a3 * 2 * F[ch] + a3 * gM * np.abs(smooth[k - lag, ch]) + c.reaching_margin)
+        gain = run.output(f"switching_gain_{name}")[k]
+        out[name] = {"bound_max": float(bound.max()), "bound_p95": float(np.percentile(bound, 95)),
+                     "gain_max": float(gain.max()), "satisfied_fraction": float(np.mean(gain >= bound))}
     return out
