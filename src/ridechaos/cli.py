@@ -653,7 +653,8 @@ def reproduce_cmd(
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
 ) -> None:
-    """Reproduce the paper's study on the defaults (so far: Table 2 modes and a default simulation).
+    """Reproduce the paper's study on the defaults (Table 2, a simulation, the Figure 2 sweep, the Lyapunov
+    exponent and a Poincaré section at 4.2 Hz, chaos control there by four controllers).
 
     Example: ridechaos reproduce --out report/
     """

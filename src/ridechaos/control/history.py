@@ -38,7 +38,7 @@ from ..integrate.plugins import observe_of, outputs_of, register_observer
 __all__ = ["DELAY", "make_history", "history_start", "hist_eval", "hist_aux_eval", "hist_push", "delay_observer"]
 
 # meta slots
-M_COUNT, M_NBUF, M_UNIFORM, M_T0, M_H, M_SIZE = range(6)
+M_COUNT, M_NBUF, M_UNIFORM, M_T0, M_H, M_INVH, M_SIZE = range(7)
 
 
 def make_history(n: int, tau_max: float, h: float, hconst: np.ndarray, *, uniform: bool = True,
@@ -52,11 +52,12 @@ def make_history(n: int, tau_max: float, h: float, hconst: np.ndarray, *, unifor
     if not tau_max >= h:
         raise ValueError(f"the delay {tau_max:g} s must be at least one step ({h:g} s)")
     hmin = h if h_min is None else h_min
-    nbuf = int(math.ceil(tau_max / hmin)) + 4
+    nbuf = 1 << (int(math.ceil(tau_max / hmin)) + 4).bit_length()  # a power of two: ring index by mask
     meta = np.zeros(M_SIZE)
     meta[M_NBUF] = nbuf
     meta[M_UNIFORM] = 1.0 if uniform else 0.0
     meta[M_H] = h
+    meta[M_INVH] = 1.0 / h
     return (np.zeros(nbuf), np.zeros((nbuf, n)), np.zeros((nbuf, n)), meta,
             np.ascontiguousarray(hconst, dtype=np.float64), np.zeros((nbuf, n_aux)), np.zeros(max(n_aux, 1)))
 
@@ -112,7 +113,7 @@ def _locate(H, s):
     first = max(0, count - nbuf)
     last = count - 1
     if meta[M_UNIFORM] != 0.0:
-        j = int((s - meta[M_T0]) / meta[M_H])
+        j = int((s - meta[M_T0]) * meta[M_INVH])
     else:
         a = first
         b = last
@@ -162,9 +163,9 @@ def hist_eval(H, s, out, lo, hi):
         for m in range(lo, hi):
             out[m - lo] = yb[0, m]
         return
-    nbuf = int(meta[M_NBUF])
+    mask = int(meta[M_NBUF]) - 1
     j = _locate(H, s)
-    _hermite(tb, yb, db, j % nbuf, (j + 1) % nbuf, s, out, lo, hi)
+    _hermite(tb, yb, db, j & mask, (j + 1) & mask, s, out, lo, hi)
 
 
 @njit(inline="always")

@@ -45,7 +45,7 @@ def _law(t, y, p, cp, H, w):
     yd = w[W_YD:W_YD + 8]
     s = t - cp[C_TAU]
     if w[W_YD + 9] == 0.0 or w[W_YD + 8] != s:  # RK4's two mid-step stages share one delayed time
-        hist_eval(H, s, yd, 0, 8)
+        hist_eval(H, s, yd, 0, 6 if cp[CP_MODE] == 0.0 else 8)  # body signals need x_b, theta, v_b, omega
         w[W_YD + 8] = s
         w[W_YD + 9] = 1.0
     if cp[CP_MODE] == 0.0:

@@ -1,8 +1,10 @@
 """The ``reproduce`` pipeline: the paper's study on the defaults, as files in one folder.
 
 Stages so far: Table 2 (modes), a default simulation, the up/down sweep of
-Figure 2 with its jumps, the largest Lyapunov exponent (two methods) and a
-Poincaré section at a chaotic frequency.  Each later capability adds its stage.
+Figure 2 with its jumps, the largest Lyapunov exponent (two methods), a
+Poincaré section at a chaotic frequency, and chaos control there by the four
+controllers (the paper's Figures 4-6 and a metrics table).  Each later
+capability adds its stage.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ __all__ = ["reproduce", "CHAOTIC_FREQUENCY_HZ"]
 SIMULATION_PERIODS = 200
 #: A chaotic forcing frequency of the default configuration (examples/calibrate_defaults.py: up branch from rest).
 CHAOTIC_FREQUENCY_HZ = 4.2
+#: The controllers compared in the control stage.
+CONTROL_COMPARISON = ("passive", "pyragas", "sliding-delayed", "fuzzy-sliding-delayed")
 
 
 def reproduce(cfg: Config, out: str | Path, *, log: Callable[[str], None] = print) -> dict:
@@ -33,7 +37,7 @@ def reproduce(cfg: Config, out: str | Path, *, log: Callable[[str], None] = prin
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    stages = 5
+    stages = 6
     log(f"[1/{stages}] modal analysis (Table 2)")
     m = modes(cfg)
     write_netcdf(m.to_dataset(), out / "modes.nc")
@@ -70,6 +74,21 @@ def reproduce(cfg: Config, out: str | Path, *, log: Callable[[str], None] = prin
         plot_poincare(pc, out / "poincare.png")
         summary["poincare"] = pc.summary()
         ok = ok and sw.success and var.success and two.success and pc.success
+        log(f"[6/{stages}] chaos control at f = {CHAOTIC_FREQUENCY_HZ} Hz: {', '.join(CONTROL_COMPARISON)}")
+        from ..control.closedloop import simulate_controlled
+        from ..plots import plot_control_comparison
+
+        runs = [simulate_controlled(chaos_cfg, name) for name in CONTROL_COMPARISON]
+        (out / "control").mkdir(exist_ok=True)
+        for r in runs:
+            write_netcdf(r.to_dataset(), out / "control" / f"{r.controller}.nc")
+            m_ = r.metrics
+            log(f"      {r.controller:<22} chaos removed {m_['chaos_removed']!s:<5} settling "
+                f"{m_.get('settling_time_s', float('nan')):6.2f} s  force RMS {m_['force_rms_n']['front']:7.1f} / "
+                f"{m_['force_rms_n']['rear']:7.1f} N")
+        plot_control_comparison(runs, out / "control" / "figures_4_6.png")
+        summary["control"] = {r.controller: r.metrics for r in runs}
+        ok = ok and all(r.success for r in runs)
     summary["success"] = bool(ok)
     with atomic_path(out / "summary.json") as tmp:
         tmp.write_text(json.dumps(summary, indent=2, default=float, allow_nan=True))
