@@ -85,16 +85,19 @@ def test_settling_time_definition():
 
 @pytest.fixture(scope="module")
 def runs():
+    """The four controllers at 4.2 Hz (compiling four closed-loop kernels: these tests are marked slow)."""
     cfg = rc.default_config().replace(CHAOTIC | {"control.on_periods": 60, "control.periods": 160})
     return {n: simulate_controlled(cfg, n) for n in ("passive", "pyragas", "sliding-delayed",
                                                       "fuzzy-sliding-delayed")}
 
 
+@pytest.mark.slow
 def test_passive_stays_chaotic(runs):
     m = runs["passive"].metrics
     assert runs["passive"].success and not m["chaos_removed"] and m["force_peak_n"]["front"] == 0.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["pyragas", "sliding-delayed", "fuzzy-sliding-delayed"])
 def test_controllers_remove_the_chaos(runs, name):
     """At 4.2 Hz (chaotic without control) every controller drives the stroboscopic samples to one point
@@ -106,6 +109,7 @@ def test_controllers_remove_the_chaos(runs, name):
     assert m["strobe_increment_last_m"] < 1e-6
 
 
+@pytest.mark.slow
 def test_pyragas_is_non_invasive(runs):
     """On the stabilised orbit the Pyragas force vanishes: x(t) = x(t - T), so u -> 0 (below 1 N over the last
     period, against a peak of kN at the switch-on)."""
@@ -115,6 +119,7 @@ def test_pyragas_is_non_invasive(runs):
     assert r.metrics["force_peak_n"]["front"] > 100.0
 
 
+@pytest.mark.slow
 def test_fuzzy_tuning_reduces_chattering(runs):
     """The fuzzy-tuned switching gain chatters less than the fixed gain: chattering index (force power above
     30 Hz) smaller by at least 5x front and rear (issue 5 asks 10x; measured ~9x front, ~13x rear)."""
@@ -124,6 +129,7 @@ def test_fuzzy_tuning_reduces_chattering(runs):
         assert b[side] * 5 <= a[side]
 
 
+@pytest.mark.slow
 def test_controlled_run_records_everything(runs, tmp_path):
     r = runs["fuzzy-sliding-delayed"]
     ds = r.to_dataset()
@@ -132,6 +138,7 @@ def test_controlled_run_records_everything(runs, tmp_path):
     assert json.loads(ds.attrs["metrics_json"])["controller"] == "fuzzy-sliding-delayed"
 
 
+@pytest.mark.slow
 def test_gain_bound_eq13_is_reported(runs):
     """Eq. (13) along the fixed-gain run: a positive bound per channel; the default K = 2 m/s^2 meets it only
     part of the time (the bound is sufficient, not necessary: the chaos is removed anyway)."""
