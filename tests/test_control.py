@@ -155,6 +155,7 @@ def test_cli_control_json_and_bad_input(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     for key in ("settling_time_s", "power_paper_eq14_w", "largest_lyapunov_exponent", "chaos_removed"):
         assert key in out
+    assert out["largest_lyapunov_exponent"] < 0 and out["chaos_removed"] is True
     assert set(out["power_paper_eq14_w"]) == {"front", "rear"}
     assert (tmp_path / "c.nc").exists()
     assert main(["control", "--controller", "ogy-typo"]) == 2

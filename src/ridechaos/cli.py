@@ -574,7 +574,8 @@ def control_cmd(
                                              "fuzzy-sliding-delayed (default: control.kind)."),
     compare: Optional[str] = typer.Option(None, "--compare", help="Comma-separated controllers run on the same "
                                           "case; writes the metrics table (CSV, Markdown) and Figures 4-6."),
-    lle: bool = typer.Option(False, "--lle", help="Also estimate the closed loop's largest Lyapunov exponent."),
+    lle: bool = typer.Option(True, "--lle/--no-lle", help="Estimate the closed loop's largest Lyapunov exponent "
+                             "(two trajectories; about 2x the run's time). chaos_removed needs it < 0."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="NetCDF file (with --compare: a folder)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Figure (PNG/SVG/PDF by suffix)."),
     json_: bool = JsonOpt,
@@ -583,7 +584,7 @@ def control_cmd(
     after control.on_periods, the metrics (settling, forces, power by the paper's eq. 14, chattering, ISO 2631).
 
     Examples: ridechaos control --controller fuzzy-sliding-delayed --out ctl.nc --plot ctl.png --json
-              ridechaos control --compare passive,pyragas,sliding-delayed,fuzzy-sliding-delayed --out cmp/
+              ridechaos control --compare passive,pyragas,sliding-delayed,fuzzy-sliding-delayed --no-lle --out cmp/
     """
     cfg = _control_config(config, set_)
     from .control.closedloop import CONTROLLERS, closed_loop_lle, simulate_controlled
