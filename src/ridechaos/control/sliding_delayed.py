@@ -12,21 +12,25 @@ actuator map B (``common.forces_for``).  Per channel, with the delayed state y~ 
 and the commanded body acceleration (eq. 12, with the paper's alpha_n read as the highest
 coefficient a_3 and g_m = 1 after the nominal inversion of B):
 
-    a = f^(t - T, y~) + B^(y~) u(t - T) - f^(t, y) - (a_1 e + a_2 e' + K sign(S)) / a_3,
+    a = M [f^(t - T, y~) - f^(t, y)] - (a_1 e + a_2 e' + K sign(S)) / a_3 - R s~,
 
-mapped to (u_f, u_r) through the nominal B.  On S = 0 the error obeys a_3 e'' + a_2 e' + a_1 e = 0:
-the default coefficients put its roots at the paper's closed-loop eigenvalues, -0.56 and -7.87
-(heave) and -4.6 +- 0.343j (pitch).  The delayed force u(t - T) is the controller's own output one
-period ago, known exactly, and is cancelled (``control.delayed_force = cancel``, the default): then
-the nominal error dynamics are exactly a_3 e'' + a_2 e' + a_1 e = -K sign(S).  The paper's eq. (12)
-omits it and its bound (13) treats it as a disturbance the switching gain K must dominate
-(``delayed_force = disturbance``; docs/paper-notes.md shows why that loop diverges on this car):
+mapped to (u_f, u_r) through the nominal B (saturated at ``control.force_limit`` when > 0).  On S = 0
+the error obeys a_3 e'' + a_2 e' + a_1 e = 0: the default coefficients put its roots at the paper's
+closed-loop eigenvalues, -0.56 and -7.87 (heave) and -4.6 +- 0.343j (pitch).  Two departures from
+the printed law, both measured on this car (docs/paper-notes.md):
 
-    K >= (g_M / g_m - 1) |a_1 e + a_2 e' + a_3 (f^ - f^~)| + a_3 (F + F~) + a_3 g_M |B~ u~| + eta,
+* M (``control.model_terms``, default 0.3) weights the model terms; M = 1 (the paper) diverges,
+  because f contains the unactuated wheel states;
+* s~ = K~ sign(S~) / a_3 is the law's own switching term one period ago, read from the history's
+  auxiliary outputs; R = 1 (``control.delayed_switching``) cancels it.  The paper's eq. (12) omits
+  the delayed input and its bound (13) treats it as a disturbance K must dominate, which is
+  self-referential since u~ contains K~ sign(S~) (R = 0 reproduces the printed law):
 
-with g_M / g_m the spread of the input gain (mass uncertainty ``control.uncertainty``) and F the
-model-error bound; :func:`ridechaos.metrics.gain_bound` evaluates it along a run.  The derivation is
-in docs/paper-notes.md.
+    K >= (g_M / g_m - 1) |a_1 e + a_2 e' + a_3 M (f^ - f^~)| + a_3 (F + F~) + a_3 g_M |a~_s| + eta,
+
+with g_M / g_m the spread of the input gain (mass uncertainty ``control.uncertainty``), F the
+model-error bound and a~_s the smooth part of the delayed commanded acceleration;
+:func:`ridechaos.metrics.gain_bound` evaluates it along a run.
 
 H. Salarieh, A. Alasty, "Chaos control in uncertain dynamical systems using nonlinear delayed
 feedback", Chaos Solitons Fractals 41 (2009) 67-71, doi:10.1016/j.chaos.2007.11.012.
