@@ -91,6 +91,10 @@ def _at_least(n: int) -> Callable[[int], str | None]:
     return check
 
 
+def _unit_interval(v: float) -> str | None:
+    return None if 0 <= v <= 1 else "must lie in [0, 1]"
+
+
 def _tolerance(v: float) -> str | None:
     return None if 0 < v < 1 else "must lie in (0, 1)"
 
@@ -206,12 +210,13 @@ SCHEMA: tuple[Key, ...] = (
     _K("control", "boundary_layer_pitch", float, 0.0, "rad/s", "the same, pitch", _nonnegative),
     _K("control", "delayed_switching", float, 1.0, "-",
        "sliding: share of the known delayed switching term K~ sign(S~) cancelled (0: the paper's eq. 12)",
-       lambda v: None if 0 <= v <= 1 else "must lie in [0, 1]"),
+       _unit_interval),
     _K("control", "model_terms", float, 0.3, "-",
        "sliding: weight of the model terms f^(t - T, y~) - f^(t, y) in the law (1: the paper's eq. 12, "
        "unstable on this car; docs/paper-notes.md)",
-       lambda v: None if 0 <= v <= 1 else "must lie in [0, 1]"),
-    _K("control", "force_limit", float, 0.0, "N", "actuator saturation |u| <= F_max; 0: none", _nonnegative),
+       _unit_interval),
+    _K("control", "force_limit", float, 0.0, "N", "sliding: actuator saturation |u| <= F_max; 0: none",
+       _nonnegative),
     _K("control", "uncertainty", float, 0.1, "-",
        "eq. (13): relative uncertainty of the body mass and inertia (g_M / g_m = (1 + u) / (1 - u))", _tolerance),
     _K("control", "model_error_heave", float, 0.0, "m/s^2", "eq. (13): model-error bound F (heave)",

@@ -40,7 +40,7 @@ from typing import Callable
 import numpy as np
 
 from ..config import Config, ConfigError
-from .orbits import flow_map
+from .orbits import flow_map, newton_fixed_point
 
 __all__ = ["Bifurcation", "Branch", "DiscreteMap", "FlowMap", "continue_periodic", "continue_orbits",
            "switch_period_doubling"]
@@ -225,30 +225,10 @@ class _Problem:
                 return None
         return None
 
-    def newton(self, x, p, tol, max_iter=40):
-        """A period-k point at fixed p by damped Newton; x or None."""
-        x = np.array(x, dtype=float)
-        n = x.size
-        for _ in range(max_iter):
-            r = self.pmap.iterate(x, p, self.k, True)
-            if r is None:
-                return None
-            G = r[0] - x
-            res = np.max(np.abs(G))
-            if res <= tol:
-                return x
-            try:
-                dx = np.linalg.solve(r[1] - np.eye(n), -G)
-            except np.linalg.LinAlgError:
-                return None
-            s = 1.0
-            for _ in range(30):
-                rt = self.pmap.iterate(x + s * dx, p, self.k)
-                if rt is not None and np.max(np.abs(rt[0] - x - s * dx)) < res:
-                    break
-                s *= 0.5
-            x = x + s * dx
-        return None
+    def newton(self, x, p, tol):
+        """A period-k point at fixed p (damped Newton); x or None."""
+        x, _, _, _, message = newton_fixed_point(lambda z, jac: self.pmap.iterate(z, p, self.k, jac), x, tol=tol)
+        return None if message else x
 
 
 def continue_periodic(build, x0: np.ndarray, p0: float, *, steps_per_period: int | None = None,

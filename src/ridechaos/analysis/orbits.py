@@ -41,7 +41,7 @@ from ..integrate.rk import integrate_fixed
 from ..integrate.tableau import RK4
 from .lyapunov import tangent_system
 
-__all__ = ["PeriodicOrbit", "find_periodic_orbit", "find_upos", "floquet", "flow_map", "shoot"]
+__all__ = ["PeriodicOrbit", "find_periodic_orbit", "find_upos", "floquet", "flow_map", "newton_fixed_point", "shoot"]
 
 #: Newton iteration limit, and the largest number of step halvings of the line search.
 MAX_NEWTON = 40
@@ -122,27 +122,26 @@ def _multipliers(M: np.ndarray) -> np.ndarray:
     return mu[np.argsort(-np.abs(mu), kind="stable")]
 
 
-def shoot(system: tuple, x_guess: np.ndarray, *, period: float, steps_per_period: int, k: int = 1,
-          tol: float = 1e-10, max_iter: int = MAX_NEWTON) -> PeriodicOrbit:
-    """Newton shooting for a period-k orbit of any registered T-periodic system with a Jacobian."""
-    if k < 1:
-        raise ConfigError(f"k: must be >= 1, got {k!r}")
-    h = period / steps_per_period
-    n_steps = k * steps_per_period
+def newton_fixed_point(iterate, x_guess: np.ndarray, *, tol: float, max_iter: int = MAX_NEWTON):
+    """Damped Newton for G(x) = F(x) - x = 0, backtracking on max |G|.
+
+    ``iterate(x, jac) -> (F(x), dF/dx or None)``, or None where F cannot be evaluated (the flow failed).
+    Returns ``(x, residual, M, iterations, message)``: M = dF/dx at the returned x, ``message`` empty on
+    convergence.
+    """
     x = np.array(x_guess, dtype=np.float64)
     n = x.size
     res = math.inf
     M = np.eye(n)
     for it in range(max_iter + 1):
-        xe, M, st = flow_map(system, x, t0=0.0, h=h, n_steps=n_steps, monodromy=True)
-        if not st.success or not np.all(np.isfinite(M)):
-            return PeriodicOrbit(x, k, k * period, math.inf, it, np.full(n, np.nan + 0j), False, False,
-                                 f"the flow failed: {st.message} at t = {st.t_end:.6g} s")
-        G = xe - x
+        r = iterate(x, True)
+        if r is None or not np.all(np.isfinite(r[1])):
+            return x, math.inf, None, it, "the map could not be evaluated (the flow failed)"
+        G = r[0] - x
+        M = r[1]
         res = float(np.max(np.abs(G)))
         if res <= tol:
-            mu = _multipliers(M)
-            return PeriodicOrbit(x, k, k * period, res, it, mu, bool(np.all(np.abs(mu) < 1)), True, "converged")
+            return x, res, M, it, ""
         if it == max_iter:
             break
         try:
@@ -150,16 +149,33 @@ def shoot(system: tuple, x_guess: np.ndarray, *, period: float, steps_per_period
         except np.linalg.LinAlgError:
             break
         s = 1.0
-        for _ in range(MAX_HALVINGS):  # backtracking on max |G|
-            xt = x + s * dx
-            xe_t, _, st_t = flow_map(system, xt, t0=0.0, h=h, n_steps=n_steps, monodromy=False)
-            if st_t.success and np.max(np.abs(xe_t - xt)) < res:
+        for _ in range(MAX_HALVINGS):
+            rt = iterate(x + s * dx, False)
+            if rt is not None and np.max(np.abs(rt[0] - x - s * dx)) < res:
                 break
             s *= 0.5
-        x = xt
+        x = x + s * dx
+    return x, res, M, max_iter, f"Newton did not converge: residual {res:.3g} > tol {tol:.3g}"
+
+
+def shoot(system: tuple, x_guess: np.ndarray, *, period: float, steps_per_period: int, k: int = 1,
+          tol: float = 1e-10, max_iter: int = MAX_NEWTON) -> PeriodicOrbit:
+    """Newton shooting for a period-k orbit of any registered T-periodic system with a Jacobian."""
+    if k < 1:
+        raise ConfigError(f"k: must be >= 1, got {k!r}")
+    h = period / steps_per_period
+
+    def iterate(x, jac):
+        xe, M, st = flow_map(system, x, t0=0.0, h=h, n_steps=k * steps_per_period, monodromy=jac)
+        return (xe, M) if st.success else None
+
+    x, res, M, it, message = newton_fixed_point(iterate, x_guess, tol=tol, max_iter=max_iter)
+    n = x.size
+    if M is None:
+        return PeriodicOrbit(x, k, k * period, math.inf, it, np.full(n, np.nan + 0j), False, False, message)
     mu = _multipliers(M)
-    return PeriodicOrbit(x, k, k * period, res, max_iter, mu, bool(np.all(np.abs(mu) < 1)), False,
-                         f"Newton did not converge: residual {res:.3g} > tol {tol:.3g}")
+    return PeriodicOrbit(x, k, k * period, res, it, mu, bool(np.all(np.abs(mu) < 1)), not message,
+                         message or "converged")
 
 
 def _car(config: Config):

@@ -167,7 +167,6 @@ def simulate_controlled(config: Config, controller: str | None = None, *, plant:
     on_periods = c.on_periods if on_periods is None else int(on_periods)
     periods = c.periods if periods is None else int(periods)
     stride = c.output_stride if output_stride is None else int(output_stride)
-    spp = config.solver.steps_per_period
     h, T, n = loop.h, loop.T, loop.n
     steps_per_T = round(T / h)
     n_on = on_periods * steps_per_T

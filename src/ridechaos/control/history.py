@@ -140,10 +140,10 @@ def hist_aux_eval(H, s, out, lo, hi):
         for m in range(lo, hi):
             out[m - lo] = 0.0
         return
-    nbuf = int(meta[M_NBUF])
+    mask = int(meta[M_NBUF]) - 1
     j = _locate(H, s)
-    i0 = j % nbuf
-    i1 = (j + 1) % nbuf
+    i0 = j & mask
+    i1 = (j + 1) & mask
     th = (s - tb[i0]) / (tb[i1] - tb[i0])
     for m in range(lo, hi):
         out[m - lo] = ab[i0, m] + th * (ab[i1, m] - ab[i0, m])

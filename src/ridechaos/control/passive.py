@@ -4,16 +4,11 @@ from __future__ import annotations
 
 from .._jit import njit
 from ..integrate.plugins import register_system
-from ..models.halfcar import rhs_actuated
+from ..models.halfcar import rhs
 from .common import N_CL_OUTPUTS, W_AUX, W_T1, W_U, cl_outputs
 
 N_STATES = 0
 CP_SIZE = 2
-
-
-@njit(inline="always")
-def _rhs(t, y, system, out):
-    rhs_actuated(t, y, system[1], system[2], 0.0, 0.0, out)
 
 
 @njit(inline="always")
@@ -24,7 +19,7 @@ def _outputs(t, y, system, out):
     cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out)
 
 
-SYSTEM = register_system("closed_loop_passive", _rhs, outputs=_outputs, n_outputs=N_CL_OUTPUTS)
+SYSTEM = register_system("closed_loop_passive", rhs, outputs=_outputs, n_outputs=N_CL_OUTPUTS)
 
 
 def parameters(config, model):

@@ -108,7 +108,7 @@ def _law(t, y, system, dz):
             kmin = cp[CP_KMIN + c]
             K = kmin + (K - kmin) * fuzzy.infer(x1, x2, cp, CP_FUZZY, w[W_FZ:W_FZ + 10])
             sw = 1.0 if S > 0.0 else (-1.0 if S < 0.0 else 0.0)
-        elif mode == MODE_LAYER:
+        elif mode == MODE_LAYER and cp[CP_PHI + c] > 0.0:
             sw = min(max(S / cp[CP_PHI + c], -1.0), 1.0)
         else:
             sw = 1.0 if S > 0.0 else (-1.0 if S < 0.0 else 0.0)
@@ -157,6 +157,8 @@ def parameters(config, model, mode: float = MODE_SIGN) -> np.ndarray:
     cp[CP_ALPHA:CP_ALPHA + 6] = [c.alpha1_heave, c.alpha2_heave, c.alpha3_heave,
                                  c.alpha1_pitch, c.alpha2_pitch, c.alpha3_pitch]
     cp[CP_K:CP_K + 2] = [c.switching_gain_heave, c.switching_gain_pitch]
+    if mode == MODE_SIGN and (c.boundary_layer_heave > 0 or c.boundary_layer_pitch > 0):
+        mode = MODE_LAYER
     cp[CP_MODE] = mode
     cp[CP_PHI:CP_PHI + 2] = [c.boundary_layer_heave, c.boundary_layer_pitch]
     cp[CP_TAUF] = c.fuzzy_filter_tau
