@@ -121,12 +121,27 @@ def test_pyragas_is_non_invasive(runs):
 
 @pytest.mark.slow
 def test_fuzzy_tuning_reduces_chattering(runs):
-    """The fuzzy-tuned switching gain chatters less than the fixed gain: chattering index (force power above
-    30 Hz) smaller by at least 5x front and rear (issue 5 asks 10x; measured ~9x front, ~13x rear)."""
+    """The fuzzy-tuned switching gain chatters less than the fixed gain at the same K_max = K = 2: chattering
+    index (force power above 30 Hz) smaller by at least 5x front and rear (measured ~6x front, ~10x rear)."""
     a = runs["sliding-delayed"].metrics["chattering_index_n2"]
     b = runs["fuzzy-sliding-delayed"].metrics["chattering_index_n2"]
     for side in ("front", "rear"):
         assert b[side] * 5 <= a[side]
+
+
+@pytest.mark.slow
+def test_chattering_at_equal_settling():
+    """Issue 5's comparison at equal settling (within 20 %): sign K = 2 (settles 7.9 s) against the fuzzy
+    tuning with K_max = 0.5 (7.5 s), defaults otherwise (100 periods off, 200 on).  Measured (2026-12-14):
+    chattering 604 / 40.2 N^2 against 24.0 / 4.06 N^2, 25x front, 9.9x rear; the rear floor (~4 N^2) is the
+    smooth part of the law (K -> 0 gives the same, docs/paper-notes.md).  Asserted: >= 10x front, >= 5x rear."""
+    cfg = rc.default_config().replace(CHAOTIC)
+    sign = simulate_controlled(cfg, "sliding-delayed").metrics
+    fz = simulate_controlled(cfg.replace({"control.switching_gain_heave": 0.5,
+                                          "control.switching_gain_pitch": 0.5}), "fuzzy-sliding-delayed").metrics
+    assert abs(fz["settling_time_s"] / sign["settling_time_s"] - 1) <= 0.2
+    a, b = sign["chattering_index_n2"], fz["chattering_index_n2"]
+    assert b["front"] * 10 <= a["front"] and b["rear"] * 5 <= a["rear"]
 
 
 @pytest.mark.slow
@@ -234,3 +249,26 @@ def test_controlled_car_against_jitcdde():
         worst = max(worst, float(np.max(np.abs(run.y[i, :8] - ref))))
     print("jitcdde max difference", worst)
     assert worst < 1e-6, worst
+
+
+def test_constant_history_before_the_switch_on():
+    """control.history = constant: at the switch-on the delayed state is the given constant, so the Pyragas
+    force is K [c - s(t_on)] (here c = rest, s the body signals x_b, theta, v_b, omega)."""
+    from ridechaos.control.closedloop import closed_loop
+    from ridechaos.control.pyragas import gain_matrix
+
+    cfg = rc.default_config().replace(CHAOTIC | {"control.on_periods": 5, "control.periods": 1,
+                                                 "control.output_stride": 1, "control.history": "constant",
+                                                 "control.history_state": "0 0 0 0 0 0 0 0"})
+    run = simulate_controlled(cfg, "pyragas", metrics=False)
+    i = int(np.argmin(np.abs(run.t - run.t_on))) + 1  # the first sample after the switch-on
+    y = run.y[i]
+    K = gain_matrix(cfg)
+    u = K @ (-np.array([y[0], y[1], y[4], y[5]]))
+    assert run.output("u_f")[i] == pytest.approx(u[0], rel=1e-12, abs=1e-9)
+    assert run.output("u_r")[i] == pytest.approx(u[1], rel=1e-12, abs=1e-9)
+    loop = closed_loop(cfg, "pyragas")
+    loop.switch_on(1.0, np.arange(8.0))
+    assert np.array_equal(loop.delayed(0.5), np.zeros(8))
+    with pytest.raises(rc.ConfigError, match="control.history_state"):
+        closed_loop(cfg.replace({"control.history_state": "1 2 3"}), "pyragas")

@@ -181,6 +181,12 @@ SCHEMA: tuple[Key, ...] = (
        _at_least(0)),
     _K("control", "periods", int, 200, "-", "forcing periods with the controller on", _at_least(1)),
     _K("control", "tau", float, 0.0, "s", "feedback delay tau; 0: the forcing period T", _nonnegative),
+    _K("control", "history", str, "uncontrolled", "",
+       "the delayed state before the switch-on: uncontrolled (the run so far) or constant (history_state)",
+       choices=("uncontrolled", "constant")),
+    _K("control", "history_state", str, "", "",
+       "history = constant: 8 numbers x_b theta x_f x_r v_b omega v_f v_r [SI, from the static equilibrium]; "
+       "empty: the state at the switch-on"),
     _K("control", "output_stride", int, 4, "-", "keep every n-th solver step of the controlled run", _at_least(1)),
     _K("control", "pyragas_signals", str, "body", "",
        "pyragas: body (x_b, theta, v_b, omega) or suspension (deflections and rates)",

@@ -2,7 +2,9 @@
 
 The loop runs ``control.on_periods`` forcing periods with the controller off (the history then holds
 the uncontrolled, typically chaotic, motion), switches it on at t_on on the step grid and runs
-``control.periods`` more.  Before t = 0 the history is the initial state (constant).  The plant may
+``control.periods`` more.  Before t = 0 the history is the initial state (constant); with
+``control.history = constant`` the history restarts at t_on and reads a constant before it
+(``control.history_state``, or the state at the switch-on).  The plant may
 differ from the controller's nominal model (``plant``: a perturbed configuration), which is how the
 robustness studies use it.
 """
@@ -22,7 +24,7 @@ from ..integrate.rk import RunStatus, integrate_adaptive, integrate_fixed
 from ..integrate.tableau import DOPRI5, RK4
 from . import fuzzy_sliding_delayed, passive, pyragas, sliding_delayed
 from .common import CL_OUTPUT_NAMES, CL_OUTPUT_UNITS, C_ACTIVE, C_TAU, N_CL_OUTPUTS, W_SIZE
-from .history import delay_observer, hist_eval, history_start, make_history
+from .history import M_COUNT, delay_observer, hist_eval, history_start, make_history
 
 __all__ = ["CONTROLLERS", "ControlledRun", "closed_loop", "closed_loop_lle", "simulate_controlled"]
 
@@ -60,6 +62,7 @@ class ClosedLoop:
     tau: float
     model: object
     nominal: object
+    history_constant: np.ndarray | None = None
 
     def derivative(self, t: float, y: np.ndarray) -> np.ndarray:
         out = np.empty(self.n)
@@ -72,6 +75,14 @@ class ClosedLoop:
         return out
 
     def switch_on(self, t: float, y: np.ndarray) -> None:
+        """Turn the controller on at t with state y; with ``control.history = constant`` the history
+        restarts at t and reads the constant before it."""
+        if self.history_constant is not None:
+            d = self.derivative(t, y)
+            self.H[3][M_COUNT] = 0.0
+            self.H[4][:8] = np.where(np.isnan(self.history_constant), y[:8], self.history_constant)
+            self.H[4][8:] = y[8:]
+            history_start(self.H, t, y, d)
         if hasattr(CONTROLLERS[self.controller], "switch_on"):
             CONTROLLERS[self.controller].switch_on(self.cp, y, self.delayed(t - self.tau))
         self.cp[C_ACTIVE] = 1.0
@@ -105,7 +116,24 @@ def closed_loop(config: Config, controller: str | None = None, *, plant: Config 
     H = make_history(n, tau, h, np.zeros(n), uniform=not adaptive, h_min=h / 20 if adaptive else None,
                      n_aux=n_aux)
     system = (mod.SYSTEM.tag, model.p, model.road.rp, cp, H, np.zeros(W_SIZE), nominal.p)
-    return ClosedLoop(name, system, H, cp, n, h, T, tau, model, nominal)
+    return ClosedLoop(name, system, H, cp, n, h, T, tau, model, nominal, _history_constant(config))
+
+
+def _history_constant(config: Config) -> np.ndarray | None:
+    """The constant pre-switch-on history (``control.history = constant``), or None for the uncontrolled run."""
+    c = config.control
+    if c.history != "constant":
+        return None
+    text = c.history_state.strip()
+    if not text:
+        return np.full(8, np.nan)  # the state at the switch-on, filled in by switch_on
+    try:
+        v = np.array([float(x) for x in text.replace(",", " ").split()])
+    except ValueError:
+        raise ConfigError(f"control.history_state: expected 8 numbers, got {text!r}") from None
+    if v.shape != (8,) or not np.all(np.isfinite(v)):
+        raise ConfigError(f"control.history_state: expected 8 finite numbers, got {text!r}")
+    return v
 
 
 @dataclass
