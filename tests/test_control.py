@@ -268,7 +268,51 @@ def test_constant_history_before_the_switch_on():
     assert run.output("u_f")[i] == pytest.approx(u[0], rel=1e-12, abs=1e-9)
     assert run.output("u_r")[i] == pytest.approx(u[1], rel=1e-12, abs=1e-9)
     loop = closed_loop(cfg, "pyragas")
-    loop.switch_on(1.0, np.arange(8.0))
-    assert np.array_equal(loop.delayed(0.5), np.zeros(8))
+    loop.switch_on(1.0, np.arange(float(loop.n)))
+    assert np.array_equal(loop.delayed(0.5)[:8], np.zeros(8))
     with pytest.raises(rc.ConfigError, match="control.history_state"):
         closed_loop(cfg.replace({"control.history_state": "1 2 3"}), "pyragas")
+
+
+def test_actuator_saturation_and_lag_on_constructed_signals():
+    """common.actuate: the command is clipped at +-F_max, and the lag tau_a u' = sat(u_c) - u obeys the exact
+    response of a first-order lag to a sine, amplitude 1 / sqrt(1 + (w tau_a)^2), phase -atan(w tau_a)."""
+    from ridechaos._jit import njit
+    from ridechaos.control.common import C_FMAX, C_LAG, W_SIZE, W_U, W_UC, actuate
+
+    @njit
+    def act(y, cp, w, dact):
+        actuate(y, cp, w, dact)
+
+    cp = np.zeros(8)
+    cp[C_FMAX] = 100.0
+    w = np.zeros(W_SIZE)
+    w[W_U:W_U + 2] = [250.0, -30.0]
+    y = np.zeros(10)
+    d = np.zeros(2)
+    act(y, cp, w, d)
+    assert list(w[W_U:W_U + 2]) == [100.0, -30.0] and list(w[W_UC:W_UC + 2]) == [250.0, -30.0]
+    assert list(d) == [0.0, 0.0]
+    # lag: RK4 on the actuator state driven by a sine command of 10 N at 3 Hz, tau_a = 0.02 s
+    cp[C_FMAX] = 0.0
+    tau_a, f, A = 0.02, 3.0, 10.0
+    cp[C_LAG] = tau_a
+    om = 2 * np.pi * f
+
+    def deriv(t, ua):
+        w[W_U], w[W_U + 1] = A * np.sin(om * t), 0.0
+        y[8] = ua
+        act(y, cp, w, d)
+        assert w[W_U] == ua
+        return d[0]
+
+    h, t, ua = 1e-3, 0.0, 0.0
+    for _ in range(2000):  # 2 s: transients (e^{-100}) gone
+        k1 = deriv(t, ua)
+        k2 = deriv(t + h / 2, ua + h / 2 * k1)
+        k3 = deriv(t + h / 2, ua + h / 2 * k2)
+        k4 = deriv(t + h, ua + h * k3)
+        ua += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        t += h
+    exact = A / np.sqrt(1 + (om * tau_a) ** 2) * np.sin(om * t - np.arctan(om * tau_a))
+    assert ua == pytest.approx(exact, abs=1e-6)  # RK4 at h / tau_a = 0.05: error ~5e-8 N

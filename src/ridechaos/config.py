@@ -221,7 +221,10 @@ SCHEMA: tuple[Key, ...] = (
        "sliding: weight of the model terms f^(t - T, y~) - f^(t, y) in the law (1: the paper's eq. 12, "
        "unstable on this car; docs/paper-notes.md)",
        _unit_interval),
-    _K("control", "force_limit", float, 0.0, "N", "sliding: actuator saturation |u| <= F_max; 0: none",
+    _K("control", "force_limit", float, 0.0, "N", "actuator saturation |u| <= F_max, every controller; 0: none",
+       _nonnegative),
+    _K("control", "actuator_bandwidth", float, 0.0, "Hz",
+       "actuator first-order lag of corner frequency f_a (tau_a = 1 / (2 pi f_a)), every controller; 0: ideal",
        _nonnegative),
     _K("control", "uncertainty", float, 0.1, "-",
        "eq. (13): relative uncertainty of the body mass and inertia (g_M / g_m = (1 + u) / (1 - u))", _tolerance),

@@ -13,6 +13,8 @@ All metrics are computed on the controlled part t >= t_on of a run's trajectory 
 * chattering index: mean-square force above ``chatter_cutoff_hz`` [N^2] (Welch-free periodogram);
 * ISO 2631-1 Wk-weighted RMS body acceleration [m/s^2];
 * dynamic tire load RMS(N - N_static) / N_static and the lift-off time fraction per wheel;
+* actuator saturation: the time [s] and the fraction of time the commanded force exceeds
+  ``control.force_limit`` (0 when there is no limit);
 * chaos: the stroboscopic samples converge (their last increments below the tolerance and
   shrinking) and the closed-loop largest Lyapunov exponent (when computed) is negative.
 """
@@ -123,7 +125,7 @@ def control_metrics(run, *, nominal=None, cutoff_hz: float = CHATTER_CUTOFF_HZ) 
     span = float(tc[-1] - tc[0]) if tc.size > 1 else math.nan
     for key in ("force_rms_n", "force_peak_n", "sws_peak_m", "sws_rms_m", "power_paper_eq14_w",
                 "mechanical_power_mean_w", "mechanical_power_positive_mean_w", "energy_j", "chattering_index_n2",
-                "dynamic_tire_load_rms", "liftoff_fraction"):
+                "dynamic_tire_load_rms", "liftoff_fraction", "saturation_fraction", "saturation_time_s"):
         out[key] = {}
     static = None
     if nominal is not None:
@@ -145,6 +147,10 @@ def control_metrics(run, *, nominal=None, cutoff_hz: float = CHATTER_CUTOFF_HZ) 
         out["energy_j"][side] = float(np.trapezoid(np.abs(pm), tc))
         out["chattering_index_n2"][side] = chattering_index(u, dt, cutoff_hz)
         out["liftoff_fraction"][side] = float(np.mean(N <= 0))
+        fmax = run.config.control.force_limit
+        sat = np.abs(run.output("u_cmd_" + side[0])[ctrl]) > fmax if fmax > 0 else np.zeros(u.shape, bool)
+        out["saturation_fraction"][side] = float(np.mean(sat))
+        out["saturation_time_s"][side] = float(np.sum(sat) * dt)
         if static is not None:
             out["dynamic_tire_load_rms"][side] = float(np.sqrt(np.mean((N - static[side]) ** 2)) / static[side])
     out["chatter_cutoff_hz"] = cutoff_hz

@@ -23,7 +23,7 @@ from ..integrate.plugins import rhs_of
 from ..integrate.rk import RunStatus, integrate_adaptive, integrate_fixed
 from ..integrate.tableau import DOPRI5, RK4
 from . import fuzzy_sliding_delayed, passive, pyragas, sliding_delayed
-from .common import CL_OUTPUT_NAMES, CL_OUTPUT_UNITS, C_ACTIVE, C_TAU, N_CL_OUTPUTS, W_SIZE
+from .common import CL_OUTPUT_NAMES, CL_OUTPUT_UNITS, C_ACTIVE, C_FMAX, C_LAG, C_TAU, N_ACTUATOR_STATES, N_CL_OUTPUTS, W_SIZE
 from .history import M_COUNT, delay_observer, hist_eval, history_start, make_history
 
 __all__ = ["CONTROLLERS", "ControlledRun", "closed_loop", "closed_loop_lle", "simulate_controlled"]
@@ -107,10 +107,13 @@ def closed_loop(config: Config, controller: str | None = None, *, plant: Config 
     tau = config.control.tau if config.control.tau > 0 else T
     if tau < h:
         raise ConfigError(f"control.tau: the delay {tau:g} s must be at least one solver step ({h:g} s)")
-    n = 8 + mod.N_STATES
+    n = 8 + mod.N_STATES + N_ACTUATOR_STATES
     cp = mod.parameters(config, nominal)
     cp[C_TAU] = tau
     cp[C_ACTIVE] = 0.0
+    cp[C_FMAX] = config.control.force_limit
+    fa = config.control.actuator_bandwidth
+    cp[C_LAG] = 1.0 / (2.0 * math.pi * fa) if fa > 0 else 0.0
     adaptive = config.solver.method != "rk4"
     n_aux = N_CL_OUTPUTS if getattr(mod, "KEEPS_FORCE_HISTORY", False) else 0
     H = make_history(n, tau, h, np.zeros(n), uniform=not adaptive, h_min=h / 20 if adaptive else None,
@@ -172,8 +175,9 @@ class ControlledRun:
 
         from ..models.halfcar import STATE_NAMES, STATE_UNITS
 
-        names = STATE_NAMES + CONTROLLER_STATE_NAMES[self.controller]
-        units = STATE_UNITS + ("m s", "rad s", "m/s", "rad/s")[: len(names) - 8]
+        own = CONTROLLER_STATE_NAMES[self.controller]
+        names = STATE_NAMES + own + ("actuator_force_f", "actuator_force_r")
+        units = STATE_UNITS + ("m s", "rad s", "m/s", "rad/s")[: len(own)] + ("N", "N")
         data = {nm: ("time", self.y[:, i], {"units": units[i]}) for i, nm in enumerate(names)}
         data.update({nm: ("time", self.outputs[:, i], {"units": CL_OUTPUT_UNITS[i]})
                      for i, nm in enumerate(CL_OUTPUT_NAMES)})

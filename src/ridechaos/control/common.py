@@ -5,14 +5,16 @@ A closed-loop system is the tuple ``(tag, p, rp, cp, H, w, pn)``:
 
 * ``p``, ``rp``: the plant's packed parameters and road (:mod:`ridechaos.models.halfcar`);
 * ``cp``: the controller's float parameters, ``cp[C_ACTIVE]`` (0 before the switch-on, 1 after),
-  ``cp[C_TAU]`` the delay tau [s], then the controller's own (its module's ``CP_*``);
+  ``cp[C_TAU]`` the delay tau [s], ``cp[C_FMAX]`` the actuator saturation F_max [N] (0: none),
+  ``cp[C_LAG]`` the actuator time constant [s] (0: ideal), then the controller's own (its module's ``CP_*``);
 * ``H``: the delay history (:mod:`ridechaos.control.history`);
 * ``w``: scratch (``W_SIZE``);
 * ``pn``: the *nominal* packed parameters the controller's model terms use (= ``p`` unless the
   plant is perturbed: robustness studies).
 
-The state is the car's 8 states followed by the controller's internal states (integrals of the
-tracking error, filter states), integrated with the plant.  Every controller writes the same
+The state is the car's 8 states, the controller's internal states (integrals of the tracking error,
+filter states), then the two actuator forces of the first-order lag (:func:`actuate`), all integrated
+with the plant.  Every controller writes the same
 derived outputs :data:`CL_OUTPUT_NAMES`.
 """
 
@@ -23,20 +25,45 @@ import math
 from .._jit import njit
 from ..models.halfcar import P_LF, P_LR, P_MB, P_J, P_XSF, P_XSR, _forces, rhs_actuated
 
-__all__ = ["CL_OUTPUT_NAMES", "CL_OUTPUT_UNITS", "C_ACTIVE", "C_TAU", "C_OWN", "W_SIZE", "W_DZ", "W_FZ", "forces_for",
-           "cl_outputs", "nominal_accel"]
+__all__ = ["CL_OUTPUT_NAMES", "CL_OUTPUT_UNITS", "C_ACTIVE", "C_TAU", "C_FMAX", "C_LAG", "C_OWN", "N_ACTUATOR_STATES",
+           "W_SIZE", "W_DZ", "W_FZ", "actuate", "forces_for", "cl_outputs", "nominal_accel"]
 
-C_ACTIVE, C_TAU, C_OWN = 0, 1, 2
-# scratch layout: delayed state (16), two 8-vectors, u (2), aux (4)
-W_YD, W_T1, W_T2, W_U, W_AUX, W_DZ, W_FZ, W_SIZE = 0, 16, 24, 32, 34, 40, 44, 56
+C_ACTIVE, C_TAU, C_FMAX, C_LAG, C_OWN = 0, 1, 2, 3, 4
+#: The actuator-lag states, the last two of every closed-loop state.
+N_ACTUATOR_STATES = 2
+# scratch layout: delayed state (16), two 8-vectors, u (2), aux (6), dz (4), fuzzy (12), commanded u (2), lag (2)
+W_YD, W_T1, W_T2, W_U, W_AUX, W_DZ, W_FZ, W_UC, W_DA, W_SIZE = 0, 16, 24, 32, 34, 40, 44, 56, 58, 60
 
 CL_OUTPUT_NAMES = ("road_f", "road_r", "u_f", "u_r", "tire_force_f", "tire_force_r", "suspension_deflection_f",
                    "suspension_deflection_r", "suspension_rate_f", "suspension_rate_r", "body_acceleration",
                    "sliding_surface_heave", "sliding_surface_pitch", "switching_gain_heave", "switching_gain_pitch",
-                   "switching_term_heave", "switching_term_pitch")
+                   "switching_term_heave", "switching_term_pitch", "u_cmd_f", "u_cmd_r")
 CL_OUTPUT_UNITS = ("m", "m", "N", "N", "N", "N", "m", "m", "m/s", "m/s", "m/s^2", "m/s", "rad/s", "m/s^2",
-                   "rad/s^2", "m/s^2", "rad/s^2")
+                   "rad/s^2", "m/s^2", "rad/s^2", "N", "N")
 N_CL_OUTPUTS = len(CL_OUTPUT_NAMES)
+
+
+@njit(inline="always")
+def actuate(y, cp, w, dact):
+    """The actuator between the controller and the plant: the commanded forces w[W_U:W_U+2] [N] are kept in
+    w[W_UC:W_UC+2], saturated at +-F_max (``cp[C_FMAX]`` > 0) and passed through the first-order lag
+    tau_a u_a' = sat(u_c) - u_a (``cp[C_LAG]`` = tau_a > 0 [s], states y[-2:], derivatives into dact);
+    the applied forces replace w[W_U:W_U+2].  Writes only."""
+    n = y.shape[0]
+    fmax = cp[C_FMAX]
+    ta = cp[C_LAG]
+    for m in range(2):
+        uc = w[W_U + m]
+        w[W_UC + m] = uc
+        if fmax > 0.0:
+            uc = min(max(uc, -fmax), fmax)
+        if ta > 0.0:
+            ua = y[n - 2 + m]
+            dact[m] = (uc - ua) / ta
+            w[W_U + m] = ua
+        else:
+            dact[m] = 0.0
+            w[W_U + m] = uc
 
 
 @njit
@@ -61,8 +88,9 @@ def nominal_accel(t, y, pn, rp, tmp):
 
 
 @njit
-def cl_outputs(t, y, p, rp, u, aux, tmp, out):
-    """The closed loop's derived outputs for the forces u (2,) and controller channels aux (6,)."""
+def cl_outputs(t, y, p, rp, u, aux, tmp, out, ucmd):
+    """The closed loop's derived outputs for the applied forces u (2,), controller channels aux (6,) and the
+    commanded forces ucmd (2,)."""
     ff, fr, nf, nr, cth, zf, zr, xf, xr = _forces(t, y, p, rp)
     rhs_actuated(t, y, p, rp, u[0], u[1], tmp)
     out[0] = zf
@@ -78,3 +106,5 @@ def cl_outputs(t, y, p, rp, u, aux, tmp, out):
     out[10] = tmp[4]
     for m in range(6):
         out[11 + m] = aux[m]
+    out[17] = ucmd[0]
+    out[18] = ucmd[1]

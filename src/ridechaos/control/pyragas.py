@@ -26,7 +26,7 @@ from .._jit import njit
 from ..config import ConfigError
 from ..integrate.plugins import register_system
 from ..models.halfcar import P_LF, P_LR, rhs_actuated
-from .common import C_ACTIVE, C_OWN, C_TAU, N_CL_OUTPUTS, W_AUX, W_T1, W_U, W_YD, cl_outputs
+from .common import C_ACTIVE, C_OWN, C_TAU, N_CL_OUTPUTS, W_AUX, W_DA, W_T1, W_U, W_UC, W_YD, actuate, cl_outputs
 from .history import hist_eval
 
 N_STATES = 0
@@ -73,6 +73,8 @@ def _law(t, y, p, cp, H, w):
 def _rhs(t, y, system, out):
     w = system[5]
     _law(t, y, system[1], system[3], system[4], w)
+    n = y.shape[0]
+    actuate(y, system[3], w, out[n - 2:n])
     rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
 
 
@@ -80,9 +82,11 @@ def _rhs(t, y, system, out):
 def _outputs(t, y, system, out):
     w = system[5]
     _law(t, y, system[1], system[3], system[4], w)
+    actuate(y, system[3], w, w[W_DA:W_DA + 2])
     for m in range(6):
         w[W_AUX + m] = 0.0
-    cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out)
+    cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out,
+               w[W_UC:W_UC + 2])
 
 
 SYSTEM = register_system("closed_loop_pyragas", _rhs, outputs=_outputs, n_outputs=N_CL_OUTPUTS)

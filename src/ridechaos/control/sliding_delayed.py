@@ -14,7 +14,7 @@ coefficient a_3 and g_m = 1 after the nominal inversion of B):
 
     a = M [f^(t - T, y~) - f^(t, y)] - (a_1 e + a_2 e' + K sign(S)) / a_3 - R s~,
 
-mapped to (u_f, u_r) through the nominal B (saturated at ``control.force_limit`` when > 0).  On S = 0
+mapped to (u_f, u_r) through the nominal B (then the actuator: ``common.actuate``).  On S = 0
 the error obeys a_3 e'' + a_2 e' + a_1 e = 0: the default coefficients put its roots at the paper's
 closed-loop eigenvalues, -0.56 and -7.87 (heave) and -4.6 +- 0.343j (pitch).  Two departures from
 the printed law, both measured on this car (docs/paper-notes.md):
@@ -46,8 +46,8 @@ from .._jit import njit
 from ..integrate.plugins import register_system
 from ..models.halfcar import P_J, P_LF, P_LR, P_MB, rhs_actuated
 from . import fuzzy
-from .common import (C_ACTIVE, C_OWN, C_TAU, N_CL_OUTPUTS, W_AUX, W_DZ, W_FZ, W_T1, W_T2, W_U, W_YD, cl_outputs, forces_for,
-                     nominal_accel)
+from .common import (C_ACTIVE, C_OWN, C_TAU, N_CL_OUTPUTS, W_AUX, W_DA, W_DZ, W_FZ, W_T1, W_T2, W_U, W_UC, W_YD,
+                     actuate, cl_outputs, forces_for, nominal_accel)
 from .history import hist_aux_eval, hist_eval
 
 #: Internal states: the error integrals e^_1 (heave, pitch) and the dS/dt filter states (heave, pitch).
@@ -62,8 +62,7 @@ CP_KMIN = CP_TAUF + 1  # fuzzy K_min (heave, pitch)
 CP_SREF = CP_KMIN + 2  # fuzzy |S| scale (heave, pitch)
 CP_SDREF = CP_SREF + 2  # fuzzy |dS/dt| scale (heave, pitch)
 CP_UDELAY = CP_SDREF + 2  # share R of the delayed switching term cancelled (1 all, 0 none: the paper)
-CP_FMAX = CP_UDELAY + 1  # actuator saturation [N]; 0: none
-CP_MODEL = CP_FMAX + 1  # weight of the model terms
+CP_MODEL = CP_UDELAY + 1  # weight of the model terms
 CP_FUZZY = CP_MODEL + 1
 CP_SIZE = CP_FUZZY + fuzzy.F_SIZE
 MODE_SIGN, MODE_LAYER, MODE_FUZZY = 0.0, 1.0, 2.0
@@ -126,16 +125,14 @@ def _law(t, y, system, dz):
         w[W_AUX + 2 + c] = K
         w[W_AUX + 4 + c] = K * sw / a3
     forces_for(acc0, acc1, y, pn, w[W_U:W_U + 2])
-    fmax = cp[CP_FMAX]
-    if fmax > 0.0:
-        for m in range(2):
-            w[W_U + m] = min(max(w[W_U + m], -fmax), fmax)
 
 
 @njit(inline="always")
 def closed_loop_rhs(t, y, system, out):
     w = system[5]
     _law(t, y, system, out[8:12])
+    n = y.shape[0]
+    actuate(y, system[3], w, out[n - 2:n])
     rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
 
 
@@ -143,7 +140,9 @@ def closed_loop_rhs(t, y, system, out):
 def closed_loop_outputs(t, y, system, out):
     w = system[5]
     _law(t, y, system, w[W_DZ:W_DZ + 4])
-    cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out)
+    actuate(y, system[3], w, w[W_DA:W_DA + 2])
+    cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out,
+               w[W_UC:W_UC + 2])
 
 
 KEEPS_FORCE_HISTORY = True
@@ -167,7 +166,6 @@ def parameters(config, model, mode: float = MODE_SIGN) -> np.ndarray:
     cp[CP_SREF:CP_SREF + 2] = [c.fuzzy_s_ref_heave, c.fuzzy_s_ref_pitch]
     cp[CP_SDREF:CP_SDREF + 2] = [c.fuzzy_sdot_ref_heave, c.fuzzy_sdot_ref_pitch]
     cp[CP_UDELAY] = c.delayed_switching
-    cp[CP_FMAX] = c.force_limit
     cp[CP_MODEL] = c.model_terms
     cp[CP_FUZZY:CP_FUZZY + fuzzy.F_SIZE] = fuzzy_system(config)
     return cp
