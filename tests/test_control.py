@@ -316,3 +316,37 @@ def test_actuator_saturation_and_lag_on_constructed_signals():
         t += h
     exact = A / np.sqrt(1 + (om * tau_a) ** 2) * np.sin(om * t - np.arctan(om * tau_a))
     assert ua == pytest.approx(exact, abs=1e-6)  # RK4 at h / tau_a = 0.05: error ~5e-8 N
+
+
+def test_lqr_against_a_hand_solved_riccati_case():
+    """Double integrator x'' = u, Q = I, R = 1: the Riccati solution by hand is X = [[sqrt3, 1], [1, sqrt3]],
+    so K = [1, sqrt3] and the closed-loop poles are -(sqrt3 +- j) / 2."""
+    from ridechaos.control.lqr import lqr_gain
+
+    K, E = lqr_gain(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]), np.eye(2), np.eye(1))
+    assert K.ravel() == pytest.approx([1.0, math.sqrt(3.0)], rel=1e-12)
+    assert sorted(E, key=lambda z: z.imag) == pytest.approx([-(math.sqrt(3) + 1j) / 2, -(math.sqrt(3) - 1j) / 2],
+                                                             rel=1e-12)
+
+
+def test_lqr_design_on_the_half_car():
+    """B of the linearised car is the actuator map (1/m_b, -l_f/J, -1/m_f | 1/m_b, l_r/J, -1/m_r); the gain
+    solves the Riccati equation (scipy's solve_continuous_are as the oracle) and the loop A - BK is stable."""
+    from scipy.linalg import solve_continuous_are
+
+    from ridechaos.control.lqr import gain_matrix, linearise
+
+    cfg = rc.default_config()
+    v = cfg.vehicle
+    A, B = linearise(cfg)
+    ref = np.zeros((8, 2))
+    ref[4], ref[5, 0], ref[5, 1], ref[6, 0], ref[7, 1] = 1 / v.mb, -v.lf / v.J, v.lr / v.J, -1 / v.mf, -1 / v.mr
+    assert B == pytest.approx(ref, rel=1e-12, abs=1e-15)
+    K = gain_matrix(cfg)
+    Q = np.diag([float(x) for x in cfg.control.lqr_q.split()])
+    R = np.diag([float(x) for x in cfg.control.lqr_r.split()])
+    X = solve_continuous_are(A, B, Q, R)
+    assert K == pytest.approx(np.linalg.solve(R, B.T @ X), rel=1e-6)
+    assert np.max(np.linalg.eigvals(A - B @ K).real) < 0
+    with pytest.raises(rc.ConfigError, match="control.lqr_q"):
+        gain_matrix(cfg.replace({"control.lqr_q": "1 2"}))
