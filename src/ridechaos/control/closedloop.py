@@ -22,16 +22,17 @@ from ..integrate.observers import Recorder
 from ..integrate.plugins import rhs_of
 from ..integrate.rk import RunStatus, integrate_adaptive, integrate_fixed
 from ..integrate.tableau import DOPRI5, RK4
-from . import fuzzy_sliding_delayed, lqr, passive, pyragas, skyhook, sliding_delayed
+from . import fuzzy_sliding_delayed, lqr, passive, pyragas, skyhook, sliding, sliding_delayed
 from .common import CL_OUTPUT_NAMES, CL_OUTPUT_UNITS, C_ACTIVE, C_FMAX, C_LAG, C_TAU, N_ACTUATOR_STATES, N_CL_OUTPUTS, W_SIZE
 from .history import M_COUNT, delay_observer, hist_eval, history_start, make_history
 
 __all__ = ["CONTROLLERS", "ControlledRun", "closed_loop", "closed_loop_lle", "simulate_controlled"]
 
 CONTROLLERS = {"passive": passive, "pyragas": pyragas, "sliding-delayed": sliding_delayed,
-               "fuzzy-sliding-delayed": fuzzy_sliding_delayed, "skyhook": skyhook, "lqr": lqr}
+               "fuzzy-sliding-delayed": fuzzy_sliding_delayed, "skyhook": skyhook, "lqr": lqr,
+               "sliding": sliding}
 CONTROLLER_STATE_NAMES = {
-    "passive": (), "pyragas": (), "skyhook": (), "lqr": (),
+    "passive": (), "pyragas": (), "skyhook": (), "lqr": (), "sliding": (),
     "sliding-delayed": ("error_integral_heave", "error_integral_pitch", "sdot_filter_heave", "sdot_filter_pitch"),
     "fuzzy-sliding-delayed": ("error_integral_heave", "error_integral_pitch", "sdot_filter_heave",
                               "sdot_filter_pitch"),
