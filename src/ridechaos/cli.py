@@ -571,7 +571,8 @@ def control_cmd(
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
     controller: Optional[str] = typer.Option(None, "--controller", help="passive | pyragas | sliding-delayed | "
-                                             "fuzzy-sliding-delayed (default: control.kind)."),
+                                             "fuzzy-sliding-delayed | skyhook | lqr | sliding (default: "
+                                             "control.kind)."),
     compare: Optional[str] = typer.Option(None, "--compare", help="Comma-separated controllers run on the same "
                                           "case; writes the metrics table (CSV, Markdown) and Figures 4-6."),
     lle: bool = typer.Option(True, "--lle/--no-lle", help="Estimate the closed loop's largest Lyapunov exponent "
@@ -645,6 +646,51 @@ def control_cmd(
         typer.echo(f"  power (paper eq. 14) front {m['power_paper_eq14_w']['front']:.1f} W, "
                    f"rear {m['power_paper_eq14_w']['rear']:.1f} W (paper: 1211.7 W, 411.4 W)")
     if not run.success:
+        raise typer.Exit(EXIT_FAILED)
+
+
+@app.command("robustness")
+def robustness_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    controller: Optional[str] = typer.Option(None, "--controller", help="Controller (default: control.kind)."),
+    samples: Optional[int] = typer.Option(None, "--samples", "-n", help="Monte Carlo plants (default: "
+                                          "robustness.samples = 200)."),
+    lle: bool = typer.Option(False, "--lle/--no-lle", help="Also require a negative closed-loop Lyapunov "
+                             "exponent per case (about 3x the time)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="NetCDF file of the per-case factors and verdicts."),
+    json_: bool = JsonOpt,
+) -> None:
+    """Robustness to plant uncertainty, the controller designed on the nominal car: the paper's test (body mass
+    and pitch inertia +8 %), then a Monte Carlo over every vehicle parameter (+-10 %, seeded).
+
+    Examples: ridechaos robustness --controller fuzzy-sliding-delayed --json
+              ridechaos robustness --controller pyragas -n 50 --set robustness.spread=0.2 --out mc.nc
+    """
+    cfg = _control_config(config, set_)
+    from .control.closedloop import CONTROLLERS
+    from .control.robustness import robustness
+
+    name = controller or cfg.control.kind
+    if name not in CONTROLLERS:
+        raise ConfigError(f"--controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
+    if samples is not None and samples < 0:
+        raise ConfigError(f"--samples: must be >= 0, got {samples}")
+    with _Progress(f"{name}: nominal, mass x{cfg.robustness.mass_factor:g}, Monte Carlo") as bar:
+        res = robustness(cfg, name, samples=samples, lle=lle, progress=bar)
+    if out is not None:
+        _write(res, out, None, None)
+    s = res.summary()
+    if json_:
+        _json_out(_finite(s))
+    else:
+        typer.echo(f"{name} at road.frequency = {cfg.road.frequency:g} Hz")
+        for label, v in (("nominal", s["nominal"]), (f"mass x{res.mass_factor:g}", s["mass_perturbed"])):
+            typer.echo(f"  {label:<12} chaos removed: {v['success']!s:<5}  settling {v['settling_time_s']:.2f} s")
+        typer.echo(f"  Monte Carlo: {len(res.cases)} plants (+-{res.spread:.0%}, seed {res.seed}): success rate "
+                   f"{s['success_rate']:.1%}; already periodic without control: "
+                   f"{s['uncontrolled_periodic_fraction'] if s['uncontrolled_periodic_fraction'] is not None else 0:.1%}")
+    if not (s["nominal"]["run_completed"] and s["mass_perturbed"]["run_completed"]):
         raise typer.Exit(EXIT_FAILED)
 
 

@@ -261,6 +261,13 @@ SCHEMA: tuple[Key, ...] = (
        _at_least(2)),
     _K("control", "settle_tolerance", float, 1e-3, "m",
        "metrics: the error |x_b(t) - x_b(t - T)| counts as settled below this", _positive),
+    # --- [robustness]: plant uncertainty (`ridechaos robustness`) ---------
+    _K("robustness", "mass_factor", float, 1.08, "-", "body mass and pitch inertia factor of the paper's test",
+       _positive),
+    _K("robustness", "samples", int, 200, "-", "Monte Carlo plants", _at_least(0)),
+    _K("robustness", "spread", float, 0.1, "-", "Monte Carlo: each parameter times U(1 - s, 1 + s)",
+       _tolerance),
+    _K("robustness", "seed", int, 0, "-", "Monte Carlo: seed of numpy's default_rng", _at_least(0)),
     # --- [validity]: where the model stops being physical ----------------
     _K("validity", "theta_max", float, 0.35, "rad", "largest physically valid |pitch|", _positive),
     _K("validity", "suspension_travel", float, 0.15, "m", "largest valid |suspension deflection| from static",

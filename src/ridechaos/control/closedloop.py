@@ -246,8 +246,9 @@ def simulate_controlled(config: Config, controller: str | None = None, *, plant:
     return run
 
 
-def closed_loop_lle(config: Config, controller: str | None = None, *, settle_periods: int | None = None,
-                    periods: int | None = None, separation: float = 1e-8) -> float:
+def closed_loop_lle(config: Config, controller: str | None = None, *, plant: Config | None = None,
+                    settle_periods: int | None = None, periods: int | None = None,
+                    separation: float = 1e-8) -> float:
     """Largest Lyapunov exponent [1/s] of the controlled loop (a delay equation), two-trajectory method.
 
     A twin loop starts from the reference's state at the switch-on plus ``separation`` in every car
@@ -261,8 +262,8 @@ def closed_loop_lle(config: Config, controller: str | None = None, *, settle_per
     c = config.control
     periods = max(c.periods // 2, 10) if periods is None else int(periods)
     settle = max(c.periods - periods, 0) if settle_periods is None else int(settle_periods)
-    a = closed_loop(config, controller)
-    b = closed_loop(config, controller)
+    a = closed_loop(config, controller, plant=plant)
+    b = closed_loop(config, controller, plant=plant)
     n, h, T = a.n, a.h, a.T
     spT = round(T / h)
     y = np.zeros(n)

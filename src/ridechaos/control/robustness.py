@@ -1,0 +1,139 @@
+"""Robustness of a controller to plant uncertainty: the controller is designed on the nominal car (its
+model terms, target orbit and gains unchanged) and drives a perturbed plant.
+
+* the source paper's test: body mass and pitch inertia +8 % (``robustness.mass_factor``);
+* Monte Carlo: every vehicle parameter ([vehicle] except g, and the non-zero [nonlinear]
+  coefficients) scaled by an independent factor uniform in [1 - s, 1 + s] (``robustness.spread``),
+  ``robustness.samples`` plants drawn from ``numpy.random.default_rng(robustness.seed)``.
+
+A case succeeds when the controlled run completes and removes the chaos (its stroboscopic samples
+converge, :func:`ridechaos.metrics.control_metrics`; with ``lle`` also a negative closed-loop largest
+Lyapunov exponent).  Each case also records whether its *uncontrolled* part was already periodic
+(then the success says little about chaos control), the settling time and the eq.-(14) power.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..config import SCHEMA, Config
+
+__all__ = ["PERTURBED_KEYS", "RobustnessResult", "mass_perturbed", "random_plants", "robustness"]
+
+#: The keys the Monte Carlo scales.
+PERTURBED_KEYS = tuple(k.dotted for k in SCHEMA if k.section == "vehicle" and k.name != "g") + tuple(
+    k.dotted for k in SCHEMA if k.section == "nonlinear" and k.kind is float)
+
+
+def mass_perturbed(config: Config, factor: float | None = None) -> Config:
+    """The plant with body mass and pitch inertia times ``factor`` (default ``robustness.mass_factor``)."""
+    f = config.robustness.mass_factor if factor is None else float(factor)
+    return config.replace({"vehicle.mb": config.vehicle.mb * f, "vehicle.J": config.vehicle.J * f})
+
+
+def random_plants(config: Config, n: int, spread: float, seed: int) -> tuple[np.ndarray, list[Config]]:
+    """(factors (n, len(PERTURBED_KEYS)), the n perturbed plant configurations)."""
+    rng = np.random.default_rng(seed)
+    factors = rng.uniform(1.0 - spread, 1.0 + spread, size=(n, len(PERTURBED_KEYS)))
+    plants = [config.replace({k: config[k] * f for k, f in zip(PERTURBED_KEYS, row)}) for row in factors]
+    return factors, plants
+
+
+def _verdict(run, lle: float | None) -> dict:
+    m = run.metrics
+    removed = bool(run.success and m.get("strobe_converged") and (lle is None or lle < 0))
+    s = run.strobe_y[run.strobe_t < run.t_on - 1e-12, :8]
+    q = max(2, s.shape[0] // 4)
+    inc = np.max(np.abs(np.diff(s[-q:], axis=0)), axis=1) if s.shape[0] > q else np.array([math.inf])
+    return {"success": removed, "run_completed": run.success, "status": run.status.message,
+            "uncontrolled_periodic": bool(inc.max() <= run.config.control.settle_tolerance),
+            "settling_time_s": m.get("settling_time_s", math.nan),
+            "power_paper_eq14_w": m.get("power_paper_eq14_w", {}),
+            "force_rms_n": m.get("force_rms_n", {}), "largest_lyapunov_exponent": lle}
+
+
+@dataclass
+class RobustnessResult:
+    """Verdicts of one controller: nominal, mass +8 % and the Monte Carlo cases."""
+
+    controller: str
+    nominal: dict
+    mass: dict
+    mass_factor: float
+    cases: list
+    factors: np.ndarray
+    spread: float
+    seed: int
+    metrics_nominal: dict = field(default_factory=dict)
+    metrics_mass: dict = field(default_factory=dict)
+
+    @property
+    def success_rate(self) -> float:
+        return float(np.mean([c["success"] for c in self.cases])) if self.cases else math.nan
+
+    def summary(self) -> dict:
+        st = np.array([c["settling_time_s"] for c in self.cases if c["success"]], dtype=float)
+        pf = np.array([c["power_paper_eq14_w"].get("front", math.nan) for c in self.cases if c["success"]])
+
+        def q(a):
+            a = a[np.isfinite(a)]
+            return {k: float(v) for k, v in zip(("p5", "median", "p95"), np.percentile(a, [5, 50, 95]))} if a.size \
+                else None
+
+        return {"controller": self.controller, "success_rate": self.success_rate, "samples": len(self.cases),
+                "spread": self.spread, "seed": self.seed, "nominal": self.nominal,
+                "mass_factor": self.mass_factor, "mass_perturbed": self.mass,
+                "uncontrolled_periodic_fraction": float(np.mean([c["uncontrolled_periodic"] for c in self.cases]))
+                if self.cases else None,
+                "settling_time_s": q(st), "power_paper_eq14_w_front": q(pf), "cases": self.cases}
+
+    def to_dataset(self):
+        import json
+
+        import xarray as xr
+
+        n = len(self.cases)
+        data = {"factor": (("case", "parameter"), self.factors),
+                "success": ("case", np.array([c["success"] for c in self.cases], dtype=np.int8)),
+                "uncontrolled_periodic": ("case", np.array([c["uncontrolled_periodic"] for c in self.cases],
+                                                           dtype=np.int8)),
+                "settling_time_s": ("case", np.array([c["settling_time_s"] for c in self.cases], float),
+                                    {"units": "s"})}
+        for side in ("front", "rear"):
+            data[f"power_paper_eq14_{side}"] = ("case", np.array(
+                [c["power_paper_eq14_w"].get(side, math.nan) for c in self.cases], float), {"units": "W"})
+        return xr.Dataset(data, coords={"case": np.arange(n), "parameter": list(PERTURBED_KEYS)},
+                          attrs={"controller": self.controller, "success_rate": self.success_rate,
+                                 "spread": self.spread, "seed": self.seed, "mass_factor": self.mass_factor,
+                                 "nominal_json": json.dumps(self.nominal, default=float),
+                                 "mass_perturbed_json": json.dumps(self.mass, default=float)})
+
+
+def robustness(config: Config, controller: str | None = None, *, samples: int | None = None,
+               spread: float | None = None, seed: int | None = None, mass_factor: float | None = None,
+               lle: bool = False, progress=None) -> RobustnessResult:
+    """Run ``controller`` (default ``control.kind``) on the nominal plant, the +8 % mass plant and
+    ``samples`` random plants; ``progress(done, total)`` is called after each run."""
+    from .closedloop import closed_loop_lle, simulate_controlled
+
+    r = config.robustness
+    samples = r.samples if samples is None else int(samples)
+    spread = r.spread if spread is None else float(spread)
+    seed = r.seed if seed is None else int(seed)
+    mass_factor = r.mass_factor if mass_factor is None else float(mass_factor)
+    name = config.control.kind if controller is None else controller
+    factors, plants = random_plants(config, samples, spread, seed)
+    total = samples + 2
+    out = []
+    metrics = []
+    for i, plant in enumerate([None, mass_perturbed(config, mass_factor)] + plants):
+        run = simulate_controlled(config, name, plant=plant)
+        ex = closed_loop_lle(config, name, plant=plant) if lle and run.success else None
+        out.append(_verdict(run, ex))
+        metrics.append(run.metrics)
+        if progress is not None:
+            progress(i + 1, total)
+    return RobustnessResult(name, out[0], out[1], mass_factor, out[2:], factors, spread, seed, metrics[0], metrics[1])

@@ -1,0 +1,65 @@
+"""Robustness to plant uncertainty: the paper's +8 % mass test, the seeded Monte Carlo, the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+import ridechaos as rc
+from ridechaos.cli import main
+from ridechaos.control.robustness import PERTURBED_KEYS, mass_perturbed, random_plants, robustness
+
+CHAOTIC = {"road.frequency": 4.2}
+
+
+def test_mass_perturbation_scales_body_mass_and_inertia_only():
+    cfg = rc.default_config()
+    p = mass_perturbed(cfg)
+    assert p.vehicle.mb == pytest.approx(1.08 * cfg.vehicle.mb, rel=1e-15)
+    assert p.vehicle.J == pytest.approx(1.08 * cfg.vehicle.J, rel=1e-15)
+    changed = [k for k in cfg.as_dict() if cfg[k] != p[k]]
+    assert sorted(changed) == ["vehicle.J", "vehicle.mb"]
+
+
+def test_monte_carlo_plants_are_seeded_and_bounded():
+    cfg = rc.default_config()
+    f1, p1 = random_plants(cfg, 50, 0.1, 7)
+    f2, _ = random_plants(cfg, 50, 0.1, 7)
+    f3, _ = random_plants(cfg, 50, 0.1, 8)
+    assert np.array_equal(f1, f2) and not np.array_equal(f1, f3)
+    assert f1.min() >= 0.9 and f1.max() <= 1.1 and f1.shape == (50, len(PERTURBED_KEYS))
+    assert "vehicle.g" not in PERTURBED_KEYS and "vehicle.mb" in PERTURBED_KEYS
+    k = PERTURBED_KEYS.index("vehicle.kf2")
+    assert p1[3].vehicle.kf2 == pytest.approx(cfg.vehicle.kf2 * f1[3, k], rel=1e-15)
+    assert p1[3].vehicle.g == cfg.vehicle.g
+
+
+def test_cli_robustness_json_and_bad_input(capsys):
+    assert main(["robustness", "--controller", "pyragas", "-n", "2", "--set", "control.on_periods=40",
+                 "--set", "control.periods=80", "--json", "-q"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["controller"] == "pyragas" and len(out["cases"]) == 2
+    assert 0.0 <= out["success_rate"] <= 1.0
+    assert {"success", "uncontrolled_periodic", "settling_time_s"} <= set(out["cases"][0])
+    assert out["nominal"]["success"] is True
+    assert main(["robustness", "--samples", "-1"]) == 2
+    assert main(["robustness", "--controller", "nope"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "--samples" in err[0] and "--controller" in err[1]
+
+
+@pytest.mark.slow
+def test_paper_mass_test_fuzzy_controller_still_removes_the_chaos():
+    """The source paper's robustness test: body mass and pitch inertia +8 % in the plant, the fuzzy sliding
+    delayed controller unchanged (model terms nominal): at 4.2 Hz the stroboscopic samples still converge to
+    one point (measured increment 4e-13 m).  Its closed-loop exponent is ~0, not < 0: the loop has a neutral
+    family of periodic orbits (the error integral sets a constant force that e = x - x(t - T) cannot see;
+    measured +0.012 1/s here, -0.04 nominal, against +0.14 to +0.24 for the chaotic passive car).  The fixed
+    sign gain fails the same test (increments ~1e-2 m: docs/paper-notes.md)."""
+    cfg = rc.default_config().replace(CHAOTIC)
+    res = robustness(cfg, "fuzzy-sliding-delayed", samples=0, lle=True)
+    assert res.nominal["run_completed"] and res.metrics_mass["strobe_converged"]
+    assert not res.mass["uncontrolled_periodic"]
+    assert abs(res.mass["largest_lyapunov_exponent"]) < 0.05
+    sign = robustness(cfg, "sliding-delayed", samples=0)
+    assert sign.nominal["success"] and not sign.mass["success"]
