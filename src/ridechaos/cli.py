@@ -649,6 +649,109 @@ def control_cmd(
         raise typer.Exit(EXIT_FAILED)
 
 
+def _grid(text: str, what: str):
+    import numpy as np
+
+    try:
+        a, b, n = text.split(":")
+        a, b, n = float(a), float(b), int(n)
+    except ValueError:
+        raise ConfigError(f"{what}: expected START:STOP:COUNT, got {text!r}") from None
+    if not (n >= 1 and np.isfinite(a) and np.isfinite(b)):
+        raise ConfigError(f"{what}: expected a finite range and COUNT >= 1, got {text!r}")
+    return np.linspace(a, b, n)
+
+
+@app.command("stability")
+def stability_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    controller: Optional[str] = typer.Option(None, "--controller", help="Controller (default: control.kind)."),
+    kv_heave: Optional[str] = typer.Option(None, "--kv-heave", help="Pyragas gain map: heave velocity gains "
+                                           "START:STOP:COUNT [N s/m] (with --kv-pitch)."),
+    kv_pitch: Optional[str] = typer.Option(None, "--kv-pitch", help="Pyragas gain map: pitch rate gains "
+                                           "START:STOP:COUNT [N m s/rad]."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="NetCDF file of the gain map."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Figure of the gain map."),
+    json_: bool = JsonOpt,
+) -> None:
+    """Closed-loop stability: the sliding design's error eigenvalues beside the paper's, the Floquet multipliers of
+    the controlled orbit (discretised monodromy of the delay loop), and optionally the map of Pyragas gains that
+    stabilise the period-1 UPO (max |multiplier| < 1).
+
+    Examples: ridechaos stability --controller pyragas --json
+              ridechaos stability --kv-heave 0:6000:13 --kv-pitch 0:3000:13 --plot gains.png --out gains.nc
+    """
+    cfg = _control_config(config, set_)
+    import numpy as np
+
+    from .control.closedloop import CONTROLLERS
+    from .control.floquet import controlled_floquet, pyragas_gain_map
+    from .control.sliding_delayed import PAPER_EIGENVALUES, error_eigenvalues
+
+    name = controller or cfg.control.kind
+    if name not in CONTROLLERS:
+        raise ConfigError(f"--controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
+    if (kv_heave is None) != (kv_pitch is None):
+        raise ConfigError("--kv-heave/--kv-pitch: give both for a gain map")
+    gh = _grid(kv_heave, "--kv-heave") if kv_heave else None
+    gp = _grid(kv_pitch, "--kv-pitch") if kv_pitch else None
+    eig = error_eigenvalues(cfg)
+    _info(f"{name}: controlled orbit at road.frequency = {cfg.road.frequency:g} Hz ...")
+    fl = controlled_floquet(cfg, name)
+    summary = {"sliding_error_eigenvalues": {k: [[z.real, z.imag] for z in v] for k, v in eig.items()},
+               "paper_eigenvalues": [[complex(z).real, complex(z).imag] for z in PAPER_EIGENVALUES],
+               "floquet": fl.summary()}
+    if gh is not None:
+        from .analysis.orbits import find_periodic_orbit
+
+        _info("the period-1 orbit the Pyragas loop stabilises ...")
+        run_fl = controlled_floquet(cfg, "pyragas", k=2) if name != "pyragas" else fl
+        from .control.closedloop import simulate_controlled
+
+        x = simulate_controlled(cfg, "pyragas", metrics=False).strobe_y[-1, :8]
+        upo = find_periodic_orbit(cfg, guess=x)
+        if not upo.success:
+            typer.echo(f"error: no period-1 orbit for the gain map ({upo.message})", err=True)
+            raise typer.Exit(EXIT_FAILED)
+        with _Progress("Pyragas gain map") as bar:
+            m = pyragas_gain_map(cfg, upo.x0, gh, gp, progress=bar)
+        import xarray as xr
+
+        ds = xr.Dataset({"max_abs_multiplier": (("kv_heave", "kv_pitch"), m)},
+                        coords={"kv_heave": ("kv_heave", gh, {"units": "N s/m"}),
+                                "kv_pitch": ("kv_pitch", gp, {"units": "N m s/rad"})},
+                        attrs={"upo_x0": upo.x0, "upo_max_abs_multiplier": float(np.max(np.abs(upo.multipliers))),
+                               "road_frequency_hz": cfg.road.frequency})
+        summary["gain_map"] = {"stable_fraction": float(np.mean(m < 1)), "min_max_abs_multiplier": float(np.nanmin(m)),
+                               "upo_max_abs_multiplier": float(np.max(np.abs(upo.multipliers))),
+                               "default_gains_max_abs_multiplier": run_fl.max_abs}
+        if out is not None:
+            from .io import write_netcdf
+
+            write_netcdf(ds, out, command_line=["ridechaos"] + sys.argv[1:])
+            _info(f"wrote {out}")
+        if plot is not None:
+            from .plots import plot_gain_map
+
+            plot_gain_map(ds, plot)
+            _info(f"wrote {plot}")
+    if json_:
+        _json_out(_finite(summary))
+    else:
+        fmt = lambda z: f"{z.real:.3f}{z.imag:+.3f}j" if abs(z.imag) > 0 else f"{z.real:.3f}"  # noqa: E731
+        typer.echo("sliding error eigenvalues (ours):  heave " + ", ".join(fmt(z) for z in eig["heave"])
+                   + ";  pitch " + ", ".join(fmt(z) for z in eig["pitch"]))
+        typer.echo("paper:                             " + ", ".join(fmt(complex(z)) for z in PAPER_EIGENVALUES))
+        typer.echo(f"{name}: controlled orbit multipliers |mu| = "
+                   + ", ".join(f"{abs(z):.4f}" for z in fl.multipliers[:6])
+                   + f"  ({'stable' if fl.stable else 'UNSTABLE'}; fixed-point residual {fl.residual:.1e})")
+        if "gain_map" in summary:
+            g = summary["gain_map"]
+            typer.echo(f"gain map: {g['stable_fraction']:.0%} of the gains stabilise the UPO "
+                       f"(uncontrolled max |mu| = {g['upo_max_abs_multiplier']:.4f})")
+
+
 @app.command("robustness")
 def robustness_cmd(
     config: Optional[Path] = ConfigOpt,

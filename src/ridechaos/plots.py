@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .io import atomic_path
 
-__all__ = ["plot_branch", "plot_control", "plot_control_comparison", "plot_bifurcation", "plot_lyapunov", "plot_poincare", "plot_simulation", "plot_spectrum", "plot_sweep", "save_figure"]
+__all__ = ["plot_branch", "plot_control", "plot_control_comparison", "plot_gain_map", "plot_bifurcation", "plot_lyapunov", "plot_poincare", "plot_simulation", "plot_spectrum", "plot_sweep", "save_figure"]
 
 _STYLE = {"font.size": 9, "axes.grid": True, "grid.alpha": 0.3, "figure.dpi": 120, "savefig.bbox": "tight"}
 
@@ -275,3 +275,28 @@ def plot_control_comparison(runs, path: str | os.PathLike) -> Path:
     path = save_figure(fig, path)
     plt.close(fig)
     return path
+
+
+def plot_gain_map(ds, path: str | os.PathLike) -> Path:
+    """The Pyragas gain map: max |Floquet multiplier| of the loop on the UPO over (kv_heave, kv_pitch), the
+    stability boundary |mu| = 1 drawn in black."""
+    import numpy as np
+
+    plt = _pyplot()
+    m = ds["max_abs_multiplier"].values
+    x, y = ds["kv_heave"].values, ds["kv_pitch"].values
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    from matplotlib.colors import TwoSlopeNorm
+
+    lo, hi = float(np.nanmin(m)), float(np.nanmax(m))
+    norm = TwoSlopeNorm(vcenter=1.0, vmin=min(lo, 0.99), vmax=max(hi, 1.01))
+    pc = ax.pcolormesh(x, y, m.T, shading="nearest", cmap="RdBu_r", norm=norm)
+    if m.shape[0] > 1 and m.shape[1] > 1 and np.nanmin(m) < 1 < np.nanmax(m):
+        ax.contour(x, y, m.T, levels=[1.0], colors="k", linewidths=1.2)
+    fig.colorbar(pc, ax=ax, label="max |Floquet multiplier|")
+    ax.set_xlabel("heave velocity gain k_v,h [N s/m]")
+    ax.set_ylabel("pitch rate gain k_v,p [N m s/rad]")
+    ax.set_title(f"Pyragas, tau = T, {float(ds.attrs.get('road_frequency_hz', np.nan)):g} Hz: stable where < 1")
+    save_figure(fig, path)
+    plt.close(fig)
+    return Path(path)

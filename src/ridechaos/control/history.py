@@ -136,7 +136,7 @@ def hist_aux_eval(H, s, out, lo, hi):
     """Auxiliary channels lo..hi-1 at time s, linear between stored points (0 before the first)."""
     tb, meta, ab = H[0], H[3], H[5]
     count = int(meta[M_COUNT])
-    if count < 2 or s <= meta[M_T0]:
+    if count < 2 or s < meta[M_T0]:
         for m in range(lo, hi):
             out[m - lo] = 0.0
         return
@@ -155,7 +155,7 @@ def hist_eval(H, s, out, lo, hi):
     history before the first point, the last step's extrapolation after the last (never for tau >= 2 dt)."""
     tb, yb, db, meta, hc = H[0], H[1], H[2], H[3], H[4]
     count = int(meta[M_COUNT])
-    if count == 0 or s <= meta[M_T0]:
+    if count == 0 or s < meta[M_T0]:
         for m in range(lo, hi):
             out[m - lo] = hc[m]
         return

@@ -184,3 +184,19 @@ def switch_on(cp: np.ndarray, y: np.ndarray, y_delayed: np.ndarray) -> None:
     for c in range(2):
         cp[CP_EON + 2 * c] = y[c] - y_delayed[c]
         cp[CP_EON + 2 * c + 1] = y[c + 4] - y_delayed[c + 4]
+
+
+#: The source paper's closed-loop eigenvalues of its design [1/s] (Sec. 4).
+PAPER_EIGENVALUES = (-0.56, -7.87, complex(-4.6, 0.343), complex(-4.6, -0.343))
+
+
+def error_eigenvalues(config) -> dict:
+    """Eigenvalues [1/s] of the linearised error dynamics on the sliding surface S = 0, per channel: the roots
+    of a_3 s^2 + a_2 s + a_1 (differentiate S = a_1 int e + a_2 e + a_3 e' = 0 once)."""
+    c = config.control
+    out = {}
+    for ch in ("heave", "pitch"):
+        a1, a2, a3 = (getattr(c, f"alpha{i}_{ch}") for i in (1, 2, 3))
+        r = np.roots([a3, a2, a1])
+        out[ch] = sorted((complex(z) for z in r), key=lambda z: (z.real, z.imag))
+    return out
