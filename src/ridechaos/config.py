@@ -176,7 +176,7 @@ SCHEMA: tuple[Key, ...] = (
     # --- [control]: the active suspension's chaos controller --------------
     _K("control", "kind", str, "fuzzy-sliding-delayed", "",
        "passive | pyragas | sliding-delayed | fuzzy-sliding-delayed",
-       choices=("passive", "pyragas", "sliding-delayed", "fuzzy-sliding-delayed", "skyhook", "lqr", "sliding")),
+       choices=("passive", "pyragas", "sliding-delayed", "fuzzy-sliding-delayed", "skyhook", "lqr", "sliding", "ogy")),
     _K("control", "on_periods", int, 100, "-", "forcing periods of uncontrolled motion before the switch-on",
        _at_least(0)),
     _K("control", "periods", int, 200, "-", "forcing periods with the controller on", _at_least(1)),
@@ -209,6 +209,8 @@ SCHEMA: tuple[Key, ...] = (
     _K("control", "sliding_phi_heave", float, 0.05, "m/s", "sliding: boundary layer sat(S / phi) (heave); 0: sign",
        _nonnegative),
     _K("control", "sliding_phi_pitch", float, 0.05, "rad/s", "sliding: the same, pitch", _nonnegative),
+    _K("control", "ogy_force_max", float, 5000.0, "N",
+       "ogy: largest held force per actuator; the control waits until the computed one is smaller", _positive),
     _K("control", "alpha1_heave", float, 0.56 * 7.87, "1/s^2",
        "sliding surface a_1 (heave); default: error roots -0.56, -7.87 (the paper's eigenvalues)", _positive),
     _K("control", "alpha2_heave", float, 0.56 + 7.87, "1/s", "sliding surface a_2 (heave)", _positive),

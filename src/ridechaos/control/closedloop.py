@@ -22,7 +22,7 @@ from ..integrate.observers import Recorder
 from ..integrate.plugins import rhs_of
 from ..integrate.rk import RunStatus, integrate_adaptive, integrate_fixed
 from ..integrate.tableau import DOPRI5, RK4
-from . import fuzzy_sliding_delayed, lqr, passive, pyragas, skyhook, sliding, sliding_delayed
+from . import fuzzy_sliding_delayed, lqr, ogy, passive, pyragas, skyhook, sliding, sliding_delayed
 from .common import CL_OUTPUT_NAMES, CL_OUTPUT_UNITS, C_ACTIVE, C_FMAX, C_LAG, C_TAU, N_ACTUATOR_STATES, N_CL_OUTPUTS, W_SIZE
 from .history import M_COUNT, delay_observer, hist_eval, history_start, make_history
 
@@ -30,9 +30,9 @@ __all__ = ["CONTROLLERS", "ControlledRun", "closed_loop", "closed_loop_lle", "si
 
 CONTROLLERS = {"passive": passive, "pyragas": pyragas, "sliding-delayed": sliding_delayed,
                "fuzzy-sliding-delayed": fuzzy_sliding_delayed, "skyhook": skyhook, "lqr": lqr,
-               "sliding": sliding}
+               "sliding": sliding, "ogy": ogy}
 CONTROLLER_STATE_NAMES = {
-    "passive": (), "pyragas": (), "skyhook": (), "lqr": (), "sliding": (),
+    "passive": (), "pyragas": (), "skyhook": (), "lqr": (), "sliding": (), "ogy": (),
     "sliding-delayed": ("error_integral_heave", "error_integral_pitch", "sdot_filter_heave", "sdot_filter_pitch"),
     "fuzzy-sliding-delayed": ("error_integral_heave", "error_integral_pitch", "sdot_filter_heave",
                               "sdot_filter_pitch"),
@@ -217,11 +217,25 @@ def simulate_controlled(config: Config, controller: str | None = None, *, plant:
     history_start(loop.H, 0.0, y, loop.derivative(0.0, y))
     obs = delay_observer(loop.H, rec.state, N_CL_OUTPUTS)
     t_on = n_on * h
+    per_period = getattr(CONTROLLERS[loop.controller], "per_period", None)
+    active = []
+    if per_period is not None and config.solver.method != "rk4":
+        raise ConfigError(f"solver.method: {loop.controller} updates its input once per period; use rk4")
     if config.solver.method == "rk4":
         st = integrate_fixed(loop.system, obs, RK4, y, 0.0, h, n_on)
         if st.code == 0:
             loop.switch_on(t_on, y)
-            st2 = integrate_fixed(loop.system, obs, RK4, y, t_on, h, n_ctrl)
+            if per_period is None:
+                st2 = integrate_fixed(loop.system, obs, RK4, y, t_on, h, n_ctrl)
+            else:  # the input is held over each period and set from the stroboscopic state (OGY)
+                design = CONTROLLERS[loop.controller].design(config)
+                t = t_on
+                for _ in range(periods):
+                    active.append(per_period(loop.cp, design, y))
+                    st2 = integrate_fixed(loop.system, obs, RK4, y, t, h, steps_per_T)
+                    t += steps_per_T * h
+                    if st2.code != 0:
+                        break
             st = RunStatus(st2.code, st.steps + st2.steps, st2.t_end, 0, st2.message)
     else:
         s = config.solver
@@ -243,6 +257,12 @@ def simulate_controlled(config: Config, controller: str | None = None, *, plant:
         from ..metrics import control_metrics
 
         run.metrics = control_metrics(run, nominal=loop.nominal)
+    if per_period is not None:
+        on = np.array(active, dtype=bool)
+        off = np.nonzero(~on)[0]
+        run.metrics["ogy_active_fraction"] = float(on.mean()) if on.size else 0.0
+        # periods before the final controlled stretch began (None: the control was off at the end)
+        run.metrics["ogy_waiting_periods"] = (int(off[-1] + 1) if off.size else 0) if on.size and on[-1] else None
     return run
 
 

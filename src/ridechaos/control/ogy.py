@@ -1,0 +1,212 @@
+"""``ogy``: Ott-Grebogi-Yorke control on the stroboscopic map (Ott, Grebogi & Yorke, Phys. Rev. Lett. 64
+(1990) 1196, doi:10.1103/PhysRevLett.64.1196), with the pole-placement reading of Romeiras, Grebogi, Ott
+& Dayawansa, Physica D 58 (1992) 165.
+
+The stroboscopic map of the car with the actuator forces held constant over each forcing period,
+x_(n+1) = P(x_n, p_n), p = (u_f, u_r) [N], is linearised at a period-1 UPO x* (with p = 0):
+
+    x_(n+1) - x* ~ A (x_n - x*) + B p_n,   A = dP/dx (the monodromy), B = dP/dp (central differences).
+
+OGY removes the unstable components in one period: with W_u the left invariant subspace of the
+multipliers outside the unit circle (W_u A = A_u W_u, from an ordered real Schur form),
+
+    p_n = -(W_u B)^+ A_u W_u (x_n - x*),
+
+which puts x_(n+1) on the linearised stable manifold.  The control waits: p_n is applied only when
+|p_n| <= p_max (``control.ogy_force_max`` per actuator), i.e. when the chaotic orbit comes close to x*;
+otherwise p = 0 and the car is passive.  The waiting time is the number of periods before the first
+activation from which the orbit stays captured.  For an ergodic attractor it is about exponentially
+distributed with a mean scaling as p_max^-gamma, gamma = 1 + ln|l_u| / (2 ln(1 / |l_s|)) for a 2-D map
+with multipliers l_u, l_s (OGY 1990): tests/test_ogy.py checks both on the Henon map.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._jit import njit
+from ..integrate.plugins import register_system
+from ..models.halfcar import rhs_actuated
+from .common import C_ACTIVE, C_OWN, N_CL_OUTPUTS, W_AUX, W_DA, W_T1, W_U, W_UC, actuate, cl_outputs
+
+__all__ = ["ogy_gain", "unstable_left_subspace", "MapControl", "control_map", "henon", "henon_fixed_point"]
+
+N_STATES = 0
+CP_P = C_OWN  # the held forces (u_f, u_r) [N] of the current period
+CP_SIZE = CP_P + 2
+
+
+def unstable_left_subspace(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(W_u (m, n), A_u (m, m)) real, with W_u A = A_u W_u spanning the multipliers |l| > 1 of A."""
+    from scipy.linalg import schur
+
+    T, Z, m = schur(A.T, output="real", sort=lambda re, im: re * re + im * im > 1.0)
+    # A^T Z = Z T, leading m columns invariant: A^T Z_u = Z_u T_uu  =>  Z_u^T A = T_uu^T Z_u^T
+    return Z[:, :m].T.copy(), T[:m, :m].T.copy()
+
+
+def ogy_gain(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """K with p = -K (x - x*): the OGY feedback that zeroes the unstable components in one step."""
+    Wu, Au = unstable_left_subspace(A)
+    if Wu.shape[0] == 0:
+        return np.zeros((B.shape[1], A.shape[0]))
+    return np.linalg.pinv(Wu @ B) @ Au @ Wu
+
+
+@dataclass
+class MapControl:
+    """An OGY-controlled orbit of a map: states, applied parameters, waiting time (None: never captured)."""
+
+    x: np.ndarray
+    p: np.ndarray
+    waiting_time: int | None
+    captured: bool
+
+
+def control_map(f, x_star, K, p_max, x0, n: int, *, radius: float = math.inf, capture_tol: float = 1e-9,
+                hold: int = 20) -> MapControl:
+    """Iterate x_(k+1) = f(x_k, p_k) with p_k = -K (x_k - x*) when max|p_k| <= p_max and max|x_k - x*| <=
+    radius (the activation region), else 0, for at most n iterations.  Captured: ``hold`` consecutive controlled iterates within ``capture_tol`` of x* (the run
+    stops there); the waiting time is the iterate at which that final controlled stretch began."""
+    x = np.array(x0, dtype=float)
+    xs = [x.copy()]
+    ps = []
+    start = None
+    near = 0
+    for k in range(n):
+        p = -K @ (x - x_star)
+        if np.max(np.abs(p)) <= p_max and np.max(np.abs(x - x_star)) <= radius:
+            if start is None:
+                start = k
+        else:
+            p = np.zeros(K.shape[0])
+            start = None
+        ps.append(p)
+        x = f(x, p)
+        xs.append(x.copy())
+        if not np.all(np.isfinite(x)):
+            break
+        near = near + 1 if (start is not None and np.max(np.abs(x - x_star)) < capture_tol) else 0
+        if near >= hold:
+            return MapControl(np.array(xs), np.array(ps), start, True)
+    return MapControl(np.array(xs), np.array(ps).reshape(-1, K.shape[0]), None, False)
+
+
+def henon(x, p, a: float = 1.4, b: float = 0.3):
+    """The Henon map (Henon, Commun. Math. Phys. 50 (1976) 69) with the parameter a + p[0]."""
+    return np.array([a + p[0] - x[0] ** 2 + b * x[1], x[0]])
+
+
+def henon_fixed_point(a: float = 1.4, b: float = 0.3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x*, A = df/dx, B = df/da) at the saddle fixed point x = y = (-(1 - b) + sqrt((1 - b)^2 + 4 a)) / 2."""
+    xs = (-(1 - b) + math.sqrt((1 - b) ** 2 + 4 * a)) / 2
+    return np.array([xs, xs]), np.array([[-2 * xs, b], [1.0, 0.0]]), np.array([[1.0], [0.0]])
+
+
+# --- the car: forces held over each period, updated between periods -------------------------------
+
+
+@njit(inline="always")
+def _law(cp, w):
+    on = cp[C_ACTIVE] != 0.0
+    w[W_U] = cp[CP_P] if on else 0.0
+    w[W_U + 1] = cp[CP_P + 1] if on else 0.0
+
+
+@njit(inline="always")
+def _rhs(t, y, system, out):
+    w = system[5]
+    _law(system[3], w)
+    n = y.shape[0]
+    actuate(y, system[3], w, out[n - 2:n])
+    rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
+
+
+@njit(inline="always")
+def _outputs(t, y, system, out):
+    w = system[5]
+    _law(system[3], w)
+    actuate(y, system[3], w, w[W_DA:W_DA + 2])
+    for m in range(6):
+        w[W_AUX + m] = 0.0
+    cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out,
+               w[W_UC:W_UC + 2])
+
+
+SYSTEM = register_system("closed_loop_ogy", _rhs, outputs=_outputs, n_outputs=N_CL_OUTPUTS)
+
+
+@dataclass
+class CarOGY:
+    """The design: the UPO x*, A, B, the gain K and the force bound."""
+
+    x_star: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    K: np.ndarray
+    p_max: float
+    multipliers: np.ndarray
+
+
+_DESIGNS: dict = {}
+
+
+def design(config) -> CarOGY:
+    """Linearise the stroboscopic map at the period-1 UPO (:func:`ridechaos.control.sliding.target_orbit`)."""
+    key = config.digest()
+    if key in _DESIGNS:
+        return _DESIGNS[key]
+    from ..analysis.orbits import flow_map
+    from ..models.halfcar import HalfCar
+    from .sliding import target_orbit
+
+    orb = target_orbit(config)
+    model = HalfCar.from_config(config)
+    T = model.road.period
+    spp = config.solver.steps_per_period
+    _, A, _ = flow_map(model.system, orb.x0, t0=0.0, h=T / spp, n_steps=spp, monodromy=True)
+    from .closedloop import closed_loop
+
+    loop = closed_loop(config, "ogy")
+    loop.cp[C_ACTIVE] = 1.0
+    B = np.empty((8, 2))
+    dp = 1.0  # N: the map is smooth in p; central differences, error O(dp^2)
+    for j in range(2):
+        cols = []
+        for sgn in (1.0, -1.0):
+            loop.cp[CP_P:CP_P + 2] = 0.0
+            loop.cp[CP_P + j] = sgn * dp
+            y = np.zeros(loop.n)
+            y[:8] = orb.x0
+            _period(loop, y, 0.0, spp)
+            cols.append(y[:8].copy())
+        B[:, j] = (cols[0] - cols[1]) / (2 * dp)
+    d = CarOGY(orb.x0.copy(), A, B, ogy_gain(A, B), config.control.ogy_force_max, orb.multipliers)
+    _DESIGNS[key] = d
+    return d
+
+
+def _period(loop, y, t0, spp):
+    from ..integrate.observers import Recorder
+    from ..integrate.rk import integrate_fixed
+    from ..integrate.tableau import RK4
+    from .history import delay_observer, history_start
+
+    history_start(loop.H, t0, y, loop.derivative(t0, y))
+    obs = delay_observer(loop.H, Recorder(n_states=loop.n).state, N_CL_OUTPUTS)
+    return integrate_fixed(loop.system, obs, RK4, y, t0, loop.h, spp)
+
+
+def parameters(config, model) -> np.ndarray:
+    return np.zeros(CP_SIZE)
+
+
+def per_period(cp, design_: CarOGY, x: np.ndarray) -> bool:
+    """Set the held forces for the next period from the stroboscopic state x (8,); True when active."""
+    p = -design_.K @ (x[:8] - design_.x_star)
+    on = bool(np.max(np.abs(p)) <= design_.p_max)
+    cp[CP_P:CP_P + 2] = p if on else 0.0
+    return on
