@@ -263,6 +263,12 @@ SCHEMA: tuple[Key, ...] = (
        _at_least(2)),
     _K("control", "settle_tolerance", float, 1e-3, "m",
        "metrics: the error |x_b(t) - x_b(t - T)| counts as settled below this", _positive),
+    # --- [fullcar]: the 7-DOF plant (models/fullcar.py); assumed values -----
+    _K("fullcar", "track_front", float, 1.52, "m", "front track width (assumed: a mid-size saloon)", _positive),
+    _K("fullcar", "track_rear", float, 1.52, "m", "rear track width (assumed)", _positive),
+    _K("fullcar", "roll_inertia", float, 460.0, "kg m^2", "body roll moment of inertia I_x (assumed)", _positive),
+    _K("fullcar", "track_phase", float, 0.0, "rad",
+       "right track = left track shifted by this phase of the forcing period (periodic roads)"),
     # --- [robustness]: plant uncertainty (`ridechaos robustness`) ---------
     _K("robustness", "mass_factor", float, 1.08, "-", "body mass and pitch inertia factor of the paper's test",
        _positive),
