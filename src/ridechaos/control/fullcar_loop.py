@@ -1,0 +1,243 @@
+"""The half-car controllers driving the 7-DOF full car (unmodeled dynamics: roll, four wheels, two tracks).
+
+Each side runs the half-car law designed on the nominal half car, unchanged: it sees the half-car state
+of its side (:func:`ridechaos.models.fullcar.side_projection`: body heave at the side's track line, pitch,
+its front and rear wheels), reads that side's own delay history, integrates its own internal states, and
+commands a half-car pair (u_f, u_r), of which each of the side's two corners gets half (the full car's
+corners carry half an axle).  The model terms of the sliding laws use the left track's road (the
+design knows one road).  Both sides switch on together.  With equal tracks and a symmetric car both
+sides see the half car and the loop equals the half-car loop.
+
+State: the 14 full-car states, the left law's internal states, the right law's, then two inert slots
+(the half-car layout's actuator-lag states; the full car's actuators are ideal, saturation aside).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._jit import njit
+from ..config import Config, ConfigError
+from ..integrate.observers import Recorder
+from ..integrate.plugins import observe_of, register_observer, register_system
+from ..integrate.rk import RunStatus, integrate_fixed
+from ..integrate.tableau import RK4
+from ..models import fullcar as fc
+from . import pyragas, sliding_delayed
+from .common import C_ACTIVE, C_FMAX, C_TAU, N_CL_OUTPUTS, W_AUX, W_DA, W_SIZE, W_U, actuate
+from .history import hist_eval, hist_push, make_history
+
+__all__ = ["FULLCAR_CONTROLLERS", "FullCarRun", "simulate_fullcar_controlled"]
+
+FULLCAR_CONTROLLERS = ("passive", "pyragas", "sliding-delayed", "fuzzy-sliding-delayed")
+#: scratch of the full loop: two side states (16 each) and their derivatives
+F_YS, F_DS, F_SIZE = 0, 32, 64
+
+
+@njit(inline="always")
+def _side_state(y, p, left, nown, ys):
+    fc.side_projection(y, p, left, ys)
+    off = 14 if left else 14 + nown
+    for m in range(nown):
+        ys[8 + m] = y[off + m]
+    ys[8 + nown] = 0.0
+    ys[9 + nown] = 0.0
+
+
+@njit(inline="always")
+def _apply(side, left, u4):
+    w = side[5]
+    cp = side[3]
+    actuate(w[W_DA:W_DA + 2], cp, w, w[W_DA:W_DA + 2])  # saturation only: lag is refused for the full car
+    i, j = (0, 2) if left else (1, 3)
+    u4[i] = 0.5 * w[W_U]
+    u4[j] = 0.5 * w[W_U + 1]
+
+
+@njit(inline="always")
+def _rhs_pyragas(t, y, system, out):
+    p, rp, sides, w, u4 = system[1], system[2], system[3], system[4], system[5]
+    for s in range(2):
+        left = s == 0
+        side = sides[s]
+        ys = w[F_YS + 16 * s:F_YS + 16 * s + 10]
+        _side_state(y, p, left, 0, ys)
+        pyragas._law(t, ys, side[1], side[3], side[4], side[5])
+        _apply(side, left, u4)
+    fc.rhs_actuated(t, y, p, rp, u4, out)
+    for m in range(14, y.shape[0]):
+        out[m] = 0.0
+
+
+@njit(inline="always")
+def _rhs_sliding(t, y, system, out):
+    p, rp, sides, w, u4 = system[1], system[2], system[3], system[4], system[5]
+    nown = sliding_delayed.N_STATES
+    for s in range(2):
+        left = s == 0
+        side = sides[s]
+        ys = w[F_YS + 16 * s:F_YS + 16 * s + 10 + nown]
+        _side_state(y, p, left, nown, ys)
+        off = 14 + s * nown
+        sliding_delayed._law(t, ys, side, out[off:off + nown])
+        _apply(side, left, u4)
+    fc.rhs_actuated(t, y, p, rp, u4, out[:14])
+    out[y.shape[0] - 2] = 0.0
+    out[y.shape[0] - 1] = 0.0
+
+
+@njit(inline="always")
+def _rhs_passive(t, y, system, out):
+    u4 = system[5]
+    for m in range(4):
+        u4[m] = 0.0
+    fc.rhs_actuated(t, y, system[1], system[2], u4, out)
+    for m in range(14, y.shape[0]):
+        out[m] = 0.0
+
+
+PYRAGAS = register_system("fullcar_pyragas", _rhs_pyragas)
+SLIDING = register_system("fullcar_sliding_delayed", _rhs_sliding)
+PASSIVE = register_system("fullcar_closed_loop_passive", _rhs_passive)
+
+
+@njit(inline="always")
+def _sides_observe(ostate, system, t0, h, y0, y1, K, P):
+    """Push each side's projected state, its derivative and (sliding laws) its switching terms."""
+    p = system[1]
+    sides = system[3]
+    w = system[4]
+    d = K[K.shape[0] - 1]
+    nown = int(ostate[2])
+    t1 = t0 + h
+    for s in range(2):
+        left = s == 0
+        side = sides[s]
+        H = side[4]
+        ys = w[F_YS + 16 * s:F_YS + 16 * s + 10 + nown]
+        ds = w[F_DS + 16 * s:F_DS + 16 * s + 10 + nown]
+        _side_state(y1, p, left, nown, ys)
+        sg = 1.0 if left else -1.0
+        b = 0.5 * (p[fc.Q_BF] + p[fc.Q_BR])
+        sph = np.sin(y1[2])
+        cph = np.cos(y1[2])
+        ds[0] = ys[4]
+        ds[1] = y1[8]
+        ds[2] = y1[10] if left else y1[11]
+        ds[3] = y1[12] if left else y1[13]
+        ds[4] = d[7] + sg * b * (cph * d[9] - sph * y1[9] * y1[9])
+        ds[5] = d[8]
+        ds[6] = d[10] if left else d[11]
+        ds[7] = d[12] if left else d[13]
+        off = 14 + s * nown
+        for m in range(nown):
+            ds[8 + m] = d[off + m]
+        ds[8 + nown] = 0.0
+        ds[9 + nown] = 0.0
+        ab = H[5]
+        if ab.shape[1] > 0:  # the law's own switching terms at the new point (read back one period later)
+            i = int(H[3][0]) % int(H[3][1])
+            dz = ostate[3]
+            sliding_delayed._law(t1, ys, side, dz)
+            ab[i, 15] = side[5][W_AUX + 4]
+            ab[i, 16] = side[5][W_AUX + 5]
+        hist_push(H, t1, ys, ds)
+    return observe_of(ostate[1], system, t0, h, y0, y1, K, P)
+
+
+SIDES = register_observer("fullcar_side_histories", _sides_observe)
+
+
+@dataclass
+class FullCarRun:
+    """Stroboscopic samples of a controlled full-car run and its verdict."""
+
+    controller: str
+    t_on: float
+    strobe_t: np.ndarray
+    strobe_y: np.ndarray
+    status: RunStatus
+    chaos_removed: bool
+    strobe_increment_last: float
+    max_abs_roll: float
+
+    def summary(self) -> dict:
+        return {"controller": self.controller, "plant": "fullcar", "success": self.chaos_removed,
+                "run_completed": self.status.code == 0, "status": self.status.message,
+                "strobe_increment_last": self.strobe_increment_last, "max_abs_roll_rad": self.max_abs_roll}
+
+
+def simulate_fullcar_controlled(config: Config, controller: str | None = None, *, plant: Config | None = None,
+                                on_periods: int | None = None, periods: int | None = None) -> FullCarRun:
+    """The half-car ``controller`` designed on ``config`` driving the full car of ``plant`` (default: config)."""
+    from ..models.halfcar import HalfCar
+    from .closedloop import CONTROLLERS
+
+    name = config.control.kind if controller is None else controller
+    if name not in FULLCAR_CONTROLLERS:
+        raise ConfigError(f"--controller: the full-car plant runs {', '.join(FULLCAR_CONTROLLERS)}, not {name!r}")
+    if config.control.actuator_bandwidth > 0 or config.solver.method != "rk4":
+        raise ConfigError("control.actuator_bandwidth: the full-car loop has ideal actuators and the rk4 solver")
+    mod = CONTROLLERS[name]
+    nominal = HalfCar.from_config(config)
+    car = fc.FullCar.from_config(plant if plant is not None else config)
+    T = car.road.period
+    if T is None:
+        raise ConfigError("road.kind: the controlled full car needs a periodic road")
+    spp = config.solver.steps_per_period
+    h = T / spp
+    tau = config.control.tau if config.control.tau > 0 else T
+    nown = mod.N_STATES
+    n_side = 8 + nown + 2
+    keeps = getattr(mod, "KEEPS_FORCE_HISTORY", False)
+    sides = []
+    for _ in range(2):
+        cp = mod.parameters(config, nominal)
+        cp[C_TAU] = tau
+        cp[C_ACTIVE] = 0.0
+        cp[C_FMAX] = config.control.force_limit
+        H = make_history(n_side, tau, h, np.zeros(n_side), n_aux=N_CL_OUTPUTS if keeps else 0)
+        sides.append((np.zeros(0), nominal.p, nominal.road.rp, cp, H, np.zeros(W_SIZE), nominal.p))
+    tag = {"passive": PASSIVE, "pyragas": PYRAGAS}.get(name, SLIDING).tag
+    system = (tag, car.p, car.road.rp, (sides[0], sides[1]), np.zeros(F_SIZE), np.zeros(4))
+    n = 14 + 2 * nown + 2
+    c = config.control
+    on_periods = c.on_periods if on_periods is None else int(on_periods)
+    periods = c.periods if periods is None else int(periods)
+    rec = Recorder(n_states=n, strobe_t0=0.0, strobe_period=T, strobe_count=on_periods + periods + 1,
+                   bound=config.solver.divergence_bound)
+    obs = (SIDES.tag, rec.state, float(nown), np.zeros(4))
+    y = np.zeros(n)
+    for side in sides:
+        hist_push(side[4], 0.0, np.zeros(n_side), np.zeros(n_side))  # rest (the controller is off until t_on)
+    st = integrate_fixed(system, obs, RK4, y, 0.0, h, on_periods * spp)
+    t_on = on_periods * spp * h
+    if st.code == 0:
+        for s, side in enumerate(sides):
+            if hasattr(mod, "switch_on"):
+                now, yd = np.zeros(n_side), np.zeros(n_side)
+                _side_delayed(side[4], t_on - tau, yd)
+                _side_now(y, car.p, s == 0, nown, now)
+                mod.switch_on(side[3], now, yd)
+            side[3][C_ACTIVE] = 1.0
+        st2 = integrate_fixed(system, obs, RK4, y, t_on, h, periods * spp)
+        st = RunStatus(st2.code, st.steps + st2.steps, st2.t_end, 0, st2.message)
+    ts, ysb = rec.strobe()
+    s = ysb[ts >= t_on - 1e-12, :14]
+    inc = np.max(np.abs(np.diff(s, axis=0)), axis=1) if s.shape[0] > 1 else np.array([np.inf])
+    q = max(2, inc.size // 4)
+    removed = bool(st.code == 0 and inc.size >= 8 and inc[-q:].max() <= c.settle_tolerance)
+    return FullCarRun(name, t_on, ts.copy(), ysb.copy(), st, removed, float(inc[-1]),
+                      float(np.max(np.abs(s[:, 2]))) if s.size else float("nan"))
+
+
+@njit(cache=True)
+def _side_delayed(H, s, out):
+    hist_eval(H, s, out, 0, out.shape[0])
+
+
+@njit(cache=True)
+def _side_now(y, p, left, nown, out):
+    _side_state(y, p, left, nown, out)
