@@ -36,7 +36,7 @@ def test_monte_carlo_plants_are_seeded_and_bounded():
 
 def test_cli_robustness_json_and_bad_input(capsys):
     assert main(["robustness", "--controller", "pyragas", "-n", "2", "--set", "control.on_periods=40",
-                 "--set", "control.periods=80", "--json", "-q"]) == 0
+                 "--set", "control.periods=80", "--no-fullcar", "--json", "-q"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["controller"] == "pyragas" and len(out["cases"]) == 2
     assert 0.0 <= out["success_rate"] <= 1.0
@@ -63,3 +63,25 @@ def test_paper_mass_test_fuzzy_controller_still_removes_the_chaos():
     assert abs(res.mass["largest_lyapunov_exponent"]) < 0.05
     sign = robustness(cfg, "sliding-delayed", samples=0)
     assert sign.nominal["success"] and not sign.mass["success"]
+
+
+@pytest.mark.slow
+def test_unmodeled_dynamics_full_car():
+    """The half-car controllers on the 7-DOF full car (one law per side).  Equal tracks: the loop is the half-car
+    loop (heave and pitch samples equal to 1e-10).  A left/right phase of 0.1 rad (roll excited, the full car
+    still chaotic without control): Pyragas still removes the chaos, the fuzzy sliding delayed controller leaves
+    a small irregular residual (stroboscopic increments ~5e-4, measured 2026-12-14: docs/paper-notes.md)."""
+    from ridechaos.control.closedloop import simulate_controlled
+    from ridechaos.control.fullcar_loop import simulate_fullcar_controlled
+
+    cfg = rc.default_config().replace(CHAOTIC)
+    for name in ("pyragas", "fuzzy-sliding-delayed"):
+        full = simulate_fullcar_controlled(cfg, name)
+        half = simulate_controlled(cfg, name, metrics=False)
+        assert full.chaos_removed and full.max_abs_roll == 0.0
+        assert np.max(np.abs(full.strobe_y[:, :2] - half.strobe_y[:, :2])) < 1e-10
+    res = robustness(cfg.replace({"robustness.fullcar_phases": "0.1"}), "pyragas", samples=0)
+    assert res.fullcar[0]["success"] and not res.fullcar[0]["uncontrolled_periodic"]
+    assert res.fullcar[0]["max_abs_roll_rad"] > 1e-3
+    fz = robustness(cfg.replace({"robustness.fullcar_phases": "0.1"}), "fuzzy-sliding-delayed", samples=0)
+    assert not fz.fullcar[0]["success"] and fz.fullcar[0]["strobe_increment_last"] < 0.01

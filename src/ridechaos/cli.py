@@ -761,11 +761,14 @@ def robustness_cmd(
                                           "robustness.samples = 200)."),
     lle: bool = typer.Option(False, "--lle/--no-lle", help="Also require a negative closed-loop Lyapunov "
                              "exponent per case (about 3x the time)."),
+    fullcar: bool = typer.Option(True, "--fullcar/--no-fullcar", help="Also drive the 7-DOF full car at the "
+                                 "track phases robustness.fullcar_phases (unmodeled dynamics)."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="NetCDF file of the per-case factors and verdicts."),
     json_: bool = JsonOpt,
 ) -> None:
     """Robustness to plant uncertainty, the controller designed on the nominal car: the paper's test (body mass
-    and pitch inertia +8 %), then a Monte Carlo over every vehicle parameter (+-10 %, seeded).
+    and pitch inertia +8 %), the 7-DOF full car at several left/right track phases (unmodeled dynamics), then a
+    Monte Carlo over every vehicle parameter (+-10 %, seeded).
 
     Examples: ridechaos robustness --controller fuzzy-sliding-delayed --json
               ridechaos robustness --controller pyragas -n 50 --set robustness.spread=0.2 --out mc.nc
@@ -780,7 +783,7 @@ def robustness_cmd(
     if samples is not None and samples < 0:
         raise ConfigError(f"--samples: must be >= 0, got {samples}")
     with _Progress(f"{name}: nominal, mass x{cfg.robustness.mass_factor:g}, Monte Carlo") as bar:
-        res = robustness(cfg, name, samples=samples, lle=lle, progress=bar)
+        res = robustness(cfg, name, samples=samples, lle=lle, fullcar=fullcar, progress=bar)
     if out is not None:
         _write(res, out, None, None)
     s = res.summary()
@@ -790,6 +793,10 @@ def robustness_cmd(
         typer.echo(f"{name} at road.frequency = {cfg.road.frequency:g} Hz")
         for label, v in (("nominal", s["nominal"]), (f"mass x{res.mass_factor:g}", s["mass_perturbed"])):
             typer.echo(f"  {label:<12} chaos removed: {v['success']!s:<5}  settling {v['settling_time_s']:.2f} s")
+        for fcase in s["fullcar"]:
+            typer.echo(f"  full car, track phase {fcase['track_phase_rad']:.3g} rad: chaos removed: "
+                       f"{fcase['success']!s:<5} (uncontrolled periodic: {fcase['uncontrolled_periodic']}, "
+                       f"max |roll| {fcase['max_abs_roll_rad']:.4f} rad)")
         typer.echo(f"  Monte Carlo: {len(res.cases)} plants (+-{res.spread:.0%}, seed {res.seed}): success rate "
                    f"{s['success_rate']:.1%}; already periodic without control: "
                    f"{s['uncontrolled_periodic_fraction'] if s['uncontrolled_periodic_fraction'] is not None else 0:.1%}")

@@ -276,6 +276,8 @@ SCHEMA: tuple[Key, ...] = (
     _K("robustness", "spread", float, 0.1, "-", "Monte Carlo: each parameter times U(1 - s, 1 + s)",
        _tolerance),
     _K("robustness", "seed", int, 0, "-", "Monte Carlo: seed of numpy's default_rng", _at_least(0)),
+    _K("robustness", "fullcar_phases", str, "0 0.1 0.5 1.5 3.14159", "rad",
+       "unmodeled dynamics: left/right track phases of the full-car cases (empty: none)"),
     # --- [validity]: where the model stops being physical ----------------
     _K("validity", "theta_max", float, 0.35, "rad", "largest physically valid |pitch|", _positive),
     _K("validity", "suspension_travel", float, 0.15, "m", "largest valid |suspension deflection| from static",

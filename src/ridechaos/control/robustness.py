@@ -10,6 +10,10 @@ A case succeeds when the controlled run completes and removes the chaos (its str
 converge, :func:`ridechaos.metrics.control_metrics`; with ``lle`` also a negative closed-loop largest
 Lyapunov exponent).  Each case also records whether its *uncontrolled* part was already periodic
 (then the success says little about chaos control), the settling time and the eq.-(14) power.
+
+* unmodeled dynamics: the same controller, one copy per side, on the 7-DOF full car
+  (:mod:`ridechaos.control.fullcar_loop`) at each left/right track phase of
+  ``robustness.fullcar_phases``; success when the full car's stroboscopic samples converge.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..config import SCHEMA, Config
+from ..config import SCHEMA, Config, ConfigError
 
 __all__ = ["PERTURBED_KEYS", "RobustnessResult", "mass_perturbed", "random_plants", "robustness"]
 
@@ -69,6 +73,7 @@ class RobustnessResult:
     seed: int
     metrics_nominal: dict = field(default_factory=dict)
     metrics_mass: dict = field(default_factory=dict)
+    fullcar: list = field(default_factory=list)
 
     @property
     def success_rate(self) -> float:
@@ -88,7 +93,8 @@ class RobustnessResult:
                 "mass_factor": self.mass_factor, "mass_perturbed": self.mass,
                 "uncontrolled_periodic_fraction": float(np.mean([c["uncontrolled_periodic"] for c in self.cases]))
                 if self.cases else None,
-                "settling_time_s": q(st), "power_paper_eq14_w_front": q(pf), "cases": self.cases}
+                "settling_time_s": q(st), "power_paper_eq14_w_front": q(pf), "fullcar": self.fullcar,
+                "cases": self.cases}
 
     def to_dataset(self):
         import json
@@ -114,7 +120,7 @@ class RobustnessResult:
 
 def robustness(config: Config, controller: str | None = None, *, samples: int | None = None,
                spread: float | None = None, seed: int | None = None, mass_factor: float | None = None,
-               lle: bool = False, progress=None) -> RobustnessResult:
+               lle: bool = False, fullcar: bool = True, progress=None) -> RobustnessResult:
     """Run ``controller`` (default ``control.kind``) on the nominal plant, the +8 % mass plant and
     ``samples`` random plants; ``progress(done, total)`` is called after each run."""
     from .closedloop import closed_loop_lle, simulate_controlled
@@ -126,7 +132,15 @@ def robustness(config: Config, controller: str | None = None, *, samples: int | 
     mass_factor = r.mass_factor if mass_factor is None else float(mass_factor)
     name = config.control.kind if controller is None else controller
     factors, plants = random_plants(config, samples, spread, seed)
-    total = samples + 2
+    from .fullcar_loop import FULLCAR_CONTROLLERS, simulate_fullcar_controlled
+
+    try:
+        phases = [float(x) for x in r.fullcar_phases.replace(",", " ").split()] if fullcar else []
+    except ValueError:
+        raise ConfigError(f"robustness.fullcar_phases: expected numbers [rad], got {r.fullcar_phases!r}") from None
+    if name not in FULLCAR_CONTROLLERS:
+        phases = []
+    total = samples + 2 + len(phases)
     out = []
     metrics = []
     for i, plant in enumerate([None, mass_perturbed(config, mass_factor)] + plants):
@@ -136,4 +150,12 @@ def robustness(config: Config, controller: str | None = None, *, samples: int | 
         metrics.append(run.metrics)
         if progress is not None:
             progress(i + 1, total)
-    return RobustnessResult(name, out[0], out[1], mass_factor, out[2:], factors, spread, seed, metrics[0], metrics[1])
+    full = []
+    for j, ph in enumerate(phases):
+        fr = simulate_fullcar_controlled(config, name, plant=config.replace({"fullcar.track_phase": ph}))
+        passive = simulate_fullcar_controlled(config, "passive", plant=config.replace({"fullcar.track_phase": ph}))
+        full.append(fr.summary() | {"track_phase_rad": ph, "uncontrolled_periodic": passive.chaos_removed})
+        if progress is not None:
+            progress(samples + 3 + j, total)
+    return RobustnessResult(name, out[0], out[1], mass_factor, out[2:], factors, spread, seed, metrics[0], metrics[1],
+                            full)
