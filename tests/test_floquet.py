@@ -94,8 +94,11 @@ def test_cli_stability_bad_input(capsys):
     assert main(["stability", "--kv-heave", "0:1:3"]) == 2
     assert main(["stability", "--kv-heave", "0:1", "--kv-pitch", "0:1:2"]) == 2
     assert main(["stability", "--controller", "nope"]) == 2
+    assert main(["stability", "--tau", "0.5:2:3"]) == 2
+    assert main(["stability", "--tau", "0:2:3", "--kv-pitch", "0:1:2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 3 and "--kv-pitch" in err[0] and "--kv-heave" in err[1] and "--controller" in err[2]
+    assert len(err) == 5 and "--kv-pitch" in err[0] and "--kv-heave" in err[1] and "--controller" in err[2]
+    assert "--tau" in err[3] and "--tau" in err[4]
 
 
 @pytest.mark.slow
@@ -113,3 +116,18 @@ def test_cli_stability_json(capsys, tmp_path):
     assert out["floquet"]["stable"] and out["gain_map"]["upo_max_abs_multiplier"] > 1
     assert 0 < out["gain_map"]["stable_fraction"] < 1
     assert (tmp_path / "g.nc").exists() and (tmp_path / "g.png").exists()
+
+
+@pytest.mark.slow
+def test_pyragas_delay_map():
+    """tau = T with the default gains: the loop settles on the UPO (residual < 1e-6) with |mu| < 1, the same value as
+    controlled_floquet; without pitch feedback the loop does not settle (chaotic: residual >> 1)."""
+    from ridechaos.control.floquet import pyragas_delay_map
+
+    cfg = rc.default_config().replace({"road.frequency": 4.2})
+    T = 1 / 4.2
+    m, res = pyragas_delay_map(cfg, np.array([0.0, cfg.control.pyragas_kv_pitch]), np.array([T, 1.2 * T]))
+    assert res[1, 0] < 1e-6 and m[1, 0] < 1
+    assert m[1, 0] == pytest.approx(controlled_floquet(cfg, "pyragas", k=4).max_abs, rel=1e-6)
+    assert res[0, 0] > 1 and res[0, 1] > 1
+    assert res[1, 1] < 1e-6 and m[1, 1] < 1  # tau = 1.2 T also stabilises a (nearby, invasive) orbit

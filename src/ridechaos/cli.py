@@ -671,6 +671,8 @@ def stability_cmd(
                                            "START:STOP:COUNT [N s/m] (with --kv-pitch)."),
     kv_pitch: Optional[str] = typer.Option(None, "--kv-pitch", help="Pyragas gain map: pitch rate gains "
                                            "START:STOP:COUNT [N m s/rad]."),
+    tau: Optional[str] = typer.Option(None, "--tau", help="Pyragas delay map: tau in forcing periods "
+                                      "START:STOP:COUNT, against --kv-pitch (each point runs the loop to its orbit)."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="NetCDF file of the gain map."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Figure of the gain map."),
     json_: bool = JsonOpt,
@@ -686,14 +688,22 @@ def stability_cmd(
     import numpy as np
 
     from .control.closedloop import CONTROLLERS
-    from .control.floquet import controlled_floquet, pyragas_gain_map
+    from .control.floquet import controlled_floquet, pyragas_gain_map  # noqa: F401
     from .control.sliding_delayed import PAPER_EIGENVALUES, error_eigenvalues
 
     name = controller or cfg.control.kind
     if name not in CONTROLLERS:
         raise ConfigError(f"--controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
-    if (kv_heave is None) != (kv_pitch is None):
+    if tau is not None and (kv_pitch is None or kv_heave is not None):
+        raise ConfigError("--tau: give it with --kv-pitch (and without --kv-heave) for the delay map")
+    if tau is None and (kv_heave is None) != (kv_pitch is None):
         raise ConfigError("--kv-heave/--kv-pitch: give both for a gain map")
+    taus = _grid(tau, "--tau") if tau else None
+    if taus is not None and not np.all(taus > 0):
+        raise ConfigError(f"--tau: the delays must be > 0 forcing periods, got {tau!r}")
+    if taus is not None and cfg.road.kind != "sine":
+        raise ConfigError("--tau: the delay map needs the sine road (tau in forcing periods)")
+    T = 1.0 / cfg.road.frequency if cfg.road.kind == "sine" else None
     gh = _grid(kv_heave, "--kv-heave") if kv_heave else None
     gp = _grid(kv_pitch, "--kv-pitch") if kv_pitch else None
     eig = error_eigenvalues(cfg)
@@ -702,6 +712,31 @@ def stability_cmd(
     summary = {"sliding_error_eigenvalues": {k: [[z.real, z.imag] for z in v] for k, v in eig.items()},
                "paper_eigenvalues": [[complex(z).real, complex(z).imag] for z in PAPER_EIGENVALUES],
                "floquet": fl.summary()}
+    if taus is not None:
+        from .control.floquet import pyragas_delay_map
+
+        with _Progress("Pyragas delay map") as bar:
+            m, res = pyragas_delay_map(cfg, gp, taus * T, progress=bar)
+        import xarray as xr
+
+        ds = xr.Dataset({"max_abs_multiplier": (("kv_pitch", "tau_periods"), m),
+                         "fixed_point_residual": (("kv_pitch", "tau_periods"), res)},
+                        coords={"kv_pitch": ("kv_pitch", gp, {"units": "N m s/rad"}),
+                                "tau_periods": ("tau_periods", taus, {"units": "1", "long_name": "tau / T"})},
+                        attrs={"road_frequency_hz": cfg.road.frequency, "kv_heave": cfg.control.pyragas_kv_heave})
+        settled = res <= 1e-4
+        summary["delay_map"] = {"stable_fraction": float(np.mean(settled & (m < 1))),
+                                "settled_fraction": float(np.mean(settled))}
+        if out is not None:
+            from .io import write_netcdf
+
+            write_netcdf(ds, out, command_line=["ridechaos"] + sys.argv[1:])
+            _info(f"wrote {out}")
+        if plot is not None:
+            from .plots import plot_delay_map
+
+            plot_delay_map(ds, plot)
+            _info(f"wrote {plot}")
     if gh is not None:
         from .analysis.orbits import find_periodic_orbit
 
@@ -746,6 +781,10 @@ def stability_cmd(
         typer.echo(f"{name}: controlled orbit multipliers |mu| = "
                    + ", ".join(f"{abs(z):.4f}" for z in fl.multipliers[:6])
                    + f"  ({'stable' if fl.stable else 'UNSTABLE'}; fixed-point residual {fl.residual:.1e})")
+        if "delay_map" in summary:
+            g = summary["delay_map"]
+            typer.echo(f"delay map: the loop settles on a T-periodic orbit at {g['settled_fraction']:.0%} of the points, "
+                       f"stable there at {g['stable_fraction']:.0%}")
         if "gain_map" in summary:
             g = summary["gain_map"]
             typer.echo(f"gain map: {g['stable_fraction']:.0%} of the gains stabilise the UPO "

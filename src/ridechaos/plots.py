@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .io import atomic_path
 
-__all__ = ["plot_branch", "plot_control", "plot_control_comparison", "plot_gain_map", "plot_bifurcation", "plot_lyapunov", "plot_poincare", "plot_simulation", "plot_spectrum", "plot_sweep", "save_figure"]
+__all__ = ["plot_branch", "plot_control", "plot_control_comparison", "plot_delay_map", "plot_gain_map", "plot_bifurcation", "plot_lyapunov", "plot_poincare", "plot_simulation", "plot_spectrum", "plot_sweep", "save_figure"]
 
 _STYLE = {"font.size": 9, "axes.grid": True, "grid.alpha": 0.3, "figure.dpi": 120, "savefig.bbox": "tight"}
 
@@ -297,6 +297,32 @@ def plot_gain_map(ds, path: str | os.PathLike) -> Path:
     ax.set_xlabel("heave velocity gain k_v,h [N s/m]")
     ax.set_ylabel("pitch rate gain k_v,p [N m s/rad]")
     ax.set_title(f"Pyragas, tau = T, {float(ds.attrs.get('road_frequency_hz', np.nan)):g} Hz: stable where < 1")
+    save_figure(fig, path)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_delay_map(ds, path: str | os.PathLike) -> Path:
+    """The Pyragas delay map: max |Floquet multiplier| of the loop's orbit over (kv_pitch, tau / T); points where
+    the loop had not settled on a T-periodic orbit (residual > 1e-4) are grey."""
+    import numpy as np
+
+    plt = _pyplot()
+    from matplotlib.colors import TwoSlopeNorm
+
+    m = ds["max_abs_multiplier"].values.copy()
+    m[~(ds["fixed_point_residual"].values <= 1e-4)] = np.nan
+    x, y = ds["kv_pitch"].values, ds["tau_periods"].values
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    ax.set_facecolor("0.8")
+    finite = m[np.isfinite(m)]
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.5, 1.5)
+    pc = ax.pcolormesh(x, y, m.T, shading="nearest", cmap="RdBu_r",
+                       norm=TwoSlopeNorm(vcenter=1.0, vmin=min(lo, 0.99), vmax=max(hi, 1.01)))
+    fig.colorbar(pc, ax=ax, label="max |Floquet multiplier| (grey: not settled)")
+    ax.set_xlabel("pitch rate gain k_v,p [N m s/rad]")
+    ax.set_ylabel("delay tau / T [-]")
+    ax.set_title(f"Pyragas, {float(ds.attrs.get('road_frequency_hz', np.nan)):g} Hz")
     save_figure(fig, path)
     plt.close(fig)
     return Path(path)

@@ -34,7 +34,7 @@ from ..integrate.tableau import RK4
 from .common import C_LAG, N_CL_OUTPUTS
 from .history import M_COUNT, M_NBUF, delay_observer, history_start
 
-__all__ = ["DelayFloquet", "segment_multipliers", "controlled_floquet", "pyragas_gain_map"]
+__all__ = ["DelayFloquet", "segment_multipliers", "controlled_floquet", "pyragas_gain_map", "pyragas_delay_map"]
 
 
 @dataclass
@@ -62,19 +62,22 @@ class DelayFloquet:
 
 
 def segment_multipliers(system: tuple, H: tuple, y: np.ndarray, t0: float, h: float, N: int, *, k: int = 8,
-                        eps: float = 1e-6, n_outputs: int = N_CL_OUTPUTS, lag: bool = False) -> DelayFloquet:
+                        eps: float = 1e-6, n_outputs: int = N_CL_OUTPUTS, lag: bool = False,
+                        n_seg: int | None = None) -> DelayFloquet:
     """Leading k multipliers of the period map Phi of N RK4 steps from t0 for the loop (system, H) whose
     history holds the segment ending at (t0, y) (module docstring).  H and y are left as they were.
-    ``lag``: the last two states are live actuator-lag states (else inert and left out)."""
+    ``lag``: the last two states are live actuator-lag states (else inert and left out).  ``n_seg``: the
+    segment's steps, ceil(tau / h) (default N: tau = the period)."""
     from scipy.sparse.linalg import LinearOperator, eigs
 
     tb, yb, db, meta, hc, ab = H[0], H[1], H[2], H[3], H[4], H[5]
     count = int(meta[M_COUNT])
     nbuf = int(meta[M_NBUF])
-    if count < N + 1 or N + 1 > nbuf:
+    Ns = N if n_seg is None else int(n_seg)
+    if count < Ns + 1 or Ns + 1 > nbuf:
         raise ValueError("the history does not hold a whole delay segment")
     n, na = yb.shape[1], ab.shape[1]
-    idx0 = (np.arange(count - N - 1, count)) % nbuf
+    idx0 = (np.arange(count - Ns - 1, count)) % nbuf
     base = [a.copy() for a in (tb, yb, db, meta, ab)]
     w0 = system[5].copy() if len(system) > 5 else None
 
@@ -87,7 +90,7 @@ def segment_multipliers(system: tuple, H: tuple, y: np.ndarray, t0: float, h: fl
 
     z0 = pack(idx0)
     scale = np.maximum(np.abs(z0), 1e-3 * (np.max(np.abs(z0)) + 1e-300))
-    m1, m2 = (N + 1) * nl, 2 * (N + 1) * nl
+    m1, m2 = (Ns + 1) * nl, 2 * (Ns + 1) * nl
 
     def restore():
         for a, b in zip((tb, yb, db, meta, ab), base):
@@ -97,17 +100,17 @@ def segment_multipliers(system: tuple, H: tuple, y: np.ndarray, t0: float, h: fl
 
     def phi(z):
         restore()
-        yb[np.ix_(idx0, live)] = z[:m1].reshape(N + 1, nl)
-        db[np.ix_(idx0, live)] = z[m1:m2].reshape(N + 1, nl)
+        yb[np.ix_(idx0, live)] = z[:m1].reshape(Ns + 1, nl)
+        db[np.ix_(idx0, live)] = z[m1:m2].reshape(Ns + 1, nl)
         if na:
-            ab[idx0] = z[m2:].reshape(N + 1, na)
+            ab[idx0] = z[m2:].reshape(Ns + 1, na)
         yy = yb[idx0[-1]].copy()
         obs = delay_observer(H, Recorder(n_states=n).state, n_outputs)
         st = integrate_fixed(system, obs, RK4, yy, t0, h, N)
         if not st.success:
             raise FloatingPointError(f"the period map failed ({st.message})")
         c = int(meta[M_COUNT])
-        return pack(np.arange(c - N - 1, c) % nbuf)
+        return pack(np.arange(c - Ns - 1, c) % nbuf)
 
     calls = [0]
 
@@ -132,16 +135,18 @@ def segment_multipliers(system: tuple, H: tuple, y: np.ndarray, t0: float, h: fl
 
 def controlled_floquet(config: Config, controller: str | None = None, *, k: int = 8) -> DelayFloquet:
     """Run the loop (``control.on_periods`` off, ``control.periods`` on) to its orbit and return the leading
-    multipliers there.  Needs the fixed-step solver and tau = the forcing period T."""
+    multipliers of its forcing-period map there (any tau: the segment is the last ceil(tau / h) steps).
+    Needs the fixed-step solver and a periodic road."""
     from .closedloop import closed_loop
 
     if config.solver.method != "rk4":
         raise ConfigError("solver.method: the discretised monodromy needs the fixed-step rk4 solver")
     loop = closed_loop(config, controller)
+    if loop.model.road.period is None:
+        raise ConfigError("road.kind: Floquet multipliers need a periodic road")
     h, T, n = loop.h, loop.T, loop.n
-    N = round(loop.tau / h)
-    if abs(N * h - loop.tau) > 1e-9 * loop.tau or abs(loop.tau - T) > 1e-9 * T:
-        raise ConfigError("control.tau: the monodromy is taken over one forcing period, tau = T (0)")
+    N = round(T / h)
+    n_seg = int(math.ceil(loop.tau / h - 1e-9))
     c = config.control
     y = np.zeros(n)
     history_start(loop.H, 0.0, y, loop.derivative(0.0, y))
@@ -154,7 +159,7 @@ def controlled_floquet(config: Config, controller: str | None = None, *, k: int 
     if not st.success:
         raise FloatingPointError(f"the controlled run failed ({st.message})")
     res = segment_multipliers(loop.system, loop.H, y, t + c.periods * N * h, h, N, k=k,
-                              lag=loop.cp[C_LAG] > 0)
+                              lag=loop.cp[C_LAG] > 0, n_seg=n_seg)
     res.controller = loop.controller
     return res
 
@@ -198,3 +203,26 @@ def pyragas_gain_map(config: Config, x0: np.ndarray, kv_heave: np.ndarray, kv_pi
             if progress is not None:
                 progress(i * len(kv_pitch) + j + 1, total)
     return out
+
+
+def pyragas_delay_map(config: Config, kv_pitch: np.ndarray, tau: np.ndarray, *, k: int = 4,
+                      progress=None) -> tuple[np.ndarray, np.ndarray]:
+    """(max |multiplier|, fixed-point residual) of the Pyragas loop's own periodic orbit for every
+    (kv_pitch [N m s/rad], tau [s]) pair, each of shape (len(kv_pitch), len(tau)).  Each point first runs the
+    loop for ``control.periods`` (for tau != T the orbit is not the UPO and the control is invasive); a large
+    residual means it had not settled on a T-periodic orbit (chaotic, or slow), so its multipliers describe
+    no orbit.  NaN where the run failed."""
+    out = np.full((len(kv_pitch), len(tau)), math.nan)
+    res = np.full_like(out, math.nan)
+    total = out.size
+    for i, g in enumerate(kv_pitch):
+        for j, d in enumerate(tau):
+            cfg = config.replace({"control.pyragas_kv_pitch": float(g), "control.tau": float(d)})
+            try:
+                r = controlled_floquet(cfg, "pyragas", k=k)
+                out[i, j], res[i, j] = r.max_abs, r.residual
+            except (FloatingPointError, ArithmeticError, ValueError, ConfigError):
+                pass
+            if progress is not None:
+                progress(i * len(tau) + j + 1, total)
+    return out, res
