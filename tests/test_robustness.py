@@ -85,3 +85,22 @@ def test_unmodeled_dynamics_full_car():
     assert res.fullcar[0]["max_abs_roll_rad"] > 1e-3
     fz = robustness(cfg.replace({"robustness.fullcar_phases": "0.1"}), "fuzzy-sliding-delayed", samples=0)
     assert not fz.fullcar[0]["success"] and fz.fullcar[0]["strobe_increment_last"] < 0.01
+
+
+@pytest.mark.slow
+def test_full_car_with_actuator_lag_and_sensor_noise():
+    """Actuator lag (5 Hz) on the full car: the loop still equals the half-car loop with the same lag (1e-10) and the
+    chaos is removed.  Sensor noise (0.1 mm, 1 mm/s per step): Pyragas shrinks the chaotic attractor to a cloud of
+    the noise's size (body spread <= 10x the noise); the passive car stays chaotic (spread >> 10x)."""
+    from ridechaos.control.closedloop import simulate_controlled
+    from ridechaos.control.fullcar_loop import simulate_fullcar_controlled
+
+    cfg = rc.default_config().replace(CHAOTIC | {"control.actuator_bandwidth": 5.0})
+    full = simulate_fullcar_controlled(cfg, "pyragas")
+    half = simulate_controlled(cfg, "pyragas", metrics=False)
+    assert full.chaos_removed and np.max(np.abs(full.strobe_y[:, :2] - half.strobe_y[:, :2])) < 1e-10
+    noisy = rc.default_config().replace(CHAOTIC | {"control.noise_position": 1e-4, "control.noise_velocity": 1e-3})
+    r = simulate_fullcar_controlled(noisy, "pyragas")
+    p = simulate_fullcar_controlled(noisy, "passive")
+    assert r.noisy and r.chaos_removed and r.body_spread <= 10
+    assert not p.chaos_removed and p.body_spread > 100

@@ -212,7 +212,7 @@ def simulate_controlled(config: Config, controller: str | None = None, *, plant:
                           f"keep fewer samples (a larger stride)")
     rec = Recorder(n_states=n, n_monitor=len(CL_OUTPUT_NAMES), traj_t0=0.0, traj_dt=stride * h, traj_count=count,
                    strobe_t0=0.0, strobe_period=T, strobe_count=on_periods + periods + 1,
-                   bound=config.solver.divergence_bound)
+                   bound=config.solver.divergence_bound, bound_states=8)
     y = np.zeros(n)
     history_start(loop.H, 0.0, y, loop.derivative(0.0, y))
     obs = delay_observer(loop.H, rec.state, N_CL_OUTPUTS)

@@ -8,8 +8,13 @@ corners carry half an axle).  The model terms of the sliding laws use the left t
 design knows one road).  Both sides switch on together.  With equal tracks and a symmetric car both
 sides see the half car and the loop equals the half-car loop.
 
-State: the 14 full-car states, the left law's internal states, the right law's, then two inert slots
-(the half-car layout's actuator-lag states; the full car's actuators are ideal, saturation aside).
+State: the 14 full-car states, the left law's internal states, the right law's, then the actuator-lag
+states of the left pair and of the right pair (``control.actuator_bandwidth``; saturation
+``control.force_limit`` applies to each side's half-car pair).  Optional sensor noise: each side's law
+sees its projected car states plus white Gaussian noise, one sample per solver step
+(``control.noise_position`` [m, rad], ``control.noise_velocity`` [m/s, rad/s], seeded by
+``control.noise_seed``); its delay history holds the true states.  With noise the verdict is that the
+stroboscopic cloud of the body states has shrunk to at most 10x the noise level (a point is impossible).
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ from ..integrate.rk import RunStatus, integrate_fixed
 from ..integrate.tableau import RK4
 from ..models import fullcar as fc
 from . import pyragas, sliding_delayed
-from .common import C_ACTIVE, C_FMAX, C_TAU, N_CL_OUTPUTS, W_AUX, W_DA, W_SIZE, W_U, actuate
+from .common import C_ACTIVE, C_FMAX, C_LAG, C_TAU, N_CL_OUTPUTS, W_AUX, W_SIZE, W_U, actuate
 from .history import hist_eval, hist_push, make_history
 
 __all__ = ["FULLCAR_CONTROLLERS", "FullCarRun", "simulate_fullcar_controlled"]
@@ -38,19 +43,30 @@ F_YS, F_DS, F_SIZE = 0, 32, 64
 
 @njit(inline="always")
 def _side_state(y, p, left, nown, ys):
+    """The side's half-car loop state: projection (8), its law's internal states, its two actuator-lag states."""
     fc.side_projection(y, p, left, ys)
     off = 14 if left else 14 + nown
     for m in range(nown):
         ys[8 + m] = y[off + m]
-    ys[8 + nown] = 0.0
-    ys[9 + nown] = 0.0
+    lag = 14 + 2 * nown + (0 if left else 2)
+    ys[8 + nown] = y[lag]
+    ys[9 + nown] = y[lag + 1]
 
 
 @njit(inline="always")
-def _apply(side, left, u4):
+def _measure(t, ys, system, s):
+    """Add the sensor noise of the current step (held over the step's stages) to the projected car states."""
+    noise = system[6]
+    k = int(t * system[7][0] + 1e-6)
+    k = min(max(k, 0), noise.shape[1] - 1)
+    for m in range(8):
+        ys[m] += noise[s, k, m]
+
+
+@njit(inline="always")
+def _apply(side, left, u4, ys, dact):
     w = side[5]
-    cp = side[3]
-    actuate(w[W_DA:W_DA + 2], cp, w, w[W_DA:W_DA + 2])  # saturation only: lag is refused for the full car
+    actuate(ys, side[3], w, dact)
     i, j = (0, 2) if left else (1, 3)
     u4[i] = 0.5 * w[W_U]
     u4[j] = 0.5 * w[W_U + 1]
@@ -64,11 +80,10 @@ def _rhs_pyragas(t, y, system, out):
         side = sides[s]
         ys = w[F_YS + 16 * s:F_YS + 16 * s + 10]
         _side_state(y, p, left, 0, ys)
+        _measure(t, ys, system, s)
         pyragas._law(t, ys, side[1], side[3], side[4], side[5])
-        _apply(side, left, u4)
-    fc.rhs_actuated(t, y, p, rp, u4, out)
-    for m in range(14, y.shape[0]):
-        out[m] = 0.0
+        _apply(side, left, u4, ys, out[14 + 2 * s:16 + 2 * s])
+    fc.rhs_actuated(t, y, p, rp, u4, out[:14])
 
 
 @njit(inline="always")
@@ -80,12 +95,12 @@ def _rhs_sliding(t, y, system, out):
         side = sides[s]
         ys = w[F_YS + 16 * s:F_YS + 16 * s + 10 + nown]
         _side_state(y, p, left, nown, ys)
+        _measure(t, ys, system, s)
         off = 14 + s * nown
         sliding_delayed._law(t, ys, side, out[off:off + nown])
-        _apply(side, left, u4)
+        lag = 14 + 2 * nown + 2 * s
+        _apply(side, left, u4, ys, out[lag:lag + 2])
     fc.rhs_actuated(t, y, p, rp, u4, out[:14])
-    out[y.shape[0] - 2] = 0.0
-    out[y.shape[0] - 1] = 0.0
 
 
 @njit(inline="always")
@@ -93,7 +108,7 @@ def _rhs_passive(t, y, system, out):
     u4 = system[5]
     for m in range(4):
         u4[m] = 0.0
-    fc.rhs_actuated(t, y, system[1], system[2], u4, out)
+    fc.rhs_actuated(t, y, system[1], system[2], u4, out[:14])
     for m in range(14, y.shape[0]):
         out[m] = 0.0
 
@@ -134,8 +149,9 @@ def _sides_observe(ostate, system, t0, h, y0, y1, K, P):
         off = 14 + s * nown
         for m in range(nown):
             ds[8 + m] = d[off + m]
-        ds[8 + nown] = 0.0
-        ds[9 + nown] = 0.0
+        lag = 14 + 2 * nown + 2 * s
+        ds[8 + nown] = d[lag]
+        ds[9 + nown] = d[lag + 1]
         ab = H[5]
         if ab.shape[1] > 0:  # the law's own switching terms at the new point (read back one period later)
             i = int(H[3][0]) % int(H[3][1])
@@ -162,11 +178,14 @@ class FullCarRun:
     chaos_removed: bool
     strobe_increment_last: float
     max_abs_roll: float
+    body_spread: float = float("nan")
+    noisy: bool = False
 
     def summary(self) -> dict:
         return {"controller": self.controller, "plant": "fullcar", "success": self.chaos_removed,
                 "run_completed": self.status.code == 0, "status": self.status.message,
-                "strobe_increment_last": self.strobe_increment_last, "max_abs_roll_rad": self.max_abs_roll}
+                "strobe_increment_last": self.strobe_increment_last, "max_abs_roll_rad": self.max_abs_roll,
+                "sensor_noise": self.noisy, "body_spread_over_noise": self.body_spread}
 
 
 def simulate_fullcar_controlled(config: Config, controller: str | None = None, *, plant: Config | None = None,
@@ -178,8 +197,8 @@ def simulate_fullcar_controlled(config: Config, controller: str | None = None, *
     name = config.control.kind if controller is None else controller
     if name not in FULLCAR_CONTROLLERS:
         raise ConfigError(f"--controller: the full-car plant runs {', '.join(FULLCAR_CONTROLLERS)}, not {name!r}")
-    if config.control.actuator_bandwidth > 0 or config.solver.method != "rk4":
-        raise ConfigError("control.actuator_bandwidth: the full-car loop has ideal actuators and the rk4 solver")
+    if config.solver.method != "rk4":
+        raise ConfigError("solver.method: the full-car loop runs the fixed-step rk4 solver")
     mod = CONTROLLERS[name]
     nominal = HalfCar.from_config(config)
     car = fc.FullCar.from_config(plant if plant is not None else config)
@@ -198,16 +217,24 @@ def simulate_fullcar_controlled(config: Config, controller: str | None = None, *
         cp[C_TAU] = tau
         cp[C_ACTIVE] = 0.0
         cp[C_FMAX] = config.control.force_limit
+        fa = config.control.actuator_bandwidth
+        cp[C_LAG] = 1.0 / (2.0 * np.pi * fa) if fa > 0 else 0.0
         H = make_history(n_side, tau, h, np.zeros(n_side), n_aux=N_CL_OUTPUTS if keeps else 0)
         sides.append((np.zeros(0), nominal.p, nominal.road.rp, cp, H, np.zeros(W_SIZE), nominal.p))
     tag = {"passive": PASSIVE, "pyragas": PYRAGAS}.get(name, SLIDING).tag
-    system = (tag, car.p, car.road.rp, (sides[0], sides[1]), np.zeros(F_SIZE), np.zeros(4))
-    n = 14 + 2 * nown + 2
+    n = 14 + 2 * nown + 4
     c = config.control
     on_periods = c.on_periods if on_periods is None else int(on_periods)
     periods = c.periods if periods is None else int(periods)
+    noise = np.zeros((2, 1, 8))
+    if c.noise_position > 0 or c.noise_velocity > 0:
+        rng = np.random.default_rng(c.noise_seed)
+        std = np.array([c.noise_position] * 4 + [c.noise_velocity] * 4)
+        noise = rng.standard_normal((2, (on_periods + periods) * spp + 1, 8)) * std
+    system = (tag, car.p, car.road.rp, (sides[0], sides[1]), np.zeros(F_SIZE), np.zeros(4), noise,
+              np.array([1.0 / h]))
     rec = Recorder(n_states=n, strobe_t0=0.0, strobe_period=T, strobe_count=on_periods + periods + 1,
-                   bound=config.solver.divergence_bound)
+                   bound=config.solver.divergence_bound, bound_states=14)
     obs = (SIDES.tag, rec.state, float(nown), np.zeros(4))
     y = np.zeros(n)
     for side in sides:
@@ -228,9 +255,20 @@ def simulate_fullcar_controlled(config: Config, controller: str | None = None, *
     s = ysb[ts >= t_on - 1e-12, :14]
     inc = np.max(np.abs(np.diff(s, axis=0)), axis=1) if s.shape[0] > 1 else np.array([np.inf])
     q = max(2, inc.size // 4)
-    removed = bool(st.code == 0 and inc.size >= 8 and inc[-q:].max() <= c.settle_tolerance)
+    noisy = bool(c.noise_position > 0 or c.noise_velocity > 0)
+    spread = float("nan")
+    if noisy and s.shape[0] >= 8:
+        # with sensor noise the samples cannot converge to a point: the attractor must shrink to a cloud of
+        # the noise's size in the body states (x_b, theta, phi, v_b, omega, omega_phi)
+        body = [0, 1, 2, 7, 8, 9]
+        level = np.array([c.noise_position] * 3 + [c.noise_velocity] * 3)
+        level = np.where(level > 0, level, max(c.noise_position, c.noise_velocity))
+        spread = float(np.max(s[-q:, body].std(axis=0) / level))
+        removed = bool(st.code == 0 and spread <= 10.0)
+    else:
+        removed = bool(st.code == 0 and inc.size >= 8 and inc[-q:].max() <= c.settle_tolerance)
     return FullCarRun(name, t_on, ts.copy(), ysb.copy(), st, removed, float(inc[-1]),
-                      float(np.max(np.abs(s[:, 2]))) if s.size else float("nan"))
+                      float(np.max(np.abs(s[:, 2]))) if s.size else float("nan"), spread, noisy)
 
 
 @njit(cache=True)

@@ -35,7 +35,7 @@ STOP_BUFFER_FULL = STATUS_BUFFER_FULL
 (I_TRAJ, I_TRAJ_CAP, I_TRAJ_N, I_STROBE, I_STROBE_CAP, I_STROBE_N, I_N, I_NM,
  O_TRAJ_T, O_TRAJ_Y, O_TRAJ_M, O_STROBE_T, O_STROBE_Y, O_SMAX, O_SSQ, O_SNONPOS, O_YBUF, O_MBUF, I_SIZE) = range(19)
 # float settings and accumulators at the head of fp; the buffers follow at the O_* offsets
-F_TRAJ_T0, F_TRAJ_DT, F_STROBE_T0, F_STROBE_T, F_WIN_T0, F_WIN_T1, F_BOUND, F_WIN_TIME, F_NEXT, F_SIZE = range(10)
+F_TRAJ_T0, F_TRAJ_DT, F_STROBE_T0, F_STROBE_T, F_WIN_T0, F_WIN_T1, F_BOUND, F_WIN_TIME, F_NEXT, F_NBOUND, F_SIZE = range(11)
 
 #: Relative distance to a step end below which a sample is taken at the end itself (exact grid hits).
 _GRID_EPS = 1e-9
@@ -133,7 +133,7 @@ def record(ostate, system, t0, h, y0, y1, K, P):
     fp = ostate[2]
     t1 = t0 + h
     bound = fp[F_BOUND]
-    for m in range(y1.shape[0]):
+    for m in range(min(y1.shape[0], int(fp[F_NBOUND]))):
         if abs(y1[m]) > bound:
             return STOP_DIVERGED
     if fp[F_NEXT] <= t1 + _GRID_EPS * h:
@@ -167,6 +167,9 @@ class Recorder:
         Window of the running statistics; None keeps none.
     bound : float
         Divergence bound on |state|.
+    bound_states : int or None
+        How many leading states the bound applies to (None: all); a controlled loop bounds the car's
+        states only, not its actuator forces [N].
     """
 
     n_states: int
@@ -179,6 +182,7 @@ class Recorder:
     strobe_count: int = 0
     window: tuple[float, float] | None = None
     bound: float = math.inf
+    bound_states: int | None = None
 
     def __post_init__(self) -> None:
         n, nm = self.n_states, self.n_monitor
@@ -201,6 +205,7 @@ class Recorder:
             fp[F_STROBE_T0], fp[F_STROBE_T] = self.strobe_t0, self.strobe_period
         fp[F_WIN_T0], fp[F_WIN_T1] = self.window if self.window is not None else (math.inf, -math.inf)
         fp[F_BOUND] = self.bound
+        fp[F_NBOUND] = n if self.bound_states is None else min(int(self.bound_states), n)
         starts = [self.traj_t0] * (self.traj_dt is not None) + [self.strobe_t0] * (self.strobe_period is not None)
         fp[F_NEXT] = min(starts, default=math.inf)
         self.ip, self.fp = ip, fp
