@@ -131,17 +131,18 @@ def test_fuzzy_tuning_reduces_chattering(runs):
 
 @pytest.mark.slow
 def test_chattering_at_equal_settling():
-    """Issue 5's comparison at equal settling (within 20 %): sign K = 2 (settles 7.9 s) against the fuzzy
-    tuning with K_max = 0.5 (7.5 s), defaults otherwise (100 periods off, 200 on).  Measured (2026-12-14):
-    chattering 604 / 40.2 N^2 against 24.0 / 4.06 N^2, 25x front, 9.9x rear; the rear floor (~4 N^2) is the
-    smooth part of the law (K -> 0 gives the same, docs/paper-notes.md).  Asserted: >= 10x front, >= 5x rear."""
+    """Issue 5's comparison at equal settling (within 20 %): sign K = 2 (settles 7.94 s) against the fuzzy
+    tuning with K_max = 0.6 (6.94 s), defaults otherwise (100 periods off, 200 on).  Measured (2026-12-14):
+    chattering 604 / 40.2 N^2 against 27.0 / 3.97 N^2: 22x front, 10.1x rear.  The rear ratio is bounded by a
+    floor (~4 N^2) of the smooth part of the law (K -> 0 gives the same, docs/paper-notes.md), so it is asserted
+    with a margin for platform round-off in the chaotic transient: >= 10x front, >= 8x rear."""
     cfg = rc.default_config().replace(CHAOTIC)
     sign = simulate_controlled(cfg, "sliding-delayed").metrics
-    fz = simulate_controlled(cfg.replace({"control.switching_gain_heave": 0.5,
-                                          "control.switching_gain_pitch": 0.5}), "fuzzy-sliding-delayed").metrics
+    fz = simulate_controlled(cfg.replace({"control.switching_gain_heave": 0.6,
+                                          "control.switching_gain_pitch": 0.6}), "fuzzy-sliding-delayed").metrics
     assert abs(fz["settling_time_s"] / sign["settling_time_s"] - 1) <= 0.2
     a, b = sign["chattering_index_n2"], fz["chattering_index_n2"]
-    assert b["front"] * 10 <= a["front"] and b["rear"] * 5 <= a["rear"]
+    assert b["front"] * 10 <= a["front"] and b["rear"] * 8 <= a["rear"]
 
 
 @pytest.mark.slow
