@@ -48,10 +48,10 @@ def main() -> int:
 
     def kernel_run():
         loop = closed_loop(cfg, "pyragas")
-        y = np.zeros(8)
+        y = np.zeros(loop.n)  # the car's 8 states and the two actuator-lag states
         history_start(loop.H, 0.0, y, loop.derivative(0.0, y))
         loop.cp[0] = 1.0
-        obs = delay_observer(loop.H, Recorder(n_states=8).state)
+        obs = delay_observer(loop.H, Recorder(n_states=loop.n).state)
         return integrate_fixed(loop.system, obs, RK4, y, 0.0, loop.h, steps)
 
     def plain_run():

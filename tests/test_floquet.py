@@ -38,7 +38,7 @@ def test_scalar_pyragas_multipliers_against_lambert_w():
     y = np.array([0.0])
     history_start(H, 0.0, y, np.zeros(1))
     integrate_fixed(system, delay_observer(H, Recorder(n_states=1).state), RK4, y, 0.0, h, N)  # the zero segment
-    res = segment_multipliers(system, H, y, tau, h, N, k=4, n_outputs=0, lag=True)
+    res = segment_multipliers(system, H, y, tau, h, N, k=4, n_outputs=0)
     lam = np.array([a - K + lambertw(K * tau * np.exp((K - a) * tau), k) / tau for k in (0, -1, 1, -2, 2)])
     mu = np.exp(lam * tau)
     mu = mu[np.argsort(-np.abs(mu))][:4]

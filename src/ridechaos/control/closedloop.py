@@ -108,7 +108,7 @@ def closed_loop(config: Config, controller: str | None = None, *, plant: Config 
     tau = config.control.tau if config.control.tau > 0 else T
     if tau < h:
         raise ConfigError(f"control.tau: the delay {tau:g} s must be at least one solver step ({h:g} s)")
-    n = 8 + mod.N_STATES + N_ACTUATOR_STATES
+    n = 8 + mod.N_STATES + (N_ACTUATOR_STATES if config.control.actuator_bandwidth > 0 else 0)
     cp = mod.parameters(config, nominal)
     cp[C_TAU] = tau
     cp[C_ACTIVE] = 0.0
@@ -177,8 +177,9 @@ class ControlledRun:
         from ..models.halfcar import STATE_NAMES, STATE_UNITS
 
         own = CONTROLLER_STATE_NAMES[self.controller]
-        names = STATE_NAMES + own + ("actuator_force_f", "actuator_force_r")
-        units = STATE_UNITS + ("m s", "rad s", "m/s", "rad/s")[: len(own)] + ("N", "N")
+        lag = ("actuator_force_f", "actuator_force_r") if self.y.shape[1] > 8 + len(own) else ()
+        names = STATE_NAMES + own + lag
+        units = STATE_UNITS + ("m s", "rad s", "m/s", "rad/s")[: len(own)] + ("N", "N")[: len(lag)]
         data = {nm: ("time", self.y[:, i], {"units": units[i]}) for i, nm in enumerate(names)}
         data.update({nm: ("time", self.outputs[:, i], {"units": CL_OUTPUT_UNITS[i]})
                      for i, nm in enumerate(CL_OUTPUT_NAMES)})

@@ -13,7 +13,7 @@ A closed-loop system is the tuple ``(tag, p, rp, cp, H, w, pn)``:
   plant is perturbed: robustness studies).
 
 The state is the car's 8 states, the controller's internal states (integrals of the tracking error,
-filter states), then the two actuator forces of the first-order lag (:func:`actuate`), all integrated
+filter states), then, when the actuator has a lag, its two forces (:func:`actuate`), all integrated
 with the plant.  Every controller writes the same
 derived outputs :data:`CL_OUTPUT_NAMES`.
 """
@@ -26,10 +26,10 @@ from .._jit import njit
 from ..models.halfcar import P_LF, P_LR, P_MB, P_J, P_XSF, P_XSR, _forces, rhs_actuated
 
 __all__ = ["CL_OUTPUT_NAMES", "CL_OUTPUT_UNITS", "C_ACTIVE", "C_TAU", "C_FMAX", "C_LAG", "C_OWN", "N_ACTUATOR_STATES",
-           "W_SIZE", "W_DZ", "W_FZ", "actuate", "forces_for", "cl_outputs", "nominal_accel"]
+           "W_SIZE", "W_DZ", "W_FZ", "actuate", "actuate_rhs", "forces_for", "cl_outputs", "nominal_accel"]
 
 C_ACTIVE, C_TAU, C_FMAX, C_LAG, C_OWN = 0, 1, 2, 3, 4
-#: The actuator-lag states, the last two of every closed-loop state.
+#: The actuator-lag states, the last two of a closed-loop state when ``cp[C_LAG]`` > 0.
 N_ACTUATOR_STATES = 2
 # scratch layout: delayed state (16), two 8-vectors, u (2), aux (6), dz (4), fuzzy (12), commanded u (2), lag (2)
 W_YD, W_T1, W_T2, W_U, W_AUX, W_DZ, W_FZ, W_UC, W_DA, W_SIZE = 0, 16, 24, 32, 34, 40, 44, 56, 58, 60
@@ -64,6 +64,17 @@ def actuate(y, cp, w, dact):
         else:
             dact[m] = 0.0
             w[W_U + m] = uc
+
+
+@njit(inline="always")
+def actuate_rhs(y, cp, w, out):
+    """:func:`actuate` inside a right-hand side: the lag derivatives go to the state's last two slots when
+    there is a lag (and those slots exist), else to scratch."""
+    n = y.shape[0]
+    if cp[C_LAG] > 0.0:
+        actuate(y, cp, w, out[n - 2:n])
+    else:
+        actuate(y, cp, w, w[W_DA:W_DA + 2])
 
 
 @njit

@@ -31,7 +31,7 @@ from ..config import Config, ConfigError
 from ..integrate.observers import Recorder
 from ..integrate.rk import integrate_fixed
 from ..integrate.tableau import RK4
-from .common import C_LAG, N_CL_OUTPUTS
+from .common import N_CL_OUTPUTS
 from .history import M_COUNT, M_NBUF, delay_observer, history_start
 
 __all__ = ["DelayFloquet", "segment_multipliers", "controlled_floquet", "pyragas_gain_map", "pyragas_delay_map"]
@@ -62,11 +62,11 @@ class DelayFloquet:
 
 
 def segment_multipliers(system: tuple, H: tuple, y: np.ndarray, t0: float, h: float, N: int, *, k: int = 8,
-                        eps: float = 1e-6, n_outputs: int = N_CL_OUTPUTS, lag: bool = False,
+                        eps: float = 1e-6, n_outputs: int = N_CL_OUTPUTS, inert_tail: int = 0,
                         n_seg: int | None = None) -> DelayFloquet:
     """Leading k multipliers of the period map Phi of N RK4 steps from t0 for the loop (system, H) whose
     history holds the segment ending at (t0, y) (module docstring).  H and y are left as they were.
-    ``lag``: the last two states are live actuator-lag states (else inert and left out).  ``n_seg``: the
+    ``inert_tail``: trailing states that never change (left out: each would add a multiplier 1).  ``n_seg``: the
     segment's steps, ceil(tau / h) (default N: tau = the period)."""
     from scipy.sparse.linalg import LinearOperator, eigs
 
@@ -81,8 +81,7 @@ def segment_multipliers(system: tuple, H: tuple, y: np.ndarray, t0: float, h: fl
     base = [a.copy() for a in (tb, yb, db, meta, ab)]
     w0 = system[5].copy() if len(system) > 5 else None
 
-    # the actuator-lag states are inert when the lag is off (constant: a spurious multiplier 1)
-    live = np.arange(n if lag else n - 2)
+    live = np.arange(n - int(inert_tail))
     nl = live.size
 
     def pack(idx):
@@ -159,7 +158,7 @@ def controlled_floquet(config: Config, controller: str | None = None, *, k: int 
     if not st.success:
         raise FloatingPointError(f"the controlled run failed ({st.message})")
     res = segment_multipliers(loop.system, loop.H, y, t + c.periods * N * h, h, N, k=k,
-                              lag=loop.cp[C_LAG] > 0, n_seg=n_seg)
+                              n_seg=n_seg)
     res.controller = loop.controller
     return res
 

@@ -30,7 +30,7 @@ import numpy as np
 from .._jit import njit
 from ..integrate.plugins import register_system
 from ..models.halfcar import rhs_actuated
-from .common import C_ACTIVE, C_OWN, N_CL_OUTPUTS, W_AUX, W_DA, W_T1, W_U, W_UC, actuate, cl_outputs
+from .common import C_ACTIVE, C_OWN, N_CL_OUTPUTS, W_AUX, W_DA, W_T1, W_U, W_UC, actuate, actuate_rhs, cl_outputs
 
 __all__ = ["ogy_gain", "unstable_left_subspace", "MapControl", "control_map", "henon", "henon_fixed_point"]
 
@@ -120,8 +120,7 @@ def _law(cp, w):
 def _rhs(t, y, system, out):
     w = system[5]
     _law(system[3], w)
-    n = y.shape[0]
-    actuate(y, system[3], w, out[n - 2:n])
+    actuate_rhs(y, system[3], w, out)
     rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
 
 

@@ -26,7 +26,8 @@ from .._jit import njit
 from ..config import ConfigError
 from ..integrate.plugins import register_system
 from ..models.halfcar import P_LF, P_LR, rhs_actuated
-from .common import C_ACTIVE, C_OWN, C_TAU, N_CL_OUTPUTS, W_AUX, W_DA, W_T1, W_U, W_UC, W_YD, actuate, cl_outputs
+from .common import (C_ACTIVE, C_OWN, C_TAU, N_CL_OUTPUTS, W_AUX, W_DA, W_T1, W_U, W_UC, W_YD, actuate, actuate_rhs,
+                     cl_outputs)
 from .history import hist_eval
 
 N_STATES = 0
@@ -73,8 +74,7 @@ def _law(t, y, p, cp, H, w):
 def _rhs(t, y, system, out):
     w = system[5]
     _law(t, y, system[1], system[3], system[4], w)
-    n = y.shape[0]
-    actuate(y, system[3], w, out[n - 2:n])
+    actuate_rhs(y, system[3], w, out)
     rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
 
 

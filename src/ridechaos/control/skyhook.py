@@ -21,7 +21,7 @@ import numpy as np
 from .._jit import njit
 from ..integrate.plugins import register_system
 from ..models.halfcar import P_LF, P_LR, rhs_actuated
-from .common import C_ACTIVE, C_OWN, N_CL_OUTPUTS, W_AUX, W_DA, W_T1, W_U, W_UC, actuate, cl_outputs
+from .common import C_ACTIVE, C_OWN, N_CL_OUTPUTS, W_AUX, W_DA, W_T1, W_U, W_UC, actuate, actuate_rhs, cl_outputs
 
 N_STATES = 0
 CP_C = C_OWN  # c_sky [N s/m]
@@ -44,8 +44,7 @@ def _law(y, p, cp, w):
 def _rhs(t, y, system, out):
     w = system[5]
     _law(y, system[1], system[3], w)
-    n = y.shape[0]
-    actuate(y, system[3], w, out[n - 2:n])
+    actuate_rhs(y, system[3], w, out)
     rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
 
 

@@ -26,7 +26,7 @@ import numpy as np
 from .._jit import njit
 from ..integrate.plugins import register_system
 from ..models.halfcar import rhs_actuated
-from .common import (C_ACTIVE, C_OWN, N_CL_OUTPUTS, W_AUX, W_DA, W_T1, W_U, W_UC, actuate, cl_outputs, forces_for,
+from .common import (C_ACTIVE, C_OWN, N_CL_OUTPUTS, W_AUX, W_DA, W_T1, W_U, W_UC, actuate, actuate_rhs, cl_outputs, forces_for,
                      nominal_accel)
 
 __all__ = ["target_orbit"]
@@ -101,8 +101,7 @@ def _law(t, y, system, w):
 def _rhs(t, y, system, out):
     w = system[5]
     _law(t, y, system, w)
-    n = y.shape[0]
-    actuate(y, system[3], w, out[n - 2:n])
+    actuate_rhs(y, system[3], w, out)
     rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
 
 

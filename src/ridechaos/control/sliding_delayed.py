@@ -47,7 +47,7 @@ from ..integrate.plugins import register_system
 from ..models.halfcar import P_J, P_LF, P_LR, P_MB, rhs_actuated
 from . import fuzzy
 from .common import (C_ACTIVE, C_OWN, C_TAU, N_CL_OUTPUTS, W_AUX, W_DA, W_DZ, W_FZ, W_T1, W_T2, W_U, W_UC, W_YD,
-                     actuate, cl_outputs, forces_for, nominal_accel)
+                     actuate, actuate_rhs, cl_outputs, forces_for, nominal_accel)
 from .history import hist_aux_eval, hist_eval
 
 #: Internal states: the error integrals e^_1 (heave, pitch) and the dS/dt filter states (heave, pitch).
@@ -131,8 +131,7 @@ def _law(t, y, system, dz):
 def closed_loop_rhs(t, y, system, out):
     w = system[5]
     _law(t, y, system, out[8:12])
-    n = y.shape[0]
-    actuate(y, system[3], w, out[n - 2:n])
+    actuate_rhs(y, system[3], w, out)
     rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
 
 
