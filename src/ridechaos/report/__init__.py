@@ -2,8 +2,10 @@
 
 Stages so far: Table 2 (modes), a default simulation, the up/down sweep of
 Figure 2 with its jumps, the largest Lyapunov exponent (two methods), a
-Poincaré section at a chaotic frequency, and chaos control there by the four
-controllers (the paper's Figures 4-6 and a metrics table).  Each later
+Poincaré section at a chaotic frequency, chaos control there by the four
+controllers (the paper's Figures 4-6 and a metrics table), and the closed-loop
+stability and robustness (design eigenvalues beside the paper's, Floquet
+multipliers, +8 % mass, the full car, a short Monte Carlo).  Each later
 capability adds its stage.
 """
 
@@ -23,6 +25,9 @@ SIMULATION_PERIODS = 200
 CHAOTIC_FREQUENCY_HZ = 4.2
 #: The controllers compared in the control stage.
 CONTROL_COMPARISON = ("passive", "pyragas", "sliding-delayed", "fuzzy-sliding-delayed")
+#: The controllers of the robustness stage and its Monte Carlo size (``ridechaos robustness`` runs 200).
+ROBUSTNESS_CONTROLLERS = ("pyragas", "fuzzy-sliding-delayed")
+ROBUSTNESS_SAMPLES = 10
 
 
 def reproduce(cfg: Config, out: str | Path, *, log: Callable[[str], None] = print) -> dict:
@@ -37,7 +42,7 @@ def reproduce(cfg: Config, out: str | Path, *, log: Callable[[str], None] = prin
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    stages = 6
+    stages = 7
     log(f"[1/{stages}] modal analysis (Table 2)")
     m = modes(cfg)
     write_netcdf(m.to_dataset(), out / "modes.nc")
@@ -89,6 +94,7 @@ def reproduce(cfg: Config, out: str | Path, *, log: Callable[[str], None] = prin
         plot_control_comparison(runs, out / "control" / "figures_4_6.png")
         summary["control"] = {r.controller: r.metrics for r in runs}
         ok = ok and all(r.success for r in runs)
+        summary["stability_robustness"] = _stability_robustness(chaos_cfg, log, stages)
     summary["success"] = bool(ok)
     with atomic_path(out / "summary.json") as tmp:
         tmp.write_text(json.dumps(summary, indent=2, default=float, allow_nan=True))
@@ -96,3 +102,32 @@ def reproduce(cfg: Config, out: str | Path, *, log: Callable[[str], None] = prin
         tmp.write_text(cfg.to_toml())
     log(f"wrote {out}/")
     return summary
+
+
+def _stability_robustness(cfg: Config, log: Callable[[str], None], stages: int) -> dict:
+    """Stage 7: the sliding design's error eigenvalues beside the paper's, the Pyragas orbit's Floquet
+    multipliers, and per controller the +8 % mass test, the full car at a 0.1 rad track phase and a short
+    Monte Carlo (+-10 %)."""
+    from ..control.floquet import controlled_floquet
+    from ..control.robustness import robustness
+    from ..control.sliding_delayed import PAPER_EIGENVALUES, error_eigenvalues
+
+    log(f"[7/{stages}] closed-loop stability and robustness at f = {cfg.road.frequency:g} Hz")
+    eig = error_eigenvalues(cfg)
+    fl = controlled_floquet(cfg, "pyragas")
+    log("      sliding error eigenvalues " + ", ".join(f"{z.real:.3g}{z.imag:+.3g}j" for z in eig["heave"] + eig["pitch"])
+        + " (paper: " + ", ".join(f"{complex(z).real:.3g}{complex(z).imag:+.3g}j" for z in PAPER_EIGENVALUES) + ")")
+    log(f"      Pyragas orbit: max |Floquet multiplier| {fl.max_abs:.4f} ({'stable' if fl.stable else 'UNSTABLE'})")
+    out = {"sliding_error_eigenvalues": {k: [[z.real, z.imag] for z in v] for k, v in eig.items()},
+           "paper_eigenvalues": [[complex(z).real, complex(z).imag] for z in PAPER_EIGENVALUES],
+           "pyragas_floquet": fl.summary(), "robustness": {}}
+    rcfg = cfg.replace({"robustness.fullcar_phases": "0.1"})
+    for name in ROBUSTNESS_CONTROLLERS:
+        res = robustness(rcfg, name, samples=ROBUSTNESS_SAMPLES)
+        s = res.summary()
+        s.pop("cases")
+        out["robustness"][name] = s
+        full = s["fullcar"][0] if s["fullcar"] else {}
+        log(f"      {name:<22} mass x{res.mass_factor:g}: {res.mass['success']!s:<5} full car 0.1 rad: "
+            f"{full.get('success')!s:<5} Monte Carlo ({ROBUSTNESS_SAMPLES}): {s['success_rate']:.0%}")
+    return out
