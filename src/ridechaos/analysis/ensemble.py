@@ -1,0 +1,117 @@
+"""Batched ensembles: N independent configurations integrated in one compiled call, parallel over cores.
+
+Every member is the passive half car on a periodic road (any set of config keys varied: road
+frequency and amplitude, vehicle parameters, ...), run for the same number of forcing periods with
+``solver.steps_per_period`` RK4 steps each, from rest.  The members' packed parameters and roads are
+stacked into arrays and one ``numba.prange`` loop runs the ordinary stepping kernel
+(:func:`ridechaos.integrate.rk.fixed_kernel`) on each row with its own recorder: the stroboscopic
+samples and the max |.| / RMS over the last quarter (the window of :func:`ridechaos.simulation.simulate`).
+No Python runs per step; per member only the packing (static equilibrium, road) before the call.
+A member gives exactly the numbers :func:`~ridechaos.simulation.simulate` gives for its configuration
+(the same kernel; tests/test_ensemble.py), whatever the thread count.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import prange
+
+from .._jit import njit
+from ..config import Config, ConfigError
+from ..integrate.observers import (F_NEXT, F_STROBE_T, F_STROBE_T0, F_WIN_T0, F_WIN_T1, Recorder)
+from ..integrate.rk import _message, fixed_kernel
+from ..integrate.tableau import RK4
+
+__all__ = ["EnsembleResult", "ensemble", "grid_updates"]
+
+
+@njit(parallel=True, cache=True)
+def _ensemble_kernel(tag, P, RP, otag, IP, FP, A, b, c, Pm, Y, H, nsteps, WORK, CODES):
+    for i in prange(P.shape[0]):
+        system = (tag, P[i], RP[i])
+        ostate = (otag, IP[i], FP[i])
+        code, steps, t_end = fixed_kernel(system, ostate, A, b, c, Pm, Y[i], 0.0, H[i], nsteps, WORK[i])
+        CODES[i] = code
+
+
+def grid_updates(axes: dict[str, np.ndarray]) -> list[dict]:
+    """The Cartesian product of ``{key: values}`` as a list of config updates (last key fastest)."""
+    keys = list(axes)
+    return [dict(zip(keys, map(float, vals))) for vals in itertools.product(*(np.asarray(axes[k]) for k in keys))]
+
+
+@dataclass
+class EnsembleResult:
+    """Per member: status code and message, stroboscopic samples (N, periods + 1, 8), and max |.| and RMS
+    over the last quarter (N, 8 states + 8 outputs, in :attr:`names` order)."""
+
+    updates: list
+    codes: np.ndarray
+    strobe: np.ndarray
+    max_abs: np.ndarray
+    rms: np.ndarray
+    names: tuple
+    periods: int
+
+    @property
+    def success(self) -> np.ndarray:
+        return self.codes == 0
+
+    def messages(self) -> list[str]:
+        return [_message(int(c)) for c in self.codes]
+
+
+def ensemble(config: Config, updates: list[dict], *, periods: int = 100) -> EnsembleResult:
+    """Integrate ``config.replace(u)`` for every u in ``updates`` (``periods`` forcing periods from rest)."""
+    from ..models.halfcar import PASSIVE, HalfCar
+
+    if config.solver.method != "rk4":
+        raise ConfigError("solver.method: ensembles run the fixed-step rk4 kernel")
+    if periods < 1:
+        raise ConfigError(f"--periods: must be >= 1, got {periods}")
+    models = [HalfCar.from_config(config.replace(u)) for u in updates]
+    if not models:
+        raise ConfigError("the ensemble is empty")
+    rps = [m.road.rp for m in models]
+    if any(m.road.period is None for m in models) or any(not isinstance(r, np.ndarray) for r in rps) \
+            or len({r.shape for r in rps}) != 1:
+        raise ConfigError("road.kind: ensembles need a periodic road of one kind (sine or wavelength)")
+    N = len(models)
+    spp = config.solver.steps_per_period
+    T = np.array([m.road.period for m in models])
+    H = T / spp
+    nsteps = periods * spp
+    n_mon = len(models[0].output_names)
+    template = Recorder(n_states=8, n_monitor=n_mon, strobe_t0=0.0, strobe_period=1.0, strobe_count=periods + 1,
+                        window=(0.0, 1.0), bound=config.solver.divergence_bound)
+    IP = np.tile(template.ip, (N, 1))
+    FP = np.tile(template.fp, (N, 1))
+    duration = nsteps * H
+    FP[:, F_STROBE_T0] = 0.0
+    FP[:, F_STROBE_T] = T
+    FP[:, F_WIN_T0] = 0.75 * duration  # simulate's default window: the last quarter
+    FP[:, F_WIN_T1] = duration
+    FP[:, F_NEXT] = 0.0
+    P = np.ascontiguousarray(np.stack([m.p for m in models]))
+    RP = np.ascontiguousarray(np.stack(rps))
+    Y = np.zeros((N, 8))
+    WORK = np.empty((N, RK4.stages + 5, 8))
+    CODES = np.zeros(N, dtype=np.int64)
+    _ensemble_kernel(PASSIVE.tag, P, RP, template.state[0], IP, FP, RK4.A, RK4.b, RK4.c, RK4.P, Y, H, nsteps, WORK,
+                     CODES)
+    strobe = np.full((N, periods + 1, 8), np.nan)
+    mx = np.full((N, 8 + n_mon), np.nan)
+    rms = np.full_like(mx, np.nan)
+    for i in range(N):  # read back (views into each member's buffer)
+        template.ip, template.fp = IP[i], FP[i]
+        ts, ys = template.strobe()
+        strobe[i, :ys.shape[0]] = ys
+        st = template.window_stats()
+        if st["time"] > 0:
+            mx[i], rms[i] = st["max_abs"], st["rms"]
+    return EnsembleResult(list(updates), CODES, strobe, mx, rms, models[0].state_names + models[0].output_names,
+                          periods)

@@ -1,0 +1,51 @@
+"""Batched ensembles: one compiled parallel call gives exactly the serial runs' numbers."""
+
+import numpy as np
+import pytest
+
+import ridechaos as rc
+from ridechaos.analysis.ensemble import ensemble, grid_updates
+from ridechaos.simulation import simulate
+
+
+def test_grid_updates_is_the_cartesian_product():
+    u = grid_updates({"road.frequency": [1.0, 2.0], "road.amplitude": [0.01, 0.02, 0.03]})
+    assert len(u) == 6 and u[0] == {"road.frequency": 1.0, "road.amplitude": 0.01}
+    assert u[5] == {"road.frequency": 2.0, "road.amplitude": 0.03}
+
+
+def test_ensemble_members_equal_serial_simulations():
+    """Each member's stroboscopic samples and window max |x_b| equal simulate()'s for its configuration bit for
+    bit (the same kernel), including a chaotic member (4.2 Hz) and the lift-off of the large amplitudes."""
+    cfg = rc.default_config()
+    ups = grid_updates({"road.frequency": [1.5, 2.5, 4.2, 6.0], "road.amplitude": [0.02, 0.08]})
+    r = ensemble(cfg, ups, periods=40)
+    assert np.all(r.success) and r.strobe.shape == (8, 41, 8)
+    for i, u in enumerate(ups):
+        s = simulate(cfg.replace(u), periods=40, keep_trajectory=False)
+        assert np.array_equal(s.strobe_states, r.strobe[i])
+        assert s.max_abs["x_b"] == r.max_abs[i, 0] and s.rms["theta"] == r.rms[i, 1]
+
+
+def test_ensemble_bad_input():
+    cfg = rc.default_config()
+    with pytest.raises(rc.ConfigError, match="road.kind"):
+        ensemble(cfg.replace({"road.kind": "bump"}), [{}])
+    with pytest.raises(rc.ConfigError, match="periods"):
+        ensemble(cfg, [{}], periods=0)
+
+
+def test_ensemble_is_independent_of_the_thread_count():
+    import numba
+
+    cfg = rc.default_config()
+    ups = grid_updates({"road.frequency": np.linspace(3.5, 4.6, 6)})
+    old = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        a = ensemble(cfg, ups, periods=30)
+        numba.set_num_threads(max(2, old))
+        b = ensemble(cfg, ups, periods=30)
+    finally:
+        numba.set_num_threads(old)
+    assert np.array_equal(a.strobe, b.strobe) and np.array_equal(a.max_abs, b.max_abs)
