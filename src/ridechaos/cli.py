@@ -791,6 +791,71 @@ def stability_cmd(
                        f"(uncontrolled max |mu| = {g['upo_max_abs_multiplier']:.4f})")
 
 
+@app.command("map")
+def map_cmd(
+    x: str = typer.Option(..., "--x", help="x axis: section.key=START:STOP:COUNT (or a comma list)."),
+    y: str = typer.Option(..., "--y", help="y axis: section.key=START:STOP:COUNT (or a comma list)."),
+    quantity: str = typer.Option("regime,max_abs_x_b", "--quantity", help="Comma-separated: regime, period, "
+                                 "max_abs_x_b, max_abs_theta."),
+    store: Path = typer.Option(..., "--store", help="Zarr store (a folder); an existing one is resumed."),
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    periods: int = typer.Option(200, "--periods", help="Forcing periods kept after the transient."),
+    transient: int = typer.Option(200, "--transient", help="Forcing periods discarded first."),
+    chunk: int = typer.Option(16, "--chunk", help="Chunk side (points): one batched task and one store region."),
+    plot: Optional[Path] = PlotOpt,
+    json_: bool = JsonOpt,
+) -> None:
+    """A map over two config keys (passive car): each chunk of the grid is one batched, all-core ensemble and
+    one region of the Zarr store; rerunning with the same store computes only the missing chunks.
+
+    Example: ridechaos map --x road.frequency=1:6:200 --y road.amplitude=0.01:0.1:100 --quantity regime,max_abs_x_b
+             --store map.zarr --plot map.png --json
+    """
+    import warnings
+
+    import numpy as np
+
+    from .analysis.classify import LABELS
+    from .analysis.maps import parameter_map, parse_axis
+
+    cfg = _load(config, set_)
+    ax, ay = parse_axis(x, "--x"), parse_axis(y, "--y")
+    if ax.key == ay.key:
+        raise ConfigError("--y: the two axes must vary different keys")
+    qs = tuple(q.strip() for q in quantity.split(",") if q.strip())
+    from .analysis.maps import QUANTITIES
+
+    for q in qs or ("",):
+        if q not in QUANTITIES:
+            raise ConfigError(f"--quantity: {q!r} is not one of {', '.join(QUANTITIES)}")
+    if chunk < 1:
+        raise ConfigError(f"--chunk: must be >= 1, got {chunk}")
+    if periods < 16 or transient < 0:
+        raise ConfigError("--periods/--transient: need periods >= 16 and transient >= 0")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
+        with _Progress(f"map {ay.values.size} x {ax.values.size}") as bar:
+            ds = parameter_map(cfg, ax, ay, quantities=qs, store=store, chunk=chunk, periods=periods,
+                               transient=transient, progress=bar)
+    _info(f"wrote {store}")
+    if plot is not None:
+        from .plots import plot_map
+
+        plot_map(ds, plot)
+        _info(f"wrote {plot}")
+    summary = {"store": str(store), "shape": [int(ay.values.size), int(ax.values.size)], "x_key": ax.key,
+               "y_key": ay.key, "done_fraction": float(ds["done"].values.mean())}
+    if "regime" in qs:
+        codes, counts = np.unique(ds["regime"].values, return_counts=True)
+        summary["regime_counts"] = {LABELS[int(c)]: int(n) for c, n in zip(codes, counts) if c >= 0}
+    if json_:
+        _json_out(_finite(summary))
+    else:
+        typer.echo(f"map {summary['shape'][0]} x {summary['shape'][1]} in {store}: "
+                   + ", ".join(f"{k} {v}" for k, v in summary.get("regime_counts", {}).items()))
+
+
 @app.command("robustness")
 def robustness_cmd(
     config: Optional[Path] = ConfigOpt,

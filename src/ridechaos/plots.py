@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .io import atomic_path
 
-__all__ = ["plot_branch", "plot_control", "plot_control_comparison", "plot_delay_map", "plot_gain_map", "plot_bifurcation", "plot_lyapunov", "plot_poincare", "plot_simulation", "plot_spectrum", "plot_sweep", "save_figure"]
+__all__ = ["plot_branch", "plot_control", "plot_control_comparison", "plot_delay_map", "plot_gain_map", "plot_map", "plot_bifurcation", "plot_lyapunov", "plot_poincare", "plot_simulation", "plot_spectrum", "plot_sweep", "save_figure"]
 
 _STYLE = {"font.size": 9, "axes.grid": True, "grid.alpha": 0.3, "figure.dpi": 120, "savefig.bbox": "tight"}
 
@@ -323,6 +323,43 @@ def plot_delay_map(ds, path: str | os.PathLike) -> Path:
     ax.set_xlabel("pitch rate gain k_v,p [N m s/rad]")
     ax.set_ylabel("delay tau / T [-]")
     ax.set_title(f"Pyragas, {float(ds.attrs.get('road_frequency_hz', np.nan)):g} Hz")
+    save_figure(fig, path)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_map(ds, path: str | os.PathLike) -> Path:
+    """One panel per quantity of a parameter map: the regime as a categorical map with a legend, the others
+    as colour maps with their units."""
+    import numpy as np
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.patches import Patch
+
+    from .analysis.classify import LABELS
+
+    plt = _pyplot()
+    qs = [q for q in ds.attrs.get("quantities", "").split(",") if q]
+    fig, axes = plt.subplots(1, len(qs), figsize=(5.2 * len(qs), 4.2), squeeze=False)
+    x, y = ds["x"].values, ds["y"].values
+    xl = f"{ds['x'].attrs.get('key', 'x')} [{ds['x'].attrs.get('units', '')}]"
+    yl = f"{ds['y'].attrs.get('key', 'y')} [{ds['y'].attrs.get('units', '')}]"
+    for ax, q in zip(axes[0], qs):
+        v = ds[q].values
+        if q == "regime":
+            colours = plt.cm.tab20(np.linspace(0, 1, len(LABELS)))
+            cmap = ListedColormap(colours)
+            norm = BoundaryNorm(np.arange(-0.5, len(LABELS) + 0.5), cmap.N)
+            m = np.where(v >= 0, v, np.nan).astype(float)
+            ax.pcolormesh(x, y, m, cmap=cmap, norm=norm, shading="nearest")
+            present = sorted({int(c) for c in v.ravel() if c >= 0})
+            ax.legend(handles=[Patch(color=colours[c], label=LABELS[c]) for c in present], fontsize=7,
+                      loc="upper right", framealpha=0.8)
+        else:
+            pc = ax.pcolormesh(x, y, v, shading="nearest", cmap="viridis")
+            fig.colorbar(pc, ax=ax, label=f"{q} [{ds[q].attrs.get('units', '-')}]")
+        ax.set_title(q)
+        ax.set_xlabel(xl)
+        ax.set_ylabel(yl)
     save_figure(fig, path)
     plt.close(fig)
     return Path(path)

@@ -1,0 +1,96 @@
+"""Parameter maps: chunks of batched ensembles in a resumable Zarr store."""
+
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import ridechaos as rc
+from ridechaos.analysis.classify import LABELS
+from ridechaos.analysis.ensemble import ensemble
+from ridechaos.analysis.maps import parameter_map, parse_axis
+from ridechaos.cli import main
+
+pytestmark = pytest.mark.filterwarnings("ignore:Consolidated metadata")
+
+X = "road.frequency=3.5:4.6:4"
+Y = "road.amplitude=0.05:0.08:3"
+
+
+def _map(store, **kw):
+    return parameter_map(rc.default_config(), parse_axis(X, "--x"), parse_axis(Y, "--y"),
+                         quantities=("regime", "max_abs_x_b", "period"), store=store, chunk=2, periods=40,
+                         transient=20, **kw)
+
+
+def test_map_values_are_the_ensembles():
+    """Every point's max |x_b| is the ensemble member's (the same kernel), the regimes are valid codes and the
+    store records its axes."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        ds = _map(f"{d}/m.zarr")
+        x, y = parse_axis(X, "--x").values, parse_axis(Y, "--y").values
+        ups = [{"road.amplitude": float(a), "road.frequency": float(f)} for a in y for f in x]
+        ref = ensemble(rc.default_config(), ups, periods=60)
+        assert np.array_equal(ds["max_abs_x_b"].values.ravel(), ref.max_abs[:, 0])
+        assert ds["done"].values.all()
+        assert set(np.unique(ds["regime"].values)) <= set(range(len(LABELS)))
+        assert ds["x"].attrs["key"] == "road.frequency" and ds["y"].attrs["units"] == "m"
+
+
+def test_interrupted_map_resumes_to_the_same_store(tmp_path):
+    """A run stopped after 2 of 6 chunks, then rerun on the same store, equals an uninterrupted one value for
+    value; a different map refuses the store."""
+    a = _map(tmp_path / "a.zarr")
+    part = _map(tmp_path / "b.zarr", max_chunks=2)
+    assert 0 < part["done"].values.mean() < 1
+    b = _map(tmp_path / "b.zarr")
+    for v in ("regime", "max_abs_x_b", "period", "done"):
+        assert np.array_equal(a[v].values, b[v].values, equal_nan=True)
+    with pytest.raises(rc.ConfigError, match="--store"):
+        parameter_map(rc.default_config(), parse_axis(X, "--x"), parse_axis("road.amplitude=0.05:0.08:4", "--y"),
+                      quantities=("regime", "max_abs_x_b", "period"), store=tmp_path / "a.zarr", chunk=2,
+                      periods=40, transient=20)
+
+
+def test_cli_map_bad_input(tmp_path, capsys):
+    assert main(["map", "--x", "road.frequency=1:6", "--y", Y, "--store", str(tmp_path / "m.zarr")]) == 2
+    assert main(["map", "--x", "road.nope=1:6:3", "--y", Y, "--store", str(tmp_path / "m.zarr")]) == 2
+    assert main(["map", "--x", X, "--y", Y, "--quantity", "lle2", "--store", str(tmp_path / "m.zarr")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and "--x" in err[0] and "--x" in err[1] and "--quantity" in err[2]
+
+
+@pytest.mark.slow
+def test_killed_map_resumes_to_the_same_store(tmp_path):
+    """Kill a `ridechaos map` subprocess once some chunks are stored, rerun it: the store equals one computed
+    without interruption."""
+    import xarray as xr
+
+    args = ["--x", "road.frequency=3.5:4.6:16", "--y", "road.amplitude=0.05:0.08:16", "--quantity",
+            "regime,max_abs_x_b", "--chunk", "2", "--periods", "300", "--transient", "100", "-q"]
+    assert main(["map", *args, "--store", str(tmp_path / "ref.zarr")]) == 0
+    store = tmp_path / "killed.zarr"
+    cmd = [sys.executable, "-m", "ridechaos.cli", "map", *args, "--store", str(store)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    killed = False
+    while time.time() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+        try:
+            done = xr.open_zarr(store)["done"].values.mean()
+        except Exception:
+            continue
+        if 0 < done < 1:
+            proc.kill()
+            killed = True
+            break
+    proc.wait()
+    assert main(["map", *args, "--store", str(store)]) == 0
+    ref, got = xr.open_zarr(tmp_path / "ref.zarr"), xr.open_zarr(store)
+    for v in ("regime", "max_abs_x_b", "done"):
+        assert np.array_equal(ref[v].values, got[v].values, equal_nan=True)
+    assert killed, "the map finished before it could be killed: enlarge the grid"
