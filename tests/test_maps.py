@@ -60,8 +60,10 @@ def test_cli_map_bad_input(tmp_path, capsys):
     assert main(["map", "--x", "road.frequency=1:6", "--y", Y, "--store", str(tmp_path / "m.zarr")]) == 2
     assert main(["map", "--x", "road.nope=1:6:3", "--y", Y, "--store", str(tmp_path / "m.zarr")]) == 2
     assert main(["map", "--x", X, "--y", Y, "--quantity", "lle2", "--store", str(tmp_path / "m.zarr")]) == 2
+    assert main(["map", "--x", X, "--y", Y, "--scheduler", "mpi", "--store", str(tmp_path / "m.zarr")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 3 and "--x" in err[0] and "--x" in err[1] and "--quantity" in err[2]
+    assert len(err) == 4 and "--x" in err[0] and "--x" in err[1] and "--quantity" in err[2]
+    assert "--scheduler" in err[3]
 
 
 @pytest.mark.slow
@@ -94,3 +96,15 @@ def test_killed_map_resumes_to_the_same_store(tmp_path):
     for v in ("regime", "max_abs_x_b", "done"):
         assert np.array_equal(ref[v].values, got[v].values, equal_nan=True)
     assert killed, "the map finished before it could be killed: enlarge the grid"
+
+
+def test_dask_local_cluster_equals_in_process(tmp_path):
+    """The map on a dask.distributed LocalCluster of 2 worker processes (each task one chunk, written by its
+    worker) equals the in-process map value for value."""
+    pytest.importorskip("dask.distributed")
+    a = _map(tmp_path / "local.zarr")
+    b = _map(tmp_path / "dask.zarr", scheduler="processes")
+    for v in ("regime", "max_abs_x_b", "period", "done"):
+        assert np.array_equal(a[v].values, b[v].values, equal_nan=True)
+    with pytest.raises(rc.ConfigError, match="--scheduler"):
+        _map(tmp_path / "x.zarr", scheduler="threads")

@@ -803,6 +803,8 @@ def map_cmd(
     periods: int = typer.Option(200, "--periods", help="Forcing periods kept after the transient."),
     transient: int = typer.Option(200, "--transient", help="Forcing periods discarded first."),
     chunk: int = typer.Option(16, "--chunk", help="Chunk side (points): one batched task and one store region."),
+    scheduler: str = typer.Option("local", "--scheduler", help="local (in-process, all cores) | processes (a local "
+                                  "dask.distributed cluster) | tcp://HOST:PORT (an existing dask scheduler)."),
     plot: Optional[Path] = PlotOpt,
     json_: bool = JsonOpt,
 ) -> None:
@@ -831,13 +833,15 @@ def map_cmd(
             raise ConfigError(f"--quantity: {q!r} is not one of {', '.join(QUANTITIES)}")
     if chunk < 1:
         raise ConfigError(f"--chunk: must be >= 1, got {chunk}")
+    if not (scheduler in ("local", "processes") or scheduler.startswith("tcp://")):
+        raise ConfigError(f"--scheduler: expected local, processes or tcp://HOST:PORT, got {scheduler!r}")
     if periods < 16 or transient < 0:
         raise ConfigError("--periods/--transient: need periods >= 16 and transient >= 0")
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
         with _Progress(f"map {ay.values.size} x {ax.values.size}") as bar:
             ds = parameter_map(cfg, ax, ay, quantities=qs, store=store, chunk=chunk, periods=periods,
-                               transient=transient, progress=bar)
+                               transient=transient, progress=bar, scheduler=scheduler)
     _info(f"wrote {store}")
     if plot is not None:
         from .plots import plot_map

@@ -112,9 +112,11 @@ def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient):
 
 def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime", "max_abs_x_b"),
                   store: str | Path, chunk: int = 16, periods: int = 100, transient: int = 100,
-                  progress=None, max_chunks: int | None = None):
-    """Compute (or resume) the map into the Zarr ``store``; returns the opened dataset.  ``max_chunks``
-    stops after that many computed chunks (an interruption, for tests)."""
+                  progress=None, max_chunks: int | None = None, scheduler: str | None = None):
+    """Compute (or resume) the map into the Zarr ``store``; returns the opened dataset.  ``scheduler``:
+    None / ``local`` (in-process, the ensembles use all cores), ``processes`` (a local dask.distributed
+    cluster) or ``tcp://HOST:PORT`` (an existing dask.distributed scheduler; the store must be reachable from
+    the workers).  ``max_chunks`` stops after that many computed chunks (an interruption, for tests)."""
     import xarray as xr
 
     for q in quantities:
@@ -146,24 +148,72 @@ def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime
     blocks = [(slice(j, min(j + chunk, ny)), slice(i, min(i + chunk, nx)))
               for j in range(0, ny, chunk) for i in range(0, nx, chunk)]
     todo = [b for b in blocks if not done[b].all()]
-    computed = 0
-    for k, (sy, sx) in enumerate(blocks):
-        if progress is not None:
-            progress(k, len(blocks))
-        if done[sy, sx].all():
-            continue
-        if max_chunks is not None and computed >= max_chunks:
-            break
-        yy, xx = np.meshgrid(y.values[sy], x.values[sx], indexing="ij")
-        ups = [{y.key: float(a), x.key: float(b)} for a, b in zip(yy.ravel(), xx.ravel())]
-        res = ensemble(config, ups, periods=transient + periods)
-        qs = _quantities(config, res, transient)
-        shape = yy.shape
-        region = xr.Dataset({q: (("y", "x"), qs[q].reshape(shape).astype(tmpl[q].dtype)) for q in quantities}
-                            | {"done": (("y", "x"), np.ones(shape, dtype=np.int8))})
-        region.to_zarr(store, region={"y": sy, "x": sx})
-        computed += 1
+    if max_chunks is not None:
+        todo = todo[:max_chunks]
+    args = (config.as_dict(), x.key, x.values, y.key, y.values, tuple(quantities), str(store), periods, transient)
+    n_done = len(blocks) - len(todo)
     if progress is not None:
-        progress(len(blocks), len(blocks))
-    del todo
+        progress(n_done, len(blocks))
+    if scheduler in (None, "local"):
+        for sy, sx in todo:
+            _compute_chunk(*args, sy, sx)
+            n_done += 1
+            if progress is not None:
+                progress(n_done, len(blocks))
+    else:
+        _run_distributed(scheduler, args, todo, progress, n_done, len(blocks))
     return xr.open_zarr(store)
+
+
+def _compute_chunk(values, xkey, xvals, ykey, yvals, quantities, store, periods, transient, sy, sx) -> None:
+    """One task: the chunk's ensemble and its region write (run in-process or on a dask worker)."""
+    import warnings
+
+    import xarray as xr
+
+    config = Config(values)
+    yy, xx = np.meshgrid(yvals[sy], xvals[sx], indexing="ij")
+    ups = [{ykey: float(a), xkey: float(b)} for a, b in zip(yy.ravel(), xx.ravel())]
+    res = ensemble(config, ups, periods=transient + periods)
+    qs = _quantities(config, res, transient)
+    dtype = {q: (np.int8 if q in ("period", "regime") else np.float64) for q in quantities}
+    region = xr.Dataset({q: (("y", "x"), qs[q].reshape(yy.shape).astype(dtype[q])) for q in quantities}
+                        | {"done": (("y", "x"), np.ones(yy.shape, dtype=np.int8))})
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
+        region.to_zarr(store, region={"y": sy, "x": sx})
+
+
+def _run_distributed(scheduler: str, args, todo, progress, n_done: int, total: int) -> None:
+    """Submit one task per chunk to a dask.distributed cluster: ``processes`` (a local cluster of worker
+    processes, one per core) or ``tcp://HOST:PORT`` (an existing scheduler).  Workers write their own regions;
+    the client only waits."""
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise ConfigError("--scheduler: dask.distributed is not installed") from None
+    cluster = None
+    if scheduler == "processes":
+        import os
+
+        cluster = LocalCluster(n_workers=os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    elif scheduler.startswith("tcp://"):
+        try:
+            client = Client(scheduler, timeout=10)
+        except (OSError, TimeoutError) as exc:
+            raise ConfigError(f"--scheduler: cannot reach {scheduler} ({exc})") from None
+    else:
+        raise ConfigError(f"--scheduler: expected local, processes or tcp://HOST:PORT, got {scheduler!r}")
+    try:
+        futures = [client.submit(_compute_chunk, *args, sy, sx, pure=False) for sy, sx in todo]
+        for fut in as_completed(futures):
+            fut.result()
+            n_done += 1
+            if progress is not None:
+                progress(n_done, total)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
