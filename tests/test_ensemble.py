@@ -49,3 +49,21 @@ def test_ensemble_is_independent_of_the_thread_count():
     finally:
         numba.set_num_threads(old)
     assert np.array_equal(a.strobe, b.strobe) and np.array_equal(a.max_abs, b.max_abs)
+
+
+def test_ensemble_largest_exponent_equals_the_serial_two_trajectory_method():
+    """lle_periods: each member continued with its twin (1e-8, rescaled every period) gives exactly
+    lyapunov_two_trajectory's estimate for its configuration (same direction, same kernel)."""
+    from ridechaos.analysis.lyapunov import lyapunov_two_trajectory
+    from ridechaos.models.halfcar import HalfCar
+
+    cfg = rc.default_config()
+    ups = [{"road.frequency": 1.5}, {"road.frequency": 4.2}]
+    r = ensemble(cfg, ups, periods=100, lle_periods=100)
+    for i, u in enumerate(ups):
+        m = HalfCar.from_config(cfg.replace(u))
+        h = m.road.period / cfg.solver.steps_per_period
+        ref = lyapunov_two_trajectory(m.system, np.zeros(8), h=h, n_steps=100 * 400, renorm_steps=400,
+                                      transient_steps=100 * 400, bound=cfg.solver.divergence_bound)
+        assert r.lle[i] == pytest.approx(ref.exponents[0], rel=1e-12, abs=1e-15)
+    assert r.lle[1] > 0  # 4.2 Hz: chaotic

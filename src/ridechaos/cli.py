@@ -796,7 +796,7 @@ def map_cmd(
     x: str = typer.Option(..., "--x", help="x axis: section.key=START:STOP:COUNT (or a comma list)."),
     y: str = typer.Option(..., "--y", help="y axis: section.key=START:STOP:COUNT (or a comma list)."),
     quantity: str = typer.Option("regime,max_abs_x_b", "--quantity", help="Comma-separated: regime, period, "
-                                 "max_abs_x_b, max_abs_theta."),
+                                 "max_abs_x_b, max_abs_theta, lle (the largest exponent: twice the time)."),
     store: Path = typer.Option(..., "--store", help="Zarr store (a folder); an existing one is resumed."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,

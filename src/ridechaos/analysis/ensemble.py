@@ -38,6 +38,39 @@ def _ensemble_kernel(tag, P, RP, otag, IP, FP, A, b, c, Pm, Y, H, nsteps, WORK, 
         CODES[i] = code
 
 
+@njit(parallel=True, cache=True)
+def _pair_kernel(ptag, btag, P, RP, rtag, IPR, FPR, A, b, c, Pm, Y2, H, T0, nsteps, WORK, CODES):
+    for i in prange(P.shape[0]):
+        system = (ptag, (btag, P[i], RP[i]))
+        ostate = (rtag, IPR[i], FPR[i])
+        code, steps, t_end = fixed_kernel(system, ostate, A, b, c, Pm, Y2[i], T0[i], H[i], nsteps, WORK[i])
+        CODES[i] = code
+
+
+def _pair_lle(tag, P, RP, Y, H, t0, spp: int, periods: int, bound: float, seed: int = 0) -> np.ndarray:
+    """Largest exponent [1/s] per member: the two-trajectory method of
+    :func:`ridechaos.analysis.lyapunov.lyapunov_two_trajectory` (twin at 1e-8, rescaled every period) from
+    the states Y at times t0, over ``periods`` periods, all members in one parallel call.  NaN if a pair failed."""
+    from .lyapunov import MODE_PAIR, PAIR, PAIR_SEPARATION, Q_CAP, Q_COUNT, Q_EVERY, Q_ISIZE, Q_K, Q_MODE, Q_N, RENORM
+
+    N = P.shape[0]
+    d = np.random.default_rng(seed).normal(size=8)
+    d *= PAIR_SEPARATION / np.linalg.norm(d)
+    Y2 = np.ascontiguousarray(np.concatenate([Y, Y + d], axis=1))
+    cap = periods
+    IPR = np.zeros((N, Q_ISIZE), dtype=np.int64)
+    IPR[:, [Q_N, Q_K, Q_EVERY, Q_CAP, Q_MODE]] = 8, 1, spp, cap, MODE_PAIR
+    FPR = np.zeros((N, 1 + 2 * cap))
+    FPR[:, 0] = bound
+    codes = np.zeros(N, dtype=np.int64)
+    _pair_kernel(PAIR.tag, tag, P, RP, RENORM.tag, IPR, FPR, RK4.A, RK4.b, RK4.c, RK4.P, Y2, H, t0, periods * spp,
+                 np.empty((N, RK4.stages + 5, 16)), codes)
+    counts = IPR[:, Q_COUNT]
+    logs = FPR[:, 1:1 + cap]
+    ok = (codes == 0) & (counts == cap)
+    return np.where(ok, logs.sum(axis=1) / (periods * spp * H), np.nan)
+
+
 def grid_updates(axes: dict[str, np.ndarray]) -> list[dict]:
     """The Cartesian product of ``{key: values}`` as a list of config updates (last key fastest)."""
     keys = list(axes)
@@ -56,6 +89,7 @@ class EnsembleResult:
     rms: np.ndarray
     names: tuple
     periods: int
+    lle: np.ndarray | None = None
 
     @property
     def success(self) -> np.ndarray:
@@ -65,8 +99,10 @@ class EnsembleResult:
         return [_message(int(c)) for c in self.codes]
 
 
-def ensemble(config: Config, updates: list[dict], *, periods: int = 100) -> EnsembleResult:
-    """Integrate ``config.replace(u)`` for every u in ``updates`` (``periods`` forcing periods from rest)."""
+def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_periods: int = 0) -> EnsembleResult:
+    """Integrate ``config.replace(u)`` for every u in ``updates`` (``periods`` forcing periods from rest);
+    ``lle_periods`` > 0 then continues each member with its twin for that many periods and estimates its
+    largest Lyapunov exponent [1/s] (:attr:`EnsembleResult.lle`)."""
     from ..models.halfcar import PASSIVE, HalfCar
 
     if config.solver.method != "rk4":
@@ -113,5 +149,9 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100) -> Ense
         st = template.window_stats()
         if st["time"] > 0:
             mx[i], rms[i] = st["max_abs"], st["rms"]
+    lle = None
+    if lle_periods > 0:
+        lle = _pair_lle(PASSIVE.tag, P, RP, Y, H, nsteps * H, spp, int(lle_periods), config.solver.divergence_bound)
+        lle[CODES != 0] = np.nan
     return EnsembleResult(list(updates), CODES, strobe, mx, rms, models[0].state_names + models[0].output_names,
-                          periods)
+                          periods, lle)

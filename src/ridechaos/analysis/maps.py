@@ -7,7 +7,8 @@ every member is deterministic, an interrupted and resumed map equals an uninterr
 The store records the configuration digest, the axes and the quantities, and refuses to resume a
 different map.
 
-Quantities: ``max_abs_x_b`` [m], ``max_abs_theta`` [rad] (over the last quarter of the run),
+Quantities: ``max_abs_x_b`` [m], ``max_abs_theta`` [rad] (over the last quarter of the run), ``lle``
+[1/s] (the largest Lyapunov exponent, two-trajectory method, over ``periods`` more periods with the twin),
 ``period`` (stroboscopic period 1-8, 0 when none), ``regime`` (the code of
 :data:`ridechaos.analysis.classify.LABELS`: the stroboscopic samples after the transient, classified by
 period and the 0-1 test; ``non-physical`` beyond the [validity] limits, ``diverged`` for failed runs).
@@ -27,7 +28,7 @@ from .ensemble import ensemble
 
 __all__ = ["QUANTITIES", "MapAxis", "parse_axis", "parameter_map"]
 
-QUANTITIES = ("max_abs_x_b", "max_abs_theta", "period", "regime")
+QUANTITIES = ("max_abs_x_b", "max_abs_theta", "period", "regime", "lle")
 _KEYS = {k.dotted: k for k in SCHEMA}
 
 
@@ -66,7 +67,8 @@ def parse_axis(text: str, what: str) -> MapAxis:
 def _quantities(config: Config, res, transient: int) -> dict[str, np.ndarray]:
     n = len(res.updates)
     out = {"max_abs_x_b": res.max_abs[:, 0].copy(), "max_abs_theta": res.max_abs[:, 1].copy(),
-           "period": np.zeros(n, dtype=np.int8), "regime": np.zeros(n, dtype=np.int8)}
+           "period": np.zeros(n, dtype=np.int8), "regime": np.zeros(n, dtype=np.int8),
+           "lle": res.lle.copy() if res.lle is not None else np.full(n, np.nan)}
     names = res.names
     i_sf, i_sr = names.index("suspension_deflection_f"), names.index("suspension_deflection_r")
     v = config.validity
@@ -101,7 +103,8 @@ def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient):
                 attrs.update(flag_values=list(range(len(LABELS))), flag_meanings=" ".join(LABELS))
             data[q] = (("y", "x"), np.full(shape, -1, dtype=np.int8), attrs)
         else:
-            data[q] = (("y", "x"), np.full(shape, np.nan), {"units": "rad" if "theta" in q else "m"})
+            data[q] = (("y", "x"), np.full(shape, np.nan),
+                       {"units": "1/s" if q == "lle" else ("rad" if "theta" in q else "m")})
     data["done"] = (("y", "x"), np.zeros(shape, dtype=np.int8), {"long_name": "point computed (1)"})
     return xr.Dataset(data, coords={"x": ("x", x.values, {"key": x.key, "units": x.units}),
                                     "y": ("y", y.values, {"key": y.key, "units": y.units})},
@@ -174,7 +177,7 @@ def _compute_chunk(values, xkey, xvals, ykey, yvals, quantities, store, periods,
     config = Config(values)
     yy, xx = np.meshgrid(yvals[sy], xvals[sx], indexing="ij")
     ups = [{ykey: float(a), xkey: float(b)} for a, b in zip(yy.ravel(), xx.ravel())]
-    res = ensemble(config, ups, periods=transient + periods)
+    res = ensemble(config, ups, periods=transient + periods, lle_periods=periods if "lle" in quantities else 0)
     qs = _quantities(config, res, transient)
     dtype = {q: (np.int8 if q in ("period", "regime") else np.float64) for q in quantities}
     region = xr.Dataset({q: (("y", "x"), qs[q].reshape(yy.shape).astype(dtype[q])) for q in quantities}
