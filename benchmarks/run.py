@@ -1,0 +1,90 @@
+"""All benchmarks in one run, then one summary table of the ratios measured in that run.
+
+Runs, each as a subprocess writing JSON: bench_rk4.py (W1: one trajectory against the hand-written C loop
+and scipy), bench_analysis.py (W2: the up/down sweep against the C loop for the same steps; W5: the largest
+exponent against a plain run), bench_ensemble.py (W3: 1024 members, all cores), bench_control.py (W4: the
+delay loop against the ODE kernel and jitcdde).  Peers not yet here: C with OpenMP for W3, jitcode, jax.
+
+Run: python benchmarks/run.py [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+
+def _run(script: str, out: Path, *extra: str) -> dict | None:
+    cmd = [sys.executable, str(HERE / script), "--json", str(out), *extra]
+    print(f"$ {' '.join(cmd[1:])}", flush=True)
+    r = subprocess.run(cmd, text=True)
+    if r.returncode != 0 or not out.exists():
+        print(f"  {script} failed (exit {r.returncode})")
+        return None
+    return json.loads(out.read_text())
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        rk4 = _run("bench_rk4.py", d / "rk4.json")
+        ana = _run("bench_analysis.py", d / "analysis.json")
+        ens = _run("bench_ensemble.py", d / "ensemble.json")
+        ctl = _run("bench_control.py", d / "control.json")
+    if rk4:
+        by = {r["name"]: r for r in rk4["results"]}
+        k = by.get("ridechaos kernel")
+        c = next((r for n, r in by.items() if n.startswith("C loop")), None)  # the reference C build
+        if k and c:
+            c = by.get("C loop (gcc -O3)", c)  # bench_rk4's reference build
+            rows.append(("W1 one trajectory (80k RK4 steps)", k["best_s"], "C loop (gcc -O3)", c["best_s"],
+                         ">= 0.80x C", k["speed_vs_c"] >= 0.8))
+            for n, r in by.items():
+                if n.startswith("C loop") and r is not c:
+                    rows.append(("W1 vs " + n, k["best_s"], n[:20], r["best_s"], "-", None))
+        for name, r in by.items():
+            if name.startswith("scipy") and k:
+                rows.append(("W1 vs " + name, k["best_s"], name, r["best_s"], "-", None))
+    if ana:
+        sw = ana.get("sweep_s", {}).get("best")
+        c = ana.get("c_loop_same_steps_s", {}).get("best")
+        if sw:
+            rows.append(("W2 up/down sweep (8.04 M steps)", sw, "C loop, same steps", c, "< 2.5 s", sw < 2.5))
+        lle, plain = ana.get("lle_s", {}).get("best"), ana.get("plain_run_s", {}).get("best")
+        if lle and plain:
+            rows.append(("W5 largest exponent, 200 periods", lle, "plain run", plain, "<= 3x plain", lle / plain <= 3))
+    if ens:
+        rate = ens["steps"] / ens["seconds"] / 1e6
+        rows.append((f"W3 ensemble 1024 x 100 periods ({rate:.1f} M steps/s)", ens["seconds"], "-", None,
+                     ">= 16 M steps/s", rate >= 16))
+    if ctl:
+        rows.append(("W4 Pyragas delay loop (80k steps)", ctl["pyragas_rk4_s"], "ODE kernel", ctl["passive_rk4_s"],
+                     "< 15 ms", ctl["pyragas_rk4_s"] < 0.015))
+        if "jitcdde_s" in ctl:
+            rows.append(("W4 vs jitcdde", ctl["pyragas_rk4_s"], "jitcdde", ctl["jitcdde_s"], "-", None))
+    print(f"\nridechaos benchmarks  {time.strftime('%Y-%m-%dT%H:%M:%S%z')}  (ratio = peer time / ridechaos time)")
+    print(f"  {'workload':<48} {'ridechaos':>11} {'peer':<20} {'peer time':>10} {'ratio':>7}  target")
+    for name, t, peer, tp, target, met in rows:
+        ratio = f"{tp / t:6.2f}x" if tp else "      -"
+        tps = f"{tp:9.4f}s" if tp else "         -"
+        verdict = "" if met is None else ("met" if met else "NOT met")
+        print(f"  {name:<48} {t:10.4f}s {peer:<20} {tps} {ratio}  {target} {verdict}")
+    if args.json:
+        args.json.write_text(json.dumps([dict(zip(("workload", "ridechaos_s", "peer", "peer_s", "target", "met"), r))
+                                         for r in rows], indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
