@@ -14,7 +14,6 @@ A member gives exactly the numbers :func:`~ridechaos.simulation.simulate` gives 
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass
 
 import numpy as np

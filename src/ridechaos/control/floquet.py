@@ -70,7 +70,7 @@ def segment_multipliers(system: tuple, H: tuple, y: np.ndarray, t0: float, h: fl
     segment's steps, ceil(tau / h) (default N: tau = the period)."""
     from scipy.sparse.linalg import LinearOperator, eigs
 
-    tb, yb, db, meta, hc, ab = H[0], H[1], H[2], H[3], H[4], H[5]
+    tb, yb, db, meta, ab = H[0], H[1], H[2], H[3], H[5]
     count = int(meta[M_COUNT])
     nbuf = int(meta[M_NBUF])
     Ns = N if n_seg is None else int(n_seg)
