@@ -5,6 +5,7 @@ import pytest
 
 import ridechaos as rc
 from ridechaos.analysis.ensemble import ensemble, grid_updates
+from ridechaos.config import ConfigError
 from ridechaos.simulation import simulate
 
 
@@ -67,3 +68,34 @@ def test_ensemble_largest_exponent_equals_the_serial_two_trajectory_method():
                                       transient_steps=100 * 400, bound=cfg.solver.divergence_bound)
         assert r.lle[i] == pytest.approx(ref.exponents[0], rel=1e-12, abs=1e-15)
     assert r.lle[1] > 0  # 4.2 Hz: chaotic
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["pyragas", "fuzzy-sliding-delayed"])
+def test_controlled_ensemble_members_equal_simulate_controlled(controller):
+    """Each member of a batched closed-loop ensemble has exactly the stroboscopic samples of
+    simulate_controlled for its configuration (the same kernel and history), and the same convergence verdict."""
+    from ridechaos.analysis.ensemble import controlled_ensemble
+    from ridechaos.control.closedloop import simulate_controlled
+
+    cfg = rc.default_config()
+    ups = [{"road.frequency": 4.2}, {"road.frequency": 3.0, "road.amplitude": 0.05},
+           {"road.frequency": 4.2, "road.amplitude": 0.06}]
+    res = controlled_ensemble(cfg, controller, ups, on_periods=20, periods=40)
+    assert res.success.all()
+    for i, u in enumerate(ups):
+        run = simulate_controlled(cfg.replace(u), controller, on_periods=20, periods=40)
+        assert np.array_equal(run.strobe_y[:, :8], res.strobe[i])
+        assert bool(res.converged[i]) == run.metrics["strobe_converged"]
+
+
+def test_controlled_ensemble_bad_input():
+    from ridechaos.analysis.ensemble import controlled_ensemble
+
+    cfg = rc.default_config()
+    with pytest.raises(ConfigError, match="--controller"):
+        controlled_ensemble(cfg, "ogy", [{}])
+    with pytest.raises(ConfigError, match="--controller"):
+        controlled_ensemble(cfg, "nonesuch", [{}])
+    with pytest.raises(ConfigError, match="empty"):
+        controlled_ensemble(cfg, "pyragas", [])

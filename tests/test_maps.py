@@ -64,6 +64,35 @@ def test_cli_map_bad_input(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 4 and "--x" in err[0] and "--x" in err[1] and "--quantity" in err[2]
     assert "--scheduler" in err[3]
+    assert main(["map", "--x", X, "--y", Y, "--quantity", "control_success", "--store", str(tmp_path / "m.zarr")]) == 2
+    assert main(["map", "--x", X, "--y", Y, "--quantity", "lle", "--controller", "pyragas",
+                 "--store", str(tmp_path / "m.zarr")]) == 2
+    assert main(["map", "--x", X, "--y", Y, "--controller", "ogy", "--store", str(tmp_path / "m.zarr")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and "--quantity" in err[0] and "--quantity" in err[1] and "--controller" in err[2]
+    assert not (tmp_path / "m.zarr").exists()
+
+
+@pytest.mark.slow
+def test_controlled_map_is_the_controlled_ensemble(tmp_path):
+    """A --controller map holds the controlled ensemble's verdicts and forces point for point; Pyragas removes
+    the chaos of the default case (4.2 Hz, 0.08 m) with a small force."""
+    from ridechaos.analysis.ensemble import controlled_ensemble
+
+    cfg = rc.default_config()
+    ax, ay = parse_axis("road.frequency=4.0,4.2", "--x"), parse_axis("road.amplitude=0.06,0.08", "--y")
+    ds = parameter_map(cfg, ax, ay, quantities=("control_success", "force_rms_f", "regime"), store=tmp_path / "c.zarr",
+                       chunk=1, periods=60, transient=40, controller="pyragas")
+    ups = [{"road.amplitude": a, "road.frequency": f} for a in (0.06, 0.08) for f in (4.0, 4.2)]
+    ref = controlled_ensemble(cfg, "pyragas", ups, on_periods=40, periods=60)
+    assert np.array_equal(ds["control_success"].values.ravel(), ref.converged.astype(np.int8))
+    assert np.array_equal(ds["force_rms_f"].values.ravel(), ref.rms[:, ref.names.index("u_f")])
+    assert ds.attrs["controller"] == "pyragas"
+    assert ds["control_success"].values[1, 1] == 1  # the paper's chaotic case, controlled
+    assert ds["force_rms_f"].values[1, 1] < 5.0  # N: Pyragas is non-invasive on the reached orbit
+    assert main(["map", "--x", "road.frequency=4.0,4.2", "--y", "road.amplitude=0.06,0.08", "--quantity",
+                 "control_success,force_rms_f,regime", "--store", str(tmp_path / "c.zarr"), "--chunk", "1",
+                 "--periods", "60", "--transient", "40", "--controller", "sliding-delayed"]) == 2  # another map
 
 
 @pytest.mark.slow

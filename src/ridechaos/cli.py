@@ -796,7 +796,10 @@ def map_cmd(
     x: str = typer.Option(..., "--x", help="x axis: section.key=START:STOP:COUNT (or a comma list)."),
     y: str = typer.Option(..., "--y", help="y axis: section.key=START:STOP:COUNT (or a comma list)."),
     quantity: str = typer.Option("regime,max_abs_x_b", "--quantity", help="Comma-separated: regime, period, "
-                                 "max_abs_x_b, max_abs_theta, lle (the largest exponent: twice the time)."),
+                                 "max_abs_x_b, max_abs_theta, lle (the largest exponent: twice the time); with "
+                                 "--controller also control_success, force_rms_f, force_rms_r (no lle)."),
+    controller: Optional[str] = typer.Option(None, "--controller", help="Map the closed loop of this controller "
+                                             "(switched on after --transient periods; ogy excepted)."),
     store: Path = typer.Option(..., "--store", help="Zarr store (a folder); an existing one is resumed."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
@@ -808,11 +811,14 @@ def map_cmd(
     plot: Optional[Path] = PlotOpt,
     json_: bool = JsonOpt,
 ) -> None:
-    """A map over two config keys (passive car): each chunk of the grid is one batched, all-core ensemble and
-    one region of the Zarr store; rerunning with the same store computes only the missing chunks.
+    """A map over two config keys: each chunk of the grid is one batched, all-core ensemble and one region of
+    the Zarr store; rerunning with the same store computes only the missing chunks.  With --controller the
+    controller is switched on after --transient periods and the map shows where it succeeds.
 
-    Example: ridechaos map --x road.frequency=1:6:200 --y road.amplitude=0.01:0.1:100 --quantity regime,max_abs_x_b
-             --store map.zarr --plot map.png --json
+    Examples: ridechaos map --x road.frequency=1:6:200 --y road.amplitude=0.01:0.1:100 --quantity regime,max_abs_x_b
+              --store map.zarr --plot map.png --json;
+              ridechaos map --x road.frequency=3:5:40 --y road.amplitude=0.02:0.1:20 --controller pyragas
+              --quantity control_success,regime,force_rms_f --store ctl.zarr --plot ctl.png
     """
     import warnings
 
@@ -837,11 +843,14 @@ def map_cmd(
         raise ConfigError(f"--scheduler: expected local, processes or tcp://HOST:PORT, got {scheduler!r}")
     if periods < 16 or transient < 0:
         raise ConfigError("--periods/--transient: need periods >= 16 and transient >= 0")
+    from .analysis.maps import check_request
+
+    check_request(qs, controller, periods)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
         with _Progress(f"map {ay.values.size} x {ax.values.size}") as bar:
             ds = parameter_map(cfg, ax, ay, quantities=qs, store=store, chunk=chunk, periods=periods,
-                               transient=transient, progress=bar, scheduler=scheduler)
+                               transient=transient, progress=bar, scheduler=scheduler, controller=controller)
     _info(f"wrote {store}")
     if plot is not None:
         from .plots import plot_map
@@ -853,11 +862,17 @@ def map_cmd(
     if "regime" in qs:
         codes, counts = np.unique(ds["regime"].values, return_counts=True)
         summary["regime_counts"] = {LABELS[int(c)]: int(n) for c, n in zip(codes, counts) if c >= 0}
+    if "control_success" in qs:
+        v = ds["control_success"].values
+        summary["controller"] = controller
+        summary["control_success_fraction"] = float((v == 1).sum() / max((v >= 0).sum(), 1))
     if json_:
         _json_out(_finite(summary))
     else:
         typer.echo(f"map {summary['shape'][0]} x {summary['shape'][1]} in {store}: "
-                   + ", ".join(f"{k} {v}" for k, v in summary.get("regime_counts", {}).items()))
+                   + ", ".join(f"{k} {v}" for k, v in summary.get("regime_counts", {}).items())
+                   + (f"; control succeeds at {summary['control_success_fraction']:.0%}"
+                      if "control_success_fraction" in summary else ""))
 
 
 @app.command("robustness")

@@ -354,10 +354,18 @@ def plot_map(ds, path: str | os.PathLike) -> Path:
             present = sorted({int(c) for c in v.ravel() if c >= 0})
             ax.legend(handles=[Patch(color=colours[c], label=LABELS[c]) for c in present], fontsize=7,
                       loc="upper right", framealpha=0.8)
+        elif q == "control_success":
+            colours = ["#d62728", "#2ca02c"]
+            m = np.where(v >= 0, v, np.nan).astype(float)
+            ax.pcolormesh(x, y, m, cmap=ListedColormap(colours), norm=BoundaryNorm([-0.5, 0.5, 1.5], 2),
+                          shading="nearest")
+            ax.legend(handles=[Patch(color=colours[1], label="converged"), Patch(color=colours[0], label="failed")],
+                      fontsize=7, loc="upper right", framealpha=0.8)
         else:
             pc = ax.pcolormesh(x, y, v, shading="nearest", cmap="viridis")
             fig.colorbar(pc, ax=ax, label=f"{q} [{ds[q].attrs.get('units', '-')}]")
-        ax.set_title(q)
+        ctl = ds.attrs.get("controller", "none")
+        ax.set_title(q if ctl == "none" else f"{q} ({ctl})")
         ax.set_xlabel(xl)
         ax.set_ylabel(yl)
     save_figure(fig, path)

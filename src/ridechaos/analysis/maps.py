@@ -11,7 +11,15 @@ Quantities: ``max_abs_x_b`` [m], ``max_abs_theta`` [rad] (over the last quarter 
 [1/s] (the largest Lyapunov exponent, two-trajectory method, over ``periods`` more periods with the twin),
 ``period`` (stroboscopic period 1-8, 0 when none), ``regime`` (the code of
 :data:`ridechaos.analysis.classify.LABELS`: the stroboscopic samples after the transient, classified by
-period and the 0-1 test; ``non-physical`` beyond the [validity] limits, ``diverged`` for failed runs).
+period, then by the exponent when ``lle`` is mapped (chaotic above +:data:`LLE_RESOLUTION`), else by the
+0-1 test; ``non-physical`` beyond the [validity] limits, ``diverged`` for failed runs).
+
+With a controller (``controller=NAME``) every point runs ``transient`` periods uncontrolled, switches the
+controller on and runs ``periods`` more (:func:`ridechaos.analysis.ensemble.controlled_ensemble`); the
+regime and amplitudes are then those of the controlled motion (its second half), and three more
+quantities exist: ``control_success`` (1 when the run completed and its stroboscopic samples converged to
+one point, the ``strobe_converged`` criterion of ``ridechaos control``), ``force_rms_f`` and
+``force_rms_r`` [N] (the actuator forces over the last quarter).
 """
 
 from __future__ import annotations
@@ -24,12 +32,19 @@ import numpy as np
 
 from ..config import Config, ConfigError, SCHEMA
 from .classify import LABELS, classify_samples
-from .ensemble import ensemble
+from .ensemble import controlled_ensemble, ensemble
 
 __all__ = ["QUANTITIES", "MapAxis", "parse_axis", "parameter_map"]
 
-QUANTITIES = ("max_abs_x_b", "max_abs_theta", "period", "regime", "lle")
+QUANTITIES = ("max_abs_x_b", "max_abs_theta", "period", "regime", "lle", "control_success", "force_rms_f",
+              "force_rms_r")
+CONTROL_ONLY = ("control_success", "force_rms_f", "force_rms_r")
+_INT = ("period", "regime", "control_success")
+_UNITS = {"lle": "1/s", "max_abs_theta": "rad", "max_abs_x_b": "m", "force_rms_f": "N", "force_rms_r": "N"}
 _KEYS = {k.dotted: k for k in SCHEMA}
+#: half-width [1/s] of the band put around a mapped exponent for the regime: a finite-time estimate over
+#: the map's periods is not resolved better than this, so |lle| below it counts as zero (quasi-periodic)
+LLE_RESOLUTION = 0.05
 
 
 @dataclass(frozen=True)
@@ -66,23 +81,35 @@ def parse_axis(text: str, what: str) -> MapAxis:
 
 def _quantities(config: Config, res, transient: int) -> dict[str, np.ndarray]:
     n = len(res.updates)
+    controlled = hasattr(res, "converged")
     out = {"max_abs_x_b": res.max_abs[:, 0].copy(), "max_abs_theta": res.max_abs[:, 1].copy(),
            "period": np.zeros(n, dtype=np.int8), "regime": np.zeros(n, dtype=np.int8),
-           "lle": res.lle.copy() if res.lle is not None else np.full(n, np.nan)}
+           "lle": res.lle.copy() if getattr(res, "lle", None) is not None else np.full(n, np.nan)}
     names = res.names
     i_sf, i_sr = names.index("suspension_deflection_f"), names.index("suspension_deflection_r")
+    if controlled:
+        out["control_success"] = (res.converged & (res.codes == 0)).astype(np.int8)
+        out["force_rms_f"] = res.rms[:, names.index("u_f")].copy()
+        out["force_rms_r"] = res.rms[:, names.index("u_r")].copy()
+        first = res.on_periods + res.periods // 2  # the controlled motion's second half
+    else:
+        first = transient
     v = config.validity
     for i in range(n):
         if res.codes[i] != 0:
             out["regime"][i] = LABELS.index("diverged")
-            out["max_abs_x_b"][i] = out["max_abs_theta"][i] = math.nan
+            for q in ("max_abs_x_b", "max_abs_theta", "force_rms_f", "force_rms_r"):
+                if q in out:
+                    out[q][i] = math.nan
             continue
-        s = res.strobe[i, transient:]
+        s = res.strobe[i, first:]
         if res.max_abs[i, 1] > v.theta_max or max(res.max_abs[i, i_sf], res.max_abs[i, i_sr]) > v.suspension_travel:
             out["regime"][i] = LABELS.index("non-physical")
             continue
-        try:
-            c = classify_samples(s, scale=res.max_abs[i, :8])  # the motion's amplitude, not the samples'
+        lam = out["lle"][i]
+        band = (lam - LLE_RESOLUTION, lam + LLE_RESOLUTION) if np.isfinite(lam) else None
+        try:  # against the motion's amplitude, not the samples'; with the exponent when it was mapped
+            c = classify_samples(s, scale=res.max_abs[i, :8], lyapunov_band=band)
         except ConfigError:
             out["regime"][i] = LABELS.index("unresolved")
             continue
@@ -91,44 +118,72 @@ def _quantities(config: Config, res, transient: int) -> dict[str, np.ndarray]:
     return out
 
 
-def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient):
+def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient, controller=None):
     import xarray as xr
 
     shape = (y.values.size, x.values.size)
     data = {}
     for q in quantities:
-        if q in ("period", "regime"):
+        if q in _INT:
             attrs = {"long_name": q}
             if q == "regime":
                 attrs.update(flag_values=list(range(len(LABELS))), flag_meanings=" ".join(LABELS))
+            if q == "control_success":
+                attrs.update(flag_values=[0, 1], flag_meanings="failed converged")
             data[q] = (("y", "x"), np.full(shape, -1, dtype=np.int8), attrs)
         else:
-            data[q] = (("y", "x"), np.full(shape, np.nan),
-                       {"units": "1/s" if q == "lle" else ("rad" if "theta" in q else "m")})
+            data[q] = (("y", "x"), np.full(shape, np.nan), {"units": _UNITS[q]})
     data["done"] = (("y", "x"), np.zeros(shape, dtype=np.int8), {"long_name": "point computed (1)"})
     return xr.Dataset(data, coords={"x": ("x", x.values, {"key": x.key, "units": x.units}),
                                     "y": ("y", y.values, {"key": y.key, "units": y.units})},
                       attrs={"config_digest": config.digest(), "x_key": x.key, "y_key": y.key,
                              "quantities": ",".join(quantities), "periods": periods, "transient_periods": transient,
+                             "controller": controller or "none",
                              "config_toml": config.to_toml()})
+
+
+def check_request(quantities, controller: str | None, periods: int) -> str | None:
+    """Validate the quantities against the controller; returns the controller (None for the passive car)."""
+    for q in quantities:
+        if q not in QUANTITIES:
+            raise ConfigError(f"--quantity: {q!r} is not one of {', '.join(QUANTITIES)}")
+    if controller == "passive":
+        controller = None
+    if controller is None and any(q in CONTROL_ONLY for q in quantities):
+        raise ConfigError(f"--quantity: {', '.join(CONTROL_ONLY)} need --controller")
+    if controller is not None:
+        from ..control.closedloop import CONTROLLERS
+
+        if controller not in CONTROLLERS:
+            raise ConfigError(f"--controller: {controller!r} is not one of {', '.join(CONTROLLERS)}")
+        if hasattr(CONTROLLERS[controller], "per_period"):
+            raise ConfigError(f"--controller: {controller} sets its input once per period, which the batched "
+                              "kernel does not do; run it with ridechaos control")
+        if "lle" in quantities:
+            raise ConfigError("--quantity: lle is not mapped with a controller (the closed loop is a delay "
+                              "equation; use control_success, or ridechaos control for its exponent)")
+        if periods < 8:
+            raise ConfigError(f"--periods: a controlled map needs >= 8 controlled periods, got {periods}")
+    return controller
 
 
 def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime", "max_abs_x_b"),
                   store: str | Path, chunk: int = 16, periods: int = 100, transient: int = 100,
-                  progress=None, max_chunks: int | None = None, scheduler: str | None = None):
+                  progress=None, max_chunks: int | None = None, scheduler: str | None = None,
+                  controller: str | None = None):
     """Compute (or resume) the map into the Zarr ``store``; returns the opened dataset.  ``scheduler``:
     None / ``local`` (in-process, the ensembles use all cores), ``processes`` (a local dask.distributed
     cluster) or ``tcp://HOST:PORT`` (an existing dask.distributed scheduler; the store must be reachable from
-    the workers).  ``max_chunks`` stops after that many computed chunks (an interruption, for tests)."""
+    the workers).  ``max_chunks`` stops after that many computed chunks (an interruption, for tests).
+    ``controller``: map the closed loop of that controller (module docstring); None or ``passive`` for
+    the passive car."""
     import xarray as xr
 
-    for q in quantities:
-        if q not in QUANTITIES:
-            raise ConfigError(f"--quantity: {q!r} is not one of {', '.join(QUANTITIES)}")
+    controller = check_request(quantities, controller, periods)
     if chunk < 1:
         raise ConfigError(f"--chunk: must be >= 1, got {chunk}")
     store = Path(store)
-    tmpl = _template(config, x, y, tuple(quantities), periods, transient)
+    tmpl = _template(config, x, y, tuple(quantities), periods, transient, controller)
     if store.exists():
         try:
             old = xr.open_zarr(store)
@@ -136,6 +191,7 @@ def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime
             raise ConfigError(f"--store: {store} exists but is not a readable map store") from None
         same = (old.attrs.get("config_digest") == tmpl.attrs["config_digest"]
                 and old.attrs.get("quantities") == tmpl.attrs["quantities"]
+                and old.attrs.get("controller", "none") == tmpl.attrs["controller"]
                 and old.attrs.get("periods") == periods and old.attrs.get("transient_periods") == transient
                 and old.sizes.get("x") == x.values.size and old.sizes.get("y") == y.values.size
                 and np.array_equal(old["x"].values, x.values) and np.array_equal(old["y"].values, y.values))
@@ -153,7 +209,8 @@ def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime
     todo = [b for b in blocks if not done[b].all()]
     if max_chunks is not None:
         todo = todo[:max_chunks]
-    args = (config.as_dict(), x.key, x.values, y.key, y.values, tuple(quantities), str(store), periods, transient)
+    args = (config.as_dict(), x.key, x.values, y.key, y.values, tuple(quantities), str(store), periods, transient,
+            controller)
     n_done = len(blocks) - len(todo)
     if progress is not None:
         progress(n_done, len(blocks))
@@ -168,7 +225,8 @@ def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime
     return xr.open_zarr(store)
 
 
-def _compute_chunk(values, xkey, xvals, ykey, yvals, quantities, store, periods, transient, sy, sx) -> None:
+def _compute_chunk(values, xkey, xvals, ykey, yvals, quantities, store, periods, transient, controller, sy,
+                   sx) -> None:
     """One task: the chunk's ensemble and its region write (run in-process or on a dask worker)."""
     import warnings
 
@@ -177,9 +235,12 @@ def _compute_chunk(values, xkey, xvals, ykey, yvals, quantities, store, periods,
     config = Config(values)
     yy, xx = np.meshgrid(yvals[sy], xvals[sx], indexing="ij")
     ups = [{ykey: float(a), xkey: float(b)} for a, b in zip(yy.ravel(), xx.ravel())]
-    res = ensemble(config, ups, periods=transient + periods, lle_periods=periods if "lle" in quantities else 0)
+    if controller is None:
+        res = ensemble(config, ups, periods=transient + periods, lle_periods=periods if "lle" in quantities else 0)
+    else:
+        res = controlled_ensemble(config, controller, ups, on_periods=transient, periods=periods)
     qs = _quantities(config, res, transient)
-    dtype = {q: (np.int8 if q in ("period", "regime") else np.float64) for q in quantities}
+    dtype = {q: (np.int8 if q in _INT else np.float64) for q in quantities}
     region = xr.Dataset({q: (("y", "x"), qs[q].reshape(yy.shape).astype(dtype[q])) for q in quantities}
                         | {"done": (("y", "x"), np.ones(yy.shape, dtype=np.int8))})
     with warnings.catch_warnings():
