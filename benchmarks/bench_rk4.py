@@ -214,6 +214,7 @@ def make_candidates(cfg):
         scipy_nfev.append((int(sol.nfev), int(sol.t.size - 1)))
         return wall, sol.y[:, -1].copy()
 
+    jit = jitcode_candidate(p_c, NSTEPS * h)
     candidates = {
         C_REFERENCE: c_loop(compile_c()),
         "C loop, rhs inlined (7 sincos)": c_loop(compile_c("_inline", ("-DHALFCAR_INLINE_RHS",))),
@@ -222,8 +223,60 @@ def make_candidates(cfg):
         "ridechaos simulate()": simulate,
         "scipy DOP853 (compiled rhs)": scipy_dop853,
     }
+    if jit is not None:
+        candidates["jitcode dop853 (C rhs)"] = jit
     extras = {"sim_kernel_times": sim_kernel_times, "scipy_nfev": scipy_nfev, "ymax_c": ymax_c}
     return candidates, extras, info
+
+
+def jitcode_candidate(p_c: np.ndarray, t_end: float):
+    """jitcode (Ansmann, Chaos 28 (2018) 043116): the same equations as symengine expressions, compiled to C
+    by jitcode (compile time excluded), integrated by its dop853 (rtol 1e-8, atol 1e-10) over the run.
+    None when jitcode is not installed (``pip install ".[bench]"``)."""
+    try:
+        import symengine as se
+        from jitcode import UnsuccessfulIntegration, jitcode, t, y
+    except ImportError:
+        return None
+    P = dict(zip(C_PARAMS, map(float, p_c)))
+    if math.isfinite(P["n_min"]):
+        return None  # the benchmark's bilateral tires: no contact clamp to express
+    wt = P["omega"] * t
+    s, c = se.sin(wt), se.cos(wt)
+    zf, zr = P["amp"] * s, P["amp"] * (s * P["cos_alpha"] + c * P["sin_alpha"])
+    dzf = P["amp"] * P["omega"] * c
+    dzr = P["amp"] * P["omega"] * (c * P["cos_alpha"] - s * P["sin_alpha"])
+    sth, cth = se.sin(y(1)), se.cos(y(1))
+    lf, lr = P["lf"], P["lr"]
+    xf, xr = P["xs_f"] + y(0) - y(2) - lf * sth, P["xs_r"] + y(0) - y(3) + lr * sth
+    vf, vr = y(4) - y(6) - lf * cth * y(5), y(4) - y(7) + lr * cth * y(5)
+    ff = (P["kf2"] + P["kf2_cubic"] * xf**2) * xf + (P["cf2"] + P["cf2_cubic"] * vf**2) * vf
+    fr = (P["kr2"] + P["kr2_cubic"] * xr**2) * xr + (P["cr2"] + P["cr2_cubic"] * vr**2) * vr
+    zetf, zetr = P["zs_f"] + y(2) - zf, P["zs_r"] + y(3) - zr
+    nf = -((P["kf1"] + P["kf1_cubic"] * zetf**2) * zetf + P["cf1"] * (y(6) - dzf))
+    nr = -((P["kr1"] + P["kr1_cubic"] * zetr**2) * zetr + P["cr1"] * (y(7) - dzr))
+    g = P["g"]
+    f = [y(4), y(5), y(6), y(7), -(ff + fr) / P["mb"] - g, (ff * lf - fr * lr) * cth / P["J"],
+         (ff + nf) / P["mf"] - g, (fr + nr) / P["mr"] - g]
+    ode = jitcode(f, verbose=False)
+    start = time.perf_counter()
+    ode.compile_C(extra_compile_args=["-O3"])
+    JITCODE_COMPILE_S.append(time.perf_counter() - start)
+
+    def run():
+        ode.set_integrator("dop853", rtol=1e-8, atol=1e-10, nsteps=10**8)
+        ode.set_initial_value(np.zeros(8), 0.0)
+        start = time.perf_counter()
+        try:
+            yend = ode.integrate(t_end)
+        except UnsuccessfulIntegration as exc:
+            sys.exit(f"bench_rk4: jitcode failed: {exc}")
+        wall = time.perf_counter() - start
+        return wall, np.asarray(yend).copy()
+    return run
+
+
+JITCODE_COMPILE_S: list = []
 
 
 # --------------------------------------------------------------------------- machine
@@ -294,9 +347,10 @@ def main(argv=None) -> int:
             continue
         diff = np.abs(y - y_c)
         rel = float(np.max(diff / scale))
-        tol = SCIPY_TOLERANCE if name.startswith("scipy") else C_TOLERANCE
+        adaptive = name.startswith(("scipy", "jitcode"))
+        tol = SCIPY_TOLERANCE if adaptive else C_TOLERANCE
         ok = rel <= tol
-        failed |= not ok and not name.startswith("scipy")
+        failed |= not ok and not adaptive
         check[name] = {"max_abs_diff": float(diff.max()), "max_rel_diff": rel, "tolerance": tol, "ok": ok}
 
     # Table.
@@ -331,7 +385,7 @@ def main(argv=None) -> int:
     print()
     print("  final state vs the C loop (|diff| relative to each state's max |.| over the run):")
     for name, c in check.items():
-        verdict = "ok" if c["ok"] else ("FAIL" if not name.startswith("scipy") else "above expectation")
+        verdict = "ok" if c["ok"] else ("FAIL" if not name.startswith(("scipy", "jitcode")) else "above expectation")
         print(f"    {name:<{width}}  max |diff| {c['max_abs_diff']:.3e}  relative {c['max_rel_diff']:.3e}  "
               f"(tol {c['tolerance']:.0e}) {verdict}")
     target = next(r for r in rows if r["name"] == "ridechaos kernel")["speed_vs_c"]

@@ -134,3 +134,17 @@ long halfcar_rk4(const double *restrict p, double *restrict y, double t0, double
     }
     return nsteps;
 }
+
+/*
+ * The W3 ensemble (benchmarks/bench_ensemble.py): n independent members, member i with parameters
+ * P + i * P_COUNT, state Y + 8 i (from rest in, final out), step H[i], nsteps steps from t = 0.
+ * Built with -fopenmp the members are shared among the threads (dynamic schedule: members differ in
+ * cost only through their sin/cos arguments); without it the loop is serial.  steps[i] as halfcar_rk4.
+ */
+void halfcar_rk4_ensemble(const double *restrict P, double *restrict Y, const double *restrict H, long nsteps,
+                          long n, double *restrict YMAX, long *restrict steps)
+{
+#pragma omp parallel for schedule(dynamic, 4)
+    for (long i = 0; i < n; i++)
+        steps[i] = halfcar_rk4(P + i * P_COUNT, Y + i * N, 0.0, H[i], nsteps, YMAX + i * N);
+}

@@ -2,8 +2,10 @@
 
 Runs, each as a subprocess writing JSON: bench_rk4.py (W1: one trajectory against the hand-written C loop
 and scipy), bench_analysis.py (W2: the up/down sweep against the C loop for the same steps; W5: the largest
-exponent against a plain run), bench_ensemble.py (W3: 1024 members, all cores), bench_control.py (W4: the
-delay loop against the ODE kernel and jitcdde).  Peers not yet here: C with OpenMP for W3, jitcode, jax.
+exponent against a plain run), bench_ensemble.py (W3: 1024 members, all cores, against C with OpenMP and a
+plain numba prange loop), bench_control.py (W4: the delay loop against the ODE kernel and jitcdde);
+bench_memory.py (a 1000 x 1000 map's peak memory) only with --memory (minutes).  jitcode is a W1 peer when
+installed (``pip install ".[bench]"``).  Not here: jax/diffrax (not installed on the reference machine).
 
 Run: python benchmarks/run.py [--json FILE]
 """
@@ -34,6 +36,7 @@ def _run(script: str, out: Path, *extra: str) -> dict | None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--memory", action="store_true", help="also the 1000 x 1000 map's peak memory (minutes)")
     args = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as d:
@@ -42,6 +45,7 @@ def main() -> int:
         ana = _run("bench_analysis.py", d / "analysis.json")
         ens = _run("bench_ensemble.py", d / "ensemble.json")
         ctl = _run("bench_control.py", d / "control.json")
+        mem = _run("bench_memory.py", d / "memory.json") if args.memory else None
     if rk4:
         by = {r["name"]: r for r in rk4["results"]}
         k = by.get("ridechaos kernel")
@@ -54,7 +58,7 @@ def main() -> int:
                 if n.startswith("C loop") and r is not c:
                     rows.append(("W1 vs " + n, k["best_s"], n[:20], r["best_s"], "-", None))
         for name, r in by.items():
-            if name.startswith("scipy") and k:
+            if name.startswith(("scipy", "jitcode")) and k:
                 rows.append(("W1 vs " + name, k["best_s"], name, r["best_s"], "-", None))
     if ana:
         sw = ana.get("sweep_s", {}).get("best")
@@ -68,11 +72,23 @@ def main() -> int:
         rate = ens["steps"] / ens["seconds"] / 1e6
         rows.append((f"W3 ensemble 1024 x 100 periods ({rate:.1f} M steps/s)", ens["seconds"], "-", None,
                      ">= 16 M steps/s", rate >= 16))
+        by = {r["name"]: r for r in ens.get("results", [])}
+        if "C loop, OpenMP" in by:
+            c = by["C loop, OpenMP"]["best_s"]
+            # the issue's 16 M against its C-with-OpenMP 21 M: the same ratio on this machine
+            rows.append(("W3 vs C loop, OpenMP", ens["seconds"], "C loop, OpenMP", c, ">= 0.76x C (16/21)",
+                         c / ens["seconds"] >= 16 / 21))
+        for name in ("C loop, 1 thread", "plain numba prange"):
+            if name in by:
+                rows.append((f"W3 vs {name}", ens["seconds"], name, by[name]["best_s"], "-", None))
     if ctl:
         rows.append(("W4 Pyragas delay loop (80k steps)", ctl["pyragas_rk4_s"], "ODE kernel", ctl["passive_rk4_s"],
                      "< 15 ms", ctl["pyragas_rk4_s"] < 0.015))
         if "jitcdde_s" in ctl:
             rows.append(("W4 vs jitcdde", ctl["pyragas_rk4_s"], "jitcdde", ctl["jitcdde_s"], "-", None))
+    if mem:
+        rows.append((f"map 1000 x 1000 peak memory ({mem['peak_rss_mib']:.0f} MiB)", mem["seconds"], "-", None,
+                     "< 2 GB", mem["peak_rss_mib"] * 2**20 < 2e9))
     print(f"\nridechaos benchmarks  {time.strftime('%Y-%m-%dT%H:%M:%S%z')}  (ratio = peer time / ridechaos time)")
     print(f"  {'workload':<48} {'ridechaos':>11} {'peer':<20} {'peer time':>10} {'ratio':>7}  target")
     for name, t, peer, tp, target, met in rows:

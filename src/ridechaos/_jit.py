@@ -3,9 +3,11 @@
 The stepping kernels take their system and observer as *tagged tuples*
 (:mod:`ridechaos.integrate.plugins`): numba specialises and inlines them at
 compile time, and the specialised kernel is cached on disk like any other
-function.  :data:`SOURCE_HASH` (a hash of every source file of the package)
-is part of every tag of the package's own plug-ins, so a changed source file
-can never reuse a stale cached kernel.
+function.  :data:`SOURCE_HASH` (a hash of every source file of the package
+that holds compiled code or registers plug-ins) is part of every tag of the
+package's own plug-ins, so a changed kernel source can never reuse a stale
+cached kernel, while an edit of pure-Python code (the CLI, the report, the
+plots) keeps the compiled cache.
 """
 
 from __future__ import annotations
@@ -28,8 +30,11 @@ def _source_hash() -> str:
     root = Path(__file__).resolve().parent
     h = hashlib.sha256(numba.__version__.encode())
     for path in sorted(root.rglob("*.py")):
+        text = path.read_bytes()
+        if b"njit" not in text and b"numba" not in text and b"register_" not in text:
+            continue  # pure Python: cannot be inlined into a kernel
         h.update(str(path.relative_to(root)).encode())
-        h.update(path.read_bytes())
+        h.update(text)
     return h.hexdigest()[:16]
 
 

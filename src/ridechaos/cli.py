@@ -932,16 +932,24 @@ def reproduce_cmd(
     out: Path = typer.Option(Path("report"), "--out", "-o", help="Output folder."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
+    quick: bool = typer.Option(False, "--quick", help="Coarser grids and fewer periods (about a minute)."),
+    cache: bool = typer.Option(True, "--cache/--no-cache", help="Reuse the stages whose inputs did not change "
+                               "(keyed by the configuration hash, the plan and the package version)."),
+    json_: bool = JsonOpt,
 ) -> None:
-    """Reproduce the paper's study on the defaults (Table 2, a simulation, the Figure 2 sweep, the Lyapunov
-    exponent and a Poincaré section at 4.2 Hz, chaos control there by four controllers).
+    """Reproduce the paper's whole study as one report: OUT/index.html (self-contained, opens offline) with the
+    figures (PNG, SVG), tables (CSV) and data (NetCDF, Zarr) behind it, and a "Paper vs ridechaos" table.
 
-    Example: ridechaos reproduce --out report/
+    Examples: ridechaos reproduce --out report/;  ridechaos reproduce --quick --out quick/ --json
     """
     from .report import reproduce
 
     cfg = _load(config, set_)
-    summary = reproduce(cfg, out, log=_info)
+    summary = reproduce(cfg, out, quick=quick, log=_info, use_cache=cache,
+                        command_line=["ridechaos"] + sys.argv[1:])
+    if json_:
+        _json_out(_finite({"success": summary["success"], "out": str(out), "claims": summary["claims"],
+                           "timing": summary["timing"]}))
     if not summary["success"]:
         raise typer.Exit(EXIT_FAILED)
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .io import atomic_path
 
-__all__ = ["plot_branch", "plot_control", "plot_control_comparison", "plot_delay_map", "plot_gain_map", "plot_map", "plot_bifurcation", "plot_lyapunov", "plot_poincare", "plot_simulation", "plot_spectrum", "plot_sweep", "save_figure"]
+__all__ = ["plot_branch", "plot_lle_scan", "plot_control", "plot_control_comparison", "plot_delay_map", "plot_gain_map", "plot_map", "plot_bifurcation", "plot_lyapunov", "plot_poincare", "plot_simulation", "plot_spectrum", "plot_sweep", "save_figure"]
 
 _STYLE = {"font.size": 9, "axes.grid": True, "grid.alpha": 0.3, "figure.dpi": 120, "savefig.bbox": "tight"}
 
@@ -339,7 +339,7 @@ def plot_map(ds, path: str | os.PathLike) -> Path:
 
     plt = _pyplot()
     qs = [q for q in ds.attrs.get("quantities", "").split(",") if q]
-    fig, axes = plt.subplots(1, len(qs), figsize=(5.2 * len(qs), 4.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(qs), figsize=(5.8 * len(qs), 4.2), squeeze=False, layout="constrained")
     x, y = ds["x"].values, ds["y"].values
     xl = f"{ds['x'].attrs.get('key', 'x')} [{ds['x'].attrs.get('units', '')}]"
     yl = f"{ds['y'].attrs.get('key', 'y')} [{ds['y'].attrs.get('units', '')}]"
@@ -353,7 +353,7 @@ def plot_map(ds, path: str | os.PathLike) -> Path:
             ax.pcolormesh(x, y, m, cmap=cmap, norm=norm, shading="nearest")
             present = sorted({int(c) for c in v.ravel() if c >= 0})
             ax.legend(handles=[Patch(color=colours[c], label=LABELS[c]) for c in present], fontsize=7,
-                      loc="upper right", framealpha=0.8)
+                      loc="upper left", bbox_to_anchor=(1.01, 1.0), framealpha=0.8)
         elif q == "control_success":
             colours = ["#d62728", "#2ca02c"]
             m = np.where(v >= 0, v, np.nan).astype(float)
@@ -371,3 +371,25 @@ def plot_map(ds, path: str | os.PathLike) -> Path:
     save_figure(fig, path)
     plt.close(fig)
     return Path(path)
+
+
+def plot_lle_scan(scan, path: str | os.PathLike) -> Path:
+    """The largest Lyapunov exponent against forcing frequency, points coloured by regime.
+    ``scan``: (frequencies [Hz], exponents [1/s], regime labels)."""
+    import numpy as np
+
+    f, lle, labels = scan
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    ax.plot(f, lle, "-", color="0.7", lw=0.8)
+    for i, lab in enumerate(sorted(set(labels))):
+        sel = np.array([x == lab for x in labels])
+        ax.plot(np.asarray(f)[sel], np.asarray(lle)[sel], "o", ms=3, color=f"C{i}", label=lab)
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_xlabel("forcing frequency $f$ [Hz]")
+    ax.set_ylabel(r"largest Lyapunov exponent $\lambda_1$ [1/s]")
+    ax.legend(fontsize=7, ncol=3)
+    ax.set_title("Largest exponent against frequency (two-trajectory, each point from rest)", fontsize=9)
+    path = save_figure(fig, path)
+    plt.close(fig)
+    return path

@@ -1,133 +1,127 @@
-"""The ``reproduce`` pipeline: the paper's study on the defaults, as files in one folder.
+"""The ``reproduce`` pipeline: the paper's whole study on the defaults, as one report folder.
 
-Stages so far: Table 2 (modes), a default simulation, the up/down sweep of
-Figure 2 with its jumps, the largest Lyapunov exponent (two methods), a
-Poincaré section at a chaotic frequency, chaos control there by the four
-controllers (the paper's Figures 4-6 and a metrics table), and the closed-loop
-stability and robustness (design eigenvalues beside the paper's, Floquet
-multipliers, +8 % mass, the full car, a short Monte Carlo).  Each later
-capability adds its stage.
+``reproduce(cfg, out)`` runs the stages of :data:`ridechaos.report.stages.STAGES` (Table 1, Table 2, a
+simulation, Figure 2 with the continued branch and the bifurcation diagram, the largest exponent against
+frequency and at the chaotic point, Poincaré sections and spectra, the chaos map, chaos control with
+Figures 4-6, closed-loop stability and robustness), then writes ``summary.json``, the "Paper vs
+ridechaos" table and ``index.html`` (self-contained).  Layout of ``out``::
+
+    index.html  summary.json  config.toml  figures/*.png|svg  tables/*.csv  data/*.nc|zarr  .cache/*.json
+
+Cache: each stage's summary is stored in ``.cache/STAGE.json`` with its key, the SHA-256 of the package
+version, the configuration hash, the plan and the stage name; a rerun reuses every stage whose key is
+unchanged and whose files are all present.  Interrupted, a rerun resumes after the last finished stage
+(every file is written atomically).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import sys
+import time
+from dataclasses import asdict
 from pathlib import Path
 from typing import Callable
 
-from ..config import Config
+from .._version import __version__
+from ..config import Config, ConfigError
+from .stages import CHAOTIC_FREQUENCY_HZ, PLANS, STAGES, Context
 
-__all__ = ["reproduce", "CHAOTIC_FREQUENCY_HZ"]
-
-#: Forcing periods of the default simulation stage.
-SIMULATION_PERIODS = 200
-#: A chaotic forcing frequency of the default configuration (examples/calibrate_defaults.py: up branch from rest).
-CHAOTIC_FREQUENCY_HZ = 4.2
-#: The controllers compared in the control stage.
-CONTROL_COMPARISON = ("passive", "pyragas", "sliding-delayed", "fuzzy-sliding-delayed")
-#: The controllers of the robustness stage and its Monte Carlo size (``ridechaos robustness`` runs 200).
-ROBUSTNESS_CONTROLLERS = ("pyragas", "fuzzy-sliding-delayed")
-ROBUSTNESS_SAMPLES = 10
+__all__ = ["reproduce", "CHAOTIC_FREQUENCY_HZ", "stage_key"]
 
 
-def reproduce(cfg: Config, out: str | Path, *, log: Callable[[str], None] = print) -> dict:
-    """Run every stage on ``cfg`` and write its outputs into ``out``; returns the summary (also summary.json)."""
-    from ..analysis.lyapunov import lyapunov
-    from ..analysis.modes import PAPER_TABLE2_HZ, modes
-    from ..analysis.poincare import poincare
-    from ..analysis.sweep import sweep
-    from ..io import atomic_path, write_netcdf
-    from ..plots import plot_poincare, plot_simulation, plot_sweep
-    from ..simulation import simulate
+def stage_key(cfg: Config, plan_name: str, stage: str) -> str:
+    """The cache key of a stage: package version, configuration hash, plan and stage."""
+    blob = json.dumps({"version": __version__, "config": cfg.digest(), "plan": asdict(PLANS[plan_name]),
+                       "stage": stage}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()
 
+
+def _json(obj) -> str:
+    return json.dumps(obj, indent=2, default=float, allow_nan=True)
+
+
+def reproduce(cfg: Config, out: str | Path, *, quick: bool = False, log: Callable[[str], None] = print,
+              use_cache: bool = True, command_line: list[str] | None = None) -> dict:
+    """Run (or reuse) every stage on ``cfg`` into ``out``; returns the summary (also ``summary.json``)."""
+    from ..io import atomic_path
+    from .claims import claims, derive
+    from .html import render
+
+    plan = PLANS["quick" if quick else "default"]
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out: {out} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    stages = 7
-    log(f"[1/{stages}] modal analysis (Table 2)")
-    m = modes(cfg)
-    write_netcdf(m.to_dataset(), out / "modes.nc")
-    log("      " + "  ".join(f"{f:.4f}" for f in m.natural_frequencies_hz) + " Hz (paper: "
-        + "  ".join(f"{f:.4f}" for f in PAPER_TABLE2_HZ) + ")")
-    log(f"[2/{stages}] simulation, {SIMULATION_PERIODS} forcing periods")
-    periodic = cfg.road.kind in ("sine", "wavelength")
-    run = simulate(cfg, periods=SIMULATION_PERIODS) if periodic else simulate(cfg, duration=10.0)
-    write_netcdf(run.to_dataset(), out / "simulation.nc")
-    plot_simulation(run, out / "simulation.png")
-    log(f"      {'success' if run.success else 'FAILED'}: {run.message}")
-    summary = {"modes": m.summary(), "simulation": run.summary()}
-    ok = m.success and run.success
-    if periodic:
-        log(f"[3/{stages}] up/down sweep {cfg.sweep.fmin:g}-{cfg.sweep.fmax:g} ({cfg.sweep.num} values, Figure 2)")
-        sw = sweep(cfg)
-        write_netcdf(sw.to_dataset(), out / "sweep.nc")
-        plot_sweep(sw, out / "sweep.png")
-        for j in sw.jumps:
-            log(f"      hysteresis [{j.f_low:.4g}, {j.f_high:.4g}]" + ("  (flagged non-physical)" if j.flagged else ""))
-        summary["sweep"] = sw.summary()
-        chaos_cfg = cfg.replace({"road.frequency": CHAOTIC_FREQUENCY_HZ})
-        log(f"[4/{stages}] largest Lyapunov exponent at f = {CHAOTIC_FREQUENCY_HZ} Hz (variational and two-trajectory)")
-        var = lyapunov(chaos_cfg, transient_periods=200, periods=1000)
-        two = lyapunov(chaos_cfg, transient_periods=200, periods=1000, method="two-trajectory")
-        write_netcdf(var.to_dataset(), out / "lyapunov.nc")
-        log(f"      variational {var.exponents[0]:+.4f} 1/s [{var.band[0, 0]:+.4f}, {var.band[0, 1]:+.4f}]; "
-            f"two-trajectory {two.exponents[0]:+.4f} 1/s")
-        summary["lyapunov"] = {"frequency_hz": CHAOTIC_FREQUENCY_HZ, "variational": var.summary(),
-                               "two_trajectory": two.summary()}
-        log(f"[5/{stages}] Poincaré section at f = {CHAOTIC_FREQUENCY_HZ} Hz (v_b = 0, downward)")
-        pc = poincare(chaos_cfg, plane="v_b", level=0.0, direction=-1, transient_periods=200, periods=2000)
-        write_netcdf(pc.to_dataset(), out / "poincare.nc")
-        plot_poincare(pc, out / "poincare.png")
-        summary["poincare"] = pc.summary()
-        ok = ok and sw.success and var.success and two.success and pc.success
-        log(f"[6/{stages}] chaos control at f = {CHAOTIC_FREQUENCY_HZ} Hz: {', '.join(CONTROL_COMPARISON)}")
-        from ..control.closedloop import simulate_controlled
-        from ..plots import plot_control_comparison
-
-        runs = [simulate_controlled(chaos_cfg, name) for name in CONTROL_COMPARISON]
-        (out / "control").mkdir(exist_ok=True)
-        for r in runs:
-            write_netcdf(r.to_dataset(), out / "control" / f"{r.controller}.nc")
-            m_ = r.metrics
-            log(f"      {r.controller:<22} chaos removed {m_['chaos_removed']!s:<5} settling "
-                f"{m_.get('settling_time_s', float('nan')):6.2f} s  force RMS {m_['force_rms_n']['front']:7.1f} / "
-                f"{m_['force_rms_n']['rear']:7.1f} N")
-        plot_control_comparison(runs, out / "control" / "figures_4_6.png")
-        summary["control"] = {r.controller: r.metrics for r in runs}
-        ok = ok and all(r.success for r in runs)
-        summary["stability_robustness"] = _stability_robustness(chaos_cfg, log, stages)
-    summary["success"] = bool(ok)
+    cache = out / ".cache"
+    cache.mkdir(exist_ok=True)
+    ctx = Context(cfg, out, plan, log)
+    stages = [s for s in STAGES if ctx.periodic or not s[3]]
+    timing, ok = {}, True
+    for i, (name, title, fn, _) in enumerate(stages, 1):
+        key = stage_key(cfg, plan.name, name)
+        entry = cache / f"{name}.json"
+        hit = None
+        if use_cache and entry.exists():
+            try:
+                c = json.loads(entry.read_text())
+                if c.get("key") == key and all((out / f).exists() for f in c.get("files", [])):
+                    hit = c
+            except (OSError, ValueError):
+                hit = None
+        log(f"[{i}/{len(stages)}] {title}" + ("  (reused)" if hit else ""))
+        t0 = time.perf_counter()
+        if hit is not None:
+            ctx.summary[name] = hit["summary"]
+            computed = float(hit.get("seconds", 0.0))
+        else:
+            ctx.files = []
+            try:
+                ctx.summary[name] = fn(ctx)
+            except ConfigError:
+                raise
+            except Exception as exc:  # a failed stage is flagged in the report, the others go on
+                log(f"      FAILED: {type(exc).__name__}: {exc}")
+                ctx.summary[name] = {"success": False, "message": f"{type(exc).__name__}: {exc}"}
+            else:
+                with atomic_path(entry) as tmp:
+                    tmp.write_text(_json({"key": key, "summary": ctx.summary[name], "files": sorted(set(ctx.files)),
+                                          "seconds": time.perf_counter() - t0}))
+            computed = time.perf_counter() - t0
+        ok = ok and ctx.summary[name].get("success", True) is not False
+        timing[name] = {"seconds": computed, "cached": hit is not None}
+    cmd = command_line if command_line is not None else ["ridechaos"] + sys.argv[1:]
+    summary = {"success": bool(ok), "stages": ctx.summary, "timing": timing,
+               "provenance": {"ridechaos_version": __version__, "config_digest": cfg.digest(), "plan": plan.name,
+                              "command_line": " ".join(cmd)}}
+    summary["derived"] = derive(summary)
+    rows = claims(summary)
+    summary["claims"] = [{k: r[k] for k in ("claim", "paper", "verdict", "why")} for r in rows]
+    summary = json.loads(_json(summary))  # what the report shows is what summary.json holds
     with atomic_path(out / "summary.json") as tmp:
-        tmp.write_text(json.dumps(summary, indent=2, default=float, allow_nan=True))
+        tmp.write_text(_json(summary))
     with atomic_path(out / "config.toml") as tmp:
         tmp.write_text(cfg.to_toml())
-    log(f"wrote {out}/")
+    _claims_csv(out, summary, rows)
+    with atomic_path(out / "index.html") as tmp:
+        tmp.write_text(render(summary, out))
+    log(f"wrote {out}/index.html")
     return summary
 
 
-def _stability_robustness(cfg: Config, log: Callable[[str], None], stages: int) -> dict:
-    """Stage 7: the sliding design's error eigenvalues beside the paper's, the Pyragas orbit's Floquet
-    multipliers, and per controller the +8 % mass test, the full car at a 0.1 rad track phase and a short
-    Monte Carlo (+-10 %)."""
-    from ..control.floquet import controlled_floquet
-    from ..control.robustness import robustness
-    from ..control.sliding_delayed import PAPER_EIGENVALUES, error_eigenvalues
+def _claims_csv(out: Path, summary: dict, rows: list[dict]) -> None:
+    import csv
+    import html
+    import re
 
-    log(f"[7/{stages}] closed-loop stability and robustness at f = {cfg.road.frequency:g} Hz")
-    eig = error_eigenvalues(cfg)
-    fl = controlled_floquet(cfg, "pyragas")
-    log("      sliding error eigenvalues " + ", ".join(f"{z.real:.3g}{z.imag:+.3g}j" for z in eig["heave"] + eig["pitch"])
-        + " (paper: " + ", ".join(f"{complex(z).real:.3g}{complex(z).imag:+.3g}j" for z in PAPER_EIGENVALUES) + ")")
-    log(f"      Pyragas orbit: max |Floquet multiplier| {fl.max_abs:.4f} ({'stable' if fl.stable else 'UNSTABLE'})")
-    out = {"sliding_error_eigenvalues": {k: [[z.real, z.imag] for z in v] for k, v in eig.items()},
-           "paper_eigenvalues": [[complex(z).real, complex(z).imag] for z in PAPER_EIGENVALUES],
-           "pyragas_floquet": fl.summary(), "robustness": {}}
-    rcfg = cfg.replace({"robustness.fullcar_phases": "0.1"})
-    for name in ROBUSTNESS_CONTROLLERS:
-        res = robustness(rcfg, name, samples=ROBUSTNESS_SAMPLES)
-        s = res.summary()
-        s.pop("cases")
-        out["robustness"][name] = s
-        full = s["fullcar"][0] if s["fullcar"] else {}
-        log(f"      {name:<22} mass x{res.mass_factor:g}: {res.mass['success']!s:<5} full car 0.1 rad: "
-            f"{full.get('success')!s:<5} Monte Carlo ({ROBUSTNESS_SAMPLES}): {s['success_rate']:.0%}")
-    return out
+    from ..io import atomic_path
+
+    (out / "tables").mkdir(exist_ok=True)
+    with atomic_path(out / "tables" / "paper_vs_ridechaos.csv") as tmp:
+        with open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["claim", "paper", "ridechaos", "verdict", "why"])
+            for r in rows:
+                w.writerow([r["claim"], r["paper"], html.unescape(re.sub(r"<[^>]+>", "", r["ours"])), r["verdict"],
+                            r["why"]])

@@ -1,0 +1,208 @@
+"""'Paper vs ridechaos': one row per claim of the paper, its value, ours and a verdict.
+
+:func:`derive` computes the comparisons (ratios, percentages, matches) from the stage summaries and stores
+them in ``summary["derived"]``, so the report's every number stays a value of ``summary.json``;
+:func:`claims` builds the rows from that.  Verdicts: ``reproduced``, ``partly``, ``differs`` (with the
+reason) or ``not comparable`` (the paper compares with other papers' controllers, which are not here).
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["claims", "derive"]
+
+#: Relative tolerance for "reproduced" natural frequencies: the paper prints 4 decimals.
+FREQ_TOL_HZ = 5e-5
+#: A paper eigenvalue is matched by one of ours within this relative distance.
+EIG_RTOL = 0.05
+#: Eq. (14) power: "reproduced" within this factor of the paper's value.
+POWER_RTOL = 0.2
+#: "No overshoot": the overshoot metric at most this.
+OVERSHOOT_MAX = 0.05
+#: The fuzzy law removes chattering: at least this ratio of chattering indices (issue 5's criterion).
+CHATTER_RATIO = 10.0
+
+
+def _get(s, *path):
+    node = s
+    for p in path:
+        try:
+            node = node[p]
+        except (KeyError, IndexError, TypeError):
+            return None
+    return node
+
+
+def _pct(new, old):
+    if new is None or old is None or not (isinstance(new, (int, float)) and isinstance(old, (int, float))):
+        return None
+    if not (math.isfinite(new) and math.isfinite(old)) or old == 0:
+        return None
+    return 100.0 * (old - new) / old
+
+
+def derive(s: dict) -> dict:
+    """The comparisons of the claims, from the stage summaries."""
+    st = s.get("stages", {})
+    d = {}
+    m = st.get("modes")
+    if m:
+        diffs = [abs(a - b) for a, b in zip(m["natural_frequencies_hz"], m["paper_hz"])]
+        d["frequency_max_abs_diff_hz"] = max(diffs)
+    sw = st.get("sweep")
+    if sw:
+        inside = [j for j in sw.get("jumps", []) if j["f_high_hz"] >= 3.0 and j["f_low_hz"] <= 5.0]
+        d["jumps_in_3_5_hz"] = len(inside)
+        if inside:
+            widest = max(inside, key=lambda j: j["f_high_hz"] - j["f_low_hz"])
+            d["widest_jump_3_5_hz"] = [widest["f_low_hz"], widest["f_high_hz"]]
+            d["widest_jump_flagged"] = bool(widest["flagged_nonphysical"])
+    sc = st.get("lyapunov_scan")
+    if sc and sc.get("frequencies_hz"):
+        from .stages import CHAOTIC_FREQUENCY_HZ
+
+        f = sc["frequencies_hz"]
+        i = min(range(len(f)), key=lambda k: abs(f[k] - CHAOTIC_FREQUENCY_HZ))
+        d["chaotic_point_regime"] = sc["regime"][i]
+    ctl = _get(st, "control", "controllers")
+    if ctl and "fuzzy-sliding-delayed" in ctl and "sliding-delayed" in ctl:
+        fz, sg = ctl["fuzzy-sliding-delayed"], ctl["sliding-delayed"]
+        d["settling_reduction_pct_vs_sign"] = _pct(fz.get("settling_time_s"), sg.get("settling_time_s"))
+        for side in ("front", "rear"):
+            d[f"effort_reduction_pct_vs_sign_{side}"] = _pct(fz["force_rms_n"][side], sg["force_rms_n"][side])
+            d[f"energy_reduction_pct_vs_sign_{side}"] = _pct(fz["energy_j"][side], sg["energy_j"][side])
+            cz, cs = fz["chattering_index_n2"][side], sg["chattering_index_n2"][side]
+            d[f"chattering_ratio_{side}"] = cs / cz if cz and cz > 0 else None
+    sr = st.get("stability_robustness")
+    if sr:
+        ours = [complex(*z) for v in sr["sliding_error_eigenvalues"].values() for z in v]
+        matched = 0
+        for re, im in sr["paper_eigenvalues"]:
+            p = complex(re, im)
+            if any(abs(o - p) <= EIG_RTOL * abs(p) for o in ours):
+                matched += 1
+        d["eigenvalues_matched"] = matched
+        d["eigenvalues_paper"] = len(sr["paper_eigenvalues"])
+    return d
+
+
+def _v(s, path, fmt=""):
+    from .html import value
+
+    return value(s, path, fmt)
+
+
+def claims(s: dict) -> list[dict]:
+    """The rows: claim, paper, ours (HTML with tagged numbers), verdict, why."""
+    from .stages import PAPER_POWER_W
+
+    st, d = s.get("stages", {}), s.get("derived", {})
+    rows = []
+
+    def row(claim, paper, ours, verdict, why):
+        rows.append({"claim": claim, "paper": paper, "ours": ours, "verdict": verdict, "why": why})
+
+    if "modes" in st:
+        ok = d.get("frequency_max_abs_diff_hz", 1.0) <= FREQ_TOL_HZ
+        row("Natural frequencies (Table 2)", "1.0750, 1.8234, 9.4976, 9.8139 Hz",
+            ", ".join(_v(s, f"stages.modes.natural_frequencies_hz.{i}", ".4f") for i in range(4))
+            + f' Hz (largest difference {_v(s, "derived.frequency_max_abs_diff_hz", ".1e")} Hz)',
+            "reproduced" if ok else "differs", "the undamped linear modes of Table 1")
+    if "sweep" in st:
+        n = d.get("jumps_in_3_5_hz", 0)
+        ours = (f'widest interval in 3-5 Hz: [{_v(s, "derived.widest_jump_3_5_hz.0", ".4g")}, '
+                f'{_v(s, "derived.widest_jump_3_5_hz.1", ".4g")}] Hz (of {_v(s, "derived.jumps_in_3_5_hz")}); '
+                f'non-physical points in it: {_v(s, "derived.widest_jump_flagged")}') if n else "none"
+        flagged = d.get("widest_jump_flagged")
+        row("Jump (hysteresis) in 3-5 Hz in the up/down sweeps (Fig. 2)", "a jump in 3-5 Hz", ours,
+            "differs" if not n else ("partly" if flagged else "reproduced"),
+            "no interval where the up and down branches differ" if not n else
+            ("the jump exists, but its large branch exceeds the [validity] limits (wheel lift-off, suspension "
+             "travel): the assumed cubic coefficients cannot give a valid one (docs/paper-notes.md)" if flagged else
+             "with the assumed cubic suspension stiffness; its position depends on those coefficients"))
+    if "lyapunov" in st:
+        lo = _get(st, "lyapunov", "variational", "band", 0, 0)
+        lam = _get(st, "lyapunov", "variational", "exponents", 0)
+        nonphys = d.get("chaotic_point_regime") == "non-physical"
+        verdict = ("differs" if lam is None or lam <= 0 else
+                   "partly" if nonphys or lo is None or lo <= 0 else "reproduced")
+        why = ("no positive exponent" if verdict == "differs" else
+               "a positive exponent, but the chaotic motion exceeds the [validity] limits (wheel lift-off, "
+               "suspension travel beyond validity.suspension_travel): labelled non-physical (docs/paper-notes.md)"
+               if nonphys else "a positive estimate whose 95 % band still includes 0 (too few periods)"
+               if lo is None or lo <= 0 else "the 95 % band of the exponent lies above 0")
+        row("Chaos at A = 0.08 m", "chaotic responses in the sweep",
+            f'largest exponent {_v(s, "stages.lyapunov.variational.exponents.0", "+.4f")} 1/s at '
+            f'{_v(s, "stages.lyapunov.frequency_hz", "g")} Hz; chaotic map points '
+            f'{_v(s, "stages.chaos_map.chaotic_fraction", ".0%")}; regime there: '
+            f'{_v(s, "derived.chaotic_point_regime")}', verdict, why)
+    ctl = _get(st, "control", "controllers") or {}
+    if ctl:
+        fz = ctl.get("fuzzy-sliding-delayed", {})
+        names = [n for n in ctl if n != "passive"]
+        row("Control removes the chaos (Fuzzy SMC-Pyragas)", "chaos eliminated, stabilised",
+            "; ".join(f'{n}: {_v(s, f"stages.control.controllers.{n}.chaos_removed")}' for n in names),
+            "reproduced" if fz.get("chaos_removed") else "differs",
+            "stroboscopic samples converge to one point after the switch-on" if fz.get("chaos_removed") else
+            "the fuzzy controller did not converge within the run")
+        ratio = min(d.get("chattering_ratio_front") or 0, d.get("chattering_ratio_rear") or 0)
+        row("The fuzzy-tuned gain removes the chattering of the sign law", "chattering eliminated",
+            f'chattering index sign / fuzzy: {_v(s, "derived.chattering_ratio_front", ".1f")}x front, '
+            f'{_v(s, "derived.chattering_ratio_rear", ".1f")}x rear',
+            "reproduced" if ratio >= CHATTER_RATIO else "partly",
+            f"criterion: at least {CHATTER_RATIO:g}x (power of u above the cutoff), here at the default gains "
+            "(K = K_max); with K_max = 0.6 it holds at equal settling time (tests/test_control.py)")
+        ov = fz.get("overshoot")
+        row("No overshoot", "responses without overshoot", _v(s, "stages.control.controllers.fuzzy-sliding-delayed.overshoot", ".3f"),
+            "reproduced" if ov is not None and ov <= OVERSHOOT_MAX else "differs",
+            f"overshoot = max |x_b| after the switch-on / final orbit amplitude - 1 (at most {OVERSHOOT_MAX:g})")
+        nc = ("the paper compares with the controllers of its refs. [19] (optimal SMC) and [20] (fuzzy fast "
+              "terminal SMC), which are not implemented; shown instead: fuzzy against the sign-switching "
+              "sliding-delayed law")
+        row("Settling time shorter than refs. [19] / [20]", "15 % / 20 % shorter",
+            f'{_v(s, "derived.settling_reduction_pct_vs_sign", ".0f")} % shorter than sign', "not comparable", nc)
+        row("Actuator effort smaller than refs. [19] / [20]", "26 % / 35 % smaller",
+            f'{_v(s, "derived.effort_reduction_pct_vs_sign_front", ".0f")} % front, '
+            f'{_v(s, "derived.effort_reduction_pct_vs_sign_rear", ".0f")} % rear (RMS force vs sign)',
+            "not comparable", nc)
+        row("Energy smaller than refs. [19] / [20]", "34 % / 20 % less",
+            f'{_v(s, "derived.energy_reduction_pct_vs_sign_front", ".0f")} % front, '
+            f'{_v(s, "derived.energy_reduction_pct_vs_sign_rear", ".0f")} % rear (vs sign)', "not comparable", nc)
+        pf = _get(fz, "power_paper_eq14_w", "front")
+        pr = _get(fz, "power_paper_eq14_w", "rear")
+        ok = all(p is not None and abs(p - PAPER_POWER_W[k]) <= POWER_RTOL * PAPER_POWER_W[k]
+                 for p, k in ((pf, "front"), (pr, "rear")))
+        row("Actuator power by eq. (14)", "1.2117 kW front, 0.4114 kW rear",
+            f'{_v(s, "stages.control.controllers.fuzzy-sliding-delayed.power_paper_eq14_w.front", ".1f")} W front, '
+            f'{_v(s, "stages.control.controllers.fuzzy-sliding-delayed.power_paper_eq14_w.rear", ".1f")} W rear',
+            "reproduced" if ok else "differs",
+            "eq. (14) scales with the force and the suspension working space, which depend on the assumed "
+            "nonlinear coefficients and on gains the paper does not fully give" if not ok else
+            f"within {POWER_RTOL:.0%}")
+    sr = st.get("stability_robustness")
+    if sr:
+        m, n = d.get("eigenvalues_matched", 0), d.get("eigenvalues_paper", 4)
+        row("Closed-loop eigenvalues of the sliding design", "-0.56, -7.87, -4.6 +- 0.343j",
+            f'{_v(s, "derived.eigenvalues_matched")} of {_v(s, "derived.eigenvalues_paper")} matched within '
+            f"{EIG_RTOL:.0%}",
+            "reproduced" if m == n else ("partly" if m else "differs"),
+            "the error dynamics of the surface S = sum alpha_i e_i with the paper's alphas (docs/paper-notes.md)")
+        fz = _get(sr, "robustness", "fuzzy-sliding-delayed") or {}
+        py = _get(sr, "robustness", "pyragas") or {}
+        row("Robust to +8 % mass", "robust",
+            f'fuzzy: {_v(s, "stages.stability_robustness.robustness.fuzzy-sliding-delayed.mass_perturbed.success")}, '
+            f'pyragas: {_v(s, "stages.stability_robustness.robustness.pyragas.mass_perturbed.success")}',
+            "reproduced" if _get(fz, "mass_perturbed", "success") else "differs",
+            "the controller designed on the nominal car drives the heavier one")
+        full = _get(fz, "fullcar", 0, "success")
+        row("Robust to unmodeled dynamics", "robust",
+            f'full car, 0.1 rad track phase: fuzzy '
+            f'{_v(s, "stages.stability_robustness.robustness.fuzzy-sliding-delayed.fullcar.0.success")}, pyragas '
+            f'{_v(s, "stages.stability_robustness.robustness.pyragas.fullcar.0.success")}; Monte Carlo success fuzzy '
+            f'{_v(s, "stages.stability_robustness.robustness.fuzzy-sliding-delayed.success_rate", ".0%")}, pyragas '
+            f'{_v(s, "stages.stability_robustness.robustness.pyragas.success_rate", ".0%")}',
+            "reproduced" if full and (fz.get("success_rate") or 0) >= 0.9 else ("partly" if full or py else "differs"),
+            "the 7-DOF full car (roll, four wheels) and +-10 % random vehicles, the controller designed on the "
+            "nominal half car")
+    return rows

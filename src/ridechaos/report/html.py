@@ -1,0 +1,240 @@
+"""The report's index.html: self-contained (figures embedded as data URIs, no external files), written from
+the run's summary only.  Every number drawn from the run is a ``<span class="v" data-src="PATH"
+data-fmt="FMT">`` whose text is ``format(lookup(summary, PATH), FMT)``, which tests/test_report.py checks.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+from pathlib import Path
+
+from .claims import claims
+
+__all__ = ["lookup", "render", "value"]
+
+
+def lookup(summary: dict, path: str):
+    """The value at a dotted ``path`` of the summary (list indices as integers)."""
+    node = summary
+    for part in path.split("."):
+        node = node[int(part)] if isinstance(node, list) else node[part]
+    return node
+
+
+def fmt_value(v, fmt: str) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, str):
+        return v
+    return format(v, fmt) if fmt else str(v)
+
+
+def value(summary: dict, path: str, fmt: str = "") -> str:
+    """A number of the run, tagged with where it comes from."""
+    try:
+        v = lookup(summary, path)
+    except (KeyError, IndexError, TypeError):
+        v = None
+    return (f'<span class="v" data-src="{html.escape(path)}" data-fmt="{html.escape(fmt)}">'
+            f'{html.escape(fmt_value(v, fmt))}</span>')
+
+
+def _img(out: Path, rel: str, caption: str) -> str:
+    p = out / f"{rel}.png"
+    if not p.exists():
+        return f'<p class="missing">figure {html.escape(rel)} was not produced</p>'
+    b64 = base64.b64encode(p.read_bytes()).decode()
+    return (f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{b64}"/>'
+            f'<figcaption>{html.escape(caption)} (<code>{html.escape(rel)}.png</code>, <code>.svg</code>)'
+            f'</figcaption></figure>')
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    th = "".join(f"<th>{h}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in rows)
+    return f"<table><thead><tr>{th}</tr></thead><tbody>{body}</tbody></table>"
+
+
+_CSS = """
+body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;line-height:1.45;color:#222}
+h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}
+table{border-collapse:collapse;margin:1em 0;font-size:.88em}td,th{border:1px solid #ccc;padding:.25em .5em;
+text-align:left;vertical-align:top}th{background:#f3f3f3}figure{margin:1em 0}img{max-width:100%}
+figcaption{font-size:.85em;color:#555}.verdict-reproduced{color:#176117;font-weight:600}
+.verdict-differs{color:#a33;font-weight:600}.verdict-partly{color:#a66a00;font-weight:600}
+.verdict-not-comparable{color:#555;font-weight:600}.note{font-size:.9em;color:#555}code{font-size:.9em}
+nav ul{columns:2;font-size:.9em}.failed{color:#a33;font-weight:600}
+"""
+
+
+def render(summary: dict, out: Path) -> str:
+    """The whole report as one HTML string."""
+    s = summary
+    V = lambda p, f="": value(s, p, f)  # noqa: E731
+    parts = []
+    add = parts.append
+    title = "ridechaos: Forcing frequency analysis and control of chaos in vehicle dynamics, reproduced"
+    status = "" if s.get("success") else '<p class="failed">Some stages failed: see the flagged sections.</p>'
+    add(f"<h1>{html.escape(title)}</h1>{status}")
+    add(f'<p class="note">ridechaos {V("provenance.ridechaos_version")}, plan {V("provenance.plan")}, '
+        f'configuration hash <code>{V("provenance.config_digest")}</code>, command <code>'
+        f'{V("provenance.command_line")}</code>. Every number below is read from this run\'s '
+        f'<code>summary.json</code>; the data behind each figure is in <code>data/</code>, the tables in '
+        f'<code>tables/</code>.</p>')
+    toc = [("paper-vs-ridechaos", "Paper vs ridechaos"), ("parameters", "Table 1: parameters"),
+           ("table2", "Table 2: natural frequencies"), ("speed", "Speed and frequency"),
+           ("simulation", "Simulation"), ("figure2", "Figure 2: sweeps, jumps and branches"),
+           ("bifurcation", "Bifurcation diagram"), ("lle-scan", "Largest exponent against frequency"),
+           ("lyapunov", "Largest exponent at the chaotic point"), ("sections", "Poincaré sections and spectra"),
+           ("chaos-map", "Chaos map"), ("control", "Chaos control: Figures 4-6"),
+           ("stability", "Closed-loop eigenvalues and Floquet multipliers"), ("robustness", "Robustness"),
+           ("stages", "Stages")]
+    add("<nav><ul>" + "".join(f'<li><a href="#{a}">{html.escape(t)}</a></li>' for a, t in toc) + "</ul></nav>")
+
+    # paper vs ridechaos
+    rows = [[html.escape(c["claim"]), html.escape(c["paper"]), c["ours"],
+             f'<span class="verdict-{c["verdict"].replace(" ", "-")}">{html.escape(c["verdict"])}</span>',
+             html.escape(c["why"])] for c in claims(s)]
+    add('<h2 id="paper-vs-ridechaos">Paper vs ridechaos</h2>')
+    add(_table(["claim", "paper", "ridechaos", "verdict", "why"], rows))
+
+    st = s.get("stages", {})
+    if "parameters" in st:
+        add('<h2 id="parameters">Table 1: parameters</h2><p class="note">The nonlinear coefficients are not '
+            "given by the paper: they are assumptions of ridechaos, chosen so that the paper's qualitative "
+            "claims hold (docs/paper-notes.md).</p>")
+        add(_table(["key", "value", "unit", "meaning", "source"],
+                   [[f"<code>{r['key']}</code>", V(f"stages.parameters.rows.{i}.value", "g"), html.escape(r["unit"]),
+                     html.escape(r["meaning"]), html.escape(r["source"])]
+                    for i, r in enumerate(st["parameters"]["rows"])]))
+    if "modes" in st:
+        m = st["modes"]
+        add('<h2 id="table2">Table 2: natural frequencies</h2>')
+        add(_table(["mode", "ridechaos [Hz]", "paper [Hz]", "paper's ref. [10] [Hz]"],
+                   [[html.escape(n), V(f"stages.modes.natural_frequencies_hz.{i}", ".4f"),
+                     f"{m['paper_hz'][i]:.4f}", f"{m['ref10_hz'][i]:.2f}"] for i, n in enumerate(m["mode_names"])]))
+        add(f'<h2 id="speed">Speed and frequency</h2><p>f = v / &lambda; with &lambda; = '
+            f'{V("stages.modes.wavelength_m", "g")} m (the paper\'s ref. [6]).</p>')
+        add(_table(["frequency [Hz]", "ridechaos speed [km/h]", "paper [km/h]"],
+                   [[V(f"stages.modes.speeds.{i}.frequency_hz", "g"), V(f"stages.modes.speeds.{i}.speed_kmh", ".2f"),
+                     f"{r['paper_kmh']:.2f}"] for i, r in enumerate(m["speeds"])]))
+    if "simulation" in st:
+        add('<h2 id="simulation">Simulation</h2>')
+        add(f'<p>{V("stages.simulation.periods")} forcing periods on the defaults: '
+            f'{V("stages.simulation.message")}.</p>')
+        add(_img(out, "figures/simulation", "Time histories on the defaults"))
+    if "sweep" in st:
+        sw = st["sweep"]
+        add('<h2 id="figure2">Figure 2: up/down sweeps, jumps and the continued branch</h2>')
+        jumps = sw.get("jumps", [])
+        if jumps:
+            add("<p>Hysteresis intervals (the up and down branches differ): "
+                + ", ".join(f'[{V(f"stages.sweep.jumps.{i}.f_low_hz", ".4g")}, '
+                            f'{V(f"stages.sweep.jumps.{i}.f_high_hz", ".4g")}] Hz' for i in range(len(jumps)))
+                + f' ({V("stages.sweep.num")} frequencies).</p>')
+        else:
+            add("<p>No hysteresis interval was found.</p>")
+        add(_img(out, "figures/figure2_sweep", "Figure 2: max |state| against forcing frequency, up and down"))
+        cont = sw.get("continuation", {})
+        if cont.get("success"):
+            bifs = cont.get("bifurcations", [])
+            add("<p>Period-1 orbits continued by pseudo-arclength, stable (solid) and unstable (dashed)"
+                + (": " + ", ".join(f'{html.escape(b["kind"])} at {V(f"stages.sweep.continuation.bifurcations.{i}.frequency_hz", ".4g")} Hz'
+                                    for i, b in enumerate(bifs)) if bifs else "") + ".</p>")
+            add(_img(out, "figures/figure2_continuation", "Continued period-1 branch over the sweep"))
+        else:
+            add(f'<p class="failed">The continuation failed: {V("stages.sweep.continuation.message")}</p>')
+        add('<h2 id="bifurcation">Bifurcation diagram</h2>')
+        add(_img(out, "figures/bifurcation_up", "Stroboscopic samples of x_b along the up sweep"))
+        add(_img(out, "figures/bifurcation_down", "Stroboscopic samples of x_b along the down sweep"))
+    if "lyapunov_scan" in st:
+        sc = st["lyapunov_scan"]
+        add('<h2 id="lle-scan">Largest exponent against frequency</h2>')
+        add(f'<p>Each frequency from rest, {V("stages.lyapunov_scan.transient_periods")} periods of transient, '
+            f'then {V("stages.lyapunov_scan.periods")} periods with a twin trajectory; the largest exponent is '
+            f'{V("stages.lyapunov_scan.max_lle_per_s", ".3f")} 1/s. Regimes: '
+            + ", ".join(f'{html.escape(k)} {V(f"stages.lyapunov_scan.regime_counts.{k}")}' for k in sc["regime_counts"])
+            + ".</p>")
+        add(_img(out, "figures/lle_vs_frequency", "Largest Lyapunov exponent against frequency"))
+    if "lyapunov" in st:
+        add('<h2 id="lyapunov">Largest exponent at the chaotic point</h2>')
+        add(f'<p>At f = {V("stages.lyapunov.frequency_hz", "g")} Hz: variational '
+            f'{V("stages.lyapunov.variational.exponents.0", "+.4f")} 1/s (95 % band '
+            f'[{V("stages.lyapunov.variational.band.0.0", "+.4f")}, {V("stages.lyapunov.variational.band.0.1", "+.4f")}]), '
+            f'two-trajectory {V("stages.lyapunov.two_trajectory.exponents.0", "+.4f")} 1/s.</p>')
+        add(_img(out, "figures/lyapunov", "Running estimates of the exponents"))
+    if "sections" in st:
+        add('<h2 id="sections">Poincaré sections and spectra</h2>')
+        sec = st["sections"]
+        if "note" in sec:
+            add(f'<p class="note">{html.escape(sec["note"])}</p>')
+        for kind in ("periodic", "quasi-periodic", "chaotic"):
+            if kind not in sec:
+                continue
+            tag = kind.replace("-", "_")
+            add(f'<h3>{kind.capitalize()}: f = {V(f"stages.sections.{kind}.frequency_hz", ".4g")} Hz</h3>'
+                f'<p>{V(f"stages.sections.{kind}.poincare.n_points")} section points; broadband fraction '
+                f'{V(f"stages.sections.{kind}.broadband_fraction", ".3g")}; 0-1 test K = '
+                f'{V(f"stages.sections.{kind}.k_01", ".3f")}.</p>')
+            add(_img(out, f"figures/poincare_{tag}", f"Poincaré section (v_b = 0, downward), {kind}"))
+            add(_img(out, f"figures/spectrum_{tag}", f"Welch spectrum of x_b, {kind}"))
+    if "chaos_map" in st:
+        cm = st["chaos_map"]
+        add('<h2 id="chaos-map">Chaos map</h2>')
+        add(f'<p>{V("stages.chaos_map.shape.0")} amplitudes x {V("stages.chaos_map.shape.1")} frequencies, each '
+            f'from rest: chaotic at {V("stages.chaos_map.chaotic_fraction", ".0%")} of the points. Regimes: '
+            + ", ".join(f'{html.escape(k)} {V(f"stages.chaos_map.regime_fractions.{k}", ".0%")}'
+                        for k in cm["regime_fractions"]) + ".</p>")
+        add(_img(out, "figures/chaos_map", "Regime and largest exponent over frequency and amplitude"))
+    if "control" in st:
+        ctl = st["control"]["controllers"]
+        add(f'<h2 id="control">Chaos control at f = {V("stages.control.frequency_hz", "g")} Hz: Figures 4-6</h2>')
+        add(_img(out, "figures/figures4_6_control", "Body heave, actuator forces (Fig. 4), suspension working space "
+                                                    "(Fig. 5) and U x SWS (Fig. 6) per controller"))
+        keys = [("chaos_removed", "", "chaos removed"), ("settling_time_s", ".2f", "settling [s]"),
+                ("overshoot", ".3f", "overshoot"), ("force_rms_n.front", ".1f", "force RMS front [N]"),
+                ("force_rms_n.rear", ".1f", "force RMS rear [N]"), ("power_paper_eq14_w.front", ".1f", "eq. 14 front [W]"),
+                ("power_paper_eq14_w.rear", ".1f", "eq. 14 rear [W]"), ("energy_j.front", ".0f", "energy front [J]"),
+                ("chattering_index_n2.front", ".3g", "chattering front [N^2]"),
+                ("iso2631_wk_rms_m_s2", ".3f", "ISO 2631 a_w [m/s^2]")]
+        add(_table(["controller"] + [k[2] for k in keys],
+                   [[html.escape(name)] + [V(f"stages.control.controllers.{name}.{k}", f) for k, f, _ in keys]
+                    for name in ctl]))
+    if "stability_robustness" in st:
+        sr = st["stability_robustness"]
+        add('<h2 id="stability">Closed-loop eigenvalues and Floquet multipliers</h2>')
+        eig = sr["sliding_error_eigenvalues"]
+        ours = [(k, i) for k in eig for i in range(len(eig[k]))]
+        add("<p>The sliding design's error dynamics (heave and pitch) beside the paper's eigenvalues:</p>")
+        n = max(len(ours), len(sr["paper_eigenvalues"]))
+        rows = []
+        for j in range(n):
+            o = (f'{V(f"stages.stability_robustness.sliding_error_eigenvalues.{ours[j][0]}.{ours[j][1]}.0", ".3g")} '
+                 f'{V(f"stages.stability_robustness.sliding_error_eigenvalues.{ours[j][0]}.{ours[j][1]}.1", "+.3g")}j '
+                 f'({ours[j][0]})') if j < len(ours) else ""
+            p = sr["paper_eigenvalues"][j] if j < len(sr["paper_eigenvalues"]) else None
+            rows.append([o, f"{p[0]:.3g} {p[1]:+.3g}j" if p else ""])
+        add(_table(["ridechaos", "paper"], rows))
+        add(f'<p>Pyragas loop on the period-1 orbit: largest |Floquet multiplier| '
+            f'{V("stages.stability_robustness.pyragas_floquet.max_abs_multiplier", ".4f")} '
+            f'(stable: {V("stages.stability_robustness.pyragas_floquet.stable")}), from the discretised monodromy '
+            f'of dimension {V("stages.stability_robustness.pyragas_floquet.dimension")}.</p>')
+        add('<h2 id="robustness">Robustness</h2>')
+        rb = sr["robustness"]
+        rows = []
+        for name in rb:
+            base = f"stages.stability_robustness.robustness.{name}"
+            rows.append([html.escape(name), V(f"{base}.mass_factor", "g"), V(f"{base}.mass_perturbed.success"),
+                         V(f"{base}.fullcar.0.success"), V(f"{base}.samples"), V(f"{base}.success_rate", ".0%")])
+        add(_table(["controller", "mass factor", "passes with the heavier car", "full car, 0.1 rad track phase",
+                    "Monte Carlo plants (+-10 %)", "success rate"], rows))
+    add('<h2 id="stages">Stages</h2>')
+    add(_table(["stage", "computed in [s]", "reused from the cache"],
+               [[html.escape(k), V(f"timing.{k}.seconds", ".1f"), V(f"timing.{k}.cached")] for k in s.get("timing", {})]))
+    body = "\n".join(parts)
+    return (f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>'
+            f"<style>{_CSS}</style></head><body>\n{body}\n</body></html>\n")

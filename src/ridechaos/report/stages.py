@@ -1,0 +1,404 @@
+"""The stages of ``ridechaos reproduce``: each computes one part of the study and writes its files.
+
+A stage is a function ``(ctx) -> dict``: it reads the configuration and the plan from ``ctx`` (and the
+summaries of earlier stages from ``ctx.summary``), writes its NetCDF data, figures (PNG and SVG) and
+tables (CSV) under ``ctx.out`` and returns its JSON summary, from which the report's numbers are drawn.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..config import Config
+from ..io import atomic_path, write_netcdf
+
+#: A chaotic forcing frequency of the default configuration (examples/calibrate_defaults.py: up branch from rest).
+CHAOTIC_FREQUENCY_HZ = 4.2
+#: The controllers compared in the control stage.
+CONTROL_COMPARISON = ("passive", "pyragas", "sliding-delayed", "fuzzy-sliding-delayed")
+#: The controllers of the robustness stage.
+ROBUSTNESS_CONTROLLERS = ("pyragas", "fuzzy-sliding-delayed")
+#: The paper's speeds for f = 1.075, 1.8234, 3.6 Hz [km/h] (Sec. 3).
+PAPER_SPEEDS_KMH = ((1.075, 12.92), (1.8234, 21.92), (3.6, 43.28))
+#: The paper's actuator power by its eq. (14) [W] (Sec. 5), front and rear.
+PAPER_POWER_W = {"front": 1211.7, "rear": 411.4}
+
+
+@dataclass(frozen=True)
+class Plan:
+    """How much of each stage to run: the defaults, or ``--quick`` (coarser grids, fewer periods)."""
+
+    name: str
+    simulation_periods: int
+    sweep_num: int | None  # None: the configuration's sweep.num
+    sweep_transient: int | None
+    sweep_record: int | None
+    continuation_ds_max: float
+    lle_transient: int
+    lle_periods: int
+    lle_scan_transient: int
+    lle_scan_periods: int
+    poincare_periods: int
+    spectrum_periods: int
+    map_shape: tuple
+    map_periods: int
+    map_transient: int
+    control_on: int | None
+    control_periods: int | None
+    robustness_samples: int
+
+
+PLANS = {
+    "default": Plan("default", 200, None, None, None, 0.05, 200, 1000, 200, 100, 2000, 300, (32, 16), 100, 200,
+                    None, None, 20),
+    "quick": Plan("quick", 60, 41, 40, 20, 0.2, 100, 200, 100, 60, 300, 100, (8, 6), 40, 100, 40, 80, 3),
+}
+
+
+@dataclass
+class Context:
+    cfg: Config
+    out: Path
+    plan: Plan
+    log: Callable[[str], None]
+    summary: dict = field(default_factory=dict)
+    files: list = field(default_factory=list)
+
+    @property
+    def chaos_cfg(self) -> Config:
+        return self.cfg.replace({"road.frequency": CHAOTIC_FREQUENCY_HZ})
+
+    @property
+    def periodic(self) -> bool:
+        return self.cfg.road.kind in ("sine", "wavelength")
+
+    def path(self, rel: str) -> Path:
+        p = self.out / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        self.files.append(rel)
+        return p
+
+    def netcdf(self, ds, rel: str) -> None:
+        write_netcdf(ds, self.path(rel))
+
+    def figure(self, plot, obj, rel: str, **kw) -> None:
+        """A figure as PNG (embedded in the report) and SVG (for print)."""
+        for ext in ("png", "svg"):
+            plot(obj, self.path(f"{rel}.{ext}"), **kw)
+
+    def table(self, rel: str, header: list, rows: list) -> None:
+        with atomic_path(self.path(rel)) as tmp:
+            with open(tmp, "w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(header)
+                w.writerows(rows)
+
+
+def _f(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+# --------------------------------------------------------------------------- stages
+
+def parameters(ctx: Context) -> dict:
+    """Table 1: the vehicle parameters, and the nonlinear coefficients (assumptions, not in the paper)."""
+    from ..config import SCHEMA
+
+    rows = []
+    for k in SCHEMA:
+        if k.section in ("vehicle", "nonlinear") or k.dotted in ("road.amplitude", "road.phase", "road.frequency"):
+            assumed = k.section == "nonlinear"
+            rows.append({"key": k.dotted, "value": ctx.cfg[k.dotted], "unit": k.unit, "meaning": k.doc,
+                         "source": "assumed (not given in the paper)" if assumed else "paper, Table 1 / Sec. 2"})
+    ctx.table("tables/table1_parameters.csv", ["key", "value", "unit", "meaning", "source"],
+              [[r["key"], r["value"], r["unit"], r["meaning"], r["source"]] for r in rows])
+    return {"rows": rows}
+
+
+def modes(ctx: Context) -> dict:
+    """Table 2 (natural frequencies beside the paper's and its ref. [10]'s) and the speed <-> frequency table."""
+    from ..analysis.modes import PAPER_TABLE2_HZ, REF10_TABLE2_HZ, modes as modal
+    from ..roads import KMH, speed_from_frequency
+
+    m = modal(ctx.cfg)
+    ctx.netcdf(m.to_dataset(), "data/modes.nc")
+    ours = [float(f) for f in m.natural_frequencies_hz]
+    ctx.table("tables/table2_natural_frequencies.csv", ["mode", "ridechaos_hz", "paper_hz", "ref10_hz"],
+              [[n, f, p, r] for n, f, p, r in zip(m.mode_names, ours, PAPER_TABLE2_HZ, REF10_TABLE2_HZ)])
+    lam = ctx.cfg.road.wavelength
+    speeds = [{"frequency_hz": f, "speed_kmh": speed_from_frequency(f, lam) / KMH, "paper_kmh": v}
+              for f, v in PAPER_SPEEDS_KMH]
+    ctx.table("tables/speed_frequency.csv", ["frequency_hz", "speed_kmh", "paper_kmh"],
+              [[s["frequency_hz"], s["speed_kmh"], s["paper_kmh"]] for s in speeds])
+    ctx.log("      " + "  ".join(f"{f:.4f}" for f in ours) + " Hz (paper: "
+            + "  ".join(f"{f:.4f}" for f in PAPER_TABLE2_HZ) + ")")
+    return {"natural_frequencies_hz": ours, "paper_hz": list(PAPER_TABLE2_HZ), "ref10_hz": list(REF10_TABLE2_HZ),
+            "mode_names": list(m.mode_names), "wavelength_m": lam, "speeds": speeds, "success": bool(m.success)}
+
+
+def simulation(ctx: Context) -> dict:
+    """One run on the defaults (time histories)."""
+    from ..plots import plot_simulation
+    from ..simulation import simulate
+
+    n = ctx.plan.simulation_periods
+    run = simulate(ctx.cfg, periods=n) if ctx.periodic else simulate(ctx.cfg, duration=10.0)
+    ctx.netcdf(run.to_dataset(), "data/simulation.nc")
+    ctx.figure(plot_simulation, run, "figures/simulation")
+    ctx.log(f"      {'success' if run.success else 'FAILED'}: {run.message}")
+    return run.summary() | {"periods": n}
+
+
+def sweep(ctx: Context) -> dict:
+    """Figure 2: the up/down sweep with its jumps, the continuation branch over them and the bifurcation
+    diagram of the sweep's stroboscopic samples."""
+    from ..analysis.bifurcation import BifurcationResult
+    from ..analysis.continuation import continue_orbits
+    from ..analysis.sweep import sweep as run_sweep
+    from ..plots import plot_bifurcation, plot_branch, plot_sweep
+
+    p = ctx.plan
+    upd = {k: v for k, v in (("sweep.num", p.sweep_num), ("sweep.transient_periods", p.sweep_transient),
+                             ("sweep.record_periods", p.sweep_record)) if v is not None}
+    cfg = ctx.cfg.replace(upd)
+    sw = run_sweep(cfg)
+    ctx.netcdf(sw.to_dataset(), "data/sweep.nc")
+    ctx.figure(plot_sweep, sw, "figures/figure2_sweep")
+    for j in sw.jumps:
+        ctx.log(f"      hysteresis [{j.f_low:.4g}, {j.f_high:.4g}]" + ("  (flagged non-physical)" if j.flagged else ""))
+    out = sw.summary() | {"num": int(sw.values.size)}
+    for d, name in enumerate(("up", "down")):
+        bif = BifurcationResult(sw.param, sw.values, "x_b", sw.strobe[d, :, :, 0], sw.period[d],
+                                sw.diverged[d] | ~np.isfinite(sw.strobe[d, :, 0, 0]), True)
+        ctx.figure(plot_bifurcation, bif, f"figures/bifurcation_{name}")
+    # the period-1 branch, stable and unstable, over the paper's jump band 3-5 Hz widened to the jumps in it
+    near = [j for j in sw.jumps if j.f_high >= 2.5 and j.f_low <= 5.5]
+    lo = min([3.0] + [j.f_low - 0.3 for j in near])
+    hi = max([5.0] + [j.f_high + 0.3 for j in near])
+    lo, hi = max(lo, cfg.sweep.fmin), min(hi, cfg.sweep.fmax)
+    try:
+        br = continue_orbits(cfg, start=lo, stop=hi, ds_max=p.continuation_ds_max)
+    except Exception as exc:  # a failed continuation is reported, the study goes on
+        ctx.log(f"      continuation failed: {exc}")
+        out["continuation"] = {"success": False, "message": str(exc)}
+        return out
+    ctx.netcdf(br.to_dataset(), "data/continuation.nc")
+    ctx.figure(plot_branch, br, "figures/figure2_continuation", sweep=sw)
+    out["continuation"] = br.summary()
+    ctx.log(f"      continuation {lo:g}-{hi:g} Hz: {br.p.size} orbits; "
+            + ", ".join(f"{b.kind} at {b.p:.4g}" for b in br.bifurcations))
+    return out
+
+
+def lyapunov_scan(ctx: Context) -> dict:
+    """The largest exponent against frequency (one batched ensemble over the sweep's frequencies, each from
+    rest) and the regime of each point; picks the periodic, quasi-periodic and chaotic examples."""
+    from ..analysis.classify import LABELS
+    from ..analysis.ensemble import ensemble
+    from ..analysis.maps import _quantities
+    from ..plots import plot_lle_scan
+
+    p = ctx.plan
+    num = p.sweep_num or ctx.cfg.sweep.num
+    f = np.linspace(ctx.cfg.sweep.fmin, ctx.cfg.sweep.fmax, num)
+    res = ensemble(ctx.cfg, [{"road.frequency": float(x)} for x in f], periods=p.lle_scan_transient + p.lle_scan_periods,
+                   lle_periods=p.lle_scan_periods)
+    q = _quantities(ctx.cfg, res, p.lle_scan_transient)
+    labels = [LABELS[int(c)] for c in q["regime"]]
+    ctx.table("tables/lle_vs_frequency.csv", ["frequency_hz", "lle_per_s", "regime"],
+              [[float(a), _f(b), c] for a, b, c in zip(f, q["lle"], labels)])
+    import xarray as xr
+
+    ctx.netcdf(xr.Dataset({"lle": ("frequency", q["lle"], {"units": "1/s"}),
+                           "regime": ("frequency", q["regime"], {"flag_meanings": " ".join(LABELS)})},
+                          coords={"frequency": ("frequency", f, {"units": "Hz"})}), "data/lle_vs_frequency.nc")
+    ctx.figure(plot_lle_scan, (f, q["lle"], labels), "figures/lle_vs_frequency")
+    lle = q["lle"]
+
+    def pick(pred):
+        idx = [i for i, lab in enumerate(labels) if pred(lab) and np.isfinite(lle[i])]
+        return idx
+
+    periodic = pick(lambda s: s == "periodic-1")
+    quasi = pick(lambda s: s == "quasi-periodic")
+    chaotic = pick(lambda s: s == "chaotic")
+    examples = {}
+    if periodic:  # the most strongly attracting period-1 point in the jump band's neighbourhood
+        examples["periodic"] = float(f[min(periodic, key=lambda i: abs(f[i] - 2.5))])
+    if quasi:
+        examples["quasi-periodic"] = float(f[max(quasi, key=lambda i: lle[i])])
+    examples["chaotic"] = CHAOTIC_FREQUENCY_HZ
+    counts = {lab: labels.count(lab) for lab in sorted(set(labels))}
+    ctx.log(f"      regimes over {num} frequencies: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    return {"frequencies_hz": [float(x) for x in f], "lle_per_s": [_f(x) for x in lle], "regime": labels,
+            "regime_counts": counts, "chaotic_frequencies_hz": [float(f[i]) for i in chaotic],
+            "examples_hz": examples, "max_lle_per_s": _f(np.nanmax(lle)) if np.isfinite(lle).any() else None,
+            "transient_periods": p.lle_scan_transient, "periods": p.lle_scan_periods}
+
+
+def lyapunov_point(ctx: Context) -> dict:
+    """The largest exponent at the chaotic frequency by two methods, with confidence bands."""
+    from ..analysis.lyapunov import lyapunov
+    from ..plots import plot_lyapunov
+
+    p = ctx.plan
+    var = lyapunov(ctx.chaos_cfg, transient_periods=p.lle_transient, periods=p.lle_periods)
+    two = lyapunov(ctx.chaos_cfg, transient_periods=p.lle_transient, periods=p.lle_periods, method="two-trajectory")
+    ctx.netcdf(var.to_dataset(), "data/lyapunov.nc")
+    ctx.figure(plot_lyapunov, var, "figures/lyapunov")
+    ctx.log(f"      variational {var.exponents[0]:+.4f} 1/s [{var.band[0, 0]:+.4f}, {var.band[0, 1]:+.4f}]; "
+            f"two-trajectory {two.exponents[0]:+.4f} 1/s")
+    return {"frequency_hz": CHAOTIC_FREQUENCY_HZ, "variational": var.summary(), "two_trajectory": two.summary(),
+            "success": bool(var.success and two.success)}
+
+
+def sections(ctx: Context) -> dict:
+    """Poincaré sections and spectra at the periodic, quasi-periodic and chaotic examples."""
+    from ..analysis.chaos01 import zero_one_test
+    from ..analysis.poincare import poincare
+    from ..analysis.spectrum import power_spectrum
+    from ..plots import plot_poincare, plot_spectrum
+    from ..simulation import simulate
+
+    p = ctx.plan
+    out = {}
+    for kind, f in ctx.summary["lyapunov_scan"]["examples_hz"].items():
+        cfg = ctx.cfg.replace({"road.frequency": f})
+        tag = kind.replace("-", "_")
+        pc = poincare(cfg, plane="v_b", level=0.0, direction=-1, transient_periods=200, periods=p.poincare_periods)
+        ctx.netcdf(pc.to_dataset(), f"data/poincare_{tag}.nc")
+        ctx.figure(plot_poincare, pc, f"figures/poincare_{tag}")
+        run = simulate(cfg, periods=200 + p.spectrum_periods, output_stride=max(1, cfg.solver.steps_per_period // 40))
+        t0 = 200 * run.period
+        sel = run.time >= t0 - 1e-9
+        spec = power_spectrum(run.time[sel], run.states[sel, 0])
+        z = zero_one_test(run.strobe_states[run.strobe_time >= t0 - 1e-9, 0])
+        ctx.figure(plot_spectrum, spec, f"figures/spectrum_{tag}", state="x_b", zero_one=z)
+        out[kind] = {"frequency_hz": f, "poincare": pc.summary(), "peaks_hz": [float(x) for x in spec.peaks_hz[:5]],
+                     "broadband_fraction": _f(spec.broadband_fraction), "k_01": _f(z.k) if z.success else None}
+        ctx.log(f"      {kind:<15} f = {f:.4g} Hz: {pc.time.size} section points, broadband fraction "
+                f"{spec.broadband_fraction:.3g}, 0-1 K = {out[kind]['k_01']}")
+    if "quasi-periodic" not in out:
+        out["note"] = "no quasi-periodic frequency in the scan: none is shown"
+    return out
+
+
+def chaos_map(ctx: Context) -> dict:
+    """The chaos map over forcing frequency and road amplitude (regime and largest exponent)."""
+    import warnings
+
+    from ..analysis.classify import LABELS
+    from ..analysis.maps import parameter_map, parse_axis
+    from ..plots import plot_map
+
+    p = ctx.plan
+    nx, ny = p.map_shape
+    x = parse_axis(f"road.frequency={ctx.cfg.sweep.fmin}:{ctx.cfg.sweep.fmax}:{nx}", "--x")
+    y = parse_axis(f"road.amplitude=0.02:0.1:{ny}", "--y")
+    store = ctx.out / "data" / "chaos_map.zarr"
+    if store.exists():  # a stage that is rerun starts its map afresh (a finished map is reused via the cache)
+        import shutil
+
+        shutil.rmtree(store)
+    ctx.path("data/chaos_map.zarr")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
+        ds = parameter_map(ctx.cfg, x, y, quantities=("regime", "lle"), store=store, chunk=8, periods=p.map_periods,
+                           transient=p.map_transient)
+        ctx.figure(plot_map, ds, "figures/chaos_map")
+        reg = ds["regime"].values
+        lle = ds["lle"].values
+    codes, counts = np.unique(reg, return_counts=True)
+    frac = {LABELS[int(c)]: float(n / reg.size) for c, n in zip(codes, counts) if c >= 0}
+    ctx.log(f"      map {ny} x {nx}: " + ", ".join(f"{k} {v:.0%}" for k, v in frac.items()))
+    return {"shape": [ny, nx], "regime_fractions": frac, "chaotic_fraction": frac.get("chaotic", 0.0),
+            "max_lle_per_s": _f(np.nanmax(lle)) if np.isfinite(lle).any() else None,
+            "periods": p.map_periods, "transient_periods": p.map_transient}
+
+
+def control(ctx: Context) -> dict:
+    """Chaos control at the chaotic frequency by the four controllers: Figures 4-6 and the metrics table."""
+    from ..control.closedloop import simulate_controlled
+    from ..plots import plot_control_comparison
+
+    p = ctx.plan
+    runs = [simulate_controlled(ctx.chaos_cfg, name, on_periods=p.control_on, periods=p.control_periods)
+            for name in CONTROL_COMPARISON]
+    for r in runs:
+        ctx.netcdf(r.to_dataset(), f"data/control_{r.controller}.nc")
+        m = r.metrics
+        ctx.log(f"      {r.controller:<22} chaos removed {m['chaos_removed']!s:<5} settling "
+                f"{m.get('settling_time_s', float('nan')):6.2f} s  force RMS {m['force_rms_n']['front']:7.1f} / "
+                f"{m['force_rms_n']['rear']:7.1f} N")
+    ctx.figure(plot_control_comparison, runs, "figures/figures4_6_control")
+    rows = []
+    for r in runs:
+        m = r.metrics
+        rows.append([r.controller, m["chaos_removed"], m.get("settling_time_s"), m.get("overshoot"),
+                     m["force_rms_n"]["front"], m["force_rms_n"]["rear"], m["force_peak_n"]["front"],
+                     m["force_peak_n"]["rear"], m["sws_peak_m"]["front"], m["sws_peak_m"]["rear"],
+                     m["power_paper_eq14_w"]["front"], m["power_paper_eq14_w"]["rear"], m["energy_j"]["front"],
+                     m["energy_j"]["rear"], m["chattering_index_n2"]["front"], m["chattering_index_n2"]["rear"],
+                     m["iso2631_wk_rms_m_s2"]])
+    ctx.table("tables/control_comparison.csv",
+              ["controller", "chaos_removed", "settling_time_s", "overshoot", "force_rms_front_n", "force_rms_rear_n",
+               "force_peak_front_n", "force_peak_rear_n", "sws_peak_front_m", "sws_peak_rear_m",
+               "power_eq14_front_w", "power_eq14_rear_w", "energy_front_j", "energy_rear_j",
+               "chattering_front_n2", "chattering_rear_n2", "iso2631_wk_rms_m_s2"], rows)
+    return {"frequency_hz": CHAOTIC_FREQUENCY_HZ, "controllers": {r.controller: r.metrics for r in runs},
+            "success": all(r.success for r in runs)}
+
+
+def stability_robustness(ctx: Context) -> dict:
+    """The sliding design's error eigenvalues beside the paper's, the Pyragas orbit's Floquet multipliers, and
+    per controller the +8 % mass test, the full car at a 0.1 rad track phase and a short Monte Carlo."""
+    from ..control.floquet import controlled_floquet
+    from ..control.robustness import robustness
+    from ..control.sliding_delayed import PAPER_EIGENVALUES, error_eigenvalues
+
+    cfg = ctx.chaos_cfg
+    eig = error_eigenvalues(cfg)
+    fl = controlled_floquet(cfg, "pyragas")
+    ctx.log("      sliding error eigenvalues " + ", ".join(f"{z.real:.3g}{z.imag:+.3g}j" for z in eig["heave"] + eig["pitch"])
+            + " (paper: " + ", ".join(f"{complex(z).real:.3g}{complex(z).imag:+.3g}j" for z in PAPER_EIGENVALUES) + ")")
+    ctx.log(f"      Pyragas orbit: max |Floquet multiplier| {fl.max_abs:.4f} ({'stable' if fl.stable else 'UNSTABLE'})")
+    out = {"sliding_error_eigenvalues": {k: [[z.real, z.imag] for z in v] for k, v in eig.items()},
+           "paper_eigenvalues": [[complex(z).real, complex(z).imag] for z in PAPER_EIGENVALUES],
+           "pyragas_floquet": fl.summary(), "robustness": {}}
+    rcfg = cfg.replace({"robustness.fullcar_phases": "0.1"})
+    n = ctx.plan.robustness_samples
+    rows = []
+    for name in ROBUSTNESS_CONTROLLERS:
+        res = robustness(rcfg, name, samples=n)
+        s = res.summary()
+        s.pop("cases")
+        out["robustness"][name] = s
+        full = s["fullcar"][0] if s["fullcar"] else {}
+        rows.append([name, res.mass_factor, res.mass["success"], full.get("success"), n, s["success_rate"]])
+        ctx.log(f"      {name:<22} mass x{res.mass_factor:g}: {res.mass['success']!s:<5} full car 0.1 rad: "
+                f"{full.get('success')!s:<5} Monte Carlo ({n}): {s['success_rate']:.0%}")
+    ctx.table("tables/robustness.csv", ["controller", "mass_factor", "mass_success", "fullcar_0.1rad_success",
+                                        "monte_carlo_samples", "monte_carlo_success_rate"], rows)
+    return out
+
+
+#: (name, title, function, needs a periodic road)
+STAGES = (
+    ("parameters", "Table 1: parameters", parameters, False),
+    ("modes", "Table 2: natural frequencies", modes, False),
+    ("simulation", "simulation on the defaults", simulation, False),
+    ("sweep", "Figure 2: up/down sweep, jumps, continuation, bifurcation diagram", sweep, True),
+    ("lyapunov_scan", "largest exponent against frequency", lyapunov_scan, True),
+    ("lyapunov", f"largest exponent at {CHAOTIC_FREQUENCY_HZ} Hz (two methods)", lyapunov_point, True),
+    ("sections", "Poincaré sections and spectra", sections, True),
+    ("chaos_map", "chaos map (frequency x amplitude)", chaos_map, True),
+    ("control", f"chaos control at {CHAOTIC_FREQUENCY_HZ} Hz (Figures 4-6)", control, True),
+    ("stability_robustness", "closed-loop stability and robustness", stability_robustness, True),
+)
