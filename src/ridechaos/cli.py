@@ -56,8 +56,15 @@ def _info(msg: str) -> None:
         typer.echo(msg, err=True)
 
 
+def _command_line() -> list[str]:
+    """The command line of this invocation (recorded in every output)."""
+    return ["ridechaos"] + list(_state.get("argv", sys.argv[1:]))
+
+
 def _load(config: Optional[Path], sets: Optional[List[str]]):
-    return load_config(config, sets or [])
+    cfg = load_config(config, sets or [])
+    _state["config"] = cfg  # recorded in every file the command writes (provenance)
+    return cfg
 
 
 def _json_out(obj) -> None:
@@ -68,7 +75,7 @@ def _write(res, out, plot, plotter) -> None:
     if out is not None:
         from .io import write_netcdf
 
-        write_netcdf(res.to_dataset(), out, command_line=["ridechaos"] + sys.argv[1:])
+        write_netcdf(res.to_dataset(), out, command_line=_command_line(), config=_state.get("config"))
         _info(f"wrote {out}")
     if plot is not None:
         plotter(res, plot)
@@ -459,7 +466,7 @@ def continue_cmd(
     if out is not None:
         from .io import write_netcdf
 
-        write_netcdf(br.to_dataset(), out, command_line=["ridechaos"] + sys.argv[1:])
+        write_netcdf(br.to_dataset(), out, command_line=_command_line(), config=_state.get("config"))
         _info(f"wrote {out}")
     if plot is not None:
         from .plots import plot_branch
@@ -609,7 +616,7 @@ def control_cmd(
 
             out.mkdir(parents=True, exist_ok=True)
             for r in runs:
-                write_netcdf(r.to_dataset(), out / f"{r.controller}.nc", command_line=["ridechaos"] + sys.argv[1:])
+                write_netcdf(r.to_dataset(), out / f"{r.controller}.nc", command_line=_command_line(), config=_state.get("config"))
             _write_table([_flat_metrics(r.metrics) | {"controller": r.controller} for r in runs], out / "metrics")
             from .plots import plot_control_comparison
 
@@ -730,7 +737,7 @@ def stability_cmd(
         if out is not None:
             from .io import write_netcdf
 
-            write_netcdf(ds, out, command_line=["ridechaos"] + sys.argv[1:])
+            write_netcdf(ds, out, command_line=_command_line(), config=_state.get("config"))
             _info(f"wrote {out}")
         if plot is not None:
             from .plots import plot_delay_map
@@ -764,7 +771,7 @@ def stability_cmd(
         if out is not None:
             from .io import write_netcdf
 
-            write_netcdf(ds, out, command_line=["ridechaos"] + sys.argv[1:])
+            write_netcdf(ds, out, command_line=_command_line(), config=_state.get("config"))
             _info(f"wrote {out}")
         if plot is not None:
             from .plots import plot_gain_map
@@ -850,7 +857,8 @@ def map_cmd(
         warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
         with _Progress(f"map {ay.values.size} x {ax.values.size}") as bar:
             ds = parameter_map(cfg, ax, ay, quantities=qs, store=store, chunk=chunk, periods=periods,
-                               transient=transient, progress=bar, scheduler=scheduler, controller=controller)
+                               transient=transient, progress=bar, scheduler=scheduler, controller=controller,
+                               command_line=_command_line())
     _info(f"wrote {store}")
     if plot is not None:
         from .plots import plot_map
@@ -946,7 +954,7 @@ def reproduce_cmd(
 
     cfg = _load(config, set_)
     summary = reproduce(cfg, out, quick=quick, log=_info, use_cache=cache,
-                        command_line=["ridechaos"] + sys.argv[1:])
+                        command_line=_command_line(), config=_state.get("config"))
     if json_:
         _json_out(_finite({"success": summary["success"], "out": str(out), "claims": summary["claims"],
                            "timing": summary["timing"]}))
@@ -954,9 +962,37 @@ def reproduce_cmd(
         raise typer.Exit(EXIT_FAILED)
 
 
+@app.command("info")
+def info_cmd(
+    file: Path = typer.Argument(..., help="A NetCDF file, a map's Zarr store or a report folder."),
+    show_config: bool = typer.Option(True, "--config/--no-config", help="Also print the full configuration."),
+    json_: bool = JsonOpt,
+) -> None:
+    """The provenance of an output: the package version that wrote it, the command line, the configuration
+    hash and the full configuration.
+
+    Example: ridechaos info run.nc;  ridechaos info report/ --no-config --json
+    """
+    from .io import read_provenance
+
+    prov = read_provenance(file)
+    if not show_config:
+        prov.pop("config_toml", None)
+    if json_:
+        _json_out(prov)
+        return
+    for k in ("ridechaos_version", "command_line", "config_digest"):
+        typer.echo(f"{k + ':':<20}{prov.get(k, '(not recorded)')}")
+    if show_config:
+        typer.echo("configuration:" if "config_toml" in prov else "configuration:      (not recorded)")
+        if "config_toml" in prov:
+            typer.echo(prov["config_toml"].rstrip())
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: every bad input ends in one line on stderr and exit code 2."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    _state["argv"] = list(argv)
     if "-q" in argv or "--quiet" in argv:  # accepted anywhere on the line, not only before the command
         argv = [a for a in argv if a not in ("-q", "--quiet")]
         _state["quiet"] = True

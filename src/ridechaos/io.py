@@ -15,13 +15,55 @@ from pathlib import Path
 
 from ._version import __version__
 
-__all__ = ["atomic_path", "provenance", "write_netcdf"]
+__all__ = ["PROVENANCE_KEYS", "atomic_path", "provenance", "read_provenance", "write_netcdf"]
+
+#: The provenance attributes of every output: package version, command line, configuration hash and text.
+PROVENANCE_KEYS = ("ridechaos_version", "command_line", "config_digest", "config_toml")
 
 
-def provenance(command_line: list[str] | None = None) -> dict[str, str]:
-    """Attributes recording who wrote a file: package version and command line."""
+def provenance(command_line: list[str] | None = None, config=None) -> dict[str, str]:
+    """Attributes recording who wrote a file: package version, command line and, given the configuration,
+    its hash (:meth:`ridechaos.config.Config.digest`) and full text (TOML)."""
     cmd = command_line if command_line is not None else sys.argv
-    return {"ridechaos_version": __version__, "command_line": " ".join(cmd)}
+    out = {"ridechaos_version": __version__, "command_line": " ".join(cmd)}
+    if config is not None:
+        out |= {"config_digest": config.digest(), "config_toml": config.to_toml()}
+    return out
+
+
+def read_provenance(path: str | os.PathLike) -> dict[str, str]:
+    """The provenance of an output: a NetCDF file, a Zarr store (a map) or a report folder (summary.json).
+
+    Raises ``ConfigError`` naming the path when it is missing, unreadable or not a ridechaos output."""
+    import json
+
+    from .config import ConfigError
+
+    p = Path(path)
+    if not p.exists():
+        raise ConfigError(f"FILE: {p} does not exist")
+    try:
+        if p.is_dir() and (p / "summary.json").exists():
+            s = json.loads((p / "summary.json").read_text())
+            prov = dict(s.get("provenance", {}))
+            if (p / "config.toml").exists():
+                prov["config_toml"] = (p / "config.toml").read_text()
+            attrs = prov
+        elif p.is_dir():
+            import zarr
+
+            attrs = dict(zarr.open_group(str(p), mode="r").attrs)
+        else:
+            import h5py
+
+            with h5py.File(p, "r") as f:
+                attrs = {k: (v.decode() if isinstance(v, bytes) else str(v)) for k, v in f.attrs.items()}
+    except Exception as exc:
+        raise ConfigError(f"FILE: {p} is not a readable NetCDF file, Zarr store or report ({type(exc).__name__})") \
+            from None
+    if "ridechaos_version" not in attrs:
+        raise ConfigError(f"FILE: {p} was not written by ridechaos (no provenance attributes)")
+    return {k: str(attrs[k]) for k in PROVENANCE_KEYS if k in attrs}
 
 
 @contextmanager
@@ -42,10 +84,21 @@ def atomic_path(path: str | os.PathLike):
         raise
 
 
-def write_netcdf(dataset, path: str | os.PathLike, *, command_line: list[str] | None = None) -> Path:
-    """Write an ``xarray.Dataset`` to NetCDF-4 atomically, adding provenance attributes."""
+def write_netcdf(dataset, path: str | os.PathLike, *, command_line: list[str] | None = None, config=None) -> Path:
+    """Write an ``xarray.Dataset`` to NetCDF-4 atomically, adding provenance attributes (a configuration
+    the dataset already records is kept: it is the run's own)."""
     ds = dataset.copy()
-    ds.attrs.update(provenance(command_line))
+    prov = provenance(command_line, config)
+    if "config_toml" in ds.attrs and "config_digest" not in ds.attrs:  # the run's own configuration
+        import tomllib
+
+        from .config import Config, _flatten_toml
+
+        ds.attrs["config_digest"] = Config(_flatten_toml(tomllib.loads(ds.attrs["config_toml"]), "config_toml")).digest()
+    for k, v in prov.items():
+        if k in ("config_toml", "config_digest") and k in ds.attrs:
+            continue
+        ds.attrs[k] = v
     with atomic_path(path) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")
     return Path(path)

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import Config, ConfigError, SCHEMA
+from ..io import provenance
 from .classify import LABELS, classify_samples
 from .ensemble import controlled_ensemble, ensemble
 
@@ -118,7 +119,7 @@ def _quantities(config: Config, res, transient: int) -> dict[str, np.ndarray]:
     return out
 
 
-def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient, controller=None):
+def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient, controller=None, command_line=None):
     import xarray as xr
 
     shape = (y.values.size, x.values.size)
@@ -139,6 +140,7 @@ def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient, co
                       attrs={"config_digest": config.digest(), "x_key": x.key, "y_key": y.key,
                              "quantities": ",".join(quantities), "periods": periods, "transient_periods": transient,
                              "controller": controller or "none",
+                             **provenance(command_line, config),
                              "config_toml": config.to_toml()})
 
 
@@ -170,7 +172,7 @@ def check_request(quantities, controller: str | None, periods: int) -> str | Non
 def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime", "max_abs_x_b"),
                   store: str | Path, chunk: int = 16, periods: int = 100, transient: int = 100,
                   progress=None, max_chunks: int | None = None, scheduler: str | None = None,
-                  controller: str | None = None):
+                  controller: str | None = None, command_line: list[str] | None = None):
     """Compute (or resume) the map into the Zarr ``store``; returns the opened dataset.  ``scheduler``:
     None / ``local`` (in-process, the ensembles use all cores), ``processes`` (a local dask.distributed
     cluster) or ``tcp://HOST:PORT`` (an existing dask.distributed scheduler; the store must be reachable from
@@ -183,7 +185,7 @@ def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime
     if chunk < 1:
         raise ConfigError(f"--chunk: must be >= 1, got {chunk}")
     store = Path(store)
-    tmpl = _template(config, x, y, tuple(quantities), periods, transient, controller)
+    tmpl = _template(config, x, y, tuple(quantities), periods, transient, controller, command_line)
     if store.exists():
         try:
             old = xr.open_zarr(store)

@@ -84,8 +84,8 @@ class Context:
         self.files.append(rel)
         return p
 
-    def netcdf(self, ds, rel: str) -> None:
-        write_netcdf(ds, self.path(rel))
+    def netcdf(self, ds, rel: str, cfg: Config | None = None) -> None:
+        write_netcdf(ds, self.path(rel), config=cfg or self.cfg)
 
     def figure(self, plot, obj, rel: str, **kw) -> None:
         """A figure as PNG (embedded in the report) and SVG (for print)."""
@@ -251,7 +251,7 @@ def lyapunov_point(ctx: Context) -> dict:
     p = ctx.plan
     var = lyapunov(ctx.chaos_cfg, transient_periods=p.lle_transient, periods=p.lle_periods)
     two = lyapunov(ctx.chaos_cfg, transient_periods=p.lle_transient, periods=p.lle_periods, method="two-trajectory")
-    ctx.netcdf(var.to_dataset(), "data/lyapunov.nc")
+    ctx.netcdf(var.to_dataset(), "data/lyapunov.nc", ctx.chaos_cfg)
     ctx.figure(plot_lyapunov, var, "figures/lyapunov")
     ctx.log(f"      variational {var.exponents[0]:+.4f} 1/s [{var.band[0, 0]:+.4f}, {var.band[0, 1]:+.4f}]; "
             f"two-trajectory {two.exponents[0]:+.4f} 1/s")
@@ -273,7 +273,7 @@ def sections(ctx: Context) -> dict:
         cfg = ctx.cfg.replace({"road.frequency": f})
         tag = kind.replace("-", "_")
         pc = poincare(cfg, plane="v_b", level=0.0, direction=-1, transient_periods=200, periods=p.poincare_periods)
-        ctx.netcdf(pc.to_dataset(), f"data/poincare_{tag}.nc")
+        ctx.netcdf(pc.to_dataset(), f"data/poincare_{tag}.nc", cfg)
         ctx.figure(plot_poincare, pc, f"figures/poincare_{tag}")
         run = simulate(cfg, periods=200 + p.spectrum_periods, output_stride=max(1, cfg.solver.steps_per_period // 40))
         t0 = 200 * run.period
@@ -332,7 +332,7 @@ def control(ctx: Context) -> dict:
     runs = [simulate_controlled(ctx.chaos_cfg, name, on_periods=p.control_on, periods=p.control_periods)
             for name in CONTROL_COMPARISON]
     for r in runs:
-        ctx.netcdf(r.to_dataset(), f"data/control_{r.controller}.nc")
+        ctx.netcdf(r.to_dataset(), f"data/control_{r.controller}.nc", ctx.chaos_cfg)
         m = r.metrics
         ctx.log(f"      {r.controller:<22} chaos removed {m['chaos_removed']!s:<5} settling "
                 f"{m.get('settling_time_s', float('nan')):6.2f} s  force RMS {m['force_rms_n']['front']:7.1f} / "

@@ -1,0 +1,64 @@
+"""Provenance (`ridechaos info`): every output records the package version, the command line, the
+configuration hash and the full configuration; equal inputs give byte-identical data."""
+
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from ridechaos import __version__
+from ridechaos.cli import main
+from ridechaos.config import load_config
+
+
+def _info(capsys, path):
+    capsys.readouterr()
+    assert main(["info", str(path), "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_simulate_output_records_its_provenance(tmp_path, capsys):
+    sets = ["road.frequency=3.1", "vehicle.mb=1200"]
+    out = tmp_path / "run.nc"
+    assert main(["-q", "simulate", "--periods", "20", "--set", sets[0], "--set", sets[1], "--out", str(out)]) == 0
+    prov = _info(capsys, out)
+    cfg = load_config(None, sets)
+    assert prov["ridechaos_version"] == __version__
+    assert prov["config_digest"] == cfg.digest()
+    assert "simulate" in prov["command_line"]
+    # the recorded configuration is the full one: it loads back to the same hash
+    toml = tmp_path / "back.toml"
+    toml.write_text(prov["config_toml"])
+    assert load_config(toml).digest() == cfg.digest()
+
+
+@pytest.mark.filterwarnings("ignore:Consolidated metadata")
+def test_map_store_records_its_provenance(tmp_path, capsys):
+    store = tmp_path / "m.zarr"
+    assert main(["-q", "map", "--x", "road.frequency=3,4", "--y", "road.amplitude=0.05", "--periods", "16",
+                 "--transient", "4", "--store", str(store)]) == 0
+    prov = _info(capsys, store)
+    assert prov["config_digest"] == load_config().digest() and "map" in prov["command_line"]
+
+
+def test_info_bad_input(tmp_path, capsys):
+    (tmp_path / "junk.nc").write_text("not netcdf")
+    xr.Dataset({"a": ("x", np.arange(3.0))}).to_netcdf(tmp_path / "foreign.nc", engine="h5netcdf")
+    assert main(["info", str(tmp_path / "missing.nc")]) == 2
+    assert main(["info", str(tmp_path / "junk.nc")]) == 2
+    assert main(["info", str(tmp_path / "foreign.nc")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and all(e.startswith("error: FILE:") for e in err)
+    assert "does not exist" in err[0] and "not a readable" in err[1] and "not written by ridechaos" in err[2]
+
+
+def test_equal_inputs_give_byte_identical_data(tmp_path):
+    """Two runs of the same command: every data variable and coordinate identical byte for byte."""
+    paths = [tmp_path / "a.nc", tmp_path / "b.nc"]
+    for p in paths:
+        assert main(["-q", "simulate", "--periods", "30", "--set", "road.frequency=4.2", "--out", str(p)]) == 0
+    a, b = (xr.open_dataset(p, engine="h5netcdf") for p in paths)
+    assert set(a.variables) == set(b.variables) and len(a.data_vars) > 5
+    for name in a.variables:
+        assert a[name].values.tobytes() == b[name].values.tobytes(), name
