@@ -25,6 +25,7 @@ nav:
       - Python API: reference/api.md
   - Paper notes: paper-notes.md
   - Performance: performance.md
+  - Reliability: reliability.md
   - Architecture: architecture.md
 plugins:
   - search

@@ -125,3 +125,16 @@ def test_divergence_bound_stops_run():
     assert not st.success and "diverged" in st.message
     # y = 1/(1 - t) exceeds 100 at t = 0.99
     assert st.t_end == pytest.approx(0.99, abs=2e-3)
+
+
+def test_adaptive_step_underflow_is_reported():
+    """y' = y^2 from y(0) = 1 blows up at t = 1: the adaptive solver's step shrinks until it underflows (or the
+    state overflows), and the run stops there with its reason, never silently."""
+    from ridechaos.integrate.rk import STATUS_STEP_UNDERFLOW
+
+    y = np.array([1.0])
+    st = integrate_adaptive((BLOW.tag,), Recorder(n_states=1).state, DOPRI5, y, 0.0, 2.0, rtol=1e-10, atol=1e-12,
+                            h_max=0.1)
+    assert not st.success and st.code in (STATUS_STEP_UNDERFLOW, STATUS_NONFINITE)
+    assert 0.99 < st.t_end <= 1.0 + 1e-9
+    assert ("step size fell below" in st.message) or ("non-finite" in st.message)

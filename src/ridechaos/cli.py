@@ -8,6 +8,7 @@ that ``ridechaos --help`` stays fast.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 from typing import List, Optional
@@ -616,7 +617,8 @@ def control_cmd(
 
             out.mkdir(parents=True, exist_ok=True)
             for r in runs:
-                write_netcdf(r.to_dataset(), out / f"{r.controller}.nc", command_line=_command_line(), config=_state.get("config"))
+                write_netcdf(r.to_dataset(), out / f"{r.controller}.nc", command_line=_command_line(),
+                             config=_state.get("config"))
             _write_table([_flat_metrics(r.metrics) | {"controller": r.controller} for r in runs], out / "metrics")
             from .plots import plot_control_comparison
 
@@ -954,7 +956,7 @@ def reproduce_cmd(
 
     cfg = _load(config, set_)
     summary = reproduce(cfg, out, quick=quick, log=_info, use_cache=cache,
-                        command_line=_command_line(), config=_state.get("config"))
+                        command_line=_command_line())
     if json_:
         _json_out(_finite({"success": summary["success"], "out": str(out), "claims": summary["claims"],
                            "timing": summary["timing"]}))
@@ -965,13 +967,13 @@ def reproduce_cmd(
 @app.command("info")
 def info_cmd(
     file: Path = typer.Argument(..., help="A NetCDF file, a map's Zarr store or a report folder."),
-    show_config: bool = typer.Option(True, "--config/--no-config", help="Also print the full configuration."),
+    show_config: bool = typer.Option(True, "--show-config/--no-show-config", help="Also print the full configuration."),
     json_: bool = JsonOpt,
 ) -> None:
     """The provenance of an output: the package version that wrote it, the command line, the configuration
     hash and the full configuration.
 
-    Example: ridechaos info run.nc;  ridechaos info report/ --no-config --json
+    Example: ridechaos info run.nc;  ridechaos info report/ --no-show-config --json
     """
     from .io import read_provenance
 
@@ -1007,6 +1009,11 @@ def main(argv: list[str] | None = None) -> int:
     except (typer.Abort, KeyboardInterrupt):
         typer.echo("error: interrupted", err=True)
         return 130
+    except (MemoryError, ArithmeticError, __import__("numpy").linalg.LinAlgError) as exc:
+        if os.environ.get("RIDECHAOS_DEBUG"):
+            raise
+        typer.echo(f"error: the computation failed: {type(exc).__name__}: {exc}".replace("\n", " "), err=True)
+        return EXIT_FAILED
     except typer.TyperException as exc:  # usage errors: unknown option, bad value, missing argument
         msg = exc.format_message() if hasattr(exc, "format_message") else str(exc)
         ctx = getattr(exc, "ctx", None)

@@ -324,6 +324,10 @@ def _eval_number(text: str) -> float:
         return float(text)
 
 
+#: Largest values of integer keys (counts beyond them cannot run); other counts 1e9, seeds 2^63 - 1.
+_INT_MAX = {"solver.steps_per_period": 10**7, "road.n_waves": 10**6, "control.fuzzy_universe": 10**5}
+
+
 def _coerce(key: Key, value: Any, *, from_text: bool) -> Any:
     """Convert ``value`` to the key's type or raise ConfigError."""
     where = key.dotted
@@ -341,6 +345,9 @@ def _coerce(key: Key, value: Any, *, from_text: bool) -> Any:
                 raise ConfigError(f"{where}: expected an integer, got {value!r}") from None
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{where}: expected an integer, got {type(value).__name__} {value!r}")
+        cap = _INT_MAX.get(where, 2**63 - 1 if where.endswith("seed") else 10**9)
+        if abs(value) > cap:
+            raise ConfigError(f"{where}: must be at most {cap:.3g}, got {value:.3g}")
     else:
         if from_text:
             try:
@@ -355,6 +362,8 @@ def _coerce(key: Key, value: Any, *, from_text: bool) -> Any:
             raise ConfigError(f"{where}: must be finite, got an integer too large for a float") from None
         if not math.isfinite(value):
             raise ConfigError(f"{where}: must be finite, got {value!r}")
+        if value != 0 and abs(value) < 1e-300:
+            raise ConfigError(f"{where}: {value!r} is too small to compute with (use 0 or |value| >= 1e-300)")
     if key.check is not None:
         msg = key.check(value)
         if msg:
@@ -504,8 +513,10 @@ def parse_set(assignments: Iterable[str]) -> dict[str, Any]:
         dotted, text = item.split("=", 1)
         dotted = dotted.strip()
         key = _BY_DOTTED.get(dotted)
+        if not dotted:
+            raise ConfigError(f"--set {item!r}: expected section.key=value (the key is empty)")
         if key is None:
-            raise ConfigError(f"{dotted}: unknown key")
+            raise ConfigError(f"--set {dotted}: unknown key")
         out[dotted] = _coerce(key, text.strip(), from_text=True)
     return out
 

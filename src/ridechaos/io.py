@@ -15,7 +15,35 @@ from pathlib import Path
 
 from ._version import __version__
 
-__all__ = ["PROVENANCE_KEYS", "atomic_path", "provenance", "read_provenance", "write_netcdf"]
+__all__ = ["PROVENANCE_KEYS", "atomic_path", "available_memory", "check_memory", "provenance", "read_provenance",
+           "write_netcdf"]
+
+
+def available_memory() -> int:
+    """Memory available to a new allocation [bytes]: MemAvailable of /proc/meminfo (Linux), else the free
+    physical pages, else 8 GiB when the system does not say."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return 8 * 2**30
+
+
+def check_memory(nbytes: float, what: str, how: str, *, fraction: float = 0.8) -> None:
+    """Refuse up front (``ConfigError``) a run whose kept data, ``nbytes``, exceed ``fraction`` of the available
+    memory; the message names ``what`` is kept and ``how`` to keep less."""
+    from .config import ConfigError
+
+    avail = available_memory()
+    if nbytes > fraction * avail:
+        raise ConfigError(f"{what} would need {nbytes / 2**30:.3g} GiB, more than the {avail / 2**30:.3g} GiB "
+                          f"available; {how}")
 
 #: The provenance attributes of every output: package version, command line, configuration hash and text.
 PROVENANCE_KEYS = ("ridechaos_version", "command_line", "config_digest", "config_toml")

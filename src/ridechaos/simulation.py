@@ -237,6 +237,11 @@ def simulate(
     if keep_trajectory and n_out * 16 * 8 > MAX_TRAJECTORY_BYTES:
         raise ConfigError(f"--stride: keeping {n_out:.3g} trajectory samples needs {n_out * 128 / 2**30:.3g} GiB "
                           f"(> {MAX_TRAJECTORY_BYTES / 2**30:.0f} GiB); raise --stride or keep no trajectory")
+    if keep_trajectory:
+        from .io import check_memory
+
+        check_memory(n_out * 16 * 8, f"--stride: keeping {n_out:.3g} trajectory samples",
+                     "raise --stride or keep no trajectory (--no-trajectory keeps only the reductions)")
     if window is None:
         window = (t0 + (1 - DEFAULT_WINDOW_FRACTION) * duration, t_end)
     n_strobe = 0

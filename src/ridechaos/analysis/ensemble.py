@@ -70,6 +70,23 @@ def _pair_lle(tag, P, RP, Y, H, t0, spp: int, periods: int, bound: float, seed: 
     return np.where(ok, logs.sum(axis=1) / (periods * spp * H), np.nan)
 
 
+def _check_ensemble_memory(members: int, samples: int, per_sample: int) -> None:
+    """Refuse up front an ensemble whose stroboscopic buffers (the recorder's and the result's) would not fit."""
+    from ..io import check_memory
+
+    check_memory(members * samples * per_sample * 8.0,
+                 f"--periods: {members} members x {samples} stroboscopic samples",
+                 "use fewer periods or a smaller --chunk (members per call)")
+
+
+def _check_steps(n: int) -> None:
+    from ..simulation import MAX_STEPS
+
+    if n > MAX_STEPS:
+        raise ConfigError(f"--periods: {n:.3g} steps per member (periods x solver.steps_per_period) exceed "
+                          f"{MAX_STEPS:.0e}; use fewer periods or steps per period")
+
+
 def grid_updates(axes: dict[str, np.ndarray]) -> list[dict]:
     """The Cartesian product of ``{key: values}`` as a list of config updates (last key fastest)."""
     keys = list(axes)
@@ -108,9 +125,11 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
         raise ConfigError("solver.method: ensembles run the fixed-step rk4 kernel")
     if periods < 1:
         raise ConfigError(f"--periods: must be >= 1, got {periods}")
-    models = [HalfCar.from_config(config.replace(u)) for u in updates]
-    if not models:
+    if not updates:
         raise ConfigError("the ensemble is empty")
+    _check_ensemble_memory(len(updates), periods + 1, 2 * (8 + 8) + 16)
+    _check_steps((periods + lle_periods) * config.solver.steps_per_period)
+    models = [HalfCar.from_config(config.replace(u)) for u in updates]
     rps = [m.road.rp for m in models]
     if any(m.road.period is None for m in models) or any(not isinstance(r, np.ndarray) for r in rps) \
             or len({r.shape for r in rps}) != 1:
@@ -215,6 +234,8 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
                           f"{periods}")
     if not updates:
         raise ConfigError("the ensemble is empty")
+    _check_ensemble_memory(len(updates), on_periods + periods + 1, 2 * 20 + 8)
+    _check_steps((on_periods + periods) * config.solver.steps_per_period)
     loops = [closed_loop(config.replace(u), controller) for u in updates]
     if any(lp.model.road.period is None for lp in loops):
         raise ConfigError("road.kind: controlled ensembles need a periodic road (sine or wavelength)")

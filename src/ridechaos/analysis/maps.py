@@ -68,13 +68,14 @@ def parse_axis(text: str, what: str) -> MapAxis:
         if ":" in rng:
             a, b, n = rng.split(":")
             a, b, n = float(a), float(b), int(n)
-            if n < 1:
+            if n < 1 or not (math.isfinite(a) and math.isfinite(b)) or n > 10**7:
                 raise ValueError
             vals = np.linspace(a, b, n)
         else:
             vals = np.array([float(v) for v in rng.split(",")])
     except ValueError:
-        raise ConfigError(f"{what}: expected START:STOP:COUNT (COUNT >= 1) or a comma list, got {rng!r}") from None
+        raise ConfigError(f"{what}: expected START:STOP:COUNT (finite ends, 1 <= COUNT <= 1e7) or a comma list, "
+                          f"got {rng!r}") from None
     if vals.size == 0 or not np.all(np.isfinite(vals)):
         raise ConfigError(f"{what}: the values must be finite, got {rng!r}")
     return MapAxis(key, vals)

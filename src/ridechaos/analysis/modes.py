@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import Config
+from ..config import Config, ConfigError
 from ..models.halfcar import HalfCar, StaticEquilibrium
 
 __all__ = ["PAPER_TABLE2_HZ", "REF10_TABLE2_HZ", "ModalResult", "modes"]
@@ -123,7 +123,14 @@ def modes(config: Config) -> ModalResult:
     model = HalfCar.from_config(config)
     M = model.mass_matrix()
     K = model.linear_stiffness()
-    w2, phi = eigh(K, M)
+    from numpy.linalg import LinAlgError
+
+    try:
+        w2, phi = eigh(K, M)
+    except (LinAlgError, ValueError):
+        keys = ", ".join(f"vehicle.{k}" for k in ("mb", "J", "mf", "mr", "kf1", "kr1", "kf2", "kr2", "lf", "lr"))
+        raise ConfigError(f"vehicle: the mass and stiffness matrices ({keys}) are too ill-conditioned for an "
+                          "eigen-decomposition") from None
     freqs = np.sqrt(np.clip(w2, 0.0, None)) / (2 * np.pi)
     shapes = phi / np.max(np.abs(phi), axis=0) * np.sign(phi[np.argmax(np.abs(phi), axis=0), range(4)])
     energy = np.diag(M)[:, None] * phi**2

@@ -271,6 +271,10 @@ def sweep(config: Config, *, param: str | None = None, values: np.ndarray | None
         raise ConfigError("sweep.record_periods: must be >= 1 (and transient_periods >= 0)")
     if config.solver.method != "rk4":
         raise ConfigError("solver.method: sweeps use rk4 (fixed steps per forcing period)")
+    from ..io import check_memory
+
+    check_memory(2.0 * len(values) * n_r * 8 * 8 * 2, f"sweep: {len(values)} values x {n_r} recorded periods",
+                 "sweep fewer values (sweep.num) or record fewer periods (sweep.record_periods)")
     cast = int if isinstance(config[param], int) else float
     configs = {}
 

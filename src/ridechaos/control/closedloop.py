@@ -211,6 +211,10 @@ def simulate_controlled(config: Config, controller: str | None = None, *, plant:
     if est > 4 * 2**30:
         raise ConfigError(f"control.output_stride: the trajectory would take {est / 2**30:.1f} GiB; "
                           f"keep fewer samples (a larger stride)")
+    from ..io import check_memory
+
+    check_memory(est, f"control.output_stride: keeping {count:.3g} samples of the controlled run",
+                 "raise control.output_stride or run fewer periods")
     rec = Recorder(n_states=n, n_monitor=len(CL_OUTPUT_NAMES), traj_t0=0.0, traj_dt=stride * h, traj_count=count,
                    strobe_t0=0.0, strobe_period=T, strobe_count=on_periods + periods + 1,
                    bound=config.solver.divergence_bound, bound_states=8)

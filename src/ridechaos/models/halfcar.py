@@ -143,6 +143,10 @@ def static_equilibrium(cfg: Config) -> StaticEquilibrium:
     f_susp_r = -v.mb * v.g * v.lf / wheelbase
     n_f = v.mf * v.g - f_susp_f
     n_r = v.mr * v.g - f_susp_r
+    if not all(math.isfinite(x) for x in (f_susp_f, f_susp_r, n_f, n_r)):
+        raise ConfigError(f"vehicle.mb: the static loads are not finite (body weight {v.mb * v.g:.3g} N, wheels "
+                          f"{v.mf * v.g:.3g} / {v.mr * v.g:.3g} N): check vehicle.mb, vehicle.mf, vehicle.mr, vehicle.g, "
+                          "vehicle.lf, vehicle.lr")
     return StaticEquilibrium(
         suspension_deflection_f=_solve_cubic_law(v.kf2, nl.kf2_cubic, f_susp_f, "kf2"),
         suspension_deflection_r=_solve_cubic_law(v.kr2, nl.kr2_cubic, f_susp_r, "kr2"),

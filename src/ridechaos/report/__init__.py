@@ -56,6 +56,8 @@ def reproduce(cfg: Config, out: str | Path, *, quick: bool = False, log: Callabl
     out.mkdir(parents=True, exist_ok=True)
     cache = out / ".cache"
     cache.mkdir(exist_ok=True)
+    for stale in out.rglob(".*.part"):  # temporary files of a run that was killed (io.atomic_path)
+        stale.unlink(missing_ok=True)
     ctx = Context(cfg, out, plan, log)
     stages = [s for s in STAGES if ctx.periodic or not s[3]]
     timing, ok = {}, True

@@ -1,0 +1,122 @@
+"""Bad input, fuzzed: generated configurations and command lines end either in a run (exit 0, or 1 for a
+run that failed and is flagged) or in exit code 2 with one line on stderr naming the offending key or
+argument; never a traceback.  1000 generated cases over the commands config, modes, simulate, map and info.
+"""
+
+import math
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from ridechaos.cli import main
+from ridechaos.config import SCHEMA
+
+KEYS = [k.dotted for k in SCHEMA]
+#: values that are wrong for most keys (some are valid for some keys: then the case is a valid run)
+VALUES = ["-1", "0", "-0.0", "nan", "inf", "-inf", "1e400", "1e308", "abc", "", "1/0", "[1, 2]", "true",
+          "0x10", "--", "pi/0", "sqrt(-1)", "1e-320", "-1e9", "None", "'text'", "3.5.1", "__import__('os')",
+          "9" * 40, "\u00e9\u00e8", "1,2"]
+OPTIONS = {  # option -> (values, the names an error message may use for it)
+    "--periods": (["-5", "0", "abc", "1e3", "2.5", "", "99999999999999999999"], ("--periods", "periods")),
+    "--duration": (["-1", "0", "nan", "inf", "x"], ("--duration", "duration")),
+    "--stride": (["0", "-3", "q", "1.5"], ("--stride", "stride")),
+}
+AXES = ["road.frequency=1:6", "road.frequency=6:1:0", "road.frequency=a:b:3", "road.nope=1:2:3", "road.kind=1:2:3",
+        "road.frequency=1:2:-4", "road.frequency=", "=1:2:3", "road.frequency=nan,1", "road.frequency=1:inf:3",
+        "road.frequency", "road.frequency=1::3", "road.frequency=1:2:3:4", "road.frequency=1,,2"]
+CONFIG_FILES = {
+    "truncated": "[vehicle]\nmb = ",
+    "wrong_type": "[vehicle]\nmb = 'heavy'\n",
+    "unknown_section": "[nonsense]\nx = 1\n",
+    "unknown_key": "[vehicle]\nmass = 1\n",
+    "negative": "[vehicle]\nmb = -1180.0\n",
+    "binary": "\x00\x01\x02\xff",
+    "array": "[road]\nfrequency = [1, 2]\n",
+    "nested": "[vehicle.sub]\nx = 1\n",
+}
+
+
+def _check(argv, capsys, names):
+    capsys.readouterr()
+    rc = main(argv)
+    out, err = capsys.readouterr()
+    assert "Traceback" not in out + err, argv
+    assert rc in (0, 1, 2), (argv, rc)
+    if rc == 2:
+        lines = [ln for ln in err.splitlines() if ln.strip()]
+        assert len(lines) == 1 and lines[0].startswith("error: "), (argv, err)
+        assert any(n in lines[0] for n in names), (argv, lines[0], names)
+    return rc
+
+
+@st.composite
+def cases(draw, tmp):
+    cmd = draw(st.sampled_from(["config", "modes", "simulate", "simulate", "map", "info"]))
+    argv, names = ["-q", cmd], []
+    kind = draw(st.sampled_from(["set", "set", "set", "badset", "config", "option", "axis"]))
+    if kind == "set":
+        key = draw(st.sampled_from(KEYS + ["vehicle.nope", "nope.mb", "road", "road.frequency.x"]))
+        argv += ["--set", f"{key}={draw(st.sampled_from(VALUES))}"]
+        names += [key, "--set"]
+    elif kind == "badset":
+        argv += ["--set", draw(st.sampled_from(["road.frequency", "=3", "", "road.frequency==2", "a=b=c", "."]))]
+        names += ["--set", "road.frequency"]
+    elif kind == "config":
+        name = draw(st.sampled_from(sorted(CONFIG_FILES) + ["missing", "directory"]))
+        path = tmp / name
+        argv += ["--config", str(path)]
+        names += ["--config", "vehicle.mb", "vehicle.mass", "nonsense", "road.frequency", "vehicle.sub", str(path)]
+    elif kind == "option" and cmd == "simulate":
+        opt = draw(st.sampled_from(sorted(OPTIONS)))
+        vals, nm = OPTIONS[opt]
+        argv += [opt, draw(st.sampled_from(vals))]
+        names += list(nm)
+    if cmd == "simulate":
+        if "--periods" not in argv and "--duration" not in argv:
+            argv += ["--periods", "2"]
+        argv += ["--set", "solver.steps_per_period=40"]  # keeps a valid run short; a generated key may override
+    if cmd == "map":
+        ax = draw(st.sampled_from(AXES)) if kind == "axis" else "road.frequency=3,4"
+        argv += ["--x", ax, "--y", "road.amplitude=0.05", "--periods", "16", "--transient", "0",
+                 "--store", str(tmp / "fuzz_map.zarr")]
+        names += ["--x", "--y", "--store", "--quantity"]
+    if cmd == "info":  # info takes no --set / --config: the message names the option
+        argv += [str(tmp / draw(st.sampled_from(["missing.nc", "junk.nc", "fuzz_map.zarr", "."])))]
+        names += ["FILE", "No such option"]
+    if cmd == "modes" and kind == "option":
+        argv += ["--bogus-option"]
+        names += ["--bogus-option", "No such option"]
+    return argv, names
+
+
+@pytest.fixture(scope="module")
+def fuzz_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fuzz")
+    for name, text in CONFIG_FILES.items():
+        (d / f"{name}").write_bytes(text.encode("latin-1"))
+    (d / "directory").mkdir()
+    (d / "junk.nc").write_text("junk")
+    return d
+
+
+@pytest.mark.filterwarnings("ignore:Consolidated metadata")
+def test_generated_inputs_end_in_a_run_or_one_line_exit_2(fuzz_dir, capsys):
+    seen = {0: 0, 1: 0, 2: 0}
+
+    @settings(max_examples=1000, deadline=None, derandomize=True, database=None,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.data_too_large])
+    @given(cases(fuzz_dir))
+    def run(case):
+        argv, names = case
+        store = fuzz_dir / "fuzz_map.zarr"
+        if "map" in argv and store.exists():
+            import shutil
+
+            shutil.rmtree(store)  # each case starts its own map
+        seen[_check(argv, capsys, names)] += 1
+
+    run()
+    assert sum(seen.values()) >= 1000
+    assert seen[2] > 300 and seen[0] > 50  # both outcomes are exercised
+    assert math.isfinite(sum(seen.values()))

@@ -1,0 +1,71 @@
+"""Interruption: a kill or Ctrl-C leaves no half-written output, and the rerun resumes (subprocesses killed
+at seeded random moments)."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+CLI = [sys.executable, "-m", "ridechaos.cli"]
+
+
+def _complete(path):
+    """Every output under ``path`` opens whole (temporary .part files excepted)."""
+    import matplotlib.image as mpimg
+    import xarray as xr
+
+    for f in path.rglob("*"):
+        if f.is_dir() or f.name.endswith(".part") or ".zarr" in f.parts[-2:] or any(p.endswith(".zarr") for p in f.parts):
+            continue
+        if f.suffix == ".nc":
+            xr.open_dataset(f, engine="h5netcdf").close()
+        elif f.suffix == ".png":
+            assert mpimg.imread(f).size > 0
+        elif f.suffix == ".json":
+            json.loads(f.read_text())
+        elif f.suffix in (".csv", ".html", ".svg", ".toml"):
+            assert f.stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_sigint_during_simulate_leaves_no_file(tmp_path):
+    out = tmp_path / "run.nc"
+    p = subprocess.Popen(CLI + ["simulate", "--periods", "200000", "--out", str(out)], stderr=subprocess.PIPE,
+                         stdout=subprocess.PIPE, text=True)
+    time.sleep(8.0)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and err.strip().splitlines()[-1] == "error: interrupted"
+    assert not out.exists() and not list(tmp_path.glob(".*.part"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2])
+def test_killed_reproduce_resumes(tmp_path, seed):
+    """reproduce --quick killed at a random moment: what it wrote opens whole; the rerun finishes, reusing the
+    stages finished before the kill, and gives the same summary numbers as an uninterrupted run."""
+    out = tmp_path / "r"
+    p = subprocess.Popen(CLI + ["-q", "reproduce", "--quick", "--out", str(out)], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+    time.sleep(float(np.random.default_rng(seed).uniform(4.0, 20.0)))
+    p.send_signal(signal.SIGKILL)
+    p.wait(timeout=60)
+    if out.exists():
+        _complete(out)
+    done = {f.stem for f in (out / ".cache").glob("*.json")} if (out / ".cache").exists() else set()
+    r = subprocess.run(CLI + ["-q", "reproduce", "--quick", "--out", str(out), "--json"], capture_output=True,
+                       text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    timing = json.loads(r.stdout)["timing"]
+    assert {k for k, v in timing.items() if v["cached"]} == done
+    assert not list(out.rglob(".*.part"))
+    _complete(out)
+    ref = tmp_path / "ref"
+    assert subprocess.run(CLI + ["-q", "reproduce", "--quick", "--out", str(ref)], timeout=900).returncode == 0
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (out, ref))
+    assert json.dumps(a["stages"], sort_keys=True) == json.dumps(b["stages"], sort_keys=True)  # NaN-safe
