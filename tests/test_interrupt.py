@@ -35,7 +35,8 @@ def _complete(path):
 @pytest.mark.slow
 def test_sigint_during_simulate_leaves_no_file(tmp_path):
     out = tmp_path / "run.nc"
-    p = subprocess.Popen(CLI + ["simulate", "--periods", "200000", "--out", str(out)], stderr=subprocess.PIPE,
+    p = subprocess.Popen(CLI + ["simulate", "--periods", "200000", "--stride", "1000", "--out", str(out)],
+                         stderr=subprocess.PIPE,
                          stdout=subprocess.PIPE, text=True)
     time.sleep(8.0)
     p.send_signal(signal.SIGINT)

@@ -1005,6 +1005,8 @@ def main(argv: list[str] | None = None) -> int:
         typer.echo(f"error: {exc}", err=True)
         return EXIT_BAD_INPUT
     except typer.Exit as exc:
+        if exc.exit_code == 130:  # typer's own handling of Ctrl-C
+            typer.echo("error: interrupted", err=True)
         return exc.exit_code
     except (typer.Abort, KeyboardInterrupt):
         typer.echo("error: interrupted", err=True)
@@ -1021,6 +1023,8 @@ def main(argv: list[str] | None = None) -> int:
         hint = f" (see `ridechaos {name} --help`)" if name and name != "ridechaos" else ""
         typer.echo(f"error: {msg}{hint}".replace("\n", " "), err=True)
         return EXIT_BAD_INPUT
+    if rv == 130:  # typer returns Ctrl-C's exit code when not standalone
+        typer.echo("error: interrupted", err=True)
     return rv if isinstance(rv, int) else 0
 
 
