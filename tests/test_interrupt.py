@@ -70,3 +70,28 @@ def test_killed_reproduce_resumes(tmp_path, seed):
     assert subprocess.run(CLI + ["-q", "reproduce", "--quick", "--out", str(ref)], timeout=900).returncode == 0
     a, b = (json.loads((d / "summary.json").read_text()) for d in (out, ref))
     assert json.dumps(a["stages"], sort_keys=True) == json.dumps(b["stages"], sort_keys=True)  # NaN-safe
+
+
+@pytest.mark.slow
+def test_killed_sweep_resumes_to_the_uninterrupted_result(tmp_path):
+    """ridechaos sweep --out killed at a seeded random moment: no output file yet (or a whole one), a checkpoint
+    beside it; the rerun resumes and writes exactly the uninterrupted sweep."""
+    import xarray as xr
+
+    sets = ["--set", "sweep.num=201", "--set", "sweep.transient_periods=300", "--set", "sweep.record_periods=40"]
+    out, ref = tmp_path / "s.nc", tmp_path / "ref.nc"
+    p = subprocess.Popen(CLI + ["-q", "sweep", *sets, "--out", str(out)], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+    time.sleep(float(np.random.default_rng(3).uniform(6.0, 9.0)))
+    p.send_signal(signal.SIGKILL)
+    p.wait(timeout=60)
+    _complete(tmp_path)
+    resumed_from_checkpoint = (tmp_path / ".s.nc.checkpoint.npz").exists()
+    finished_before_the_kill = out.exists()
+    assert subprocess.run(CLI + ["-q", "sweep", *sets, "--out", str(out)], timeout=600).returncode == 0
+    assert not (tmp_path / ".s.nc.checkpoint.npz").exists()
+    assert subprocess.run(CLI + ["-q", "sweep", *sets, "--out", str(ref)], timeout=600).returncode == 0
+    a, b = (xr.open_dataset(f, engine="h5netcdf") for f in (out, ref))
+    for name in b.data_vars:
+        assert a[name].values.tobytes() == b[name].values.tobytes(), name
+    assert resumed_from_checkpoint or finished_before_the_kill

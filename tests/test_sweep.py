@@ -147,3 +147,37 @@ def test_cli_sweep_json(tmp_path):
     for j in data["jumps"]:
         assert j["f_low_hz"] <= j["f_high_hz"]
     assert (tmp_path / "s.png").stat().st_size > 10_000
+
+
+def test_interrupted_sweep_resumes_from_its_checkpoint(tmp_path):
+    """A sweep interrupted after some values resumes from its checkpoint and gives exactly the uninterrupted
+    result; the checkpoint is removed at the end and ignored for another sweep."""
+    import ridechaos as rc
+
+    cfg = rc.default_config().replace({"sweep.fmin": 3.5, "sweep.fmax": 4.3, "sweep.num": 7,
+                                       "sweep.transient_periods": 10, "sweep.record_periods": 8})
+    ref = sweep(cfg)
+    ck = tmp_path / "s.ckpt.npz"
+    for stop in (3, 9):  # in the up sweep, then in the down sweep
+
+        def interrupt(done, total, stop=stop):
+            if done == stop:
+                raise KeyboardInterrupt
+
+        with pytest.raises(KeyboardInterrupt):
+            sweep(cfg, checkpoint=str(ck), checkpoint_every_s=0.0, progress=interrupt)
+        assert ck.exists()
+        got = sweep(cfg, checkpoint=str(ck), checkpoint_every_s=0.0)
+        assert not ck.exists()
+        for a, b in ((got.max_abs, ref.max_abs), (got.strobe, ref.strobe), (got.period, ref.period)):
+            assert np.array_equal(a, b, equal_nan=True)
+    # a checkpoint of another sweep is not used
+
+    def interrupt4(done, total):
+        if done == 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        sweep(cfg, checkpoint=str(ck), checkpoint_every_s=0.0, progress=interrupt4)
+    other = sweep(cfg.replace({"sweep.record_periods": 9}), checkpoint=str(ck), checkpoint_every_s=0.0)
+    assert other.strobe.shape[2] == 9 and np.isfinite(other.max_abs).all()

@@ -231,8 +231,10 @@ def sweep_cmd(
 
     from .plots import plot_sweep
 
+    # with --out, a checkpoint beside it lets an interrupted sweep resume where it stopped
+    ckpt = str(out.parent / f".{out.name}.checkpoint.npz") if out is not None else None
     with _Progress("sweep") as bar:
-        res = sweep(cfg, param=param, progress=bar)
+        res = sweep(cfg, param=param, progress=bar, checkpoint=ckpt)
     _write(res, out, plot, plot_sweep)
     if json_:
         _json_out(_finite(res.summary()))

@@ -18,8 +18,12 @@ chaotic samples of one attractor differ without bistability.
 
 from __future__ import annotations
 
+import hashlib
+
 import math
+import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -173,7 +177,8 @@ class RawSweep:
 
 def sweep_core(build: Callable[[float], SweepPoint], values: np.ndarray, *, n_states: int, transient_periods: int,
                record_periods: int, progress: Callable[[int, int], None] | None = None,
-               continuation: bool = True, directions: int = 2) -> RawSweep:
+               continuation: bool = True, directions: int = 2, checkpoint: str | None = None,
+               checkpoint_key: str = "", checkpoint_every_s: float = 2.0) -> RawSweep:
     """Up then down over ``values`` for any registered system ``build(value)`` returns.
 
     Each value runs ``transient_periods + record_periods`` forcing periods from the
@@ -181,6 +186,11 @@ def sweep_core(build: Callable[[float], SweepPoint], values: np.ndarray, *, n_st
     always from rest without continuation); the statistics and stroboscopic
     samples cover the last ``record_periods``.  ``directions = 1`` runs the up
     sweep only (the down rows stay NaN and flagged as not run).
+
+    ``checkpoint``: a file where the values done so far and the carried state are saved (atomically, at most
+    every ``checkpoint_every_s`` seconds); a sweep started with an existing checkpoint of the same
+    ``checkpoint_key`` resumes after its last value and gives exactly the uninterrupted result.  The
+    checkpoint is removed when the sweep completes.
     """
     num = values.size
     n_t, n_r = transient_periods, record_periods
@@ -197,9 +207,17 @@ def sweep_core(build: Callable[[float], SweepPoint], values: np.ndarray, *, n_st
     if directions == 1:
         failed[1] = True
         reason[1] = "not run (up sweep only)"
+    arrays = {"max_abs": max_abs, "rms": rms, "nonpos": nonpos, "strobe": strobe, "period": period, "failed": failed}
+    resume, y_resume = _load_checkpoint(checkpoint, checkpoint_key, arrays, reason)
+    last_save = time.monotonic()
     for d, order in enumerate((range(num), range(num - 1, -1, -1))[:directions]):
         y = np.zeros(n_states)
         for i in order:
+            if done < resume:  # computed before the interruption
+                done += 1
+                if done == resume:
+                    y = y_resume.copy()
+                continue
             if not continuation:
                 y = np.zeros(n_states)
             pt = first if (d == 0 and i == 0) else build(float(values[i]))
@@ -224,7 +242,36 @@ def sweep_core(build: Callable[[float], SweepPoint], values: np.ndarray, *, n_st
             done += 1
             if progress is not None:
                 progress(done, directions * num)
+            if checkpoint and time.monotonic() - last_save > checkpoint_every_s and done < directions * num:
+                _save_checkpoint(checkpoint, checkpoint_key, arrays, reason, done, y)
+                last_save = time.monotonic()
+    if checkpoint:
+        Path(checkpoint).unlink(missing_ok=True)
     return RawSweep(max_abs, rms, nonpos, strobe, period, failed, reason)
+
+
+def _save_checkpoint(path: str, key: str, arrays: dict, reason: np.ndarray, done: int, y: np.ndarray) -> None:
+    from ..io import atomic_path
+
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, key=np.array(key), done=np.array(done), y=y, reason=reason.astype(str), **arrays)
+
+
+def _load_checkpoint(path: str | None, key: str, arrays: dict, reason: np.ndarray) -> tuple[int, np.ndarray | None]:
+    """Fill ``arrays`` from a matching checkpoint; returns (values done, carried state)."""
+    if not path or not Path(path).exists():
+        return 0, None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["key"]) != key:
+                return 0, None
+            for name, a in arrays.items():
+                a[...] = z[name]
+            reason[...] = z["reason"].astype(object)
+            return int(z["done"]), z["y"].copy()
+    except (OSError, ValueError, KeyError):
+        return 0, None  # unreadable: start afresh
 
 
 def swept_values(config: Config, param: str | None, values) -> tuple[str, np.ndarray]:
@@ -241,7 +288,8 @@ def swept_values(config: Config, param: str | None, values) -> tuple[str, np.nda
 
 def sweep(config: Config, *, param: str | None = None, values: np.ndarray | None = None,
           transient_periods: int | None = None, record_periods: int | None = None,
-          progress: Callable[[int, int], None] | None = None) -> SweepResult:
+          progress: Callable[[int, int], None] | None = None, checkpoint: str | None = None,
+          checkpoint_every_s: float = 2.0) -> SweepResult:
     """Sweep ``param`` up then down with continuation (defaults from ``config``'s [sweep] section).
 
     Parameters
@@ -290,7 +338,10 @@ def sweep(config: Config, *, param: str | None = None, values: np.ndarray | None
         return SweepPoint(model.system, model.road.period, cfg.solver.steps_per_period, len(model.output_names),
                           cfg.solver.divergence_bound)
 
-    raw = sweep_core(build, values, n_states=8, transient_periods=n_t, record_periods=n_r, progress=progress)
+    key = f"{config.digest()}|{param}|{np.asarray(values).tobytes().hex()}|{n_t}|{n_r}"
+    raw = sweep_core(build, values, n_states=8, transient_periods=n_t, record_periods=n_r, progress=progress,
+                     checkpoint=checkpoint, checkpoint_key=hashlib.sha256(key.encode()).hexdigest(),
+                     checkpoint_every_s=checkpoint_every_s)
     channels = HalfCar.state_names + HalfCar.output_names
     liftoff = raw.nonpositive[:, :, list(HalfCar.tire_outputs)]
     nonphysical = np.zeros_like(raw.failed)
