@@ -1,6 +1,7 @@
 """Bad input, fuzzed: generated configurations and command lines end either in a run (exit 0, or 1 for a
 run that failed and is flagged) or in exit code 2 with one line on stderr naming the offending key or
-argument; never a traceback.  1000 generated cases over the commands config, modes, simulate, map and info.
+argument; never a traceback.  1000 generated cases over the commands config, modes, simulate, lyapunov, control,
+map and info.
 """
 
 import math
@@ -52,7 +53,7 @@ def _check(argv, capsys, names):
 
 @st.composite
 def cases(draw, tmp):
-    cmd = draw(st.sampled_from(["config", "modes", "simulate", "simulate", "map", "info"]))
+    cmd = draw(st.sampled_from(["config", "modes", "simulate", "simulate", "lyapunov", "control", "map", "info"]))
     argv, names = ["-q", cmd], []
     kind = draw(st.sampled_from(["set", "set", "set", "badset", "config", "option", "axis"]))
     if kind == "set":
@@ -76,6 +77,10 @@ def cases(draw, tmp):
         if "--periods" not in argv and "--duration" not in argv:
             argv += ["--periods", "2"]
         argv += ["--set", "solver.steps_per_period=40"]  # keeps a valid run short; a generated key may override
+    if cmd == "lyapunov":
+        argv += ["--periods", "20", "--transient", "5", "--set", "solver.steps_per_period=40"]
+    if cmd == "control":
+        argv += ["--set", "control.on_periods=3", "--set", "control.periods=8", "--set", "solver.steps_per_period=40"]
     if cmd == "map":
         ax = draw(st.sampled_from(AXES)) if kind == "axis" else "road.frequency=3,4"
         argv += ["--x", ax, "--y", "road.amplitude=0.05", "--periods", "16", "--transient", "0",
@@ -101,10 +106,12 @@ def fuzz_dir(tmp_path_factory):
 
 
 @pytest.mark.filterwarnings("ignore:Consolidated metadata")
-def test_generated_inputs_end_in_a_run_or_one_line_exit_2(fuzz_dir, capsys):
+@pytest.mark.parametrize("n", [pytest.param(1000, marks=pytest.mark.slow), 150])
+def test_generated_inputs_end_in_a_run_or_one_line_exit_2(fuzz_dir, capsys, n):
+    """1000 cases in CI's slow stage, 150 in the default suite."""
     seen = {0: 0, 1: 0, 2: 0}
 
-    @settings(max_examples=1000, deadline=None, derandomize=True, database=None,
+    @settings(max_examples=n, deadline=None, derandomize=True, database=None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.data_too_large])
     @given(cases(fuzz_dir))
     def run(case):
@@ -117,6 +124,6 @@ def test_generated_inputs_end_in_a_run_or_one_line_exit_2(fuzz_dir, capsys):
         seen[_check(argv, capsys, names)] += 1
 
     run()
-    assert sum(seen.values()) >= 1000
-    assert seen[2] > 300 and seen[0] > 50  # both outcomes are exercised
+    assert sum(seen.values()) >= n
+    assert seen[2] > 0.3 * n and seen[0] > 0.05 * n  # both outcomes are exercised
     assert math.isfinite(sum(seen.values()))

@@ -7,6 +7,9 @@ import re
 import pytest
 
 from ridechaos.cli import main
+
+# the quick report runs every stage (about 20 s warm, minutes of compilation cold): in CI's slow stage
+pytestmark = pytest.mark.slow
 from ridechaos.report.html import fmt_value, lookup
 
 SECTIONS = ("paper-vs-ridechaos", "parameters", "table2", "speed", "simulation", "figure2", "bifurcation",

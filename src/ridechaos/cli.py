@@ -636,9 +636,11 @@ def control_cmd(
         else:
             for r in runs:
                 m = r.metrics
+                f = m.get("force_rms_n", {})
                 typer.echo(f"{r.controller:<24} chaos removed: {m['chaos_removed']!s:<5}  settling "
                            f"{m.get('settling_time_s', float('nan')):7.2f} s  force RMS "
-                           f"{m['force_rms_n']['front']:8.1f} / {m['force_rms_n']['rear']:8.1f} N")
+                           f"{f.get('front', float('nan')):8.1f} / {f.get('rear', float('nan')):8.1f} N"
+                           + ("" if r.success else f"  FAILED: {r.status.message}"))
         if not all(r.success for r in runs):
             raise typer.Exit(EXIT_FAILED)
         return
@@ -651,6 +653,8 @@ def control_cmd(
     else:
         m = run.metrics
         typer.echo(f"{run.controller}: {run.status.message}; control on at {run.t_on:.2f} s")
+        if "force_rms_n" not in m:  # the run failed before anything could be measured
+            raise typer.Exit(EXIT_FAILED)
         typer.echo(f"  chaos removed: {m['chaos_removed']}  (strobe increment {m.get('strobe_increment_last_m')})")
         typer.echo(f"  settling time {m.get('settling_time_s')} s; force RMS front {m['force_rms_n']['front']:.1f} N, "
                    f"rear {m['force_rms_n']['rear']:.1f} N")

@@ -7,6 +7,7 @@ half-written file.
 
 from __future__ import annotations
 
+import glob
 import os
 import sys
 import tempfile
@@ -99,6 +100,8 @@ def atomic_path(path: str | os.PathLike):
     """Yield a temporary path beside ``path``; rename it to ``path`` on success, delete it on failure."""
     dest = Path(path)
     dest.parent.mkdir(parents=True, exist_ok=True)
+    for stale in dest.parent.glob(f".{glob.escape(dest.name)}.*.part"):  # left by a writer that was killed
+        stale.unlink(missing_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".part", dir=dest.parent)
     os.close(fd)
     umask = os.umask(0)

@@ -98,8 +98,8 @@ def control_metrics(run, *, nominal=None, cutoff_hz: float = CHATTER_CUTOFF_HZ) 
     t, y = run.t, run.y
     out = {"controller": run.controller, "status": run.status.message, "success": run.success,
            "t_on_s": run.t_on, "forcing_period_s": run.T, "tau_s": run.tau}
-    if t.size < 3:
-        return out
+    if t.size < 3:  # the run failed at once: nothing to measure, and the chaos is not removed
+        return out | {"strobe_converged": False, "chaos_removed": False, "largest_lyapunov_exponent": None}
     dt = float(t[1] - t[0])
     lag = int(round(run.T / dt))
     ctrl = t >= run.t_on - 1e-12
