@@ -62,3 +62,26 @@ def test_equal_inputs_give_byte_identical_data(tmp_path):
     assert set(a.variables) == set(b.variables) and len(a.data_vars) > 5
     for name in a.variables:
         assert a[name].values.tobytes() == b[name].values.tobytes(), name
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore:Consolidated metadata")
+def test_map_is_byte_identical_across_thread_counts(tmp_path):
+    """The same map computed with 1 and with 2 numba threads (separate processes): identical stores."""
+    import os
+    import subprocess
+    import sys
+
+    stores = []
+    for threads in ("1", "2"):
+        store = tmp_path / f"m{threads}.zarr"
+        env = dict(os.environ, NUMBA_NUM_THREADS=threads)
+        r = subprocess.run([sys.executable, "-m", "ridechaos.cli", "-q", "map", "--x", "road.frequency=3:5:6", "--y",
+                            "road.amplitude=0.04:0.08:3", "--quantity", "regime,lle,max_abs_x_b", "--periods", "30",
+                            "--transient", "20", "--chunk", "4", "--store", str(store)], env=env, capture_output=True,
+                           text=True, timeout=900)
+        assert r.returncode == 0, r.stderr[-2000:]
+        stores.append(xr.open_zarr(store))
+    a, b = stores
+    for name in ("regime", "lle", "max_abs_x_b", "done"):
+        assert a[name].values.tobytes() == b[name].values.tobytes(), name
