@@ -182,7 +182,7 @@ def main() -> int:
         rows.append({"name": k, "best_s": b, "steps_per_s": steps / b, "ridechaos_speed_ratio": b / best_rc,
                      "max_rel_diff": diff})
         print(f"  {k:<22} {b:8.3f} {steps / b / 1e6:10.2f} {best_rc / b:12.2f}x {diff:14.1e}")
-    print(f"  target: ridechaos >= 16 M steps/s on 2 cores")
+    print("  target: ridechaos >= 16 M steps/s on 2 cores")
     if args.json:
         args.json.write_text(json.dumps({"seconds": best_rc, "steps": steps, "threads": numba.get_num_threads(),
                                          "results": rows}, indent=2))

@@ -4,8 +4,6 @@ argument; never a traceback.  1000 generated cases over the commands config, mod
 map and info.
 """
 
-import math
-
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -126,4 +124,3 @@ def test_generated_inputs_end_in_a_run_or_one_line_exit_2(fuzz_dir, capsys, n):
     run()
     assert sum(seen.values()) >= n
     assert seen[2] > 0.3 * n and seen[0] > 0.05 * n  # both outcomes are exercised
-    assert math.isfinite(sum(seen.values()))

@@ -2,7 +2,6 @@
 at seeded random moments)."""
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -20,7 +19,7 @@ def _complete(path):
     import xarray as xr
 
     for f in path.rglob("*"):
-        if f.is_dir() or f.name.endswith(".part") or ".zarr" in f.parts[-2:] or any(p.endswith(".zarr") for p in f.parts):
+        if f.is_dir() or f.name.endswith(".part") or any(p.endswith(".zarr") for p in f.parts):
             continue
         if f.suffix == ".nc":
             xr.open_dataset(f, engine="h5netcdf").close()

@@ -84,16 +84,9 @@ def _write(res, out, plot, plotter) -> None:
 
 
 def _finite(obj):
-    """Replace non-finite floats by None so the JSON stays valid (the success flag says why)."""
-    import math
+    from .io import finite_json
 
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj
+    return finite_json(obj)
 
 
 @app.command("config")
@@ -370,23 +363,13 @@ def spectrum_cmd(
     Example: ridechaos spectrum --set road.frequency=4.2 --plot psd.png --json
     """
     cfg = _load(config, set_)
-    from .analysis.chaos01 import zero_one_test
-    from .analysis.spectrum import power_spectrum
-    from .models.halfcar import STATE_NAMES
+    from .analysis.spectrum import state_spectrum
     from .plots import plot_spectrum
-    from .simulation import simulate
 
-    if state not in STATE_NAMES:
-        raise ConfigError(f"--state: unknown state {state!r}; one of {', '.join(STATE_NAMES)}")
-    k = STATE_NAMES.index(state)
-    run = simulate(cfg, periods=transient + periods, output_stride=max(1, cfg.solver.steps_per_period // 40))
-    if not run.success:
+    spec, z, run = state_spectrum(cfg, state, transient_periods=transient, periods=periods)
+    if spec is None:
         typer.echo(f"error: the run failed: {run.message}", err=True)
         raise typer.Exit(EXIT_FAILED)
-    t0 = transient * run.period
-    sel = run.time >= t0 - 1e-9
-    spec = power_spectrum(run.time[sel], run.states[sel, k])
-    z = zero_one_test(run.strobe_states[run.strobe_time >= t0 - 1e-9, k])
     _write(spec, out, None, None)
     if plot is not None:
         plot_spectrum(spec, plot, state=state, zero_one=z)
@@ -847,20 +830,11 @@ def map_cmd(
     if ax.key == ay.key:
         raise ConfigError("--y: the two axes must vary different keys")
     qs = tuple(q.strip() for q in quantity.split(",") if q.strip())
-    from .analysis.maps import QUANTITIES
-
-    for q in qs or ("",):
-        if q not in QUANTITIES:
-            raise ConfigError(f"--quantity: {q!r} is not one of {', '.join(QUANTITIES)}")
-    if chunk < 1:
-        raise ConfigError(f"--chunk: must be >= 1, got {chunk}")
-    if not (scheduler in ("local", "processes") or scheduler.startswith("tcp://")):
-        raise ConfigError(f"--scheduler: expected local, processes or tcp://HOST:PORT, got {scheduler!r}")
     if periods < 16 or transient < 0:
         raise ConfigError("--periods/--transient: need periods >= 16 and transient >= 0")
     from .analysis.maps import check_request
 
-    check_request(qs, controller, periods)
+    check_request(qs, controller, periods, chunk, scheduler)  # before the progress bar starts
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
         with _Progress(f"map {ay.values.size} x {ax.values.size}") as bar:

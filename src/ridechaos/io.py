@@ -16,8 +16,21 @@ from pathlib import Path
 
 from ._version import __version__
 
-__all__ = ["PROVENANCE_KEYS", "atomic_path", "available_memory", "check_memory", "provenance", "read_provenance",
-           "write_netcdf"]
+__all__ = ["PROVENANCE_KEYS", "atomic_path", "available_memory", "check_memory", "finite_json", "provenance",
+           "read_provenance", "write_netcdf"]
+
+
+def finite_json(obj):
+    """``obj`` with non-finite floats replaced by None, so its JSON stays strict (the success flags say why)."""
+    import math
+
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_json(v) for v in obj]
+    return obj
 
 
 def available_memory() -> int:

@@ -81,6 +81,17 @@ def chattering_index(u: np.ndarray, dt: float, cutoff_hz: float = CHATTER_CUTOFF
     return float(p[f > cutoff_hz].sum() / n**2)
 
 
+def strobe_converged(samples: np.ndarray, tol: float) -> tuple[bool, float | None]:
+    """Whether stroboscopic samples (m, 8) of a controlled run converge to one point: every increment
+    max_i |s_k+1,i - s_k,i| of the last quarter (at least 2) is <= ``tol`` [m, rad]; with the last increment.
+    (False, None) for fewer than 8 samples."""
+    if samples.shape[0] < 8:
+        return False, None
+    inc = np.max(np.abs(np.diff(samples, axis=0)), axis=1)
+    q = max(2, inc.size // 4)
+    return bool(inc[-q:].max() <= tol), float(inc[-1])
+
+
 def settling_time(t: np.ndarray, err: np.ndarray, tol: float, t_on: float) -> float:
     """Time after t_on [s] from which err stays <= tol; NaN if it never settles."""
     k = t >= t_on
@@ -156,13 +167,10 @@ def control_metrics(run, *, nominal=None, cutoff_hz: float = CHATTER_CUTOFF_HZ) 
     out["chatter_cutoff_hz"] = cutoff_hz
     out["iso2631_wk_rms_m_s2"] = wk_weighted_rms(run.output("body_acceleration")[ctrl], dt)
     # chaos: stroboscopic samples of the last quarter of the controlled periods
-    s = run.strobe_y[run.strobe_t >= run.t_on - 1e-12, :8]
-    conv = False
-    if s.shape[0] >= 8:
-        inc = np.max(np.abs(np.diff(s, axis=0)), axis=1)
-        q = max(2, inc.size // 4)
-        out["strobe_increment_last_m"] = float(inc[-1])
-        conv = bool(inc[-q:].max() <= tol and run.success)
+    conv, last = strobe_converged(run.strobe_y[run.strobe_t >= run.t_on - 1e-12, :8], tol)
+    if last is not None:
+        out["strobe_increment_last_m"] = last
+    conv = conv and run.success
     out["strobe_converged"] = conv
     if run.controller in ("sliding-delayed", "fuzzy-sliding-delayed") and nominal is not None and run.success:
         out["gain_bound_eq13"] = gain_bound(run, nominal)

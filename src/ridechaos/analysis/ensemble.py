@@ -293,6 +293,8 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     rms = np.full_like(mx, np.nan)
     conv = np.zeros(N, dtype=bool)
     tol = config.control.settle_tolerance
+    from ..metrics import strobe_converged
+
     for i in range(N):
         template.ip, template.fp = IP[i], FP[i]
         ts, ys = template.strobe()
@@ -301,10 +303,6 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
         if st["time"] > 0:
             keep = list(range(8)) + list(range(n, n + n_mon))
             mx[i], rms[i] = st["max_abs"][keep], st["rms"][keep]
-        s = ys[on_periods:, :8]
-        if codes[i] == 0 and s.shape[0] >= 8:
-            inc = np.max(np.abs(np.diff(s, axis=0)), axis=1)
-            q = max(2, inc.size // 4)
-            conv[i] = bool(inc[-q:].max() <= tol)
+        conv[i] = codes[i] == 0 and strobe_converged(ys[on_periods:, :8], tol)[0]
     return ControlledEnsembleResult(list(updates), controller, codes, strobe, mx, rms, STATE_NAMES + CL_OUTPUT_NAMES,
                                     on_periods, periods, conv)

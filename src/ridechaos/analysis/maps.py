@@ -81,7 +81,8 @@ def parse_axis(text: str, what: str) -> MapAxis:
     return MapAxis(key, vals)
 
 
-def _quantities(config: Config, res, transient: int) -> dict[str, np.ndarray]:
+def point_quantities(config: Config, res, transient: int) -> dict[str, np.ndarray]:
+    """Every map quantity per member of an (optionally controlled) ensemble result (module docstring)."""
     n = len(res.updates)
     controlled = hasattr(res, "converged")
     out = {"max_abs_x_b": res.max_abs[:, 0].copy(), "max_abs_theta": res.max_abs[:, 1].copy(),
@@ -145,9 +146,15 @@ def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient, co
                              "config_toml": config.to_toml()})
 
 
-def check_request(quantities, controller: str | None, periods: int) -> str | None:
-    """Validate the quantities against the controller; returns the controller (None for the passive car)."""
-    for q in quantities:
+def check_request(quantities, controller: str | None, periods: int, chunk: int = 1,
+                  scheduler: str | None = None) -> str | None:
+    """Validate a map request (quantities against the controller, chunk, scheduler); returns the controller
+    (None for the passive car)."""
+    if chunk < 1:
+        raise ConfigError(f"--chunk: must be >= 1, got {chunk}")
+    if not (scheduler in (None, "local", "processes") or scheduler.startswith("tcp://")):
+        raise ConfigError(f"--scheduler: expected local, processes or tcp://HOST:PORT, got {scheduler!r}")
+    for q in quantities or ("",):
         if q not in QUANTITIES:
             raise ConfigError(f"--quantity: {q!r} is not one of {', '.join(QUANTITIES)}")
     if controller == "passive":
@@ -182,9 +189,7 @@ def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime
     the passive car."""
     import xarray as xr
 
-    controller = check_request(quantities, controller, periods)
-    if chunk < 1:
-        raise ConfigError(f"--chunk: must be >= 1, got {chunk}")
+    controller = check_request(quantities, controller, periods, chunk, scheduler)
     store = Path(store)
     tmpl = _template(config, x, y, tuple(quantities), periods, transient, controller, command_line)
     if store.exists():
@@ -242,7 +247,7 @@ def _compute_chunk(values, xkey, xvals, ykey, yvals, quantities, store, periods,
         res = ensemble(config, ups, periods=transient + periods, lle_periods=periods if "lle" in quantities else 0)
     else:
         res = controlled_ensemble(config, controller, ups, on_periods=transient, periods=periods)
-    qs = _quantities(config, res, transient)
+    qs = point_quantities(config, res, transient)
     dtype = {q: (np.int8 if q in _INT else np.float64) for q in quantities}
     region = xr.Dataset({q: (("y", "x"), qs[q].reshape(yy.shape).astype(dtype[q])) for q in quantities}
                         | {"done": (("y", "x"), np.ones(yy.shape, dtype=np.int8))})

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MAX_PEAKS", "PEAK_HALF_WIDTH_BINS", "SpectrumResult", "power_spectrum"]
+__all__ = ["MAX_PEAKS", "PEAK_HALF_WIDTH_BINS", "SpectrumResult", "power_spectrum", "state_spectrum"]
 
 #: Largest number of peaks reported (and masked by the broadband fraction).
 MAX_PEAKS = 10
@@ -218,3 +218,26 @@ def power_spectrum(t, x, *, nperseg: int | None = None, window: str = "hann") ->
     return SpectrumResult(frequency_hz=freq, psd=psd, peaks_hz=freq[idx], peaks_psd=psd[idx],
                           broadband_fraction=broadband, total_power=total, sample_rate_hz=fs, nperseg=seg,
                           success=True, message=message)
+
+
+def state_spectrum(config, state: str = "x_b", *, transient_periods: int = 200, periods: int = 500):
+    """Welch spectrum of one state of the car and the 0-1 test of its stroboscopic samples, after
+    ``transient_periods``: one run of ``transient_periods + periods`` forcing periods sampled 40 times per
+    period.  Returns (:class:`SpectrumResult`, the 0-1 test result, the run)."""
+    from ..config import ConfigError
+    from ..models.halfcar import STATE_NAMES
+    from ..simulation import simulate
+    from .chaos01 import zero_one_test
+
+    if state not in STATE_NAMES:
+        raise ConfigError(f"--state: unknown state {state!r}; one of {', '.join(STATE_NAMES)}")
+    k = STATE_NAMES.index(state)
+    run = simulate(config, periods=transient_periods + periods,
+                   output_stride=max(1, config.solver.steps_per_period // 40))
+    if not run.success:
+        return None, None, run
+    t0 = transient_periods * run.period
+    sel = run.time >= t0 - 1e-9
+    spec = power_spectrum(run.time[sel], run.states[sel, k])
+    z = zero_one_test(run.strobe_states[run.strobe_time >= t0 - 1e-9, k])
+    return spec, z, run

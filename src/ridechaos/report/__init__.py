@@ -42,23 +42,11 @@ def _json(obj) -> str:
     return json.dumps(obj, indent=2, default=float, allow_nan=True)
 
 
-def _finite(obj):
-    """Non-finite floats as None: summary.json stays strict JSON."""
-    import math
-
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    return obj
-
 
 def reproduce(cfg: Config, out: str | Path, *, quick: bool = False, log: Callable[[str], None] = print,
               use_cache: bool = True, command_line: list[str] | None = None) -> dict:
     """Run (or reuse) every stage on ``cfg`` into ``out``; returns the summary (also ``summary.json``)."""
-    from ..io import atomic_path
+    from ..io import atomic_path, finite_json
     from .claims import claims, derive
     from .html import render
 
@@ -114,7 +102,7 @@ def reproduce(cfg: Config, out: str | Path, *, quick: bool = False, log: Callabl
     rows = claims(summary)
     summary["claims"] = [{k: r[k] for k in ("claim", "paper", "verdict", "why")} for r in rows]
     # what the report shows is what summary.json holds; non-finite numbers become null (shown "n/a")
-    summary = _finite(json.loads(_json(summary)))
+    summary = finite_json(json.loads(_json(summary)))
     with atomic_path(out / "summary.json") as tmp:
         tmp.write_text(json.dumps(summary, indent=2, allow_nan=False))
     with atomic_path(out / "config.toml") as tmp:

@@ -55,9 +55,15 @@ class Plan:
 
 
 PLANS = {
-    "default": Plan("default", 200, None, None, None, 0.05, 200, 1000, 200, 100, 2000, 300, (32, 16), 100, 200,
-                    None, None, 20),
-    "quick": Plan("quick", 60, 41, 40, 20, 0.2, 100, 200, 100, 60, 300, 100, (8, 6), 40, 100, 40, 80, 3),
+    "default": Plan("default", simulation_periods=200, sweep_num=None, sweep_transient=None, sweep_record=None,
+                    continuation_ds_max=0.05, lle_transient=200, lle_periods=1000, lle_scan_transient=200,
+                    lle_scan_periods=100, poincare_periods=2000, spectrum_periods=300, map_shape=(32, 16),
+                    map_periods=100, map_transient=200, control_on=None, control_periods=None,
+                    robustness_samples=20),
+    "quick": Plan("quick", simulation_periods=60, sweep_num=41, sweep_transient=40, sweep_record=20,
+                  continuation_ds_max=0.2, lle_transient=100, lle_periods=200, lle_scan_transient=100,
+                  lle_scan_periods=60, poincare_periods=300, spectrum_periods=100, map_shape=(8, 6), map_periods=40,
+                  map_transient=100, control_on=40, control_periods=80, robustness_samples=3),
 }
 
 
@@ -202,7 +208,7 @@ def lyapunov_scan(ctx: Context) -> dict:
     rest) and the regime of each point; picks the periodic, quasi-periodic and chaotic examples."""
     from ..analysis.classify import LABELS
     from ..analysis.ensemble import ensemble
-    from ..analysis.maps import _quantities
+    from ..analysis.maps import point_quantities
     from ..plots import plot_lle_scan
 
     p = ctx.plan
@@ -210,7 +216,7 @@ def lyapunov_scan(ctx: Context) -> dict:
     f = np.linspace(ctx.cfg.sweep.fmin, ctx.cfg.sweep.fmax, num)
     res = ensemble(ctx.cfg, [{"road.frequency": float(x)} for x in f], periods=p.lle_scan_transient + p.lle_scan_periods,
                    lle_periods=p.lle_scan_periods)
-    q = _quantities(ctx.cfg, res, p.lle_scan_transient)
+    q = point_quantities(ctx.cfg, res, p.lle_scan_transient)
     labels = [LABELS[int(c)] for c in q["regime"]]
     ctx.table("tables/lle_vs_frequency.csv", ["frequency_hz", "lle_per_s", "regime"],
               [[float(a), _f(b), c] for a, b, c in zip(f, q["lle"], labels)])
@@ -261,11 +267,9 @@ def lyapunov_point(ctx: Context) -> dict:
 
 def sections(ctx: Context) -> dict:
     """Poincaré sections and spectra at the periodic, quasi-periodic and chaotic examples."""
-    from ..analysis.chaos01 import zero_one_test
     from ..analysis.poincare import poincare
-    from ..analysis.spectrum import power_spectrum
+    from ..analysis.spectrum import state_spectrum
     from ..plots import plot_poincare, plot_spectrum
-    from ..simulation import simulate
 
     p = ctx.plan
     out = {}
@@ -275,11 +279,9 @@ def sections(ctx: Context) -> dict:
         pc = poincare(cfg, plane="v_b", level=0.0, direction=-1, transient_periods=200, periods=p.poincare_periods)
         ctx.netcdf(pc.to_dataset(), f"data/poincare_{tag}.nc", cfg)
         ctx.figure(plot_poincare, pc, f"figures/poincare_{tag}")
-        run = simulate(cfg, periods=200 + p.spectrum_periods, output_stride=max(1, cfg.solver.steps_per_period // 40))
-        t0 = 200 * run.period
-        sel = run.time >= t0 - 1e-9
-        spec = power_spectrum(run.time[sel], run.states[sel, 0])
-        z = zero_one_test(run.strobe_states[run.strobe_time >= t0 - 1e-9, 0])
+        spec, z, run = state_spectrum(cfg, "x_b", transient_periods=200, periods=p.spectrum_periods)
+        if spec is None:
+            raise RuntimeError(f"the run at {f:g} Hz failed: {run.message}")
         ctx.figure(plot_spectrum, spec, f"figures/spectrum_{tag}", state="x_b", zero_one=z)
         out[kind] = {"frequency_hz": f, "poincare": pc.summary(), "peaks_hz": [float(x) for x in spec.peaks_hz[:5]],
                      "broadband_fraction": _f(spec.broadband_fraction), "k_01": _f(z.k) if z.success else None}
