@@ -2,7 +2,10 @@
 
 W4: the Pyragas-controlled car (body velocity feedback, tau = T), 200 forcing periods at 2.5 Hz,
 400 RK4 steps per period (80,000 steps), control on from t = 0; best of 7 after warm-up.
-jitcdde integrates the same equations (bilateral tires, so its right-hand side is smooth) with its
+The hand-written C loop (halfcar_rk4.c: halfcar_rk4_pyragas, gcc -O3) is the same loop written for the
+special case tau = L h (direct reads at the grid stages, the Hermite midpoint at the mid stages); its
+ratio to ridechaos is the machine-independent figure (the issue's 6 M steps/s against about 10 M for C:
+0.6).  jitcdde integrates the same equations (bilateral tires, so its right-hand side is smooth) with its
 adaptive Bogacki-Shampine method at rtol 1e-6; its C compilation is excluded from its time.
 
 Run: python benchmarks/bench_control.py [--json FILE]
@@ -20,6 +23,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
+sys.path.insert(0, str(HERE))
 
 
 def best(fn, repeats=7):
@@ -48,7 +52,7 @@ def main() -> int:
 
     def kernel_run():
         loop = closed_loop(cfg, "pyragas")
-        y = np.zeros(loop.n)  # the car's 8 states and the two actuator-lag states
+        y = np.zeros(loop.n)  # the car's 8 states (ideal actuators: no lag states)
         history_start(loop.H, 0.0, y, loop.derivative(0.0, y))
         loop.cp[0] = 1.0
         obs = delay_observer(loop.H, Recorder(n_states=loop.n).state)
@@ -62,21 +66,67 @@ def main() -> int:
         y = np.zeros(8)
         return integrate_fixed(model.system, Recorder(n_states=8).state, RK4, y, 0.0, 1 / 2.5 / 400, steps)
 
+    import ctypes
+
+    from bench_rk4 import compile_c, pack_c_parameters
+
+    from ridechaos.control.pyragas import gain_matrix
+
+    dll = compile_c()
+    dll.halfcar_rk4_pyragas.restype = ctypes.c_long
+    dll.halfcar_rk4_pyragas.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
+                                        ctypes.c_double, ctypes.c_long, ctypes.c_long, ctypes.c_void_p,
+                                        ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p]
+    p_c = pack_c_parameters(cfg)
+    K_c = np.ascontiguousarray(gain_matrix(cfg).ravel())
+    L = 400
+    nbuf = 1 << (L + 2).bit_length()
+    ybuf = np.zeros((nbuf, 8))
+    fbuf = np.zeros((nbuf, 8))
+    ymax = np.zeros(8)
+    y_c = np.zeros(8)
+
+    def c_run():
+        y_c[:] = 0.0
+        taken = dll.halfcar_rk4_pyragas(p_c.ctypes.data, K_c.ctypes.data, y_c.ctypes.data, 0.0, 1 / 2.5 / L, steps,
+                                        L, ybuf.ctypes.data, fbuf.ctypes.data, nbuf, ymax.ctypes.data)
+        assert taken == steps
+
+    y_k = np.zeros(8)
+
+    def kernel_final():
+        loop = closed_loop(cfg, "pyragas")
+        y = np.zeros(loop.n)
+        history_start(loop.H, 0.0, y, loop.derivative(0.0, y))
+        loop.cp[0] = 1.0
+        integrate_fixed(loop.system, delay_observer(loop.H, Recorder(n_states=loop.n).state), RK4, y, 0.0,
+                        loop.h, steps)
+        y_k[:] = y[:8]
+
     kernel_run()
     plain_run()
+    c_run()
+    kernel_final()
+    scale = np.maximum(np.abs(y_c), 1e-6)
+    diff = float(np.max(np.abs(y_k - y_c) / scale))
+    if not diff < 1e-6:
+        sys.exit(f"bench_control: ridechaos and the C loop disagree (relative {diff:.2e})")
     t_kernel = best(kernel_run)
     t_plain = best(plain_run)
-    results = {"pyragas_rk4_s": t_kernel, "passive_rk4_s": t_plain, "steps": steps}
+    t_c = best(c_run)
+    results = {"pyragas_rk4_s": t_kernel, "passive_rk4_s": t_plain, "c_pyragas_rk4_s": t_c, "steps": steps,
+               "c_final_state_relative_difference": diff}
     print(f"ridechaos control benchmark  {time.strftime('%Y-%m-%dT%H:%M:%S%z')}")
     print(f"  W4 Pyragas closed loop, 200 periods x 400 RK4 steps: {t_kernel * 1e3:7.2f} ms "
           f"({steps / t_kernel / 1e6:.2f} M steps/s; target >= 6 M steps/s and < 15 ms: "
           f"{'met' if t_kernel < 0.015 else 'NOT met'})")
     print(f"  the same car without control (ODE kernel):          {t_plain * 1e3:7.2f} ms "
           f"(delay loop / ODE = {t_kernel / t_plain:.2f})")
+    print(f"  hand-written C loop, tau = 400 h (gcc -O3):         {t_c * 1e3:7.2f} ms "
+          f"({steps / t_c / 1e6:.2f} M steps/s; ridechaos / C speed = {t_c / t_kernel:.2f}, target 0.6; "
+          f"final states agree to {diff:.1e})")
     try:
         from test_control import _jitcdde_car
-
-        from ridechaos.control.pyragas import gain_matrix
 
         dde = _jitcdde_car(cfg, 1 / 2.5, gain_matrix(cfg))
         dde.compile_C(simplify=False, do_cse=False, verbose=False)

@@ -98,7 +98,7 @@ def plain_numba():
                 rhs(t + 0.5 * h, yt, p, k3)
                 for m in range(8):
                     yt[m] = y[m] + h * k3[m]
-                rhs(t + h, yt, p, k4)
+                rhs(0.0 + (step + 1) * h, yt, p, k4)  # the step end, as the kernel
                 for m in range(8):
                     y[m] = y[m] + w1 * k1[m] + w2 * k2[m] + w2 * k3[m] + w1 * k4[m]
 

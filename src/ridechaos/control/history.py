@@ -67,8 +67,7 @@ def hist_push(H, t, y, d):
     """Append the point (t, y, d = y'(t))."""
     tb, yb, db, meta = H[0], H[1], H[2], H[3]
     count = int(meta[M_COUNT])
-    nbuf = int(meta[M_NBUF])
-    i = count % nbuf
+    i = count & (int(meta[M_NBUF]) - 1)  # nbuf is a power of two
     tb[i] = t
     for m in range(yb.shape[1]):
         yb[i, m] = y[m]
@@ -173,7 +172,7 @@ def _delay_observe(ostate, system, t0, h, y0, y1, K, P):
     H = ostate[1]
     ab = H[5]
     if ab.shape[1] > 0:
-        i = int(H[3][M_COUNT]) % int(H[3][M_NBUF])
+        i = int(H[3][M_COUNT]) & (int(H[3][M_NBUF]) - 1)
         buf = ostate[3]
         outputs_of(system, t0 + h, y1, buf)
         for m in range(ab.shape[1]):

@@ -115,12 +115,14 @@ def dense_eval(theta, h, y0, K, P, out):
 
 
 @njit(_nrt=False)
-def fixed_kernel(system, ostate, A, b, c, P, y, t0, h, nsteps, work):
-    """Fixed-step explicit Runge–Kutta: ``nsteps`` steps of size ``h`` from ``t0``.
+def fixed_kernel(system, ostate, A, b, c, P, y, t0, h, nsteps, work, step0=0):
+    """Fixed-step explicit Runge–Kutta: steps ``step0`` to ``step0 + nsteps`` of size ``h`` from ``t0``.
 
-    Returns ``(code, steps_taken, t_end)``; ``y`` (shape (n,)) is the initial
-    state on entry and the final state on return.  Times are ``t0 + i h``
-    (no accumulated round-off).  ``work`` is a (s + 5, n) scratch array.
+    Returns ``(code, steps_taken, t_end)``; ``y`` (shape (n,)) is the state at
+    ``t0 + step0 h`` on entry and the final state on return.  Times are
+    ``t0 + i h`` (no accumulated round-off), so a run continued from ``step0``
+    is bit-identical to one taken in a single call; a stage at the step's end
+    (c_i = 1) uses the end time itself.  ``work`` is a (s + 5, n) scratch array.
     Compiled without numba's reference counting (``_nrt=False``): the hot loop
     then holds no atomic increments, which doubled its speed.
     """
@@ -130,10 +132,10 @@ def fixed_kernel(system, ostate, A, b, c, P, y, t0, h, nsteps, work):
     kb = work[s + 1]  # stage buffer: f writes here, then it is copied into K
     yt = work[s + 2]
     y0 = work[s + 3]
-    rhs_of(system, t0, y, kb)
+    rhs_of(system, t0 + step0 * h, y, kb)
     for m in range(n):
         K[0, m] = kb[m]
-    for step in range(nsteps):
+    for step in range(step0, step0 + nsteps):
         t = t0 + step * h
         for m in range(n):
             y0[m] = y[m]
@@ -145,7 +147,8 @@ def fixed_kernel(system, ostate, A, b, c, P, y, t0, h, nsteps, work):
                 if w != 0.0:  # explicit tableaux are sparse (RK4: one entry per stage)
                     for m in range(n):
                         yt[m] += w * K[j, m]
-            rhs_of(system, t + c[i] * h, yt, kb)
+            ti = t0 + (step + 1) * h if c[i] == 1.0 else t + c[i] * h
+            rhs_of(system, ti, yt, kb)
             for m in range(n):
                 K[i, m] = kb[m]
         for j in range(s):
@@ -158,7 +161,7 @@ def fixed_kernel(system, ostate, A, b, c, P, y, t0, h, nsteps, work):
             total += y[m]
         t1 = t0 + (step + 1) * h
         if not math.isfinite(total):
-            return STATUS_NONFINITE, step + 1, t1
+            return STATUS_NONFINITE, step + 1 - step0, t1
         rhs_of(system, t1, y, kb)
         for m in range(n):
             K[s, m] = kb[m]
@@ -166,10 +169,10 @@ def fixed_kernel(system, ostate, A, b, c, P, y, t0, h, nsteps, work):
         if code == STATE_CHANGED:
             rhs_of(system, t1, y, kb)
         elif code != 0:
-            return code, step + 1, t1
+            return code, step + 1 - step0, t1
         for m in range(n):
             K[0, m] = kb[m]
-    return STATUS_OK, nsteps, t0 + nsteps * h
+    return STATUS_OK, nsteps, t0 + (step0 + nsteps) * h
 
 
 @njit(_nrt=False)
@@ -325,7 +328,7 @@ def _work(tableau, y) -> np.ndarray:
     return np.empty((tableau.stages + 5, y.shape[0]))
 
 
-def integrate_fixed(system, ostate, tableau, y, t0, h, nsteps) -> RunStatus:
+def integrate_fixed(system, ostate, tableau, y, t0, h, nsteps, step0=0) -> RunStatus:
     """Run :func:`fixed_kernel`; ``y`` (float64, C-contiguous) is updated in place.
 
     Parameters
@@ -336,12 +339,14 @@ def integrate_fixed(system, ostate, tableau, y, t0, h, nsteps) -> RunStatus:
     t0 : float, initial time [s]
     h : float, step [s], > 0
     nsteps : int, >= 0
+    step0 : int, >= 0
+        Index of the first step: y is the state at t0 + step0 h (a run continued in pieces).
     """
     if not (h > 0 and math.isfinite(h)):
         raise ValueError(f"step size must be positive and finite, got {h!r}")
     kern = _kernels(system, ostate)[0]
     code, steps, t_end = kern(system, ostate, tableau.A, tableau.b, tableau.c, tableau.P, y, float(t0), float(h),
-                              int(nsteps), _work(tableau, y))
+                              int(nsteps), _work(tableau, y), int(step0))
     return RunStatus(int(code), int(steps), float(t_end), 0, _message(int(code)))
 
 
