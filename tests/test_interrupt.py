@@ -94,3 +94,26 @@ def test_killed_sweep_resumes_to_the_uninterrupted_result(tmp_path):
     for name in b.data_vars:
         assert a[name].values.tobytes() == b[name].values.tobytes(), name
     assert resumed_from_checkpoint or finished_before_the_kill
+
+
+@pytest.mark.slow
+def test_killed_simulate_resumes_to_the_uninterrupted_result(tmp_path):
+    """ridechaos simulate --out killed at a seeded random moment: the rerun continues from the checkpoint
+    beside the output and writes exactly the uninterrupted run."""
+    import xarray as xr
+
+    args = ["-q", "simulate", "--periods", "60000", "--stride", "400"]
+    out, ref = tmp_path / "s.nc", tmp_path / "ref.nc"
+    p = subprocess.Popen(CLI + args + ["--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(float(np.random.default_rng(4).uniform(4.0, 8.0)))
+    p.send_signal(signal.SIGKILL)
+    p.wait(timeout=60)
+    _complete(tmp_path)
+    resumed = (tmp_path / ".s.nc.checkpoint.npz").exists()
+    assert subprocess.run(CLI + args + ["--out", str(out)], timeout=600).returncode == 0
+    assert not (tmp_path / ".s.nc.checkpoint.npz").exists()
+    assert subprocess.run(CLI + args + ["--out", str(ref)], timeout=600).returncode == 0
+    a, b = (xr.open_dataset(f, engine="h5netcdf") for f in (out, ref))
+    for name in b.data_vars:
+        assert a[name].values.tobytes() == b[name].values.tobytes(), name
+    assert resumed or out.exists()

@@ -103,3 +103,67 @@ def test_netcdf_output(tmp_path, cfg):
     np.testing.assert_array_equal(ds["x_b"].values, run.states[:, 0])
     assert not list(tmp_path.glob(".*.part"))  # atomic write leaves no temporary file
     ds.close()
+
+
+def test_run_in_pieces_equals_one_call(cfg):
+    """The fixed-step kernel continued by step index (step0) is bit-identical to one call."""
+    from ridechaos.integrate.observers import Recorder
+    from ridechaos.integrate.rk import integrate_fixed
+    from ridechaos.integrate.tableau import RK4
+    from ridechaos.models.halfcar import HalfCar
+
+    model = HalfCar.from_config(cfg)
+    h = model.road.period / 400
+    runs = []
+    for pieces in ([4000], [1, 999, 1234, 1766]):
+        rec = Recorder(n_states=8, n_monitor=8, traj_t0=0.0, traj_dt=h, traj_count=4001)
+        y = np.zeros(8)
+        done = 0
+        for n in pieces:
+            st = integrate_fixed(model.system, rec.state, RK4, y, 0.0, h, n, step0=done)
+            assert st.code == 0 and st.steps == n
+            done += n
+        assert st.t_end == 4000 * h
+        runs.append((y.copy(), rec.fp.copy()))
+    assert runs[0][0].tobytes() == runs[1][0].tobytes()
+    assert runs[0][1].tobytes() == runs[1][1].tobytes()
+
+
+def test_interrupted_run_resumes_from_its_checkpoint(cfg, tmp_path, monkeypatch):
+    """simulate(checkpoint=...) interrupted between pieces (a KeyboardInterrupt after the third piece) leaves
+    its checkpoint; the rerun continues from it and equals the uninterrupted run bit for bit; the checkpoint
+    is removed at the end, and a checkpoint of other inputs is not used."""
+    import ridechaos.simulation as sim
+
+    ck = tmp_path / "ck.npz"
+    ref = rc.simulate(cfg, periods=120, output_stride=7)
+    real = sim.integrate_fixed
+    calls = {"n": 0, "step0": []}
+
+    def interrupting(*args, step0=0, **kw):
+        calls["n"] += 1
+        calls["step0"].append(step0)
+        if calls["n"] == 4:
+            raise KeyboardInterrupt
+        return real(*args, step0=step0, **kw)
+
+    monkeypatch.setattr(sim, "integrate_fixed", interrupting)
+    monkeypatch.setattr(sim, "PIECE_SECONDS", 1e-12)  # pieces of PIECE_MIN_STEPS
+    monkeypatch.setattr(sim._time, "monotonic", lambda c=[0.0]: c.__setitem__(0, c[0] + 10.0) or c[0])
+    with pytest.raises(KeyboardInterrupt):
+        rc.simulate(cfg, periods=120, output_stride=7, checkpoint=str(ck))
+    assert ck.exists()
+    calls["n"], calls["step0"] = -100, []
+    # a run of other inputs does not take this checkpoint
+    other_ck = tmp_path / "other.npz"
+    other_ck.write_bytes(ck.read_bytes())
+    other = rc.simulate(cfg, periods=120, output_stride=8, checkpoint=str(other_ck))
+    assert calls["step0"][0] == 0 and other.success and not other_ck.exists()
+    calls["step0"] = []
+    res = rc.simulate(cfg, periods=120, output_stride=7, checkpoint=str(ck))
+    assert calls["step0"][0] > 0 and res.resumed_at_step == calls["step0"][0]  # resumed, not restarted
+    assert not ck.exists()
+    for a, b in ((res.time, ref.time), (res.states, ref.states), (res.outputs, ref.outputs),
+                 (res.strobe_states, ref.strobe_states)):
+        assert a.tobytes() == b.tobytes()
+    assert res.max_abs == ref.max_abs and res.rms == ref.rms and res.status == ref.status

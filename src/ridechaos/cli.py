@@ -159,11 +159,15 @@ def simulate_cmd(
 
     from .plots import plot_simulation
 
-    res = simulate(cfg, periods=periods, duration=duration, output_stride=stride)
+    # with --out, a checkpoint beside it lets an interrupted run resume where it stopped
+    ckpt = str(out.parent / f".{out.name}.checkpoint.npz") if out is not None else None
+    res = simulate(cfg, periods=periods, duration=duration, output_stride=stride, checkpoint=ckpt)
     _write(res, out, plot, plot_simulation)
     if json_:
         _json_out(_finite(res.summary()))
     else:
+        if res.resumed_at_step:
+            _info(f"resumed from the checkpoint at step {res.resumed_at_step} of {res.status.steps}")
         _info(f"{'success' if res.success else 'FAILED'}: {res.message}; {res.status.steps} steps in "
               f"{res.wall_time:.3g} s")
         for name in res.state_names:

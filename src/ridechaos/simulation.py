@@ -23,6 +23,13 @@ ADAPTIVE_MAX_STEP_FACTOR = 10.0
 MAX_STEPS = 1e12
 #: Largest memory of a kept trajectory (16 channels x 8 bytes per sample) [bytes].
 MAX_TRAJECTORY_BYTES = 4 * 2**30
+#: A fixed-step run goes in pieces of about PIECE_SECONDS of wall time (PIECE_FIRST_STEPS steps first, then
+#: PIECE_MIN_STEPS to PIECE_MAX_STEPS), between which Ctrl-C is seen and a checkpoint saved; the results do
+#: not depend on the pieces (the kernel continues by step index).
+PIECE_SECONDS = 0.25
+PIECE_FIRST_STEPS = 1 << 14
+PIECE_MIN_STEPS = 1 << 10
+PIECE_MAX_STEPS = 1 << 24
 #: Fraction of the run, at its end, over which max |.| and RMS are taken by default.
 DEFAULT_WINDOW_FRACTION = 0.25
 
@@ -58,6 +65,9 @@ class SimulationResult:
     step : float
         Nominal (RK4: actual) step [s].
     wall_time : float [s]
+        Of this call (a resumed run: of the part after the checkpoint).
+    resumed_at_step : int
+        The step a checkpoint resumed the run from (0: not resumed).
     """
 
     config: Config
@@ -77,6 +87,7 @@ class SimulationResult:
     period: float | None = None
     state_names: tuple[str, ...] = field(default=HalfCar.state_names)
     output_names: tuple[str, ...] = field(default=HalfCar.output_names)
+    resumed_at_step: int = 0
 
     @property
     def success(self) -> bool:
@@ -113,6 +124,7 @@ class SimulationResult:
             "validity_flags": self.validity(),
             "t_end_s": self.status.t_end,
             "steps": self.status.steps,
+            "resumed_at_step": self.resumed_at_step,
             "window_s": list(self.window),
             "max_abs_last_quarter": {k: self.max_abs[k] for k in self.state_names},
             "rms_last_quarter": {k: self.rms[k] for k in self.state_names},
@@ -154,6 +166,7 @@ class SimulationResult:
             "t_end_s": self.status.t_end,
             "steps": self.status.steps,
             "step_s": self.step,
+            "resumed_at_step": self.resumed_at_step,
             "window_start_s": self.window[0],
             "window_end_s": self.window[1],
             "liftoff_fraction_front": self.liftoff_fraction["front"],
@@ -178,6 +191,8 @@ def simulate(
     keep_trajectory: bool = True,
     strobe_phase: float = 0.0,
     window: tuple[float, float] | None = None,
+    checkpoint: str | None = None,
+    checkpoint_every_s: float = 2.0,
 ) -> SimulationResult:
     """Simulate the half car of ``config`` on its road.
 
@@ -200,6 +215,11 @@ def simulate(
         Phase [rad] of the stroboscopic samples: t_k = t0 + (strobe_phase / 2 pi + k) T.
     window : (float, float), optional
         Window [s] of max |.| and RMS; default the last quarter of the run.
+    checkpoint : str, optional
+        A file where a fixed-step run saves its state and everything kept so far (atomically, at most every
+        ``checkpoint_every_s`` seconds of wall time).  A run started with a checkpoint of the same inputs
+        continues from it, bit-identical to an uninterrupted run; the file is removed when the run ends.
+        Adaptive runs are not checkpointed (they rerun from the start).
 
     Returns
     -------
@@ -260,11 +280,15 @@ def simulate(
     if y.shape != (model.n_states,) or not np.all(np.isfinite(y)):
         raise ConfigError(f"y0: expected {model.n_states} finite values")
     start = _time.perf_counter()
+    resumed = 0
     if tableau.adaptive:
         status = integrate_adaptive(model.system, rec.state, tableau, y, t0, t_end, rtol=config.solver.rtol, atol=config.solver.atol,
                                     h_max=ADAPTIVE_MAX_STEP_FACTOR * h, max_steps=config.solver.max_steps)
-    else:
-        status = integrate_fixed(model.system, rec.state, tableau, y, t0, h, nsteps)
+    else:  # in pieces (bit-identical to one call): Ctrl-C is seen between them, and a checkpoint saved
+        key = "" if checkpoint is None else _checkpoint_key(config, nsteps, h, t0, dt_out, keep_trajectory,
+                                                             strobe_t0, window, y)
+        status, resumed = _fixed_in_pieces(model.system, rec, tableau, y, t0, h, nsteps, checkpoint, key,
+                                           checkpoint_every_s)
     wall = _time.perf_counter() - start
     t, ys, outs = rec.trajectory()
     st, sy = rec.strobe()
@@ -282,5 +306,60 @@ def simulate(
     return SimulationResult(
         config=config, static=model.static, time=t.copy(), states=ys.copy(), outputs=outs.copy(),
         strobe_time=st.copy(), strobe_states=sy.copy(), window=window, max_abs=max_abs, rms=rms,
-        liftoff_fraction=lift, status=status, step=h, wall_time=wall, period=period,
+        liftoff_fraction=lift, status=status, step=h, wall_time=wall, period=period, resumed_at_step=resumed,
     )
+
+
+def _checkpoint_key(config: Config, *inputs) -> str:
+    """Hash of everything that determines a run: a checkpoint is reused only by the same run."""
+    import hashlib
+
+    h = hashlib.sha256(config.digest().encode())
+    for x in inputs:
+        h.update(np.asarray(x, dtype=np.float64).tobytes() if not isinstance(x, bool) else bytes([x]))
+    h.update(__version__.encode())
+    return h.hexdigest()
+
+
+def _fixed_in_pieces(system, rec: Recorder, tableau, y: np.ndarray, t0: float, h: float, nsteps: int,
+                     path: str | None, key: str, every_s: float) -> tuple[RunStatus, int]:
+    """:func:`integrate_fixed` in pieces of about PIECE_SECONDS (continued exactly by step index); with a
+    ``path``, the state, the step index and the recorder's buffers are saved there between pieces, and a
+    matching checkpoint found there is resumed from.  Returns the status and the step resumed from (0: none)."""
+    from pathlib import Path
+
+    from .io import atomic_path
+
+    done = 0
+    if path is not None:
+        try:
+            with np.load(path) as ck:
+                if (str(ck["key"]) == key and ck["ip"].shape == rec.ip.shape and ck["fp"].shape == rec.fp.shape
+                        and ck["y"].shape == y.shape and 0 < int(ck["done"]) < nsteps):
+                    rec.ip[:], rec.fp[:], y[:], done = ck["ip"], ck["fp"], ck["y"], int(ck["done"])
+        except (OSError, KeyError, ValueError, EOFError):
+            pass  # no checkpoint, or an unreadable one: start from the beginning
+    resumed = done
+    chunk = PIECE_FIRST_STEPS
+    last_save = _time.monotonic()
+    save_cost = 0.0
+    status = RunStatus(0, nsteps, t0 + nsteps * h, 0, "completed")
+    while done < nsteps:
+        n = min(chunk, nsteps - done)
+        c0 = _time.perf_counter()
+        st = integrate_fixed(system, rec.state, tableau, y, t0, h, n, step0=done)
+        done += st.steps
+        if st.code != 0:  # a failure is deterministic: a rerun would meet it again
+            status = RunStatus(st.code, done, st.t_end, 0, st.message)
+            break
+        elapsed = _time.perf_counter() - c0
+        chunk = int(min(max(n * PIECE_SECONDS / max(elapsed, 1e-9), PIECE_MIN_STEPS), PIECE_MAX_STEPS))
+        if path is not None and done < nsteps and _time.monotonic() - last_save > max(every_s, 10 * save_cost):
+            s0 = _time.perf_counter()
+            with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+                np.savez(fh, key=np.array(key), done=np.array(done), y=y, ip=rec.ip, fp=rec.fp)
+            save_cost = _time.perf_counter() - s0
+            last_save = _time.monotonic()
+    if path is not None:
+        Path(path).unlink(missing_ok=True)
+    return status, resumed
