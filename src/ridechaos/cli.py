@@ -539,6 +539,8 @@ def _flat_metrics(m: dict) -> dict:
                 row[f"{k}_{side}"] = x
         else:
             row[k] = v
+    # the metrics of this row that are undefined (nan), named: their reasons are in the JSON and the NetCDF
+    row["undefined"] = "; ".join(k for k in m.get("undefined", {}) if k.split(".")[0] in METRIC_TABLE_KEYS)
     return row
 
 
@@ -586,6 +588,7 @@ def control_cmd(
     """
     cfg = _control_config(config, set_)
     from .control.closedloop import CONTROLLERS, closed_loop_lle, simulate_controlled
+    from .metrics import explain_undefined
 
     names = [c.strip() for c in compare.split(",")] if compare else [controller or cfg.control.kind]
     for n in names:
@@ -599,6 +602,7 @@ def control_cmd(
             run.metrics["largest_lyapunov_exponent"] = closed_loop_lle(cfg, n)
             run.metrics["chaos_removed"] = bool(run.metrics["strobe_converged"]
                                                 and run.metrics["largest_lyapunov_exponent"] < 0)
+            run.metrics = explain_undefined(run.metrics)
         runs.append(run)
     if compare:
         if out is not None:

@@ -17,7 +17,7 @@ from pathlib import Path
 from ._version import __version__
 
 __all__ = ["PROVENANCE_KEYS", "atomic_path", "available_memory", "check_memory", "finite_json", "provenance",
-           "read_provenance", "write_netcdf"]
+           "read_provenance", "unflagged_nans", "write_netcdf"]
 
 
 def finite_json(obj):
@@ -128,6 +128,49 @@ def atomic_path(path: str | os.PathLike):
         raise
 
 
+def _run_failed(attrs) -> bool:
+    """Whether a dataset's attributes say its run failed (then its missing values are explained)."""
+    for key, bad in (("status", lambda v: int(v) != 0), ("success", lambda v: int(v) == 0)):
+        if key in attrs:
+            try:
+                if bad(attrs[key]):
+                    return True
+            except (TypeError, ValueError):
+                continue
+    return False
+
+
+def unflagged_nans(dataset) -> list[str]:
+    """The data variables of ``dataset`` holding a non-finite value that no flag explains.
+
+    A non-finite value is flagged when the dataset's run failed (attribute ``status`` != 0 or ``success`` == 0),
+    when the variable's ``nan_meaning`` attribute says what it stands for, or when the flag variables named in
+    its ``ancillary_variables`` attribute (the CF convention's link from a variable to its status flags) are
+    set (non-zero, or a non-empty string) at every such point (a flag over fewer dimensions is broadcast).
+    """
+    import numpy as np
+
+    if _run_failed(dataset.attrs):
+        return []
+    bad = []
+    for name, var in dataset.data_vars.items():
+        if var.dtype.kind not in "fc" or "nan_meaning" in var.attrs:
+            continue
+        miss = ~np.isfinite(var.values)
+        if not miss.any():
+            continue
+        covered = np.zeros(miss.shape, bool)
+        for flag in str(var.attrs.get("ancillary_variables", "")).split():
+            if flag not in dataset.variables or not set(dataset[flag].dims) <= set(var.dims):
+                continue
+            f = dataset[flag]
+            on = (f != "") if f.dtype.kind in "US" else (f != 0)
+            covered |= on.broadcast_like(var).transpose(*var.dims).values
+        if (miss & ~covered).any():
+            bad.append(name)
+    return bad
+
+
 def write_netcdf(dataset, path: str | os.PathLike, *, command_line: list[str] | None = None, config=None) -> Path:
     """Write an ``xarray.Dataset`` to NetCDF-4 atomically, adding provenance attributes (a configuration
     the dataset already records is kept: it is the run's own)."""
@@ -143,6 +186,10 @@ def write_netcdf(dataset, path: str | os.PathLike, *, command_line: list[str] | 
         if k in ("config_toml", "config_digest") and k in ds.attrs:
             continue
         ds.attrs[k] = v
+    bad = unflagged_nans(ds)
+    if bad:  # never a silent NaN: say so in the file and on stderr
+        ds.attrs["unflagged_nan_variables"] = " ".join(bad)
+        print(f"warning: {Path(path).name}: non-finite values without a flag in {', '.join(bad)}", file=sys.stderr)
     with atomic_path(path) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")
     return Path(path)

@@ -110,7 +110,8 @@ def control_metrics(run, *, nominal=None, cutoff_hz: float = CHATTER_CUTOFF_HZ) 
     out = {"controller": run.controller, "status": run.status.message, "success": run.success,
            "t_on_s": run.t_on, "forcing_period_s": run.T, "tau_s": run.tau}
     if t.size < 3:  # the run failed at once: nothing to measure, and the chaos is not removed
-        return out | {"strobe_converged": False, "chaos_removed": False, "largest_lyapunov_exponent": None}
+        return explain_undefined(out | {"strobe_converged": False, "chaos_removed": False, "settled": False,
+                                        "largest_lyapunov_exponent": None})
     dt = float(t[1] - t[0])
     lag = int(round(run.T / dt))
     ctrl = t >= run.t_on - 1e-12
@@ -177,7 +178,42 @@ def control_metrics(run, *, nominal=None, cutoff_hz: float = CHATTER_CUTOFF_HZ) 
     lle = run.metrics.get("largest_lyapunov_exponent") if run.metrics else None
     out["largest_lyapunov_exponent"] = lle
     out["chaos_removed"] = bool(conv and (lle is None or lle < 0))
-    return out
+    out["settled"] = bool(math.isfinite(out["settling_time_s"]))
+    return explain_undefined(out)
+
+
+#: Why a control metric can be undefined (NaN, null in JSON), by key.
+UNDEFINED_REASONS = {
+    "settling_time_s": "the period error |x_b(t) - x_b(t - T)| does not stay below control.settle_tolerance "
+                       "before the run ends (settled = false)",
+    "settling_time_orbit_s": "x_b does not stay within control.settle_tolerance of the last period's orbit",
+    "overshoot": "the final orbit has zero amplitude",
+    "largest_lyapunov_exponent": "not computed (ridechaos control --lle), or the run failed",
+    "iso2631_wk_rms_m_s2": "fewer than 2 controlled samples",
+    "chattering_index_n2": "fewer than 2 controlled samples",
+    "ogy_waiting_periods": "the OGY control was off at the end of the run",
+}
+
+
+def explain_undefined(metrics: dict) -> dict:
+    """``metrics`` with ``undefined``: every NaN or None value's key path (``a.b``) and why it is undefined,
+    so that no missing value is silent.  A failed run (``success`` false) explains them all."""
+    undefined = {}
+
+    def walk(d, prefix):
+        for k, v in d.items():
+            path = f"{prefix}{k}"
+            if isinstance(v, dict):
+                walk(v, path + ".")
+            elif v is None or (isinstance(v, float) and not math.isfinite(v)):
+                top = path.split(".")[0]
+                if not metrics.get("success", True):
+                    undefined[path] = f"the run failed: {metrics.get('status', '')}"
+                else:
+                    undefined[path] = UNDEFINED_REASONS.get(top, UNDEFINED_REASONS.get(k, "too few samples"))
+
+    walk({k: v for k, v in metrics.items() if k != "undefined"}, "")
+    return metrics | {"undefined": undefined}
 
 
 def gain_bound(run, nominal) -> dict:

@@ -76,10 +76,16 @@ class Classification:
         def num(x):
             return None if x is None or not np.isfinite(x) else float(x)
 
-        return {"label": self.label, "period": self.period, "largest_lyapunov_exponent": num(self.lyapunov),
-                "lyapunov_band": [num(x) for x in self.lyapunov_band], "k_01": num(self.k_01),
-                "broadband_fraction": num(self.broadband_fraction), "reasons": list(self.reasons),
-                "success": self.success, "message": self.message}
+        out = {"label": self.label, "period": self.period, "largest_lyapunov_exponent": num(self.lyapunov),
+               "lyapunov_band": [num(x) for x in self.lyapunov_band], "k_01": num(self.k_01),
+               "broadband_fraction": num(self.broadband_fraction), "reasons": list(self.reasons),
+               "success": self.success, "message": self.message}
+        why = {"largest_lyapunov_exponent": "no exponent: the Lyapunov run failed or was not made",
+               "lyapunov_band": "no exponent: the Lyapunov run failed or was not made",
+               "k_01": "the 0-1 test was inconclusive (too few, or constant, stroboscopic samples)",
+               "broadband_fraction": "no spectrum was computed"}
+        out["undefined"] = {k: why[k] for k in why if out[k] is None or (isinstance(out[k], list) and None in out[k])}
+        return out
 
     def to_dataset(self):
         import xarray as xr
@@ -91,7 +97,7 @@ class Classification:
                 return "; ".join(map(str, v))
             return v
 
-        return xr.Dataset(attrs={k: attr(v) for k, v in self.summary().items() if v is not None})
+        return xr.Dataset(attrs={k: attr(v) for k, v in self.summary().items() if v is not None and k != "undefined"})
 
 
 def classify_samples(samples: np.ndarray, *, scale: np.ndarray | None = None, lyapunov_band: tuple | None = None,

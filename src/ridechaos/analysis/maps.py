@@ -135,7 +135,9 @@ def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient, co
                 attrs.update(flag_values=[0, 1], flag_meanings="failed converged")
             data[q] = (("y", "x"), np.full(shape, -1, dtype=np.int8), attrs)
         else:
-            data[q] = (("y", "x"), np.full(shape, np.nan), {"units": _UNITS[q]})
+            data[q] = (("y", "x"), np.full(shape, np.nan),
+                       {"units": _UNITS[q], "nan_meaning": "not computed yet (done = 0), or the run failed "
+                                                            "(regime = diverged)"})
     data["done"] = (("y", "x"), np.zeros(shape, dtype=np.int8), {"long_name": "point computed (1)"})
     return xr.Dataset(data, coords={"x": ("x", x.values, {"key": x.key, "units": x.units}),
                                     "y": ("y", y.values, {"key": y.key, "units": y.units})},

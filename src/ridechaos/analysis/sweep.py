@@ -129,14 +129,20 @@ class SweepResult:
         units = dict(zip(self.channels, STATE_UNITS + OUTPUT_UNITS))
         dim = self.param.split(".")[-1]
         data = {}
+        flag = "flag_reason"  # NaN only where a run failed, and flag_reason says why
         for i, name in enumerate(self.channels):
-            data[f"max_abs_{name}"] = (("direction", dim), self.max_abs[:, :, i], {"units": units[name]})
-            data[f"rms_{name}"] = (("direction", dim), self.rms[:, :, i], {"units": units[name]})
+            data[f"max_abs_{name}"] = (("direction", dim), self.max_abs[:, :, i],
+                                       {"units": units[name], "ancillary_variables": flag})
+            data[f"rms_{name}"] = (("direction", dim), self.rms[:, :, i],
+                                   {"units": units[name], "ancillary_variables": flag})
         for i, name in enumerate(STATE_NAMES):
-            data[f"strobe_{name}"] = (("direction", dim, "sample"), self.strobe[:, :, :, i], {"units": units[name]})
+            data[f"strobe_{name}"] = (("direction", dim, "sample"), self.strobe[:, :, :, i],
+                                      {"units": units[name], "ancillary_variables": flag})
         data["period"] = (("direction", dim), self.period, {"long_name": "stroboscopic period (0: none <= 8)"})
-        data["liftoff_fraction_front"] = (("direction", dim), self.liftoff[:, :, 0], {"units": "1"})
-        data["liftoff_fraction_rear"] = (("direction", dim), self.liftoff[:, :, 1], {"units": "1"})
+        data["liftoff_fraction_front"] = (("direction", dim), self.liftoff[:, :, 0],
+                                          {"units": "1", "ancillary_variables": flag})
+        data["liftoff_fraction_rear"] = (("direction", dim), self.liftoff[:, :, 1],
+                                         {"units": "1", "ancillary_variables": flag})
         data["diverged"] = (("direction", dim), self.diverged.astype(np.int8))
         data["nonphysical"] = (("direction", dim), self.nonphysical.astype(np.int8))
         data["flag_reason"] = (("direction", dim), self.reason.astype(str))

@@ -174,6 +174,7 @@ class ControlledRun:
 
         import xarray as xr
 
+        from ..io import finite_json
         from ..models.halfcar import STATE_NAMES, STATE_UNITS
 
         own = CONTROLLER_STATE_NAMES[self.controller]
@@ -189,7 +190,7 @@ class ControlledRun:
                                         "period": ("period", self.strobe_t, {"units": "s"})},
                           attrs={"controller": self.controller, "t_on_s": self.t_on, "forcing_period_s": self.T,
                                  "tau_s": self.tau, "status": self.status.code, "message": self.status.message,
-                                 "metrics_json": json.dumps(self.metrics)})
+                                 "metrics_json": json.dumps(finite_json(self.metrics))})
 
 
 def simulate_controlled(config: Config, controller: str | None = None, *, plant: Config | None = None,
@@ -268,6 +269,10 @@ def simulate_controlled(config: Config, controller: str | None = None, *, plant:
         run.metrics["ogy_active_fraction"] = float(on.mean()) if on.size else 0.0
         # periods before the final controlled stretch began (None: the control was off at the end)
         run.metrics["ogy_waiting_periods"] = (int(off[-1] + 1) if off.size else 0) if on.size and on[-1] else None
+        if metrics:
+            from ..metrics import explain_undefined
+
+            run.metrics = explain_undefined(run.metrics)
     return run
 
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..config import SCHEMA, Config, ConfigError
+from ..metrics import UNDEFINED_REASONS
 
 __all__ = ["PERTURBED_KEYS", "RobustnessResult", "mass_perturbed", "random_plants", "robustness"]
 
@@ -52,11 +53,21 @@ def _verdict(run, lle: float | None) -> dict:
     s = run.strobe_y[run.strobe_t < run.t_on - 1e-12, :8]
     q = max(2, s.shape[0] // 4)
     inc = np.max(np.abs(np.diff(s[-q:], axis=0)), axis=1) if s.shape[0] > q else np.array([math.inf])
-    return {"success": removed, "run_completed": run.success, "status": run.status.message,
-            "uncontrolled_periodic": bool(inc.max() <= run.config.control.settle_tolerance),
-            "settling_time_s": m.get("settling_time_s", math.nan),
-            "power_paper_eq14_w": m.get("power_paper_eq14_w", {}),
-            "force_rms_n": m.get("force_rms_n", {}), "largest_lyapunov_exponent": lle}
+    out = {"success": removed, "run_completed": run.success, "status": run.status.message,
+           "uncontrolled_periodic": bool(inc.max() <= run.config.control.settle_tolerance),
+           "settling_time_s": m.get("settling_time_s", math.nan),
+           "power_paper_eq14_w": m.get("power_paper_eq14_w", {}),
+           "force_rms_n": m.get("force_rms_n", {}), "largest_lyapunov_exponent": lle}
+    undefined = {}
+    if not run.success:
+        undefined = {k: f"the run failed: {run.status.message}" for k in ("settling_time_s", "power_paper_eq14_w",
+                                                                           "force_rms_n", "largest_lyapunov_exponent")}
+    else:
+        if not math.isfinite(out["settling_time_s"]):
+            undefined["settling_time_s"] = UNDEFINED_REASONS["settling_time_s"]
+        if lle is None or not math.isfinite(lle):
+            undefined["largest_lyapunov_exponent"] = UNDEFINED_REASONS["largest_lyapunov_exponent"]
+    return out | {"undefined": undefined}
 
 
 @dataclass
@@ -94,7 +105,9 @@ class RobustnessResult:
                 "uncontrolled_periodic_fraction": float(np.mean([c["uncontrolled_periodic"] for c in self.cases]))
                 if self.cases else None,
                 "settling_time_s": q(st), "power_paper_eq14_w_front": q(pf), "fullcar": self.fullcar,
-                "cases": self.cases}
+                "cases": self.cases,
+                "undefined": {k: "no case removed the chaos with a defined value" for k, v in
+                              (("settling_time_s", q(st)), ("power_paper_eq14_w_front", q(pf))) if v is None}}
 
     def to_dataset(self):
         import json
@@ -106,11 +119,16 @@ class RobustnessResult:
                 "success": ("case", np.array([c["success"] for c in self.cases], dtype=np.int8)),
                 "uncontrolled_periodic": ("case", np.array([c["uncontrolled_periodic"] for c in self.cases],
                                                            dtype=np.int8)),
+                "failed": ("case", np.array([not c["run_completed"] for c in self.cases], dtype=np.int8),
+                           {"long_name": "the controlled run failed (1)"}),
                 "settling_time_s": ("case", np.array([c["settling_time_s"] for c in self.cases], float),
-                                    {"units": "s"})}
+                                    {"units": "s", "ancillary_variables": "failed",
+                                     "nan_meaning": "the case never settled (period error above "
+                                                    "control.settle_tolerance to the end), or its run failed"})}
         for side in ("front", "rear"):
             data[f"power_paper_eq14_{side}"] = ("case", np.array(
-                [c["power_paper_eq14_w"].get(side, math.nan) for c in self.cases], float), {"units": "W"})
+                [c["power_paper_eq14_w"].get(side, math.nan) for c in self.cases], float),
+                {"units": "W", "ancillary_variables": "failed"})
         return xr.Dataset(data, coords={"case": np.arange(n), "parameter": list(PERTURBED_KEYS)},
                           attrs={"controller": self.controller, "success_rate": self.success_rate,
                                  "spread": self.spread, "seed": self.seed, "mass_factor": self.mass_factor,
