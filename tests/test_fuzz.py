@@ -1,7 +1,8 @@
 """Bad input, fuzzed: generated configurations and command lines end either in a run (exit 0, or 1 for a
 run that failed and is flagged) or in exit code 2 with one line on stderr naming the offending key or
-argument; never a traceback.  1000 generated cases over the commands config, modes, simulate, lyapunov, control,
-map and info.
+argument; never a traceback.  1000 generated cases over every analysis command (config, modes, simulate,
+sweep, bifurcation, lyapunov, poincare, spectrum, classify, upo, continue, control, stability, robustness,
+map, info), with the adaptive solver's edge values among them.
 """
 
 import pytest
@@ -21,6 +22,37 @@ OPTIONS = {  # option -> (values, the names an error message may use for it)
     "--duration": (["-1", "0", "nan", "inf", "x"], ("--duration", "duration")),
     "--stride": (["0", "-3", "q", "1.5"], ("--stride", "stride")),
 }
+#: per command: the options that keep a valid run short, and generated bad options with the names a message
+#: may use for them
+SHORT = {
+    "sweep": ["--set", "sweep.num=3", "--set", "sweep.transient_periods=4", "--set", "sweep.record_periods=8",
+              "--set", "solver.steps_per_period=40"],
+    "bifurcation": ["--set", "sweep.num=3", "--set", "sweep.transient_periods=4", "--set", "sweep.record_periods=8",
+                    "--set", "solver.steps_per_period=40"],
+    "poincare": ["--transient", "4", "--periods", "20", "--set", "solver.steps_per_period=40"],
+    "spectrum": ["--transient", "4", "--periods", "20", "--set", "solver.steps_per_period=40"],
+    "classify": ["--transient", "4", "--periods", "40", "--set", "solver.steps_per_period=40"],
+    "upo": ["--max-period", "1", "--transient", "4", "--periods", "20", "--set", "solver.steps_per_period=40"],
+    "continue": ["--start", "2", "--stop", "2.2", "--set", "solver.steps_per_period=40"],
+    "stability": ["--controller", "pyragas", "--set", "solver.steps_per_period=40"],
+    "robustness": ["--samples", "2", "--no-lle", "--no-fullcar", "--set", "control.on_periods=3",
+                   "--set", "control.periods=8", "--set", "solver.steps_per_period=40"],
+}
+COMMAND_OPTIONS = {
+    "sweep": {"--param": ["road.nope", "vehicle.mb", "road.kind", ""]},
+    "bifurcation": {"--state": ["nope", "", "x_b "], "--param": ["road.nope"]},
+    "poincare": {"--plane": ["v_b", "nope=0", "v_b=abc", "=1"], "--direction": ["5", "x"], "--phase": ["nan"]},
+    "spectrum": {"--state": ["nope", ""], "--periods": ["0", "-2"]},
+    "classify": {"--periods": ["0", "-1", "x"], "--transient": ["-3"]},
+    "upo": {"--max-period": ["0", "-1", "100000"], "--periods": ["0"]},
+    "continue": {"--k": ["0", "-2"], "--start": ["nan", "inf", "-1"], "--param": ["road.nope", "road.kind"]},
+    "stability": {"--controller": ["nope", ""], "--kv-heave": ["1:2", "a:b:3", "0:1:0"], "--tau": ["0:1:-1"]},
+    "robustness": {"--samples": ["-1", "0", "x"], "--controller": ["nope"]},
+}
+#: adaptive-solver edge values (the run must end, flagged if it fails, within solver.max_steps)
+ADAPTIVE = {"solver.rtol": ["1e-300", "1e-16", "0.9", "1e-3"], "solver.atol": ["1e-300", "1e-20", "10"],
+            "solver.max_steps": ["1", "10", "0"], "solver.dt": ["1e-12", "10", "0.5"],
+            "solver.divergence_bound": ["1e-9", "0.01"]}
 AXES = ["road.frequency=1:6", "road.frequency=6:1:0", "road.frequency=a:b:3", "road.nope=1:2:3", "road.kind=1:2:3",
         "road.frequency=1:2:-4", "road.frequency=", "=1:2:3", "road.frequency=nan,1", "road.frequency=1:inf:3",
         "road.frequency", "road.frequency=1::3", "road.frequency=1:2:3:4", "road.frequency=1,,2"]
@@ -51,9 +83,10 @@ def _check(argv, capsys, names):
 
 @st.composite
 def cases(draw, tmp):
-    cmd = draw(st.sampled_from(["config", "modes", "simulate", "simulate", "lyapunov", "control", "map", "info"]))
+    cmd = draw(st.sampled_from(["config", "modes", "simulate", "simulate", "lyapunov", "control", "map", "info",
+                                *sorted(SHORT)]))
     argv, names = ["-q", cmd], []
-    kind = draw(st.sampled_from(["set", "set", "set", "badset", "config", "option", "axis"]))
+    kind = draw(st.sampled_from(["set", "set", "set", "badset", "config", "option", "axis", "adaptive"]))
     if kind == "set":
         key = draw(st.sampled_from(KEYS + ["vehicle.nope", "nope.mb", "road", "road.frequency.x"]))
         argv += ["--set", f"{key}={draw(st.sampled_from(VALUES))}"]
@@ -71,6 +104,19 @@ def cases(draw, tmp):
         vals, nm = OPTIONS[opt]
         argv += [opt, draw(st.sampled_from(vals))]
         names += list(nm)
+    elif kind == "option" and cmd in COMMAND_OPTIONS:
+        opt = draw(st.sampled_from(sorted(COMMAND_OPTIONS[cmd])))
+        argv += [opt, draw(st.sampled_from(COMMAND_OPTIONS[cmd][opt]))]
+        names += [opt, opt.lstrip("-"), opt.lstrip("-").replace("-", "_"), "Invalid value", "road.", "control.",
+                  "--param", "--state"]
+    elif kind == "adaptive" and cmd not in ("config", "info", "modes"):
+        key = draw(st.sampled_from(sorted(ADAPTIVE)))
+        argv += ["--set", "solver.method=dopri5", "--set", f"{key}={draw(st.sampled_from(ADAPTIVE[key]))}"]
+        if key != "solver.max_steps":
+            argv += ["--set", "solver.max_steps=20000"]
+        names += [key, "solver.method", "solver.max_steps", "--set"]
+    if cmd in SHORT:  # a generated option given again overrides these (the last one wins)
+        argv[2:2] = SHORT[cmd]
     if cmd == "simulate":
         if "--periods" not in argv and "--duration" not in argv:
             argv += ["--periods", "2"]

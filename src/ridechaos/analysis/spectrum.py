@@ -231,6 +231,10 @@ def state_spectrum(config, state: str = "x_b", *, transient_periods: int = 200, 
 
     if state not in STATE_NAMES:
         raise ConfigError(f"--state: unknown state {state!r}; one of {', '.join(STATE_NAMES)}")
+    if not periods >= 10:
+        raise ConfigError(f"--periods: need at least 10 forcing periods for a spectrum, got {periods}")
+    if not transient_periods >= 0:
+        raise ConfigError(f"--transient: must be >= 0, got {transient_periods}")
     k = STATE_NAMES.index(state)
     run = simulate(config, periods=transient_periods + periods,
                    output_stride=max(1, config.solver.steps_per_period // 40))
