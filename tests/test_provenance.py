@@ -85,3 +85,39 @@ def test_map_is_byte_identical_across_thread_counts(tmp_path):
     a, b = stores
     for name in ("regime", "lle", "max_abs_x_b", "done"):
         assert a[name].values.tobytes() == b[name].values.tobytes(), name
+
+
+@pytest.mark.slow
+def test_commands_are_byte_identical_across_thread_counts(tmp_path):
+    """simulate, sweep, lyapunov, control and robustness run with 1 and with 2 numba threads (separate
+    processes): every data variable of every output identical byte for byte."""
+    import os
+    import subprocess
+    import sys
+
+    fast = ["--set", "solver.steps_per_period=100"]
+    commands = {
+        "simulate": ["simulate", "--periods", "50", "--set", "road.frequency=4.2"],
+        "sweep": ["sweep", "--set", "sweep.num=6", "--set", "sweep.transient_periods=10",
+                  "--set", "sweep.record_periods=10"],
+        "lyapunov": ["lyapunov", "--periods", "60", "--transient", "10", "--spectrum"],
+        "control": ["control", "--controller", "fuzzy-sliding-delayed", "--set", "control.on_periods=10",
+                    "--set", "control.periods=20"],
+        "robustness": ["robustness", "--samples", "3", "--no-fullcar", "--no-lle", "--set", "control.on_periods=10",
+                       "--set", "control.periods=20"],
+    }
+    script = ("import sys, json; from ridechaos.cli import main; cmds = json.loads(sys.argv[1]); "
+              "sys.exit(max(main(['-q', *a, '--out', sys.argv[2] + '/' + k + '.nc']) for k, a in cmds.items()))")
+    for threads in ("1", "2"):
+        d = tmp_path / threads
+        d.mkdir()
+        env = dict(os.environ, NUMBA_NUM_THREADS=threads)
+        cmds = {k: [*a, *fast] for k, a in commands.items()}
+        r = subprocess.run([sys.executable, "-c", script, json.dumps(cmds), str(d)], env=env, capture_output=True,
+                           text=True, timeout=1200)
+        assert r.returncode == 0, r.stderr[-2000:]
+    for name in commands:
+        a, b = (xr.open_dataset(tmp_path / t / f"{name}.nc", engine="h5netcdf") for t in ("1", "2"))
+        assert len(a.data_vars) > 0
+        for v in a.variables:
+            assert a[v].values.tobytes() == b[v].values.tobytes(), (name, v)
