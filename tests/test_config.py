@@ -4,7 +4,6 @@ import math
 
 import pytest
 
-import ridechaos as rc
 from ridechaos.config import SCHEMA, Config, ConfigError, load_config, parse_set
 
 # The paper's Table 1 (SI units).

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-import ridechaos as rc
 from ridechaos.analysis.bifurcation import bifurcation
 from ridechaos.analysis.classify import classify, classify_samples
 from ridechaos.analysis.poincare import poincare

@@ -131,7 +131,6 @@ def test_sweep_any_key_and_errors(cfg, linear):
 
 
 def test_cli_sweep_json(tmp_path):
-    from ridechaos.cli import main
     import subprocess
     import sys
 

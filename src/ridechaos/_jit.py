@@ -13,6 +13,7 @@ plots) keeps the compiled cache.
 from __future__ import annotations
 
 import hashlib
+import re
 import warnings
 from pathlib import Path
 
@@ -26,12 +27,16 @@ warnings.filterwarnings("ignore", category=NumbaIRAssumptionWarning)
 __all__ = ["SOURCE_HASH", "njit"]
 
 
+#: A source file that imports the compiler or these helpers, or registers a plug-in, may hold compiled code.
+_COMPILED = re.compile(rb"^\s*(import numba|from numba|from \.+_jit import|@njit)|register_(system|observer)\(", re.M)
+
+
 def _source_hash() -> str:
     root = Path(__file__).resolve().parent
     h = hashlib.sha256(numba.__version__.encode())
     for path in sorted(root.rglob("*.py")):
         text = path.read_bytes()
-        if b"njit" not in text and b"numba" not in text and b"register_" not in text:
+        if not _COMPILED.search(text):
             continue  # pure Python: cannot be inlined into a kernel
         h.update(str(path.relative_to(root)).encode())
         h.update(text)

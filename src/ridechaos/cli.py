@@ -1,7 +1,7 @@
 """The ``ridechaos`` command: parse, call one API function, print or write.
 
 Exit codes: 0 success, 1 the run failed (diverged, non-finite), 2 bad input.
-Heavy modules (numba, xarray, matplotlib) are imported inside the commands so
+Heavy modules (the compiled core, xarray, matplotlib) are imported inside the commands so
 that ``ridechaos --help`` stays fast.
 """
 

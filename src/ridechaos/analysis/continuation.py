@@ -33,7 +33,6 @@ Yu. A. Kuznetsov, Elements of Applied Bifurcation Theory, 3rd ed., Springer (200
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Callable
 

@@ -38,13 +38,11 @@ feedback", Chaos Solitons Fractals 41 (2009) 67-71, doi:10.1016/j.chaos.2007.11.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .._jit import njit
 from ..integrate.plugins import register_system
-from ..models.halfcar import P_J, P_LF, P_LR, P_MB, rhs_actuated
+from ..models.halfcar import rhs_actuated
 from . import fuzzy
 from .common import (C_ACTIVE, C_OWN, C_TAU, N_CL_OUTPUTS, W_AUX, W_DA, W_DZ, W_FZ, W_T1, W_T2, W_U, W_UC, W_YD,
                      actuate, actuate_rhs, cl_outputs, forces_for, nominal_accel)
@@ -71,7 +69,7 @@ MODE_SIGN, MODE_LAYER, MODE_FUZZY = 0.0, 1.0, 2.0
 @njit
 def _law(t, y, system, dz):
     """Forces into w[W_U:W_U+2], S and K into w[W_AUX:W_AUX+4], internal-state derivatives into dz (4)."""
-    p, rp, cp, H, w, pn = system[1], system[2], system[3], system[4], system[5], system[6]
+    rp, cp, H, w, pn = system[2], system[3], system[4], system[5], system[6]
     for m in range(8):
         w[W_U + m] = 0.0
     for m in range(4):
