@@ -39,6 +39,18 @@ def best(fn, repeats=REPEATS):
     return min(times), statistics.median(times)
 
 
+def interleaved(fns, repeats=REPEATS):
+    """(best, median) of each function over ``repeats`` rounds running each once in turn, so that a slow spell
+    of a shared machine hits all alike and their ratios hold."""
+    times = [[] for _ in fns]
+    for _ in range(repeats):
+        for k, fn in enumerate(fns):
+            start = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - start)
+    return [(min(t), statistics.median(t)) for t in times]
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path, help="write the figures as JSON")
@@ -76,9 +88,10 @@ def main() -> int:
 
         results["c_loop_same_steps_s"] = best(c_run)
     periods = 200
-    plain = best(lambda: rc.simulate(cfg, periods=periods, keep_trajectory=False), repeats=5)
-    lle = best(lambda: lyapunov(cfg, transient_periods=0, periods=periods), repeats=5)
-    spec = best(lambda: lyapunov(cfg, spectrum=True, transient_periods=0, periods=periods), repeats=5)
+    plain, lle, spec = interleaved([lambda: rc.simulate(cfg, periods=periods, keep_trajectory=False),
+                                    lambda: lyapunov(cfg, transient_periods=0, periods=periods),
+                                    lambda: lyapunov(cfg, spectrum=True, transient_periods=0, periods=periods)],
+                                   repeats=9)
     results.update(plain_run_s=plain, lle_s=lle, spectrum_s=spec)
 
     # continuation: one Newton (corrector) iteration = the variational period map plus two plain ones for G_p

@@ -1,7 +1,8 @@
 """Closed-loop delay integration: ridechaos's RK4 with ring-buffer history against jitcdde (and the ODE kernel).
 
 W4: the Pyragas-controlled car (body velocity feedback, tau = T), 200 forcing periods at 2.5 Hz,
-400 RK4 steps per period (80,000 steps), control on from t = 0; best of 7 after warm-up.
+400 RK4 steps per period (80,000 steps), control on from t = 0; best of 15 interleaved rounds after warm-up
+(each round runs ridechaos, the ODE kernel and the C loop once).
 The hand-written C loop (halfcar_rk4.c: halfcar_rk4_pyragas, gcc -O3) is the same loop written for the
 special case tau = L h (direct reads at the grid stages, the Hermite midpoint at the mid stages); its
 ratio to ridechaos is the machine-independent figure (the issue's 6 M steps/s against about 10 M for C:
@@ -33,6 +34,18 @@ def best(fn, repeats=7):
         fn()
         times.append(time.perf_counter() - t0)
     return min(times)
+
+
+def interleaved_best(fns, repeats=15):
+    """Best time of each function over ``repeats`` rounds that run each once in turn: a slow spell of a shared
+    machine then hits every candidate alike, so the ratios of one run hold even when the times drift."""
+    times = [[] for _ in fns]
+    for _ in range(repeats):
+        for k, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    return [min(t) for t in times]
 
 
 def main() -> int:
@@ -111,9 +124,7 @@ def main() -> int:
     diff = float(np.max(np.abs(y_k - y_c) / scale))
     if not diff < 1e-6:
         sys.exit(f"bench_control: ridechaos and the C loop disagree (relative {diff:.2e})")
-    t_kernel = best(kernel_run)
-    t_plain = best(plain_run)
-    t_c = best(c_run)
+    t_kernel, t_plain, t_c = interleaved_best([kernel_run, plain_run, c_run])
     results = {"pyragas_rk4_s": t_kernel, "passive_rk4_s": t_plain, "c_pyragas_rk4_s": t_c, "steps": steps,
                "c_final_state_relative_difference": diff}
     print(f"ridechaos control benchmark  {time.strftime('%Y-%m-%dT%H:%M:%S%z')}")

@@ -3,7 +3,8 @@
 Runs, each as a subprocess writing JSON: bench_rk4.py (W1: one trajectory against the hand-written C loop
 and scipy), bench_analysis.py (W2: the up/down sweep against the C loop for the same steps; W5: the largest
 exponent against a plain run), bench_ensemble.py (W3: 1024 members, all cores, against C with OpenMP and a
-plain numba prange loop), bench_control.py (W4: the delay loop against the ODE kernel and jitcdde);
+plain numba prange loop), bench_control.py (W4: the delay loop against the ODE kernel, a hand-written C
+loop with delay and jitcdde);
 bench_memory.py (a 1000 x 1000 map's peak memory) only with --memory (minutes).  jitcode is a W1 peer when
 installed (``pip install ".[bench]"``).  Not here: jax/diffrax (not installed on the reference machine).
 
@@ -84,6 +85,9 @@ def main() -> int:
     if ctl:
         rows.append(("W4 Pyragas delay loop (80k steps)", ctl["pyragas_rk4_s"], "ODE kernel", ctl["passive_rk4_s"],
                      "< 15 ms", ctl["pyragas_rk4_s"] < 0.015))
+        if "c_pyragas_rk4_s" in ctl:  # the 6 M against about 10 M steps/s for C: 0.6
+            rows.append(("W4", ctl["pyragas_rk4_s"], "C loop with delay", ctl["c_pyragas_rk4_s"], ">= 0.6x C",
+                         ctl["c_pyragas_rk4_s"] / ctl["pyragas_rk4_s"] >= 0.6))
         if "jitcdde_s" in ctl:
             rows.append(("W4 vs jitcdde", ctl["pyragas_rk4_s"], "jitcdde", ctl["jitcdde_s"], "-", None))
     if mem:
