@@ -17,6 +17,10 @@ All metrics are computed on the controlled part t >= t_on of a run's trajectory 
   ``control.force_limit`` (0 when there is no limit);
 * chaos: the stroboscopic samples converge (their last increments below the tolerance and
   shrinking) and the closed-loop largest Lyapunov exponent (when computed) is negative.
+
+A metric that cannot be defined (a settling time that never came, an exponent not computed) is NaN
+(null in JSON), and ``undefined`` names it with the reason (:func:`explain_undefined`); ``settled``
+says whether the settling time exists.
 """
 
 from __future__ import annotations
@@ -25,7 +29,8 @@ import math
 
 import numpy as np
 
-__all__ = ["iso2631_wk", "wk_weighted_rms", "settling_time", "chattering_index", "control_metrics", "gain_bound"]
+__all__ = ["iso2631_wk", "wk_weighted_rms", "settling_time", "chattering_index", "control_metrics", "gain_bound",
+           "explain_undefined", "UNDEFINED_REASONS"]
 
 #: ISO 2631-1:1997 Annex A, weighting Wk (vertical, seated): band limits and weighting poles.
 WK = dict(f1=0.4, f2=100.0, f3=12.5, f4=12.5, q4=0.63, f5=2.37, q5=0.91, f6=3.35, q6=0.91)
