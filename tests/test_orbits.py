@@ -196,3 +196,21 @@ def test_refined_fold_has_multiplier_one():
     for b in folds:
         mu = np.linalg.eigvals(pmap.iterate(b.x, b.p, 1, True)[1])
         assert np.min(np.abs(mu - 1)) < 1e-7
+
+
+def test_upo_search_on_a_failing_run_is_a_flagged_failure(capsys):
+    """A run that becomes non-finite (found by the fuzz test: vehicle.kf2 = 1e308) is a numerical failure:
+    exit 1 with one line saying so, and success false in JSON, not a bad-input exit 2."""
+    import json
+
+    from ridechaos.cli import main
+
+    argv = ["-q", "upo", "--max-period", "1", "--transient", "4", "--periods", "20", "--set",
+            "solver.steps_per_period=40", "--set", "vehicle.kf2=1e308"]
+    capsys.readouterr()
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: the transient run failed")
+    assert main([*argv, "--json"]) == 1
+    out = json.loads(capsys.readouterr().out)
+    assert out["success"] is False and out["upos"] == []

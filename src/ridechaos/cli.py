@@ -494,11 +494,17 @@ def upo_cmd(
     Example: ridechaos upo --set road.frequency=4.2 --json
     """
     cfg = _load(config, set_)
-    from .analysis.orbits import find_upos
+    from .analysis.orbits import RunFailed, find_upos
 
     if max_period < 1 or transient < 0 or periods < 10:
         raise ConfigError("--max-period/--transient/--periods: need k >= 1, transient >= 0, periods >= 10")
-    orbits = find_upos(cfg, periods_max=max_period, transient_periods=transient, sample_periods=periods)
+    try:
+        orbits = find_upos(cfg, periods_max=max_period, transient_periods=transient, sample_periods=periods)
+    except RunFailed as exc:  # flagged, exit 1: the run failed, the input was valid
+        if json_:
+            _json_out({"upos": [], "success": False, "message": str(exc)})
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(EXIT_FAILED) from None
     if json_:
         _json_out(_finite({"upos": [o.summary() for o in orbits], "success": True}))
         return

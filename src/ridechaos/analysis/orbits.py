@@ -41,7 +41,8 @@ from ..integrate.rk import integrate_fixed
 from ..integrate.tableau import RK4
 from .lyapunov import tangent_system
 
-__all__ = ["PeriodicOrbit", "find_periodic_orbit", "find_upos", "floquet", "flow_map", "newton_fixed_point", "shoot"]
+__all__ = ["PeriodicOrbit", "RunFailed", "find_periodic_orbit", "find_upos", "floquet", "flow_map", "newton_fixed_point",
+           "shoot"]
 
 #: Newton iteration limit, and the largest number of step halvings of the line search.
 MAX_NEWTON = 40
@@ -215,6 +216,10 @@ def floquet(config: Config, x0: np.ndarray, *, k: int = 1) -> tuple[np.ndarray, 
     return _multipliers(M), M
 
 
+class RunFailed(RuntimeError):
+    """The run an orbit search starts from failed (non-finite or diverged): a numerical failure, not bad input."""
+
+
 def find_upos(config: Config, *, periods_max: int = 2, transient_periods: int = 200, sample_periods: int = 2000,
               candidates: int = 20, tol: float = 1e-10) -> list[PeriodicOrbit]:
     """Distinct unstable period-k orbits (k = 1..periods_max) from near-recurrences of a chaotic run.
@@ -229,9 +234,11 @@ def find_upos(config: Config, *, periods_max: int = 2, transient_periods: int = 
     x, _, st = flow_map(model.system, np.zeros(8), t0=0.0, h=T / spp, n_steps=transient_periods * spp,
                         monodromy=False)
     if not st.success:
-        raise ConfigError(f"the transient run failed ({st.message})")
+        raise RunFailed(f"the transient run failed: {st.message} at t = {st.t_end:.4g} s")
     rec = Recorder(n_states=8, strobe_t0=0.0, strobe_period=T, strobe_count=sample_periods + 1)
-    integrate_fixed(model.system, rec.state, RK4, x, 0.0, T / spp, sample_periods * spp)
+    st = integrate_fixed(model.system, rec.state, RK4, x, 0.0, T / spp, sample_periods * spp)
+    if not st.success:
+        raise RunFailed(f"the sampling run failed: {st.message} at t = {st.t_end:.4g} s")
     s = rec.strobe()[1]
     scale = np.maximum(np.ptp(s, axis=0), 1e-12)
     found: list[PeriodicOrbit] = []
