@@ -27,25 +27,17 @@ sys.path.insert(0, str(HERE.parent / "tests"))
 sys.path.insert(0, str(HERE))
 
 
+from bench_analysis import best as best_and_median  # noqa: E402
+from bench_analysis import interleaved  # noqa: E402
+
+
 def best(fn, repeats=7):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+    return best_and_median(fn, repeats)[0]
 
 
 def interleaved_best(fns, repeats=15):
-    """Best time of each function over ``repeats`` rounds that run each once in turn: a slow spell of a shared
-    machine then hits every candidate alike, so the ratios of one run hold even when the times drift."""
-    times = [[] for _ in fns]
-    for _ in range(repeats):
-        for k, fn in enumerate(fns):
-            t0 = time.perf_counter()
-            fn()
-            times[k].append(time.perf_counter() - t0)
-    return [min(t) for t in times]
+    """Best time of each function over interleaved rounds (bench_analysis.interleaved)."""
+    return [b for b, _ in interleaved(fns, repeats)]
 
 
 def main() -> int:

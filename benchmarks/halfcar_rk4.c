@@ -50,10 +50,10 @@ enum {
 #define RHS_LINKAGE __attribute__((noinline)) static
 #endif
 
-/* dy/dt of the passive half car at (t, y) into out (same operation order as the numba rhs). */
-RHS_LINKAGE void rhs(double t, const double *restrict y, const double *restrict p, double *restrict out)
+/* dy/dt of the half car with actuator forces uf, ur [N] (ridechaos's rhs_actuated: a_f = F_f - u_f). */
+static inline void rhs_u(double t, const double *restrict y, const double *restrict p, double uf, double ur,
+                         double *restrict out)
 {
-    /* sine road, rear phase by angle addition: one sin and one cos */
     const double wt = p[P_OMEGA] * t;
     const double s = sin(wt);
     const double c = cos(wt);
@@ -62,36 +62,40 @@ RHS_LINKAGE void rhs(double t, const double *restrict y, const double *restrict 
     const double zr = amp * (s * p[P_COSA] + c * p[P_SINA]);
     const double dzf = amp * p[P_OMEGA] * c;
     const double dzr = amp * p[P_OMEGA] * (c * p[P_COSA] - s * p[P_SINA]);
-
     const double sth = sin(y[1]);
     const double cth = cos(y[1]);
     const double lf = p[P_LF];
     const double lr = p[P_LR];
-    /* suspension deflections (extension +) and rates */
     const double xf = p[P_XSF] + y[0] - y[2] - lf * sth;
     const double xr = p[P_XSR] + y[0] - y[3] + lr * sth;
     const double vf = y[4] - y[6] - lf * cth * y[5];
     const double vr = y[4] - y[7] + lr * cth * y[5];
-    /* suspension forces, tension + : (K + K3 X^2) X + (C + C3 V^2) V */
     const double ff = (p[P_KF2] + p[P_KF2C] * xf * xf) * xf + (p[P_CF2] + p[P_CF2C] * vf * vf) * vf;
     const double fr = (p[P_KR2] + p[P_KR2C] * xr * xr) * xr + (p[P_CR2] + p[P_CR2C] * vr * vr) * vr;
-    /* tire contact forces, upward on the wheel: N = -(k1 zeta + k1c zeta^3 + c1 dzeta) */
     const double zetf = p[P_ZSF] + y[2] - zf;
     const double zetr = p[P_ZSR] + y[3] - zr;
     double nf = -((p[P_KF1] + p[P_KF1C] * zetf * zetf) * zetf + p[P_CF1] * (y[6] - dzf));
     double nr = -((p[P_KR1] + p[P_KR1C] * zetr * zetr) * zetr + p[P_CR1] * (y[7] - dzr));
     nf = nf >= p[P_NMIN] ? nf : p[P_NMIN];
     nr = nr >= p[P_NMIN] ? nr : p[P_NMIN];
-
     const double g = p[P_G];
+    const double af = ff - uf;
+    const double ar = fr - ur;
     out[0] = y[4];
     out[1] = y[5];
     out[2] = y[6];
     out[3] = y[7];
-    out[4] = -(ff + fr) / p[P_MB] - g;
-    out[5] = (ff * lf - fr * lr) * cth / p[P_J];
-    out[6] = (ff + nf) / p[P_MF] - g;
-    out[7] = (fr + nr) / p[P_MR] - g;
+    out[4] = -(af + ar) / p[P_MB] - g;
+    out[5] = (af * lf - ar * lr) * cth / p[P_J];
+    out[6] = (af + nf) / p[P_MF] - g;
+    out[7] = (ar + nr) / p[P_MR] - g;
+}
+
+/* dy/dt of the passive half car at (t, y) into out: rhs_u with u = 0 (F - 0 is F exactly, so the
+ * operations and their rounding are those of the numba rhs). */
+RHS_LINKAGE void rhs(double t, const double *restrict y, const double *restrict p, double *restrict out)
+{
+    rhs_u(t, y, p, 0.0, 0.0, out);
 }
 
 /*
@@ -147,47 +151,6 @@ void halfcar_rk4_ensemble(const double *restrict P, double *restrict Y, const do
 #pragma omp parallel for schedule(dynamic, 4)
     for (long i = 0; i < n; i++)
         steps[i] = halfcar_rk4(P + i * P_COUNT, Y + i * N, 0.0, H[i], nsteps, YMAX + i * N);
-}
-
-/* dy/dt of the half car with actuator forces uf, ur [N] (ridechaos's rhs_actuated: a_f = F_f - u_f). */
-static inline void rhs_u(double t, const double *restrict y, const double *restrict p, double uf, double ur,
-                         double *restrict out)
-{
-    const double wt = p[P_OMEGA] * t;
-    const double s = sin(wt);
-    const double c = cos(wt);
-    const double amp = p[P_AMP];
-    const double zf = amp * s;
-    const double zr = amp * (s * p[P_COSA] + c * p[P_SINA]);
-    const double dzf = amp * p[P_OMEGA] * c;
-    const double dzr = amp * p[P_OMEGA] * (c * p[P_COSA] - s * p[P_SINA]);
-    const double sth = sin(y[1]);
-    const double cth = cos(y[1]);
-    const double lf = p[P_LF];
-    const double lr = p[P_LR];
-    const double xf = p[P_XSF] + y[0] - y[2] - lf * sth;
-    const double xr = p[P_XSR] + y[0] - y[3] + lr * sth;
-    const double vf = y[4] - y[6] - lf * cth * y[5];
-    const double vr = y[4] - y[7] + lr * cth * y[5];
-    const double ff = (p[P_KF2] + p[P_KF2C] * xf * xf) * xf + (p[P_CF2] + p[P_CF2C] * vf * vf) * vf;
-    const double fr = (p[P_KR2] + p[P_KR2C] * xr * xr) * xr + (p[P_CR2] + p[P_CR2C] * vr * vr) * vr;
-    const double zetf = p[P_ZSF] + y[2] - zf;
-    const double zetr = p[P_ZSR] + y[3] - zr;
-    double nf = -((p[P_KF1] + p[P_KF1C] * zetf * zetf) * zetf + p[P_CF1] * (y[6] - dzf));
-    double nr = -((p[P_KR1] + p[P_KR1C] * zetr * zetr) * zetr + p[P_CR1] * (y[7] - dzr));
-    nf = nf >= p[P_NMIN] ? nf : p[P_NMIN];
-    nr = nr >= p[P_NMIN] ? nr : p[P_NMIN];
-    const double g = p[P_G];
-    const double af = ff - uf;
-    const double ar = fr - ur;
-    out[0] = y[4];
-    out[1] = y[5];
-    out[2] = y[6];
-    out[3] = y[7];
-    out[4] = -(af + ar) / p[P_MB] - g;
-    out[5] = (af * lf - ar * lr) * cth / p[P_J];
-    out[6] = (af + nf) / p[P_MF] - g;
-    out[7] = (ar + nr) / p[P_MR] - g;
 }
 
 /* Pyragas forces u = K [s(t - tau) - s(t)], s = (x_b, theta, v_b, omega), K (2 x 4) row-major. */
