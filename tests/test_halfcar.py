@@ -90,6 +90,35 @@ def test_jacobian_matches_finite_differences(cfg, contact):
         np.testing.assert_allclose(J, Jfd, rtol=1e-5, atol=1e-4 * np.abs(Jfd).max())
 
 
+@pytest.mark.parametrize("contact", ["bilateral", "unilateral"])
+def test_structured_tangent_equals_dense_jacobian_product(cfg, contact):
+    """halfcar.tangent (the structured J v) against the analytic Jacobian applied densely, and its base part
+    against rhs bit for bit; unilateral cases include wheels off the road (large positive wheel heave)."""
+    from ridechaos.analysis.lyapunov import tangent_system
+    from ridechaos.models.halfcar import _eval
+
+    c = cfg.replace({"nonlinear.kf2_cubic": 3e5, "nonlinear.kr2_cubic": 2e5, "nonlinear.cf2_cubic": 40.0,
+                     "nonlinear.cr2_cubic": 30.0, "nonlinear.kf1_cubic": 1e6, "nonlinear.tire_contact": contact})
+    m = HalfCar.from_config(c)
+    rng = np.random.default_rng(2)
+    off_road = 0
+    for trial in range(8):
+        y = rng.normal(scale=[0.03, 0.05, 0.05, 0.05, 0.3, 0.5, 0.5, 0.5])
+        t = rng.uniform(0, 1)
+        V = rng.normal(size=(3, 8))
+        z = np.concatenate([y, V.ravel()])
+        out = np.empty_like(z)
+        _eval(tangent_system(m.system, 8), t, z, out)
+        J = m.jacobian_at(y, t)
+        off_road += int(np.any(m.evaluate_outputs(np.array([t]), y[None])[0, 4:6] <= 0.0))
+        assert np.array_equal(out[:8], m.derivative(y, t))
+        # the structured sums round differently from the dense ones: relative to the largest term
+        scale = np.abs(J) @ np.abs(V).T
+        np.testing.assert_allclose(out[8:].reshape(3, 8), (J @ V.T).T, rtol=0, atol=1e-13 * scale.max())
+    if contact == "unilateral":
+        assert off_road > 0  # the lift-off branch was exercised
+
+
 def _energy(cfg, model, y, t_road=None):
     """Total mechanical energy (kinetic + springs about their unloaded length + gravity) [J]."""
     v, nl, s = cfg.vehicle, cfg.nonlinear, model.static

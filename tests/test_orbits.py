@@ -214,3 +214,23 @@ def test_upo_search_on_a_failing_run_is_a_flagged_failure(capsys):
     assert main([*argv, "--json"]) == 1
     out = json.loads(capsys.readouterr().out)
     assert out["success"] is False and out["upos"] == []
+
+
+def test_continuation_and_floquet_on_a_failing_run_are_flagged_failures(cfg, capsys):
+    """The same non-finite flow in `continue` (its initial run) and in floquet(): exit 1 / RunFailed, not exit 2."""
+    import json
+
+    from ridechaos.analysis.orbits import RunFailed
+    from ridechaos.cli import main
+
+    argv = ["-q", "continue", "--start", "3", "--stop", "3.2", "--set", "solver.steps_per_period=40", "--set",
+            "vehicle.kf2=1e308"]
+    capsys.readouterr()
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: the initial run at road.frequency = 3 failed")
+    assert main([*argv, "--json"]) == 1
+    assert json.loads(capsys.readouterr().out)["success"] is False
+    bad = cfg.replace({"vehicle.kf2": 1e308, "solver.steps_per_period": 40})
+    with pytest.raises(RunFailed, match="the flow from x0 failed"):
+        floquet(bad, np.zeros(8))

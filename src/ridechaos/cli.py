@@ -435,10 +435,17 @@ def continue_cmd(
     """
     cfg = _load(config, set_)
     from .analysis.continuation import continue_orbits
+    from .analysis.orbits import RunFailed
 
     if k < 1:
         raise ConfigError(f"--k: must be >= 1, got {k!r}")
-    br = continue_orbits(cfg, param=param, start=start, stop=stop, k=k)
+    try:
+        br = continue_orbits(cfg, param=param, start=start, stop=stop, k=k)
+    except RunFailed as exc:  # flagged, exit 1: the run failed, the input was valid
+        if json_:
+            _json_out({"success": False, "message": str(exc)})
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(EXIT_FAILED) from None
     doubled = None
     pds = [b for b in br.bifurcations if b.kind == "period-doubling"]
     if switch and pds:

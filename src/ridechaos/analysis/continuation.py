@@ -39,7 +39,7 @@ from typing import Callable
 import numpy as np
 
 from ..config import Config, ConfigError
-from .orbits import flow_map, newton_fixed_point
+from .orbits import RunFailed, flow_map, newton_fixed_point
 
 __all__ = ["Bifurcation", "Branch", "DiscreteMap", "FlowMap", "continue_periodic", "continue_orbits",
            "switch_period_doubling"]
@@ -400,7 +400,7 @@ def continue_orbits(config: Config, *, param: str = "road.frequency", start: flo
     pmap = FlowMap(car_builder(config, param), config.solver.steps_per_period)
     r = pmap.iterate(np.zeros(8), start, from_run_periods)
     if r is None:
-        raise ConfigError(f"the initial run at {param} = {start:g} failed")
+        raise RunFailed(f"the initial run at {param} = {start:g} failed (non-finite or diverged)")
     pad = margin * (hi - lo)
     br = continue_periodic(pmap, r[0], start, p_min=lo - pad, p_max=hi + pad, k=k, ds=ds, ds_max=ds_max,
                            max_points=max_points, tol=tol, direction=1.0 if stop >= start else -1.0, refine=refine)

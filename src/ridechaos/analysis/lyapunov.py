@@ -44,7 +44,7 @@ import numpy as np
 from .._jit import njit
 from ..config import Config, ConfigError
 from ..integrate.observers import Recorder
-from ..integrate.plugins import jacobian_of, register_observer, register_system, rhs_of
+from ..integrate.plugins import register_observer, register_system, rhs_of, tangent_of
 from ..integrate.rk import STATE_CHANGED, STATUS_DEGENERATE, STATUS_DIVERGED, integrate_fixed
 from ..integrate.tableau import RK4, ButcherTableau
 
@@ -62,18 +62,7 @@ PAIR_SEPARATION = 1e-8
 @njit(inline="always")
 def _tangent_rhs(t, y, system, out):
     """y = [x (n), v_1 (n), ..., v_k (n)]: dx/dt = f(t, x), dv/dt = J(t, x) v."""
-    base = system[1]
-    jac = system[2]
-    n = jac.shape[0]
-    k = (y.shape[0] - n) // n
-    rhs_of(base, t, y[:n], out[:n])
-    jacobian_of(base, t, y[:n], jac)
-    for v in range(k):
-        o = n + v * n
-        for i in range(n):
-            out[o + i] = 0.0
-            for j in range(n):
-                out[o + i] += jac[i, j] * y[o + j]
+    tangent_of(system[1], t, y, out, system[2])
 
 
 TANGENT = register_system("tangent", _tangent_rhs)

@@ -105,6 +105,10 @@ class PeriodicOrbit:
                    "success": int(self.success), "message": self.message})
 
 
+class RunFailed(RuntimeError):
+    """The run an orbit search starts from failed (non-finite or diverged): a numerical failure, not bad input."""
+
+
 def flow_map(system: tuple, x: np.ndarray, *, t0: float, h: float, n_steps: int, monodromy: bool):
     """Integrate ``n_steps`` RK4 steps from ``x`` at ``t0``; returns (x_end, M or None, status)."""
     n = x.size
@@ -205,19 +209,18 @@ def find_periodic_orbit(config: Config, *, k: int = 1, guess: np.ndarray | None 
 
 
 def floquet(config: Config, x0: np.ndarray, *, k: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """Floquet multipliers (largest modulus first) and monodromy matrix of the k-period map at ``x0``."""
+    """Floquet multipliers (largest modulus first) and monodromy matrix of the k-period map at ``x0``.
+
+    Raises :class:`RunFailed` when the flow from ``x0`` becomes non-finite or diverges.
+    """
     model = _car(config)
     T = model.road.period
     spp = config.solver.steps_per_period
     _, M, st = flow_map(model.system, np.asarray(x0, dtype=float), t0=0.0, h=T / spp, n_steps=k * spp,
                         monodromy=True)
     if not st.success:
-        raise ConfigError(f"x0: the flow from this state failed ({st.message})")
+        raise RunFailed(f"the flow from x0 failed: {st.message} at t = {st.t_end:.4g} s")
     return _multipliers(M), M
-
-
-class RunFailed(RuntimeError):
-    """The run an orbit search starts from failed (non-finite or diverged): a numerical failure, not bad input."""
 
 
 def find_upos(config: Config, *, periods_max: int = 2, transient_periods: int = 200, sample_periods: int = 2000,

@@ -18,7 +18,9 @@ Implementations:
 
 ``rhs(t, y, system, out)`` writes dy/dt; ``outputs(t, y, system, out)`` writes
 the system's derived channels (``n_outputs`` of them); ``jacobian(t, y,
-system, jac)`` writes d(dy/dt)/dy;
+system, jac)`` writes d(dy/dt)/dy; ``tangent(t, y, system, out)`` (optional,
+for speed) writes the variational right-hand side for ``y = [x, v_1, ..., v_k]``:
+``f(t, x)`` and ``J(t, x) v_i`` in the same layout;
 ``observe(ostate, system, t0, h, y0, y1, K, P) -> int`` sees every accepted
 step (see :mod:`ridechaos.integrate.rk`).  Register them with
 :func:`register_system` / :func:`register_observer`, compiled with
@@ -38,7 +40,7 @@ from numba.extending import overload
 from .._jit import SOURCE_HASH
 
 __all__ = ["SystemSpec", "ObserverSpec", "register_system", "register_observer", "rhs_of", "outputs_of",
-           "jacobian_of", "observe_of", "is_package_tag"]
+           "jacobian_of", "tangent_of", "observe_of", "is_package_tag"]
 
 _TAG_PREFIX = "rc_"
 _SYSTEMS: dict[str, "SystemSpec"] = {}
@@ -52,6 +54,7 @@ class SystemSpec:
     outputs: object
     n_outputs: int
     jacobian: object
+    tangent: object
     tag: np.ndarray
 
 
@@ -86,18 +89,23 @@ def is_package_tag(tag: np.ndarray) -> bool:
     return "_pkg" in tag.dtype.names[0]
 
 
-def register_system(name: str, rhs, outputs=None, n_outputs: int = 0, jacobian=None) -> SystemSpec:
+def register_system(name: str, rhs, outputs=None, n_outputs: int = 0, jacobian=None, tangent=None) -> SystemSpec:
     """Register a system; its tuples must start with the returned spec's ``tag``.
 
     ``jacobian(t, y, system, jac)`` (optional) writes d(dy/dt)/dy into ``jac`` (n, n);
     the variational (tangent) systems of :mod:`ridechaos.analysis.lyapunov` need it.
+    ``tangent(t, y, system, out)`` (optional) is a faster, structure-aware form of
+    the variational right-hand side (see :func:`tangent_of`); without it the
+    dense product ``J v`` is used.
     """
     if outputs is None:
         outputs = _no_outputs
     if jacobian is None:
         jacobian = _no_jacobian
-    spec = SystemSpec(name, rhs, outputs, n_outputs, jacobian,
-                      _make_tag("sys", name, *(f for f in (rhs, outputs, jacobian) if f not in (_no_outputs, _no_jacobian))))
+    if tangent is None:
+        tangent = _no_tangent
+    own = (f for f in (rhs, outputs, jacobian, tangent) if f not in (_no_outputs, _no_jacobian, _no_tangent))
+    spec = SystemSpec(name, rhs, outputs, n_outputs, jacobian, tangent, _make_tag("sys", name, *own))
     _SYSTEMS[spec.tag.dtype.names[0]] = spec
     return spec
 
@@ -130,6 +138,10 @@ def _no_jacobian(t, y, system, jac):
     """A system without an analytic Jacobian."""
 
 
+def _no_tangent(t, y, system, out):
+    """A system without its own variational right-hand side (the dense ``J v`` is used)."""
+
+
 def rhs_of(system, t, y, out):
     """dy/dt of ``system`` at (t, y) into ``out`` (compiled code only)."""
     raise NotImplementedError("rhs_of is available in compiled code only")
@@ -143,6 +155,15 @@ def outputs_of(system, t, y, out):
 def jacobian_of(system, t, y, jac):
     """Analytic Jacobian of ``system`` at (t, y) into ``jac`` (n, n) (compiled code only)."""
     raise NotImplementedError("jacobian_of is available in compiled code only")
+
+
+def tangent_of(system, t, y, out, jac):
+    """Variational right-hand side of ``system`` for ``y = [x (n), v_1 (n), ..., v_k (n)]`` (compiled code only).
+
+    Writes ``out[:n] = f(t, x)`` and ``out[n i : n (i + 1)] = J(t, x) v_i``; ``jac``
+    (n, n) is scratch for the dense product of systems without a ``tangent``.
+    """
+    raise NotImplementedError("tangent_of is available in compiled code only")
 
 
 def observe_of(ostate, system, t0, h, y0, y1, K, P):
@@ -191,6 +212,39 @@ def _jacobian_of(system, t, y, jac):
 
     def impl(system, t, y, jac):
         fn(t, y, system, jac)
+
+    return impl
+
+
+@overload(tangent_of, inline="always")
+def _tangent_of(system, t, y, out, jac):
+    spec = _lookup(_SYSTEMS, system, "system")
+    if spec is None:
+        return None
+    if spec.tangent is not _no_tangent:
+        fn = spec.tangent
+
+        def impl(system, t, y, out, jac):
+            fn(t, y, system, out)
+
+        return impl
+    if spec.jacobian is _no_jacobian:
+        raise TypeError(f"system {spec.name!r} has no analytic Jacobian")
+    rhs = spec.rhs
+    jacobian = spec.jacobian
+
+    def impl(system, t, y, out, jac):
+        n = jac.shape[0]
+        k = (y.shape[0] - n) // n
+        rhs(t, y[:n], system, out[:n])
+        jacobian(t, y[:n], system, jac)
+        for v in range(k):
+            o = n + v * n
+            for i in range(n):
+                acc = 0.0
+                for j in range(n):
+                    acc += jac[i, j] * y[o + j]
+                out[o + i] = acc
 
     return impl
 

@@ -38,7 +38,7 @@ from ..roads import Road, make_road, road_eval
 
 __all__ = [
     "HalfCar", "StaticEquilibrium", "STATE_NAMES", "STATE_UNITS", "OUTPUT_NAMES", "OUTPUT_UNITS",
-    "PASSIVE", "rhs", "rhs_actuated", "outputs", "jacobian", "static_equilibrium",
+    "PASSIVE", "rhs", "rhs_actuated", "outputs", "jacobian", "tangent", "static_equilibrium",
 ]
 
 STATE_NAMES = ("x_b", "theta", "x_f", "x_r", "v_b", "omega", "v_f", "v_r")
@@ -177,8 +177,8 @@ def pack_parameters(cfg: Config, static: StaticEquilibrium) -> np.ndarray:
 
 
 @njit(inline="always")
-def _forces(t, y, p, rp):
-    """Suspension forces F_f, F_r (tension +), tire contact forces N_f, N_r (up +), and geometry."""
+def _forces_full(t, y, p, rp):
+    """The suspension and tire laws at (t, y) with their geometry (see :func:`_forces`)."""
     zf, zr, dzf, dzr = road_eval(t, rp)
     sth = math.sin(y[1])
     cth = math.cos(y[1])
@@ -196,6 +196,13 @@ def _forces(t, y, p, rp):
     nr = -((p[P_KR1] + p[P_KR1C] * zetr * zetr) * zetr + p[P_CR1] * (y[7] - dzr))
     nf = max(nf, p[P_NMIN])  # branch-free contact law: P_NMIN = 0 unilateral, -inf bilateral
     nr = max(nr, p[P_NMIN])
+    return ff, fr, nf, nr, sth, cth, zf, zr, xf, xr, vf, vr, zetf, zetr
+
+
+@njit(inline="always")
+def _forces(t, y, p, rp):
+    """Suspension forces F_f, F_r (tension +), tire contact forces N_f, N_r (up +), and geometry."""
+    ff, fr, nf, nr, sth, cth, zf, zr, xf, xr, vf, vr, zetf, zetr = _forces_full(t, y, p, rp)
     return ff, fr, nf, nr, cth, zf, zr, xf, xr
 
 
@@ -319,7 +326,78 @@ def jacobian(t, y, system, jac):
     _jacobian_actuated(t, y, system[1], system[2], jac)
 
 
-PASSIVE = register_system("halfcar", rhs, outputs, n_outputs=len(OUTPUT_NAMES), jacobian=jacobian)
+@njit(inline="always")
+def tangent(t, y, system, out):
+    """Variational right-hand side of the passive car: ``y = [x, v_1, ..., v_k]`` (8 (k + 1)).
+
+    ``out[:8]`` is :func:`rhs` (the same arithmetic, so the base trajectory is that of a
+    plain run) and ``out[8 i : 8 (i + 1)] = J(t, x) v_i`` with the Jacobian of
+    :func:`jacobian` applied through its structure rather than as a dense 8 x 8
+    product: J = [[0, I], [A, B]], whose lower rows are combinations of the two
+    suspension-force gradients,
+
+        dF = grad F . v,   (J v)_4 = -(dF_f + dF_r) / m_b,
+        (J v)_5 = (dF_f l_f - dF_r l_r) cos(theta) / J - (F_f l_f - F_r l_r) sin(theta) / J v_theta,
+        (J v)_6 = (dF_f - c_N,f (k_1 + 3 k_1,3 zeta_f^2) v_xf - c_N,f c_1 v_vf) / m_f   (likewise rear),
+
+    with c_N = 1 in contact and 0 off the road (one-sided derivative).  About 40
+    flops per tangent vector instead of 128.
+    """
+    p = system[1]
+    ff, fr, nf, nr, sth, cth, zf, zr, xf, xr, vf, vr, zetf, zetr = _forces_full(t, y, p, system[2])
+    g = p[P_G]
+    lf = p[P_LF]
+    lr = p[P_LR]
+    mb, J, mf, mr = p[P_MB], p[P_J], p[P_MF], p[P_MR]
+    out[0] = y[4]
+    out[1] = y[5]
+    out[2] = y[6]
+    out[3] = y[7]
+    out[4] = -(ff + fr) / mb - g
+    out[5] = (ff * lf - fr * lr) * cth / J
+    out[6] = (ff + nf) / mf - g
+    out[7] = (fr + nr) / mr - g
+    om = y[5]
+    kf = p[P_KF2] + 3 * p[P_KF2C] * xf * xf
+    kr = p[P_KR2] + 3 * p[P_KR2C] * xr * xr
+    cf = p[P_CF2] + 3 * p[P_CF2C] * vf * vf
+    cr = p[P_CR2] + 3 * p[P_CR2C] * vr * vr
+    # nf, nr are clipped at P_NMIN: in contact exactly when the unclipped force exceeds it
+    contact_f = 1.0 if nf > p[P_NMIN] else 0.0
+    contact_r = 1.0 if nr > p[P_NMIN] else 0.0
+    gf1 = -kf * lf * cth + cf * lf * sth * om
+    gf5 = -cf * lf * cth
+    gr1 = kr * lr * cth - cr * lr * sth * om
+    gr5 = cr * lr * cth
+    ktf = contact_f * (p[P_KF1] + 3 * p[P_KF1C] * zetf * zetf)
+    ktr = contact_r * (p[P_KR1] + 3 * p[P_KR1C] * zetr * zetr)
+    ctf = contact_f * p[P_CF1]
+    ctr = contact_r * p[P_CR1]
+    heave = -1.0 / mb
+    pitch_f = lf * cth / J
+    pitch_r = -lr * cth / J
+    pitch_theta = -(ff * lf - fr * lr) * sth / J
+    wheel_f = 1.0 / mf
+    wheel_r = 1.0 / mr
+    k = y.shape[0] // 8 - 1
+    for v in range(k):
+        o = 8 + 8 * v
+        v0, v1, v2, v3 = y[o], y[o + 1], y[o + 2], y[o + 3]
+        v4, v5, v6, v7 = y[o + 4], y[o + 5], y[o + 6], y[o + 7]
+        dff = kf * (v0 - v2) + gf1 * v1 + cf * (v4 - v6) + gf5 * v5
+        dfr = kr * (v0 - v3) + gr1 * v1 + cr * (v4 - v7) + gr5 * v5
+        out[o] = v4
+        out[o + 1] = v5
+        out[o + 2] = v6
+        out[o + 3] = v7
+        out[o + 4] = heave * (dff + dfr)
+        out[o + 5] = pitch_f * dff + pitch_r * dfr + pitch_theta * v1
+        out[o + 6] = wheel_f * (dff - ktf * v2 - ctf * v6)
+        out[o + 7] = wheel_r * (dfr - ktr * v3 - ctr * v7)
+
+
+PASSIVE = register_system("halfcar", rhs, outputs, n_outputs=len(OUTPUT_NAMES), jacobian=jacobian,
+                          tangent=tangent)
 
 
 @njit
