@@ -61,6 +61,44 @@ def test_classifier_on_constructed_signals():
     assert classify_samples(quasi, lyapunov_band=(-0.01, 0.01)).label == "quasi-periodic"
 
 
+def test_classifier_sees_converging_samples():
+    """Slow transients (classify.py, 'Slow transients'): geometric convergence to a period-n orbit is periodic-n
+    with ``converging`` set; an alias of the decaying oscillation is not taken for the period; a settled or a
+    levelling-off sequence is not taken for convergence."""
+    j = np.arange(100)
+    # a spiral into (1, 0) turning 2 pi / 5 per sample, shrinking 0.98 per sample: 5-step differences within
+    # the tolerance from the start (0.005 (1 - 0.98^5) = 4.8e-4 < 2e-3), 1-step differences not (5.8e-3)
+    spiral = np.column_stack([1 + 0.005 * 0.98**j * np.cos(0.4 * np.pi * j), 0.005 * 0.98**j * np.sin(0.4 * np.pi * j)])
+    c = classify_samples(spiral, scale=np.array([1.0, 1.0]))
+    assert c.label == "periodic-1" and c.period == 1 and c.converging
+    assert "repeat after 5 periods" in c.reasons[0] and "decades per forcing period" in c.reasons[1]
+    # not while the exponent says chaos
+    assert classify_samples(spiral, scale=np.array([1.0, 1.0]), lyapunov_band=(0.1, 0.2)).label == "periodic-5"
+    # a period-2 orbit approached geometrically: the 1-step differences level off at 0.6, the 2-step ones decay
+    approach = np.column_stack([0.3 * (-1.0) ** j + 0.1 * 0.9**j, 0.2 + 0.05 * 0.9**j])
+    c2 = classify_samples(approach, lyapunov_band=(-0.5, -0.3))
+    assert c2.label == "periodic-2" and c2.converging
+    # settled: the ordinary rule, nothing converging
+    settled = np.column_stack([0.3 * (-1.0) ** j, 0.2 + 0 * j])
+    c3 = classify_samples(settled, lyapunov_band=(-0.5, -0.3))
+    assert c3.label == "periodic-2" and not c3.converging
+    # too slow to tell within the window (0.999 per sample: 0.04 decades over it): stays unresolved
+    creep = np.column_stack([1 + 0.05 * 0.999**j * np.cos(2.0 * j), 0.05 * 0.999**j * np.sin(2.0 * j)])
+    assert classify_samples(creep, scale=np.array([1.0, 1.0]), lyapunov_band=(-0.5, -0.3)).label == "unresolved"
+
+
+def test_classify_half_car_slow_transient(cfg):
+    """At 3.1 Hz (exponent about -0.2 1/s, so transients shrink by ~0.94 per period) 100 transient periods leave
+    a decaying oscillation that repeats after 5 periods to the tolerance; the classifier sees the convergence
+    to the period-1 orbit that 1100 transient periods show settled (checked: detect_period 1 there)."""
+    c = cfg.replace({"road.frequency": 3.1, "solver.steps_per_period": 200})
+    short = classify(c, transient_periods=100, periods=60)
+    assert short.label == "periodic-1" and short.converging
+    assert "repeat after 5 periods" in " ".join(short.reasons)
+    long = classify(c, transient_periods=1100, periods=60)
+    assert long.label == "periodic-1" and not long.converging
+
+
 def test_classify_half_car(cfg):
     periodic = classify(cfg.replace({"road.frequency": 3.0, "nonlinear.kf2_cubic": 3e5}), transient_periods=150,
                         periods=300)

@@ -11,7 +11,10 @@ Rules, in order:
 2. ``non-physical`` if the motion leaves the model's validity
    (|theta| > validity.theta_max, |suspension deflection| > validity.suspension_travel,
    a bilateral tire in tension) -- never called chaotic;
-3. ``periodic-n`` if the stroboscopic samples repeat with period n <= 8;
+3. ``periodic-n`` if the stroboscopic samples repeat with period n <= 8, or,
+   unless the exponent's band lies above 0, if they *converge* to a period-n
+   orbit without having reached it yet (a slow transient: see below), the
+   smallest such n;
 4. ``chaotic`` if the exponent's band lies above 0 (the 0-1 test K and the
    spectrum are reported as corroboration, not required);
 5. ``quasi-periodic`` if the exponent's band contains 0 and K < 0.5;
@@ -19,6 +22,24 @@ Rules, in order:
 
 The constructed-signal core :func:`classify_samples` applies rules 3-5 to
 given samples and exponent band.
+
+Slow transients.  The car's body modes are lightly damped: near 4 Hz the
+largest exponent is about -0.2 1/s, so a transient shrinks by only
+exp(-0.2 T) ~ 0.95 per forcing period and the samples of a short run have not
+settled to the tolerance (``PERIOD_TOL``) yet; the free-mode oscillation left
+in them can even alias into an apparent period 2, 3 or 5 (seen at 2.8, 3.1 and
+3.8 Hz after 100 periods, all period-1 after 1100).  The samples converge to a
+period-n orbit when the n-step differences d_j = max |s_{j+n} - s_j| (scaled)
+decay geometrically to 0 (their sum, the distance still to go, is then
+finite); a negative exponent, the map's contraction, is the same fact seen in
+the tangent space, so the rule is skipped only when the exponent says chaos.  The rule fits log10 d_j against j: converging when the fitted
+decrease over the window is at least ``CONVERGE_DECADES`` and the later half
+of the window still decays at no less than half the overall rate (so a
+difference levelling off at a non-zero plateau, a period-2n orbit seen with
+step n, is not taken for convergence).  The label then carries the evidence
+(rate per period, periods still needed to reach the tolerance) and
+``converging`` is set; a longer run gives the same label with the samples
+settled.
 """
 
 from __future__ import annotations
@@ -31,12 +52,14 @@ from ..config import Config, ConfigError
 from .chaos01 import zero_one_test
 from .periodicity import detect_period
 
-__all__ = ["Classification", "classify", "classify_samples", "LABELS"]
+__all__ = ["Classification", "classify", "classify_samples", "converging_period", "LABELS"]
 
 #: Samples repeat to this fraction of each component's amplitude.
 PERIOD_TOL = 2e-3
 #: The 0-1 test's K above which it indicates chaos (Gottwald & Melbourne 2009: K -> 1), below which regular.
 K_CHAOS = 0.5
+#: Least fitted decrease of the n-step differences over the window [decades] to call the samples converging.
+CONVERGE_DECADES = 0.5
 LABELS = ("periodic-1", "periodic-2", "periodic-3", "periodic-4", "periodic-5", "periodic-6", "periodic-7",
           "periodic-8", "quasi-periodic", "chaotic", "unresolved", "non-physical", "diverged")
 
@@ -60,6 +83,8 @@ class Classification:
     reasons : tuple of str
         Why the label was chosen.
     success, message
+    converging : bool
+        ``periodic-n`` from converging, not yet settled, samples (a slow transient).
     """
 
     label: str
@@ -71,6 +96,7 @@ class Classification:
     reasons: tuple
     success: bool = True
     message: str = "completed"
+    converging: bool = False
 
     def summary(self) -> dict:
         def num(x):
@@ -79,7 +105,7 @@ class Classification:
         out = {"label": self.label, "period": self.period, "largest_lyapunov_exponent": num(self.lyapunov),
                "lyapunov_band": [num(x) for x in self.lyapunov_band], "k_01": num(self.k_01),
                "broadband_fraction": num(self.broadband_fraction), "reasons": list(self.reasons),
-               "success": self.success, "message": self.message}
+               "converging": self.converging, "success": self.success, "message": self.message}
         why = {"largest_lyapunov_exponent": "no exponent: the Lyapunov run failed or was not made",
                "lyapunov_band": "no exponent: the Lyapunov run failed or was not made",
                "k_01": "the 0-1 test was inconclusive (too few, or constant, stroboscopic samples)",
@@ -98,6 +124,26 @@ class Classification:
             return v
 
         return xr.Dataset(attrs={k: attr(v) for k, v in self.summary().items() if v is not None and k != "undefined"})
+
+
+def converging_period(x: np.ndarray, n: int) -> tuple[bool, float, float]:
+    """Do the scaled samples ``x`` (m, d) converge to a period-``n`` orbit?  (module docstring)
+
+    Returns ``(converging, rate, extra)``: the fitted decay of the n-step differences
+    [decades per sample], and about how many more transient samples would have put the whole
+    window within ``PERIOD_TOL`` (the fitted line reaching it at the window's start).
+    """
+    d = np.max(np.abs(x[n:] - x[:-n]), axis=1)
+    if d.size < 16 or not np.all(np.isfinite(d)):
+        return False, np.nan, np.nan
+    y = np.log10(np.maximum(d, 1e-300))
+    j = np.arange(d.size, dtype=float)
+    slope, icpt = np.polyfit(j, y, 1)
+    half = d.size // 2
+    late = np.polyfit(j[half:], y[half:], 1)[0]
+    ok = bool(slope < 0 and -slope * (d.size - 1) >= CONVERGE_DECADES and late <= 0.5 * slope)
+    extra = max(0.0, (np.log10(PERIOD_TOL) - icpt) / slope) if slope < 0 else np.inf
+    return ok, float(slope), float(extra)
 
 
 def classify_samples(samples: np.ndarray, *, scale: np.ndarray | None = None, lyapunov_band: tuple | None = None,
@@ -121,9 +167,28 @@ def classify_samples(samples: np.ndarray, *, scale: np.ndarray | None = None, ly
     lo, hi = lyapunov_band if lyapunov_band is not None else (np.nan, np.nan)
     lam = 0.5 * (lo + hi) if lyapunov_band is not None else np.nan
     reasons = []
+    converging = False
+    if not (np.isfinite(lo) and lo > 0) and period != 1:  # unless the exponent says chaos
+        x = samples / np.maximum(amp, 1e-300)
+        for n in range(1, (period or 9)):
+            if period and period % n:
+                continue
+            ok, rate, remaining = converging_period(x, n)
+            if ok:
+                converging = True
+                if period:
+                    reasons.append(f"the samples repeat after {period} periods to the tolerance, but converge to a "
+                                   f"period-{n} orbit (a decaying free oscillation)")
+                period = n
+                reasons.append(f"stroboscopic samples converge to a period-{n} orbit: their {n}-step differences "
+                               f"shrink by {-rate:.3g} decades per forcing period (about {remaining:.0f} more "
+                               f"transient periods would put them within the tolerance {PERIOD_TOL:g})"
+                               + (f"; exponent band [{lo:.4g}, {hi:.4g}]" if np.isfinite(lo) else ""))
+                break
     if period > 0:
         label = f"periodic-{period}"
-        reasons.append(f"stroboscopic samples repeat after {period} period(s)")
+        if not converging:
+            reasons.append(f"stroboscopic samples repeat after {period} period(s)")
     elif np.isfinite(lo) and lo > 0:
         label = "chaotic"
         reasons.append(f"largest Lyapunov exponent {lam:.4g} 1/s, band [{lo:.4g}, {hi:.4g}] above 0")
@@ -142,7 +207,8 @@ def classify_samples(samples: np.ndarray, *, scale: np.ndarray | None = None, ly
         reasons.append("not periodic up to 8; evidence inconclusive")
     if np.isfinite(k_01):
         reasons.append(f"0-1 test K = {k_01:.3f}")
-    return Classification(label, period, lam, (lo, hi), float(k_01), float(broadband_fraction), tuple(reasons))
+    return Classification(label, period, lam, (lo, hi), float(k_01), float(broadband_fraction), tuple(reasons),
+                          converging=converging)
 
 
 def classify(config: Config, *, transient_periods: int = 200, periods: int = 500) -> Classification:
@@ -185,5 +251,5 @@ def classify(config: Config, *, transient_periods: int = 200, periods: int = 500
     core = classify_samples(strobe, scale=scale, lyapunov_band=band, broadband_fraction=bb)
     if why:
         return Classification("non-physical", core.period, core.lyapunov, core.lyapunov_band, core.k_01, bb,
-                              tuple(why) + core.reasons)
+                              tuple(why) + core.reasons, converging=core.converging)
     return core
