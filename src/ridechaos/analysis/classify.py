@@ -32,12 +32,13 @@ in them can even alias into an apparent period 2, 3 or 5 (seen at 2.8, 3.1 and
 period-n orbit when the n-step differences d_j = max |s_{j+n} - s_j| (scaled)
 decay geometrically to 0 (their sum, the distance still to go, is then
 finite); a negative exponent, the map's contraction, is the same fact seen in
-the tangent space, so the rule is skipped only when the exponent says chaos.  The rule fits log10 d_j against j: converging when the fitted
-decrease over the window is at least ``CONVERGE_DECADES`` and the later half
-of the window still decays at no less than half the overall rate (so a
-difference levelling off at a non-zero plateau, a period-2n orbit seen with
-step n, is not taken for convergence).  The label then carries the evidence
-(rate per period, periods still needed to reach the tolerance) and
+the tangent space, so the rule is skipped only when the exponent says chaos.
+It fits log10 d_j against j: converging when the fitted decrease over the
+window is at least ``CONVERGE_DECADES`` and the later half of the window still
+decays at no less than half the overall rate (so a difference levelling off at
+a non-zero plateau, a period-2n orbit seen with step n, is not taken for
+convergence).  The label then carries the evidence (the decay rate per period,
+about how many more transient periods would have settled the window) and
 ``converging`` is set; a longer run gives the same label with the samples
 settled.
 """
@@ -136,7 +137,7 @@ def converging_period(x: np.ndarray, n: int) -> tuple[bool, float, float]:
     d = np.max(np.abs(x[n:] - x[:-n]), axis=1)
     if d.size < 16 or not np.all(np.isfinite(d)):
         return False, np.nan, np.nan
-    y = np.log10(np.maximum(d, 1e-300))
+    y = np.log10(np.maximum(d, 1e-15))  # an exact repeat is round-off, not a decade-long drop
     j = np.arange(d.size, dtype=float)
     slope, icpt = np.polyfit(j, y, 1)
     half = d.size // 2
@@ -173,7 +174,7 @@ def classify_samples(samples: np.ndarray, *, scale: np.ndarray | None = None, ly
         for n in range(1, (period or 9)):
             if period and period % n:
                 continue
-            ok, rate, remaining = converging_period(x, n)
+            ok, rate, extra = converging_period(x, n)
             if ok:
                 converging = True
                 if period:
@@ -181,7 +182,7 @@ def classify_samples(samples: np.ndarray, *, scale: np.ndarray | None = None, ly
                                    f"period-{n} orbit (a decaying free oscillation)")
                 period = n
                 reasons.append(f"stroboscopic samples converge to a period-{n} orbit: their {n}-step differences "
-                               f"shrink by {-rate:.3g} decades per forcing period (about {remaining:.0f} more "
+                               f"shrink by {-rate:.3g} decades per forcing period (about {extra:.0f} more "
                                f"transient periods would put them within the tolerance {PERIOD_TOL:g})"
                                + (f"; exponent band [{lo:.4g}, {hi:.4g}]" if np.isfinite(lo) else ""))
                 break
