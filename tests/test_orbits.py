@@ -234,3 +234,16 @@ def test_continuation_and_floquet_on_a_failing_run_are_flagged_failures(cfg, cap
     bad = cfg.replace({"vehicle.kf2": 1e308, "solver.steps_per_period": 40})
     with pytest.raises(RunFailed, match="the flow from x0 failed"):
         floquet(bad, np.zeros(8))
+
+
+@pytest.mark.parametrize("param,value", [("road.frequency", 3.3), ("road.amplitude", 0.05), ("vehicle.mb", 1100.0)])
+def test_car_builder_equals_a_full_build(cfg, param, value):
+    """continuation.car_builder rebuilds only the road for a road key: the same system as HalfCar.from_config."""
+    from ridechaos.analysis.continuation import car_builder
+    from ridechaos.models.halfcar import HalfCar
+
+    system, period = car_builder(cfg, param)(value)
+    full = HalfCar.from_config(cfg.replace({param: value}))
+    assert period == full.road.period and system[0].dtype == full.system[0].dtype
+    for a, b in zip(system[1:], full.system[1:]):
+        assert np.array_equal(a, b, equal_nan=True)  # the road's unset sin/cos cache is NaN

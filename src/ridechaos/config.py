@@ -291,6 +291,9 @@ SCHEMA: tuple[Key, ...] = (
 
 _BY_DOTTED: dict[str, Key] = {k.dotted: k for k in SCHEMA}
 SECTIONS: tuple[str, ...] = tuple(dict.fromkeys(k.section for k in SCHEMA))
+_SECTION_KEYS: dict[str, tuple[tuple[str, str], ...]] = {
+    s: tuple((k.name, k.dotted) for k in SCHEMA if k.section == s) for s in SECTIONS}
+_DEFAULTS: dict[str, Any] = {k.dotted: k.default for k in SCHEMA}
 
 
 # --- value parsing -----------------------------------------------------------
@@ -406,15 +409,19 @@ class Config:
     __slots__ = ("_values", "_sections")
 
     def __init__(self, values: Mapping[str, Any] | None = None, *, _base: "Config | None" = None):
-        merged = dict(_base._values) if _base is not None else {k.dotted: k.default for k in SCHEMA}
+        merged = dict(_base._values) if _base is not None else dict(_DEFAULTS)
+        touched = set()
         for dotted, v in (values or {}).items():
             key = _BY_DOTTED.get(dotted)
             if key is None:
                 raise ConfigError(f"{dotted}: unknown key")
             merged[dotted] = _coerce(key, v, from_text=False)
+            touched.add(key.section)
         _check_consistency(merged)
         object.__setattr__(self, "_values", MappingProxyType(merged))
-        secs = {s: _Section(s, MappingProxyType({k.name: merged[k.dotted] for k in SCHEMA if k.section == s}))
+        # a replace() rebuilds only the sections it changed (continuation rebuilds a car per parameter value)
+        secs = {s: _base._sections[s] if _base is not None and s not in touched else
+                _Section(s, MappingProxyType({name: merged[dotted] for name, dotted in _SECTION_KEYS[s]}))
                 for s in SECTIONS}
         object.__setattr__(self, "_sections", secs)
 

@@ -461,11 +461,22 @@ def switch_period_doubling(build, branch: Branch, bifurcation: Bifurcation, *,
 
 
 def car_builder(config: Config, param: str):
-    """``build(p) -> (system, period)`` for the half car with ``param = p``."""
+    """``build(p) -> (system, period)`` for the half car with ``param = p``.
+
+    For a road key only the road is rebuilt (the car's packed parameters and static
+    equilibrium do not depend on it): a corrector step builds three cars, which
+    otherwise cost about as much as the variational period map itself.
+    """
+    import dataclasses
+
     from ..models.halfcar import HalfCar
+    from ..roads import make_road
+
+    base = HalfCar.from_config(config) if param.startswith("road.") else None
 
     def build(p):
-        model = HalfCar.from_config(config.replace({param: float(p)}))
+        cfg = config.replace({param: float(p)})
+        model = HalfCar.from_config(cfg) if base is None else dataclasses.replace(base, config=cfg, road=make_road(cfg))
         if model.road.period is None:
             raise ConfigError(f"road.kind: continuation needs a periodic road, got {config.road.kind!r}")
         return model.system, model.road.period
