@@ -20,6 +20,8 @@ from ..io import atomic_path, write_netcdf
 
 #: A chaotic forcing frequency of the default configuration (examples/calibrate_defaults.py: up branch from rest).
 CHAOTIC_FREQUENCY_HZ = 4.2
+#: Quasi-periodic candidates of the frequency scan checked by a longer classification, largest exponent first.
+QUASI_CANDIDATES = 3
 #: The controllers compared in the control stage.
 CONTROL_COMPARISON = ("passive", "pyragas", "sliding-delayed", "fuzzy-sliding-delayed")
 #: The controllers of the robustness stage.
@@ -52,6 +54,7 @@ class Plan:
     control_on: int | None
     control_periods: int | None
     robustness_samples: int
+    quasi_check: tuple  # (transient, recorded) periods of the long classification of quasi-periodic candidates
 
 
 PLANS = {
@@ -59,11 +62,12 @@ PLANS = {
                     continuation_ds_max=0.05, lle_transient=200, lle_periods=1000, lle_scan_transient=200,
                     lle_scan_periods=100, poincare_periods=2000, spectrum_periods=300, map_shape=(32, 16),
                     map_periods=100, map_transient=200, control_on=None, control_periods=None,
-                    robustness_samples=20),
+                    robustness_samples=20, quasi_check=(1000, 500)),
     "quick": Plan("quick", simulation_periods=60, sweep_num=41, sweep_transient=40, sweep_record=20,
                   continuation_ds_max=0.2, lle_transient=100, lle_periods=200, lle_scan_transient=100,
                   lle_scan_periods=60, poincare_periods=300, spectrum_periods=100, map_shape=(8, 6), map_periods=40,
-                  map_transient=100, control_on=40, control_periods=80, robustness_samples=3),
+                  map_transient=100, control_on=40, control_periods=80, robustness_samples=3,
+                  quasi_check=(200, 100)),
 }
 
 
@@ -206,7 +210,7 @@ def sweep(ctx: Context) -> dict:
 def lyapunov_scan(ctx: Context) -> dict:
     """The largest exponent against frequency (one batched ensemble over the sweep's frequencies, each from
     rest) and the regime of each point; picks the periodic, quasi-periodic and chaotic examples."""
-    from ..analysis.classify import LABELS
+    from ..analysis.classify import LABELS, classify
     from ..analysis.ensemble import ensemble
     from ..analysis.maps import point_quantities
     from ..plots import plot_lle_scan
@@ -238,15 +242,28 @@ def lyapunov_scan(ctx: Context) -> dict:
     examples = {}
     if periodic:  # the most strongly attracting period-1 point in the jump band's neighbourhood
         examples["periodic"] = float(f[min(periodic, key=lambda i: abs(f[i] - 2.5))])
-    if quasi:
-        examples["quasi-periodic"] = float(f[max(quasi, key=lambda i: lle[i])])
+    # the scan's windows are short for the lightly damped car: a slow (or transiently chaotic) approach to an
+    # orbit can pass for quasi-periodic there (4.525 Hz: chaotic-looking for ~700 periods, then period-2), so a
+    # candidate is shown only if a long classification agrees
+    rejected = []
+    for i in sorted(quasi, key=lambda i: -lle[i])[:QUASI_CANDIDATES]:
+        c = classify(ctx.cfg.replace({"road.frequency": float(f[i])}), transient_periods=p.quasi_check[0],
+                     periods=p.quasi_check[1])
+        if c.label == "quasi-periodic":
+            examples["quasi-periodic"] = float(f[i])
+            break
+        rejected.append({"frequency_hz": float(f[i]), "label": c.label, "converging": c.converging,
+                         "reasons": list(c.reasons)})
+        ctx.log(f"      quasi-periodic candidate {f[i]:.4g} Hz: {c.label} after {p.quasi_check[0]} transient periods, "
+                "not shown")
     examples["chaotic"] = CHAOTIC_FREQUENCY_HZ
     counts = {lab: labels.count(lab) for lab in sorted(set(labels))}
     ctx.log(f"      regimes over {num} frequencies: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
     return {"frequencies_hz": [float(x) for x in f], "lle_per_s": [_f(x) for x in lle], "regime": labels,
             "regime_counts": counts, "chaotic_frequencies_hz": [float(f[i]) for i in chaotic],
             "examples_hz": examples, "max_lle_per_s": _f(np.nanmax(lle)) if np.isfinite(lle).any() else None,
-            "transient_periods": p.lle_scan_transient, "periods": p.lle_scan_periods}
+            "transient_periods": p.lle_scan_transient, "periods": p.lle_scan_periods,
+            "quasi_periodic_rejected": rejected}
 
 
 def lyapunov_point(ctx: Context) -> dict:
@@ -288,7 +305,15 @@ def sections(ctx: Context) -> dict:
         ctx.log(f"      {kind:<15} f = {f:.4g} Hz: {pc.time.size} section points, broadband fraction "
                 f"{spec.broadband_fraction:.3g}, 0-1 K = {out[kind]['k_01']}")
     if "quasi-periodic" not in out:
-        out["note"] = "no quasi-periodic frequency in the scan: none is shown"
+        rej = ctx.summary["lyapunov_scan"].get("quasi_periodic_rejected", [])
+        if rej:
+            found = ", ".join(f"{r['frequency_hz']:.4g} Hz is {r['label']}" + (" (converging)" if r["converging"] else "")
+                              for r in rej)
+            out["note"] = (f"no quasi-periodic example is shown: classified again after {p.quasi_check[0]} transient "
+                           f"periods ({p.quasi_check[1]} more recorded), the scan's candidates are not quasi-periodic "
+                           f"({found}); the scan saw a slow transient")
+        else:
+            out["note"] = "no quasi-periodic frequency in the scan: none is shown"
     return out
 
 
