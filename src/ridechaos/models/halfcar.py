@@ -207,12 +207,9 @@ def _forces(t, y, p, rp):
 
 
 @njit(inline="always")
-def rhs_actuated(t, y, p, rp, uf, ur, out):
-    """dy/dt of the half car with actuator forces ``uf``, ``ur`` [N] (module docstring)."""
-    ff, fr, nf, nr, cth, zf, zr, xf, xr = _forces(t, y, p, rp)
+def _accelerations(y, p, af, ar, nf, nr, cth, out):
+    """dy/dt into ``out[:8]`` from the net body-wheel forces a = F - u [N] and the tire forces N [N]."""
     g = p[P_G]
-    af = ff - uf
-    ar = fr - ur
     out[0] = y[4]
     out[1] = y[5]
     out[2] = y[6]
@@ -221,6 +218,45 @@ def rhs_actuated(t, y, p, rp, uf, ur, out):
     out[5] = (af * p[P_LF] - ar * p[P_LR]) * cth / p[P_J]
     out[6] = (af + nf) / p[P_MF] - g
     out[7] = (ar + nr) / p[P_MR] - g
+
+
+@njit(inline="always")
+def rhs_actuated(t, y, p, rp, uf, ur, out):
+    """dy/dt of the half car with actuator forces ``uf``, ``ur`` [N] (module docstring)."""
+    ff, fr, nf, nr, cth, zf, zr, xf, xr = _forces(t, y, p, rp)
+    _accelerations(y, p, ff - uf, fr - ur, nf, nr, cth, out)
+
+
+@njit(inline="always")
+def _gradients(p, y, nf, nr, sth, cth, xf, xr, vf, vr, zetf, zetr):
+    """The nonzero partial derivatives of the suspension and tire laws at a state.
+
+    Returns ``(kf, kr, cf, cr, gf1, gr1, gf5, gr5, ktf, ktr, ctf, ctr)``: dF/dX = K + 3 K3 X^2 and
+    dF/dV = C + 3 C3 V^2 front and rear; the theta and omega entries of grad F_f,
+    gf1 = -k_f l_f cos(theta) + c_f l_f sin(theta) omega, gf5 = -c_f l_f cos(theta) (rear:
+    l_f -> -l_r); the tire stiffness k_1 + 3 k_1,3 zeta^2 and damping c_1, each times the contact
+    indicator (1 while the contact force ``nf``, ``nr``, clipped at P_NMIN, exceeds P_NMIN: the
+    one-sided derivative, 0 off the road).  grad F_f over (x_b, theta, x_f, x_r, v_b, omega, v_f, v_r)
+    is then (kf, gf1, -kf, 0, cf, gf5, -cf, 0).
+    """
+    lf = p[P_LF]
+    lr = p[P_LR]
+    om = y[5]
+    kf = p[P_KF2] + 3 * p[P_KF2C] * xf * xf
+    kr = p[P_KR2] + 3 * p[P_KR2C] * xr * xr
+    cf = p[P_CF2] + 3 * p[P_CF2C] * vf * vf
+    cr = p[P_CR2] + 3 * p[P_CR2C] * vr * vr
+    contact_f = 1.0 if nf > p[P_NMIN] else 0.0
+    contact_r = 1.0 if nr > p[P_NMIN] else 0.0
+    gf1 = -kf * lf * cth + cf * lf * sth * om
+    gr1 = kr * lr * cth - cr * lr * sth * om
+    gf5 = -cf * lf * cth
+    gr5 = cr * lr * cth
+    ktf = contact_f * (p[P_KF1] + 3 * p[P_KF1C] * zetf * zetf)
+    ktr = contact_r * (p[P_KR1] + 3 * p[P_KR1C] * zetr * zetr)
+    ctf = contact_f * p[P_CF1]
+    ctr = contact_r * p[P_CR1]
+    return kf, kr, cf, cr, gf1, gr1, gf5, gr5, ktf, ktr, ctf, ctr
 
 
 @njit(inline="always")
@@ -255,36 +291,19 @@ def _jacobian_actuated(t, y, p, rp, jac):
     the wheel is off the road); the contact force is continuous across the
     switch, so the variational equations need no saltation (docs/paper-notes.md).
     """
-    zf, zr, dzf, dzr = road_eval(t, rp)
-    sth = math.sin(y[1])
-    cth = math.cos(y[1])
+    ff, fr, nf, nr, sth, cth, zf, zr, xf, xr, vf, vr, zetf, zetr = _forces_full(t, y, p, rp)
+    kf, kr, cf, cr, gf1, gr1, gf5, gr5, ktf, ktr, ctf, ctr = _gradients(p, y, nf, nr, sth, cth, xf, xr, vf, vr,
+                                                                        zetf, zetr)
     lf = p[P_LF]
     lr = p[P_LR]
-    om = y[5]
-    xf = p[P_XSF] + y[0] - y[2] - lf * sth
-    xr = p[P_XSR] + y[0] - y[3] + lr * sth
-    vf = y[4] - y[6] - lf * cth * om
-    vr = y[4] - y[7] + lr * cth * om
-    ff = (p[P_KF2] + p[P_KF2C] * xf * xf) * xf + (p[P_CF2] + p[P_CF2C] * vf * vf) * vf
-    fr = (p[P_KR2] + p[P_KR2C] * xr * xr) * xr + (p[P_CR2] + p[P_CR2C] * vr * vr) * vr
-    kf = p[P_KF2] + 3 * p[P_KF2C] * xf * xf  # dF/dX
-    kr = p[P_KR2] + 3 * p[P_KR2C] * xr * xr
-    cf = p[P_CF2] + 3 * p[P_CF2C] * vf * vf  # dF/dV
-    cr = p[P_CR2] + 3 * p[P_CR2C] * vr * vr
-    zetf = p[P_ZSF] + y[2] - zf
-    zetr = p[P_ZSR] + y[3] - zr
-    nf = -((p[P_KF1] + p[P_KF1C] * zetf * zetf) * zetf + p[P_CF1] * (y[6] - dzf))
-    nr = -((p[P_KR1] + p[P_KR1C] * zetr * zetr) * zetr + p[P_CR1] * (y[7] - dzr))
-    contact_f = 1.0 if nf > p[P_NMIN] else 0.0
-    contact_r = 1.0 if nr > p[P_NMIN] else 0.0
     for i in range(8):
         for j in range(8):
             jac[i, j] = 0.0
     for i in range(4):
         jac[i, i + 4] = 1.0
     # gradients of the suspension forces F_f, F_r with respect to (x_b, theta, x_f, x_r, v_b, omega, v_f, v_r)
-    gf0, gf1, gf2, gf4, gf5, gf6 = kf, -kf * lf * cth + cf * lf * sth * om, -kf, cf, -cf * lf * cth, -cf
-    gr0, gr1, gr3, gr4, gr5, gr7 = kr, kr * lr * cth - cr * lr * sth * om, -kr, cr, cr * lr * cth, -cr
+    gf0, gf2, gf4, gf6 = kf, -kf, cf, -cf
+    gr0, gr3, gr4, gr7 = kr, -kr, cr, -cr
     mb, J, mf, mr = p[P_MB], p[P_J], p[P_MF], p[P_MR]
     # body heave: -(F_f + F_r) / m_b
     jac[4, 0] = -(gf0 + gr0) / mb
@@ -308,16 +327,16 @@ def _jacobian_actuated(t, y, p, rp, jac):
     # wheels: (F + N) / m_w
     jac[6, 0] = gf0 / mf
     jac[6, 1] = gf1 / mf
-    jac[6, 2] = (gf2 - contact_f * (p[P_KF1] + 3 * p[P_KF1C] * zetf * zetf)) / mf
+    jac[6, 2] = (gf2 - ktf) / mf
     jac[6, 4] = gf4 / mf
     jac[6, 5] = gf5 / mf
-    jac[6, 6] = (gf6 - contact_f * p[P_CF1]) / mf
+    jac[6, 6] = (gf6 - ctf) / mf
     jac[7, 0] = gr0 / mr
     jac[7, 1] = gr1 / mr
-    jac[7, 3] = (gr3 - contact_r * (p[P_KR1] + 3 * p[P_KR1C] * zetr * zetr)) / mr
+    jac[7, 3] = (gr3 - ktr) / mr
     jac[7, 4] = gr4 / mr
     jac[7, 5] = gr5 / mr
-    jac[7, 7] = (gr7 - contact_r * p[P_CR1]) / mr
+    jac[7, 7] = (gr7 - ctr) / mr
 
 
 @njit(inline="always")
@@ -345,34 +364,12 @@ def tangent(t, y, system, out):
     """
     p = system[1]
     ff, fr, nf, nr, sth, cth, zf, zr, xf, xr, vf, vr, zetf, zetr = _forces_full(t, y, p, system[2])
-    g = p[P_G]
+    _accelerations(y, p, ff, fr, nf, nr, cth, out)
+    kf, kr, cf, cr, gf1, gr1, gf5, gr5, ktf, ktr, ctf, ctr = _gradients(p, y, nf, nr, sth, cth, xf, xr, vf, vr,
+                                                                        zetf, zetr)
     lf = p[P_LF]
     lr = p[P_LR]
     mb, J, mf, mr = p[P_MB], p[P_J], p[P_MF], p[P_MR]
-    out[0] = y[4]
-    out[1] = y[5]
-    out[2] = y[6]
-    out[3] = y[7]
-    out[4] = -(ff + fr) / mb - g
-    out[5] = (ff * lf - fr * lr) * cth / J
-    out[6] = (ff + nf) / mf - g
-    out[7] = (fr + nr) / mr - g
-    om = y[5]
-    kf = p[P_KF2] + 3 * p[P_KF2C] * xf * xf
-    kr = p[P_KR2] + 3 * p[P_KR2C] * xr * xr
-    cf = p[P_CF2] + 3 * p[P_CF2C] * vf * vf
-    cr = p[P_CR2] + 3 * p[P_CR2C] * vr * vr
-    # nf, nr are clipped at P_NMIN: in contact exactly when the unclipped force exceeds it
-    contact_f = 1.0 if nf > p[P_NMIN] else 0.0
-    contact_r = 1.0 if nr > p[P_NMIN] else 0.0
-    gf1 = -kf * lf * cth + cf * lf * sth * om
-    gf5 = -cf * lf * cth
-    gr1 = kr * lr * cth - cr * lr * sth * om
-    gr5 = cr * lr * cth
-    ktf = contact_f * (p[P_KF1] + 3 * p[P_KF1C] * zetf * zetf)
-    ktr = contact_r * (p[P_KR1] + 3 * p[P_KR1C] * zetr * zetr)
-    ctf = contact_f * p[P_CF1]
-    ctr = contact_r * p[P_CR1]
     heave = -1.0 / mb
     pitch_f = lf * cth / J
     pitch_r = -lr * cth / J
