@@ -121,3 +121,29 @@ def test_commands_are_byte_identical_across_thread_counts(tmp_path):
         assert len(a.data_vars) > 0
         for v in a.variables:
             assert a[v].values.tobytes() == b[v].values.tobytes(), (name, v)
+
+
+def test_report_stage_key_follows_the_source_code(tmp_path, monkeypatch):
+    """A report stage computed by other code is not reused: its cache key holds a digest of the package's
+    sources, pure-Python files included (a stale stage after an edit or upgrade was possible before)."""
+    import shutil
+    from pathlib import Path
+
+    import ridechaos
+    from ridechaos import default_config, report
+
+    cfg = default_config()
+    before = report.stage_key(cfg, "quick", "modes")
+    root = tmp_path / "ridechaos"
+    shutil.copytree(Path(ridechaos.__file__).parent, root, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(report, "__file__", str(root / "report" / "__init__.py"))
+    report.code_digest.cache_clear()
+    try:
+        assert report.stage_key(cfg, "quick", "modes") == before  # the same sources: the same key
+        report.code_digest.cache_clear()
+        with open(root / "plots.py", "a") as f:  # pure Python, outside every kernel
+            f.write("\n# edited\n")
+        assert report.stage_key(cfg, "quick", "modes") != before
+        assert report.stage_key(cfg, "quick", "modes") != report.stage_key(cfg, "quick", "table2")
+    finally:
+        report.code_digest.cache_clear()
