@@ -137,3 +137,18 @@ def test_dask_local_cluster_equals_in_process(tmp_path):
         assert np.array_equal(a[v].values, b[v].values, equal_nan=True)
     with pytest.raises(rc.ConfigError, match="--scheduler"):
         _map(tmp_path / "x.zarr", scheduler="threads")
+
+
+def test_map_flags_converging_points(tmp_path):
+    """``converging``: 1 where the period comes from samples still converging to the orbit (a slow transient,
+    classify.py), 0 once settled.  At 3.0 and 3.1 Hz (exponent about -0.2 1/s) 100 transient periods leave a
+    decaying oscillation, 1100 do not (the same points as tests/test_poincare_classify.py's slow transient)."""
+    cfg = rc.default_config().replace({"solver.steps_per_period": 200})
+    x, y = parse_axis("road.frequency=3.1,3.0", "--x"), parse_axis("road.amplitude=0.08", "--y")
+    short = parameter_map(cfg, x, y, quantities=("regime", "period", "converging"), store=tmp_path / "a.zarr",
+                          chunk=2, periods=60, transient=100)
+    long = parameter_map(cfg, x, y, quantities=("regime", "period", "converging"), store=tmp_path / "b.zarr",
+                         chunk=2, periods=60, transient=1100)
+    assert np.all(short["period"].values == 1) and np.all(long["period"].values == 1)
+    assert np.all(short["converging"].values == 1) and np.all(long["converging"].values == 0)
+    assert short["converging"].attrs["flag_values"] == [0, 1]

@@ -59,6 +59,18 @@ def test_classifier_on_constructed_signals():
     # with a Lyapunov band the exponent decides
     assert classify_samples(x, lyapunov_band=(0.6, 0.8)).label == "chaotic"
     assert classify_samples(quasi, lyapunov_band=(-0.01, 0.01)).label == "quasi-periodic"
+    # a positive exponent that the 0-1 test contradicts (K <= 0.5) is not called chaotic
+    d = classify_samples(quasi, lyapunov_band=(0.1, 0.2))
+    assert d.label == "unresolved" and "disagree" in d.reasons[0]
+
+
+def test_classify_transient_chaos_is_not_called_chaotic(cfg):
+    """At the defaults, 4.525 Hz approaches a period-2 orbit through ~700 chaotic-looking periods (classify.py
+    rule 4; the report's quasi-periodic check): over 200 + 500 periods the exponent's band is above 0
+    ([0.004, 0.042] 1/s, measured) while the 0-1 test says regular (K = -0.15), so the label is unresolved."""
+    c = classify(cfg.replace({"road.frequency": 4.525}), transient_periods=200, periods=500)
+    assert c.lyapunov_band[0] > 0 and c.k_01 <= 0.5
+    assert c.label == "unresolved" and "disagree" in c.reasons[0]
 
 
 def test_classifier_sees_converging_samples():

@@ -814,7 +814,7 @@ def stability_cmd(
 def map_cmd(
     x: str = typer.Option(..., "--x", help="x axis: section.key=START:STOP:COUNT (or a comma list)."),
     y: str = typer.Option(..., "--y", help="y axis: section.key=START:STOP:COUNT (or a comma list)."),
-    quantity: str = typer.Option("regime,max_abs_x_b", "--quantity", help="Comma-separated: regime, period, "
+    quantity: str = typer.Option("regime,max_abs_x_b", "--quantity", help="Comma-separated: regime, period, converging, "
                                  "max_abs_x_b, max_abs_theta, lle (the largest exponent: twice the time); with "
                                  "--controller also control_success, force_rms_f, force_rms_r (no lle)."),
     controller: Optional[str] = typer.Option(None, "--controller", help="Map the closed loop of this controller "

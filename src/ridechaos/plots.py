@@ -354,12 +354,14 @@ def plot_map(ds, path: str | os.PathLike) -> Path:
             present = sorted({int(c) for c in v.ravel() if c >= 0})
             ax.legend(handles=[Patch(color=colours[c], label=LABELS[c]) for c in present], fontsize=7,
                       loc="upper left", bbox_to_anchor=(1.01, 1.0), framealpha=0.8)
-        elif q == "control_success":
-            colours = ["#d62728", "#2ca02c"]
+        elif q in ("control_success", "converging"):  # 0/1 flags, -1 not computed yet
+            colours = ["#d62728", "#2ca02c"] if q == "control_success" else ["#dddddd", "#ff7f0e"]
+            names = ds[q].attrs.get("flag_meanings", "0 1").split()
             m = np.where(v >= 0, v, np.nan).astype(float)
             ax.pcolormesh(x, y, m, cmap=ListedColormap(colours), norm=BoundaryNorm([-0.5, 0.5, 1.5], 2),
                           shading="nearest")
-            ax.legend(handles=[Patch(color=colours[1], label="converged"), Patch(color=colours[0], label="failed")],
+            ax.legend(handles=[Patch(color=colours[1], label=names[1].replace("_", " ")),
+                               Patch(color=colours[0], label=names[0].replace("_", " "))],
                       fontsize=7, loc="upper right", framealpha=0.8)
         else:
             pc = ax.pcolormesh(x, y, v, shading="nearest", cmap="viridis")

@@ -15,8 +15,13 @@ Rules, in order:
    unless the exponent's band lies above 0, if they *converge* to a period-n
    orbit without having reached it yet (a slow transient: see below), the
    smallest such n;
-4. ``chaotic`` if the exponent's band lies above 0 (the 0-1 test K and the
-   spectrum are reported as corroboration, not required);
+4. ``chaotic`` if the exponent's band lies above 0 and the 0-1 test does not
+   say regular (K > 0.5, or K not computable); where it does (K <= 0.5) the
+   two disagree and the label is ``unresolved``: a finite-time exponent
+   measured over a transiently chaotic approach to an orbit is positive while
+   the samples already look regular (at the defaults, 4.525 Hz over 200 + 500
+   periods: band [0.004, 0.042] 1/s, K = -0.15, period-2 after 1000 periods);
+   the spectrum is reported, not required;
 5. ``quasi-periodic`` if the exponent's band contains 0 and K < 0.5;
 6. ``unresolved`` otherwise (e.g. a long transient or a period > 8), with the evidence.
 
@@ -190,6 +195,10 @@ def classify_samples(samples: np.ndarray, *, scale: np.ndarray | None = None, ly
         label = f"periodic-{period}"
         if not converging:
             reasons.append(f"stroboscopic samples repeat after {period} period(s)")
+    elif np.isfinite(lo) and lo > 0 and np.isfinite(k_01) and k_01 <= K_CHAOS:
+        label = "unresolved"
+        reasons.append(f"the exponent and the 0-1 test disagree: band [{lo:.4g}, {hi:.4g}] 1/s above 0, yet K = "
+                       f"{k_01:.3f} <= {K_CHAOS} (transient chaos, or a window too short: run longer)")
     elif np.isfinite(lo) and lo > 0:
         label = "chaotic"
         reasons.append(f"largest Lyapunov exponent {lam:.4g} 1/s, band [{lo:.4g}, {hi:.4g}] above 0")

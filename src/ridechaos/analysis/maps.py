@@ -9,7 +9,9 @@ different map.
 
 Quantities: ``max_abs_x_b`` [m], ``max_abs_theta`` [rad] (over the last quarter of the run), ``lle``
 [1/s] (the largest Lyapunov exponent, two-trajectory method, over ``periods`` more periods with the twin),
-``period`` (stroboscopic period 1-8, 0 when none), ``regime`` (the code of
+``period`` (stroboscopic period 1-8, 0 when none), ``converging`` (1 when that period is the one the
+samples converge to without having settled yet, a slow transient: :func:`ridechaos.analysis.classify.converging_period`;
+0 otherwise), ``regime`` (the code of
 :data:`ridechaos.analysis.classify.LABELS`: the stroboscopic samples after the transient, classified by
 period, then by the exponent when ``lle`` is mapped (chaotic above +:data:`LLE_RESOLUTION`), else by the
 0-1 test; ``non-physical`` beyond the [validity] limits, ``diverged`` for failed runs).
@@ -37,10 +39,10 @@ from .ensemble import controlled_ensemble, ensemble
 
 __all__ = ["QUANTITIES", "MapAxis", "parse_axis", "parameter_map"]
 
-QUANTITIES = ("max_abs_x_b", "max_abs_theta", "period", "regime", "lle", "control_success", "force_rms_f",
-              "force_rms_r")
+QUANTITIES = ("max_abs_x_b", "max_abs_theta", "period", "converging", "regime", "lle", "control_success",
+              "force_rms_f", "force_rms_r")
 CONTROL_ONLY = ("control_success", "force_rms_f", "force_rms_r")
-_INT = ("period", "regime", "control_success")
+_INT = ("period", "converging", "regime", "control_success")
 _UNITS = {"lle": "1/s", "max_abs_theta": "rad", "max_abs_x_b": "m", "force_rms_f": "N", "force_rms_r": "N"}
 _KEYS = {k.dotted: k for k in SCHEMA}
 #: half-width [1/s] of the band put around a mapped exponent for the regime: a finite-time estimate over
@@ -86,7 +88,8 @@ def point_quantities(config: Config, res, transient: int) -> dict[str, np.ndarra
     n = len(res.updates)
     controlled = hasattr(res, "converged")
     out = {"max_abs_x_b": res.max_abs[:, 0].copy(), "max_abs_theta": res.max_abs[:, 1].copy(),
-           "period": np.zeros(n, dtype=np.int8), "regime": np.zeros(n, dtype=np.int8),
+           "period": np.zeros(n, dtype=np.int8), "converging": np.zeros(n, dtype=np.int8),
+           "regime": np.zeros(n, dtype=np.int8),
            "lle": res.lle.copy() if getattr(res, "lle", None) is not None else np.full(n, np.nan)}
     names = res.names
     i_sf, i_sr = names.index("suspension_deflection_f"), names.index("suspension_deflection_r")
@@ -117,6 +120,7 @@ def point_quantities(config: Config, res, transient: int) -> dict[str, np.ndarra
             out["regime"][i] = LABELS.index("unresolved")
             continue
         out["period"][i] = c.period
+        out["converging"][i] = int(c.converging)
         out["regime"][i] = LABELS.index(c.label)
     return out
 
@@ -133,6 +137,8 @@ def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient, co
                 attrs.update(flag_values=list(range(len(LABELS))), flag_meanings=" ".join(LABELS))
             if q == "control_success":
                 attrs.update(flag_values=[0, 1], flag_meanings="failed converged")
+            if q == "converging":
+                attrs.update(flag_values=[0, 1], flag_meanings="settled_or_not_periodic converging_to_the_period")
             data[q] = (("y", "x"), np.full(shape, -1, dtype=np.int8), attrs)
         else:
             data[q] = (("y", "x"), np.full(shape, np.nan),
