@@ -142,7 +142,8 @@ def test_dask_local_cluster_equals_in_process(tmp_path):
 def test_map_flags_converging_points(tmp_path):
     """``converging``: 1 where the period comes from samples still converging to the orbit (a slow transient,
     classify.py), 0 once settled.  At 3.0 and 3.1 Hz (exponent about -0.2 1/s) 100 transient periods leave a
-    decaying oscillation, 1100 do not (the same points as tests/test_poincare_classify.py's slow transient)."""
+    decaying oscillation, 1100 do not (3.1 Hz is tests/test_poincare_classify.py's slow transient; 3.0 Hz was
+    checked the same way: period 1 converging after 100, settled after 1100)."""
     cfg = rc.default_config().replace({"solver.steps_per_period": 200})
     x, y = parse_axis("road.frequency=3.1,3.0", "--x"), parse_axis("road.amplitude=0.08", "--y")
     short = parameter_map(cfg, x, y, quantities=("regime", "period", "converging"), store=tmp_path / "a.zarr",

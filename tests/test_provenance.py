@@ -124,26 +124,33 @@ def test_commands_are_byte_identical_across_thread_counts(tmp_path):
 
 
 def test_report_stage_key_follows_the_source_code(tmp_path, monkeypatch):
-    """A report stage computed by other code is not reused: its cache key holds a digest of the package's
-    sources, pure-Python files included (a stale stage after an edit or upgrade was possible before)."""
+    """A report stage computed by other code is not reused: its cache key holds the digest of the package's
+    sources (pure-Python files included) and the versions of the numerical dependencies."""
     import shutil
     from pathlib import Path
 
     import ridechaos
-    from ridechaos import default_config, report
+    from ridechaos import default_config, io, report
 
-    cfg = default_config()
-    before = report.stage_key(cfg, "quick", "modes")
     root = tmp_path / "ridechaos"
     shutil.copytree(Path(ridechaos.__file__).parent, root, ignore=shutil.ignore_patterns("__pycache__"))
-    monkeypatch.setattr(report, "__file__", str(root / "report" / "__init__.py"))
-    report.code_digest.cache_clear()
-    try:
-        assert report.stage_key(cfg, "quick", "modes") == before  # the same sources: the same key
-        report.code_digest.cache_clear()
-        with open(root / "plots.py", "a") as f:  # pure Python, outside every kernel
-            f.write("\n# edited\n")
-        assert report.stage_key(cfg, "quick", "modes") != before
-        assert report.stage_key(cfg, "quick", "modes") != report.stage_key(cfg, "quick", "table2")
-    finally:
-        report.code_digest.cache_clear()
+    assert io.code_digest(root) == io.CODE_DIGEST  # the same sources: the same digest
+    with open(root / "plots.py", "a") as f:  # pure Python, outside every kernel
+        f.write("\n# edited\n")
+    edited = io.code_digest(root)
+    assert edited != io.CODE_DIGEST
+    cfg = default_config()
+    before = report.stage_key(cfg, "quick", "modes")
+    monkeypatch.setattr(io, "CODE_DIGEST", edited)
+    assert report.stage_key(cfg, "quick", "modes") != before
+    monkeypatch.undo()
+    monkeypatch.setattr(report, "_dependency_versions", lambda: {"numpy": "0.0"})
+    assert report.stage_key(cfg, "quick", "modes") != before
+
+
+def test_outputs_record_the_source_digest(tmp_path, capsys):
+    from ridechaos import io
+
+    out = tmp_path / "run.nc"
+    assert main(["-q", "simulate", "--periods", "5", "--out", str(out)]) == 0
+    assert _info(capsys, out)["code_digest"] == io.CODE_DIGEST

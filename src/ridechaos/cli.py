@@ -984,7 +984,7 @@ def info_cmd(
     if json_:
         _json_out(prov)
         return
-    for k in ("ridechaos_version", "command_line", "config_digest"):
+    for k in ("ridechaos_version", "code_digest", "command_line", "config_digest"):
         typer.echo(f"{k + ':':<20}{prov.get(k, '(not recorded)')}")
     if show_config:
         typer.echo("configuration:" if "config_toml" in prov else "configuration:      (not recorded)")

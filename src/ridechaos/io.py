@@ -59,15 +59,32 @@ def check_memory(nbytes: float, what: str, how: str, *, fraction: float = 0.8) -
         raise ConfigError(f"{what} would need {nbytes / 2**30:.3g} GiB, more than the {avail / 2**30:.3g} GiB "
                           f"available; {how}")
 
-#: The provenance attributes of every output: package version, command line, configuration hash and text.
-PROVENANCE_KEYS = ("ridechaos_version", "command_line", "config_digest", "config_toml")
+def code_digest(root: str | os.PathLike | None = None) -> str:
+    """SHA-256 (first 16 hex digits) of every ``.py`` file of the package below ``root`` (default: this
+    installed package), names and contents: which code wrote an output, finer than the version."""
+    import hashlib
+
+    root = Path(__file__).resolve().parent if root is None else Path(root)
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+#: :func:`code_digest` of the package as imported (computed once, at import: about 10 ms).
+CODE_DIGEST = code_digest()
+
+#: The provenance attributes of every output: package version, source digest, command line, configuration
+#: hash and text.
+PROVENANCE_KEYS = ("ridechaos_version", "code_digest", "command_line", "config_digest", "config_toml")
 
 
 def provenance(command_line: list[str] | None = None, config=None) -> dict[str, str]:
-    """Attributes recording who wrote a file: package version, command line and, given the configuration,
-    its hash (:meth:`ridechaos.config.Config.digest`) and full text (TOML)."""
+    """Attributes recording who wrote a file: package version, source digest (:data:`CODE_DIGEST`), command
+    line and, given the configuration, its hash (:meth:`ridechaos.config.Config.digest`) and full text (TOML)."""
     cmd = command_line if command_line is not None else sys.argv
-    out = {"ridechaos_version": __version__, "command_line": " ".join(cmd)}
+    out = {"ridechaos_version": __version__, "code_digest": CODE_DIGEST, "command_line": " ".join(cmd)}
     if config is not None:
         out |= {"config_digest": config.digest(), "config_toml": config.to_toml()}
     return out

@@ -9,7 +9,8 @@ ridechaos" table and ``index.html`` (self-contained).  Layout of ``out``::
     index.html  summary.json  config.toml  figures/*.png|svg  tables/*.csv  data/*.nc|zarr  .cache/*.json
 
 Cache: each stage's summary is stored in ``.cache/STAGE.json`` with its key, the SHA-256 of the package
-version, a digest of the package's source files (:func:`code_digest`), the configuration hash, the plan and
+version, a digest of the package's source files (:data:`ridechaos.io.CODE_DIGEST`), the versions of numpy,
+scipy, numba and xarray, the configuration hash, the plan and
 the stage name; a rerun reuses every stage whose key is unchanged and whose files are all present, so a
 stage computed by other code (an upgrade, a local edit) is computed again.  Interrupted, a rerun resumes after the last finished stage
 (every file is written atomically).
@@ -17,7 +18,6 @@ stage computed by other code (an upgrade, a local edit) is computed again.  Inte
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import sys
@@ -30,24 +30,22 @@ from .._version import __version__
 from ..config import Config, ConfigError
 from .stages import CHAOTIC_FREQUENCY_HZ, PLANS, STAGES, Context
 
-__all__ = ["reproduce", "CHAOTIC_FREQUENCY_HZ", "code_digest", "stage_key"]
+__all__ = ["reproduce", "CHAOTIC_FREQUENCY_HZ", "stage_key"]
 
 
-@functools.lru_cache(maxsize=1)
-def code_digest() -> str:
-    """SHA-256 (first 16 hex digits) of every ``.py`` file of the installed package, names and contents."""
-    root = Path(__file__).resolve().parent.parent
-    h = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
-        h.update(str(path.relative_to(root)).encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()[:16]
+def _dependency_versions() -> dict[str, str]:
+    from importlib.metadata import version
+
+    return {name: version(name) for name in ("numpy", "scipy", "numba", "xarray")}
 
 
 def stage_key(cfg: Config, plan_name: str, stage: str) -> str:
-    """The cache key of a stage: package version, source digest, configuration hash, plan and stage."""
-    blob = json.dumps({"version": __version__, "code": code_digest(), "config": cfg.digest(),
-                       "plan": asdict(PLANS[plan_name]), "stage": stage}, sort_keys=True)
+    """The cache key of a stage: package version, source digest (:data:`ridechaos.io.CODE_DIGEST`), the versions
+    of numpy, scipy, numba and xarray, configuration hash, plan and stage."""
+    from .. import io
+
+    blob = json.dumps({"version": __version__, "code": io.CODE_DIGEST, "dependencies": _dependency_versions(),
+                       "config": cfg.digest(), "plan": asdict(PLANS[plan_name]), "stage": stage}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
@@ -59,7 +57,7 @@ def _json(obj) -> str:
 def reproduce(cfg: Config, out: str | Path, *, quick: bool = False, log: Callable[[str], None] = print,
               use_cache: bool = True, command_line: list[str] | None = None) -> dict:
     """Run (or reuse) every stage on ``cfg`` into ``out``; returns the summary (also ``summary.json``)."""
-    from ..io import atomic_path, finite_json
+    from ..io import CODE_DIGEST, atomic_path, finite_json
     from .claims import claims, derive
     from .html import render
 
@@ -109,7 +107,7 @@ def reproduce(cfg: Config, out: str | Path, *, quick: bool = False, log: Callabl
         timing[name] = {"seconds": computed, "cached": hit is not None}
     cmd = command_line if command_line is not None else ["ridechaos"] + sys.argv[1:]
     summary = {"success": bool(ok), "stages": ctx.summary, "timing": timing,
-               "provenance": {"ridechaos_version": __version__, "code_digest": code_digest(),
+               "provenance": {"ridechaos_version": __version__, "code_digest": CODE_DIGEST,
                               "config_digest": cfg.digest(), "plan": plan.name,
                               "command_line": " ".join(cmd)}}
     summary["derived"] = derive(summary)

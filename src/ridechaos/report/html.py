@@ -80,7 +80,8 @@ def render(summary: dict, out: Path) -> str:
     title = "ridechaos: Forcing frequency analysis and control of chaos in vehicle dynamics, reproduced"
     status = "" if s.get("success") else '<p class="failed">Some stages failed: see the flagged sections.</p>'
     add(f"<h1>{html.escape(title)}</h1>{status}")
-    add(f'<p class="note">ridechaos {V("provenance.ridechaos_version")}, plan {V("provenance.plan")}, '
+    add(f'<p class="note">ridechaos {V("provenance.ridechaos_version")} (sources <code>'
+        f'{V("provenance.code_digest")}</code>), plan {V("provenance.plan")}, '
         f'configuration hash <code>{V("provenance.config_digest")}</code>, command <code>'
         f'{V("provenance.command_line")}</code>. Every number below is read from this run\'s '
         f'<code>summary.json</code>; the data behind each figure is in <code>data/</code>, the tables in '
