@@ -12,13 +12,14 @@ plots) keeps the compiled cache.
 
 from __future__ import annotations
 
-import hashlib
 import re
 import warnings
 from pathlib import Path
 
 import numba
 from numba.core.errors import NumbaIRAssumptionWarning
+
+from .io import code_digest
 
 # numba's IR-inliner emits this internal "pedantic check" warning for the inlined road and plug-in code;
 # it is not actionable for users (the kernels are checked against a C loop bit for bit).
@@ -32,15 +33,9 @@ _COMPILED = re.compile(rb"^\s*(import numba|from numba|from \.+_jit import|@njit
 
 
 def _source_hash() -> str:
-    root = Path(__file__).resolve().parent
-    h = hashlib.sha256(numba.__version__.encode())
-    for path in sorted(root.rglob("*.py")):
-        text = path.read_bytes()
-        if not _COMPILED.search(text):
-            continue  # pure Python: cannot be inlined into a kernel
-        h.update(str(path.relative_to(root)).encode())
-        h.update(text)
-    return h.hexdigest()[:16]
+    """:func:`ridechaos.io.code_digest` of the files that may hold compiled code (pure Python cannot be inlined
+    into a kernel), salted with the numba version."""
+    return code_digest(Path(__file__).resolve().parent, select=_COMPILED.search, salt=numba.__version__)
 
 
 SOURCE_HASH = _source_hash()

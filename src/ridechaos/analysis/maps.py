@@ -14,7 +14,8 @@ samples converge to without having settled yet, a slow transient: :func:`ridecha
 0 otherwise), ``regime`` (the code of
 :data:`ridechaos.analysis.classify.LABELS`: the stroboscopic samples after the transient, classified by
 period, then by the exponent when ``lle`` is mapped (chaotic above +:data:`LLE_RESOLUTION` unless the 0-1 test
-says regular, K <= 0.5: then ``unresolved``, classify.py rule 4), else by the 0-1 test; ``non-physical`` beyond the [validity] limits, ``diverged`` for failed runs).
+says regular, K <= 0.5: then ``unresolved``, classify.py rule 4), else by the 0-1 test; ``non-physical`` beyond
+the [validity] limits, ``diverged`` for failed runs).
 
 With a controller (``controller=NAME``) every point runs ``transient`` periods uncontrolled, switches the
 controller on and runs ``periods`` more (:func:`ridechaos.analysis.ensemble.controlled_ensemble`); the
