@@ -1,13 +1,20 @@
-"""Compilation helpers: numba ``njit`` with the on-disk cache on, and the package source hash.
+"""Compilation helpers: numba ``njit`` with the content-keyed disk cache, LLVM-level inlining, the package
+source hash.
 
 The stepping kernels take their system and observer as *tagged tuples*
-(:mod:`ridechaos.integrate.plugins`): numba specialises and inlines them at
-compile time, and the specialised kernel is cached on disk like any other
-function.  :data:`SOURCE_HASH` (a hash of every source file of the package
-that holds compiled code or registers plug-ins) is part of every tag of the
-package's own plug-ins, so a changed kernel source can never reuse a stale
-cached kernel, while an edit of pure-Python code (the CLI, the report, the
-plots) keeps the compiled cache.
+(:mod:`ridechaos.integrate.plugins`): numba specialises them at compile time, and the specialised kernel is
+cached on disk like any other function.  :data:`SOURCE_HASH` (a hash of every source file of the package
+that holds compiled code or registers plug-ins) is part of every tag of the package's own plug-ins, so a
+changed kernel source can never reuse a stale cached kernel; the cache folder itself is keyed by the same
+files (:mod:`ridechaos._cache`).
+
+Inlining.  ``njit(inline="always")`` in this package means *LLVM* inlining (the function gets LLVM's
+``alwaysinline`` attribute, numba's ``forceinline``), not numba's IR-level inliner: numba then types and
+lowers each helper once per signature and LLVM splices the machine-level code into the kernel, instead of
+numba copying, re-typing and re-lowering the helper's IR into every call site of every kernel.  The
+generated loop is the same (bit-identical results), and compiling it is several times faster
+(docs/performance.md, compile times).  Helpers compiled this way run without numba's reference counting
+(``_nrt=False``, as the kernels do): they may not allocate.
 """
 
 from __future__ import annotations
@@ -19,37 +26,52 @@ from pathlib import Path
 import numba
 from numba.core.errors import NumbaIRAssumptionWarning
 
+from . import _cache
 from .io import code_digest
 
-# numba's IR-inliner emits this internal "pedantic check" warning for the inlined road and plug-in code;
+# numba's IR-inliner emits this internal "pedantic check" warning for inlined user plug-in code;
 # it is not actionable for users (the kernels are checked against a C loop bit for bit).
 warnings.filterwarnings("ignore", category=NumbaIRAssumptionWarning)
 
-__all__ = ["SOURCE_HASH", "njit"]
+__all__ = ["SOURCE_HASH", "OVERLOAD_OPTIONS", "njit", "compiled_sources_digest"]
 
 
 #: A source file that imports the compiler or these helpers, or registers a plug-in, may hold compiled code.
 _COMPILED = re.compile(rb"^\s*(import numba|from numba|from \.+_jit import|@njit)|register_(system|observer)\(", re.M)
 
 
-def _source_hash() -> str:
-    """:func:`ridechaos.io.code_digest` of the files that may hold compiled code (pure Python cannot be inlined
-    into a kernel), salted with the numba version."""
+def compiled_sources_digest() -> str:
+    """:func:`ridechaos.io.code_digest` of the files that may hold compiled code (pure Python cannot be
+    compiled into a kernel), salted with the numba version."""
     return code_digest(Path(__file__).resolve().parent, select=_COMPILED.search, salt=numba.__version__)
 
 
-SOURCE_HASH = _source_hash()
+SOURCE_HASH = compiled_sources_digest()
+
+#: Options of the package's ``@overload`` dispatchers (``rhs_of``, ``observe_of``, ``road_eval``, ...): no
+#: IR inlining; the implementation is a separate function that LLVM always inlines.
+OVERLOAD_OPTIONS = {"inline": "never", "jit_options": {"forceinline": True, "_nrt": False}}
 
 
 def njit(fn=None, **options):
-    """``numba.njit`` with ``cache=True`` and ``error_model="numpy"`` (the package defaults).
+    """``numba.njit`` with the package defaults: the content-keyed cache (``cache=True``,
+    :mod:`ridechaos._cache`) and ``error_model="numpy"``; ``inline="always"`` becomes LLVM inlining.
 
     The NumPy error model makes a division by zero give inf or NaN, as in C, instead of
     raising: the kernels then report a non-finite state with its time (and skip the
     per-division zero test).
     """
-    options.setdefault("cache", True)
+    cache = options.pop("cache", True)
     options.setdefault("error_model", "numpy")
-    if fn is None:
-        return lambda f: numba.njit(f, **options)
-    return numba.njit(fn, **options)
+    if options.get("inline") == "always":
+        del options["inline"]
+        options["forceinline"] = True
+        options.setdefault("_nrt", False)
+
+    def decorate(f):
+        disp = numba.njit(f, **options)
+        if cache:
+            _cache.enable(disp)
+        return disp
+
+    return decorate if fn is None else decorate(fn)

@@ -57,6 +57,66 @@ def _info(msg: str) -> None:
         typer.echo(msg, err=True)
 
 
+#: Compile seconds of a command's kernels in an empty cache on the reference 2-core machine
+#: (benchmarks/bench_compile.py; docs/performance.md), for the "compiling ..." notice.
+_COMPILE_ESTIMATE_S = {"simulate": 10, "sweep": 10, "lyapunov": 15, "poincare": 10, "bifurcation": 10,
+                       "spectrum": 10, "classify": 25, "upo": 15, "continue": 20, "control": 20,
+                       "stability": 40, "robustness": 60, "map": 20, "reproduce": 240}
+
+
+def _compiling(what: str, seconds: float | None = None) -> None:
+    """Name what the command is about to compile (shown only if numba has to compile it)."""
+    _state["compiling"] = (what, seconds)
+
+
+class _CompileNotice:
+    """Says on stderr, once per thing compiled, that the kernels are being compiled (first run only), with a
+    rich spinner on a terminal; silent with --quiet and when everything comes from the cache."""
+
+    def __init__(self, argv: list[str]):
+        self.command = next((a for a in argv if not a.startswith("-")), "")
+        self.help = "--help" in argv
+        self.said: set[str] = set()
+        self.status = None
+        self.watch = None
+
+    def __enter__(self):
+        if self.command in _COMPILE_ESTIMATE_S and not self.help:
+            from ._cache import watch_compilation
+
+            self.watch = watch_compilation(self._start, self._end)
+            self.watch.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        self._end(0.0)
+        if self.watch is not None:
+            self.watch.__exit__(*exc)
+
+    def _start(self) -> None:
+        if _state["quiet"]:
+            return
+        what, seconds = _state.get("compiling") or (f"the kernels of `ridechaos {self.command}`", None)
+        seconds = _COMPILE_ESTIMATE_S.get(self.command) if seconds is None else seconds
+        if what not in self.said:
+            self.said.add(what)
+            about = f", about {seconds:.0f} s" if seconds and seconds < 120 else (
+                f", about {seconds / 60:.0f} min" if seconds else "")
+            from ._cache import cache_root
+
+            typer.echo(f"compiling {what} (first run only{about}; kept in {cache_root()})", err=True)
+        if sys.stderr.isatty() and not _state.get("live") and self.status is None:
+            from rich.console import Console
+
+            self.status = Console(stderr=True).status("compiling ...", spinner="dots")
+            self.status.start()
+
+    def _end(self, seconds: float) -> None:
+        if self.status is not None:
+            self.status.stop()
+            self.status = None
+
+
 def _command_line() -> list[str]:
     """The command line of this invocation (recorded in every output)."""
     return ["ridechaos"] + list(_state.get("argv", sys.argv[1:]))
@@ -194,6 +254,7 @@ class _Progress:
             self.bar = Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
                                 TimeRemainingColumn(), console=Console(stderr=True), transient=True)
             self.bar.__enter__()
+            _state["live"] = True
             self.task = self.bar.add_task(self.description, total=None)
         return self
 
@@ -203,6 +264,7 @@ class _Progress:
 
     def __exit__(self, *exc):
         if self.bar is not None:
+            _state["live"] = False
             self.bar.__exit__(*exc)
 
 
@@ -610,6 +672,7 @@ def control_cmd(
     runs = []
     for n in names:
         _info(f"running {n} at road.frequency = {cfg.road.frequency:g} Hz ...")
+        _compiling(f"the closed-loop kernels for {n}")
         run = simulate_controlled(cfg, n)
         if lle:
             run.metrics["largest_lyapunov_exponent"] = closed_loop_lle(cfg, n)
@@ -956,6 +1019,7 @@ def reproduce_cmd(
     from .report import reproduce
 
     cfg = _load(config, set_)
+    _compiling("the kernels of the study")
     summary = reproduce(cfg, out, quick=quick, log=_info, use_cache=cache,
                         command_line=_command_line())
     if json_:
@@ -991,6 +1055,135 @@ def info_cmd(
         if "config_toml" in prov:
             typer.echo(prov["config_toml"].rstrip())
 
+cache_app = typer.Typer(help="The compiled-kernel cache: where it is, what it holds; clear it.", no_args_is_help=True,
+                        add_completion=False, rich_markup_mode=None)
+app.add_typer(cache_app, name="cache")
+
+
+def _size(n: int) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024 or unit == "GiB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1024
+
+
+@cache_app.command("info")
+def cache_info_cmd(json_: bool = JsonOpt) -> None:
+    """Where the compiled kernels are kept ($RIDECHAOS_CACHE_DIR or the user cache folder), the key of this
+    installation (compiled sources, numba/llvmlite/numpy versions, CPU), its size and entries, and the other
+    keys' folders (other versions or sources: `ridechaos cache clear --stale` removes them).
+
+    Example: ridechaos cache info --json
+    """
+    from . import _cache
+
+    info = _cache.info()
+    if json_:
+        _json_out(info)
+        return
+    typer.echo(f"{'root:':<18}{info['root']}")
+    typer.echo(f"{'key:':<18}{info['key']}" + ("" if info["numba_supported"] else
+               f"  (numba {info['key_parts']['numba']} untested: numba's own cache is used instead)"))
+    typer.echo(f"{'entries:':<18}{info['entries']} compiled kernels, {_size(info['bytes'])} in {info['folder']}")
+    for k, v in info["key_parts"].items():
+        typer.echo(f"  {k + ':':<16}{v if len(v) < 80 else v[:77] + '...'}")
+    if info["other_keys"]:
+        typer.echo(f"{'other keys:':<18}{len(info['other_keys'])} folders, "
+                   f"{_size(sum(o['bytes'] for o in info['other_keys']))} (stale for this installation)")
+
+
+@cache_app.command("clear")
+def cache_clear_cmd(stale: bool = typer.Option(False, "--stale", help="Only the other keys' folders.")) -> None:
+    """Remove the compiled kernels (every key's folder, or with --stale all but this installation's); the next
+    run compiles again.
+
+    Example: ridechaos cache clear
+    """
+    from . import _cache
+
+    freed = _cache.clear(stale_only=stale)
+    typer.echo(f"removed {_size(freed)} from {_cache.cache_root()}")
+
+
+def _warmup_runs() -> dict[str, list[list[str]]]:
+    """Each command's kernels, compiled by running it on a tiny case (same types as a full run: only the
+    sizes differ).  OUT stands for a temporary folder."""
+    from .control.closedloop import CONTROLLERS
+
+    few = ["--transient", "1", "--periods", "20"]
+    sweep = ["--set", "sweep.num=2", "--set", "sweep.transient_periods=1", "--set", "sweep.record_periods=2"]
+    ctl = ["--set", "control.on_periods=2", "--set", "control.periods=2"]
+    return {
+        "simulate": [["simulate", "--periods", "2"], ["simulate", "--periods", "2", "--out", "OUT/s.nc"],
+                     ["simulate", "--periods", "2", "--set", "solver.method=dopri5"]],
+        "sweep": [["sweep", *sweep]],
+        "lyapunov": [["lyapunov", "--transient", "1", "--periods", "10"],
+                     ["lyapunov", "--transient", "1", "--periods", "10", "--spectrum"]],
+        "poincare": [["poincare", "--transient", "1", "--periods", "2"],
+                     ["poincare", "--transient", "1", "--periods", "2", "--plane", "v_b=0"]],
+        "bifurcation": [["bifurcation", *sweep]],
+        "spectrum": [["spectrum", *few]],
+        "classify": [["classify", *few]],
+        "upo": [["upo", "--max-period", "1", "--transient", "1", "--periods", "20"]],
+        "continue": [["continue", "--start", "2.0", "--stop", "2.1"]],
+        "control": [["control", "--controller", c, *ctl] for c in CONTROLLERS],
+        "stability": [["stability", "--controller", "pyragas", *ctl]],
+        "robustness": [["robustness", "--controller", "pyragas", "--samples", "2", "--no-fullcar", *ctl]],
+        "map": [["map", "--x", "road.frequency=3:4:2", "--y", "road.amplitude=0.05:0.08:2", "--periods", "16",
+                 "--transient", "1", "--store", "OUT/m.zarr", "--quantity", "regime,max_abs_x_b,lle"],
+                ["map", "--x", "road.frequency=3:4:2", "--y", "road.amplitude=0.05:0.08:2", "--periods", "16",
+                 "--transient", "1", "--store", "OUT/c.zarr", "--controller", "pyragas",
+                 "--quantity", "control_success,regime"]],
+    }
+
+
+@app.command("warmup")
+def warmup_cmd(
+    commands: Optional[List[str]] = typer.Argument(None, help="Commands whose kernels to compile (default: all)."),
+    all_: bool = typer.Option(False, "--all", help="Every command's kernels (what `reproduce` needs and more)."),
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+) -> None:
+    """Compile ahead of time: run each command on a tiny case so that its kernels are in the cache (for
+    container images and cluster nodes; the dask workers of `map --scheduler` share the same cache).
+    Kernels depend on the model's kinds (road kind, solver method), so give the --config you will run.
+
+    Example: ridechaos warmup control map;  ridechaos warmup --all
+    """
+    import contextlib
+    import io
+    import tempfile
+    import time
+
+    from ._cache import cache_dir
+
+    runs = _warmup_runs()
+    names = list(runs) if (all_ or not commands) else list(commands)
+    for n in names:
+        if n not in runs:
+            raise ConfigError(f"warmup: {n!r} is not one of {', '.join(runs)}")
+    common = (["--config", str(config)] if config else []) + [a for s in (set_ or []) for a in ("--set", s)]
+    t0 = time.perf_counter()
+    quiet = _state["quiet"]
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in names:
+            t = time.perf_counter()
+            _info(f"warmup {n} ...")
+            for argv in runs[n]:
+                argv = [a.replace("OUT", tmp) for a in argv] + common
+                _state["quiet"] = True
+                try:
+                    with contextlib.redirect_stdout(io.StringIO()):
+                        rc = app(args=argv, prog_name="ridechaos", standalone_mode=False)
+                except typer.Exit as exc:
+                    rc = exc.exit_code
+                finally:
+                    _state["quiet"] = quiet
+                if rc not in (None, 0, EXIT_FAILED):  # a tiny case may "fail" (e.g. not settled): compiled all the same
+                    raise ConfigError(f"warmup {n}: `ridechaos {' '.join(argv)}` ended with exit code {rc}")
+            _info(f"warmup {n}: {time.perf_counter() - t:.1f} s")
+    _info(f"warmup done in {time.perf_counter() - t0:.1f} s; kernels in {cache_dir()}")
+
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: every bad input ends in one line on stderr and exit code 2."""
@@ -1001,7 +1194,8 @@ def main(argv: list[str] | None = None) -> int:
         _state["quiet"] = True
         argv.insert(0, "--quiet")
     try:
-        rv = app(args=argv, prog_name="ridechaos", standalone_mode=False)
+        with _CompileNotice(argv):
+            rv = app(args=argv, prog_name="ridechaos", standalone_mode=False)
     except ConfigError as exc:
         typer.echo(f"error: {exc}", err=True)
         return EXIT_BAD_INPUT

@@ -36,7 +36,7 @@ import numpy as np
 from numba import types
 from numba.extending import overload
 
-from ._jit import njit
+from ._jit import OVERLOAD_OPTIONS, njit
 from .config import Config, ConfigError
 
 __all__ = [
@@ -141,7 +141,7 @@ def road_eval(t, rp):
     raise NotImplementedError("road_eval is available in compiled code only; use Road.evaluate")
 
 
-@overload(road_eval, inline="always")
+@overload(road_eval, **OVERLOAD_OPTIONS)
 def _road_eval_overload(t, rp):
     if isinstance(rp, types.Array) and rp.ndim == 1:  # SINE: [A, omega, cos alpha, sin alpha]
 

@@ -37,7 +37,7 @@ import numpy as np
 from numba import types
 from numba.extending import overload
 
-from .._jit import SOURCE_HASH
+from .._jit import OVERLOAD_OPTIONS, SOURCE_HASH
 
 __all__ = ["SystemSpec", "ObserverSpec", "register_system", "register_observer", "rhs_of", "outputs_of",
            "jacobian_of", "tangent_of", "observe_of", "is_package_tag"]
@@ -171,7 +171,7 @@ def observe_of(ostate, system, t0, h, y0, y1, K, P):
     raise NotImplementedError("observe_of is available in compiled code only")
 
 
-@overload(rhs_of, inline="always")
+@overload(rhs_of, **OVERLOAD_OPTIONS)
 def _rhs_of(system, t, y, out):
     spec = _lookup(_SYSTEMS, system, "system")
     if spec is None:
@@ -184,7 +184,7 @@ def _rhs_of(system, t, y, out):
     return impl
 
 
-@overload(outputs_of, inline="always")
+@overload(outputs_of, **OVERLOAD_OPTIONS)
 def _outputs_of(system, t, y, out):
     spec = _lookup(_SYSTEMS, system, "system")
     if spec is None:
@@ -201,7 +201,7 @@ def _outputs_of(system, t, y, out):
     return impl
 
 
-@overload(jacobian_of, inline="always")
+@overload(jacobian_of, **OVERLOAD_OPTIONS)
 def _jacobian_of(system, t, y, jac):
     spec = _lookup(_SYSTEMS, system, "system")
     if spec is None:
@@ -216,7 +216,7 @@ def _jacobian_of(system, t, y, jac):
     return impl
 
 
-@overload(tangent_of, inline="always")
+@overload(tangent_of, **OVERLOAD_OPTIONS)
 def _tangent_of(system, t, y, out, jac):
     spec = _lookup(_SYSTEMS, system, "system")
     if spec is None:
@@ -249,7 +249,7 @@ def _tangent_of(system, t, y, out, jac):
     return impl
 
 
-@overload(observe_of, inline="always")
+@overload(observe_of, **OVERLOAD_OPTIONS)
 def _observe_of(ostate, system, t0, h, y0, y1, K, P):
     spec = _lookup(_OBSERVERS, ostate, "observer")
     if spec is None:
