@@ -2,7 +2,7 @@
 
 Writes ``{"outer": n, "all": m, "compile_s": s}`` to ``$RIDECHAOS_COMPILE_PROBE`` at the end: the
 outermost compilations (what a user waits for), every function compiled (specialisations, callees
-included) and the seconds spent in the outermost ones.  Used by bench_compile.py --suite.
+included) and the seconds spent in the outermost ones.  Used by bench_compile.py (its families and --suite).
 """
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ _depth = [0]
 _t0 = [0.0]
 
 
-def pytest_configure(config):
+def install() -> dict:
+    """Start counting (numba ``numba:compile`` events: fired on cache misses only); returns the live counters."""
     from numba.core import event
 
     class _Listener(event.Listener):
@@ -33,6 +34,11 @@ def pytest_configure(config):
                 _stats["compile_s"] += time.perf_counter() - _t0[0]
 
     event.register("numba:compile", _Listener())
+    return _stats
+
+
+def pytest_configure(config):
+    install()
 
 
 def pytest_unconfigure(config):

@@ -55,31 +55,21 @@ from ridechaos.analysis.orbits import find_periodic_orbit
 from ridechaos.analysis.ensemble import ensemble, controlled_ensemble
 from ridechaos.control.closedloop import simulate_controlled
 from ridechaos.control.floquet import controlled_floquet
-from numba.core import event
 t_import = time.perf_counter() - t_import
 cfg = rc.default_config()
 UPD = [{"road.frequency": f} for f in (3.0, 4.0)]
-depth = [0]; stats = {"outer": 0, "all": 0, "seconds": 0.0}; t0 = [0.0]
-class L(event.Listener):
-    def on_start(self, ev):
-        stats["all"] += 1
-        if depth[0] == 0:
-            t0[0] = time.perf_counter()
-        depth[0] += 1
-    def on_end(self, ev):
-        depth[0] -= 1
-        if depth[0] == 0:
-            stats["outer"] += 1; stats["seconds"] += time.perf_counter() - t0[0]
-event.register("numba:compile", L())
+sys.path.insert(0, BENCH)
+from _compile_probe import install
+stats = install()
 """
 
 
 def _family_code(stmt: str) -> str:
-    return _PRELUDE + f"""
+    return f"BENCH = {str(HERE)!r}\n" + _PRELUDE + f"""
 t = time.perf_counter(); {stmt}; cold = time.perf_counter() - t
 first = dict(stats)
 t = time.perf_counter(); {stmt}; warm = time.perf_counter() - t
-print(json.dumps({{"cold_s": cold, "warm_s": warm, "import_s": t_import, "compile_s": first["seconds"],
+print(json.dumps({{"cold_s": cold, "warm_s": warm, "import_s": t_import, "compile_s": first["compile_s"],
                   "outer": first["outer"], "all": first["all"]}}))
 """
 

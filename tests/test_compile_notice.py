@@ -61,3 +61,21 @@ def test_warmup_all_leaves_nothing_to_compile_for_control_and_map(tmp_path):
         r = _run(args, cache)
         assert r.returncode in (0, 1), r.stderr
         assert "compiling" not in r.stderr, (args, r.stderr)
+
+
+def test_dask_workers_read_the_same_cache(tmp_path):
+    """`map --scheduler processes` after an in-process map: the worker processes load every kernel from the
+    cache the first map filled (no file of the cache is added or rewritten)."""
+    pytest.importorskip("dask.distributed")
+    cache = tmp_path / "cache"
+    args = ["map", "--x", "road.frequency=3:4:2", "--y", "road.amplitude=0.05:0.08:2", "--periods", "16",
+            "--transient", "1", "--chunk", "1"]
+    first = _run(args + ["--store", str(tmp_path / "a.zarr"), "--json"], cache)
+    assert first.returncode == 0, first.stderr
+    before = {p: p.stat().st_mtime_ns for p in cache.rglob("*") if p.suffix in (".nbi", ".nbc")}
+    assert before
+    second = _run(args + ["--store", str(tmp_path / "b.zarr"), "--scheduler", "processes", "--json"], cache)
+    assert second.returncode == 0, second.stderr
+    after = {p: p.stat().st_mtime_ns for p in cache.rglob("*") if p.suffix in (".nbi", ".nbc")}
+    assert after == before
+    assert json.loads(second.stdout)["regime_counts"] == json.loads(first.stdout)["regime_counts"]

@@ -317,7 +317,7 @@ def _fallback_warning(why: str) -> None:
 
 def enable(dispatcher) -> None:
     """Turn the content-keyed cache on for a package ``dispatcher`` (numba's own cache on other numbas)."""
-    if supported() and isinstance(getattr(dispatcher, "_cache", None), _nc.NullCache | _nc.Cache):
+    if supported():
         dispatcher._cache = ContentFunctionCache(dispatcher.py_func)
         return
     if not supported():

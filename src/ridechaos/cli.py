@@ -107,8 +107,11 @@ class _CompileNotice:
             typer.echo(f"compiling {what} (first run only{about}; kept in {cache_root()})", err=True)
         if sys.stderr.isatty() and not _state.get("live") and self.status is None:
             from rich.console import Console
+            from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
-            self.status = Console(stderr=True).status("compiling ...", spinner="dots")
+            self.status = Progress(SpinnerColumn(), TextColumn("compiling"), TimeElapsedColumn(),
+                                   console=Console(stderr=True), transient=True)
+            self.status.add_task("compiling", total=None)
             self.status.start()
 
     def _end(self, seconds: float) -> None:
