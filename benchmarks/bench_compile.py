@@ -32,15 +32,15 @@ ROOT = HERE.parent
 FAMILIES = {
     "plain run (RK4)": "rc.simulate(cfg, periods=2)",
     "adaptive run (DOPRI5)": "rc.simulate(cfg.replace({'solver.method': 'dopri5'}), periods=2)",
-    "largest exponent (8 + 8 variational)": "lyapunov(cfg, transient_periods=1, periods=2)",
-    "exponent spectrum (8 + 64 variational)": "lyapunov(cfg, spectrum=True, transient_periods=1, periods=2)",
+    "largest exponent (8 + 8 variational)": "lyapunov(cfg, transient_periods=1, periods=10)",
+    "exponent spectrum (8 + 64 variational)": "lyapunov(cfg, spectrum=True, transient_periods=1, periods=10)",
     "periodic orbit (shooting, monodromy)": "find_periodic_orbit(cfg, from_run_periods=2)",
     **{f"delay loop: {c}": f"simulate_controlled(cfg, {c!r}, on_periods=1, periods=2)"
        for c in ("pyragas", "sliding-delayed", "fuzzy-sliding-delayed", "skyhook", "lqr", "sliding", "ogy",
                  "passive")},
     "ensemble (prange)": "ensemble(cfg, UPD, periods=2)",
     "ensemble with exponents": "ensemble(cfg, UPD, periods=2, lle_periods=2)",
-    "controlled ensemble (pyragas)": "controlled_ensemble(cfg, 'pyragas', UPD, on_periods=1, periods=2)",
+    "controlled ensemble (pyragas)": "controlled_ensemble(cfg, 'pyragas', UPD, on_periods=1, periods=4)",
     "Floquet products (pyragas loop)": "controlled_floquet(cfg.replace({'control.on_periods': 2, "
                                        "'control.periods': 2}), 'pyragas', k=2)",
 }

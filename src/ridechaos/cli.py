@@ -58,10 +58,13 @@ def _info(msg: str) -> None:
 
 
 #: Compile seconds of a command's kernels in an empty cache on the reference 2-core machine
-#: (benchmarks/bench_compile.py; docs/performance.md), for the "compiling ..." notice.
-_COMPILE_ESTIMATE_S = {"simulate": 10, "sweep": 10, "lyapunov": 15, "poincare": 10, "bifurcation": 10,
-                       "spectrum": 10, "classify": 25, "upo": 15, "continue": 20, "control": 20,
-                       "stability": 40, "robustness": 60, "map": 20, "reproduce": 240}
+#: (benchmarks/bench_compile.py, 2026-12-17; docs/performance.md), for the "compiling ..." notice.
+_COMPILE_ESTIMATE_S = {"simulate": 5, "sweep": 5, "lyapunov": 10, "poincare": 8, "bifurcation": 5,
+                       "spectrum": 5, "classify": 15, "upo": 10, "continue": 10, "control": 15,
+                       "stability": 20, "robustness": 40, "map": 10, "reproduce": 110}
+#: The same for one controller's closed loop (the run; the closed-loop exponent adds about 5 s).
+_CONTROLLER_COMPILE_S = {"pyragas": 12, "sliding-delayed": 20, "fuzzy-sliding-delayed": 20, "skyhook": 8,
+                         "lqr": 11, "sliding": 17, "ogy": 15, "passive": 8}
 
 
 def _compiling(what: str, seconds: float | None = None) -> None:
@@ -675,7 +678,7 @@ def control_cmd(
     runs = []
     for n in names:
         _info(f"running {n} at road.frequency = {cfg.road.frequency:g} Hz ...")
-        _compiling(f"the closed-loop kernels for {n}")
+        _compiling(f"the closed-loop kernels for {n}", _CONTROLLER_COMPILE_S.get(n, 15) + (5 if lle else 0))
         run = simulate_controlled(cfg, n)
         if lle:
             run.metrics["largest_lyapunov_exponent"] = closed_loop_lle(cfg, n)
