@@ -185,3 +185,14 @@ def test_cache_command_info_and_clear(tmp_path):
     assert r.returncode == 0 and "removed" in r.stdout
     assert not Path(first["folder"]).exists() and not (cache / "0123456789abcdef0123").exists()
     assert (cache / "keep-me").is_dir()
+
+
+def test_an_unwritable_cache_root_falls_back_to_numbas_cache_with_a_warning(tmp_path):
+    src = _clone(tmp_path, "src")
+    env = dict(os.environ, PYTHONPATH=str(src), RIDECHAOS_CACHE_DIR="/proc/ridechaos-cache")
+    env.pop("NUMBA_CACHE_DIR", None)
+    r = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, timeout=300, cwd=src)
+    assert r.returncode == 0, r.stderr
+    assert "not writable" in r.stderr and "numba's own cache" in r.stderr
+    # the dense output's weights sum to theta, so with every stage slope 1: y0 + h theta = y0 + 0.05
+    assert json.loads(r.stdout.strip().splitlines()[-1])["out"] == pytest.approx([1.05, 2.05], abs=1e-12)
