@@ -30,7 +30,8 @@ event.register("numba:compile", L())
 from ridechaos.integrate.rk import dense_eval
 from ridechaos.integrate.tableau import RK4
 from ridechaos import _cache
-y0 = np.array([1.0, 2.0]); K = np.ones((5, 2)); out = np.empty(2)
+import os
+y0 = np.array([1.0, 2.0]).astype(os.environ.get("PROBE_DTYPE", "float64")); K = np.ones((5, 2)); out = np.empty(2)
 dense_eval(0.5, 0.1, y0, K, RK4.P, out)
 print(json.dumps({"compiled": compiled, "out": out.tolist(), "hits": sum(dense_eval.stats.cache_hits.values()),
                   "key": _cache.cache_key(), "folder": str(_cache.cache_dir()), "file": __import__("ridechaos").__file__}))
@@ -88,6 +89,11 @@ def test_the_key_follows_numba_llvmlite_numpy_and_the_cpu(monkeypatch):
     assert set(base) >= {"compiled_sources", "numba", "llvmlite", "numpy", "python", "cpu"}
     monkeypatch.setattr(_cache, "_KEY", None)
     k0 = _cache.cache_key()
+    from numba.core import config
+
+    monkeypatch.setattr(config, "BOUNDSCHECK", 1)  # NUMBA_BOUNDSCHECK=1 generates other code
+    assert _cache.key_parts()["numba_settings"] != base["numba_settings"]
+    monkeypatch.setattr(config, "BOUNDSCHECK", None)
     for part, value in (("numba", "0.0.1"), ("llvmlite", "0.0.1"), ("numpy", "0.0.1"), ("cpu", "other|+x")):
         monkeypatch.setattr(_cache, "key_parts", lambda part=part, value=value: {**base, part: value})
         monkeypatch.setattr(_cache, "_KEY", None)
@@ -95,20 +101,44 @@ def test_the_key_follows_numba_llvmlite_numpy_and_the_cpu(monkeypatch):
     monkeypatch.setattr(_cache, "_KEY", None)
 
 
-def test_two_processes_compiling_at_once_leave_one_valid_entry(tmp_path):
+@pytest.mark.parametrize("dtypes", [("float64",) * 3, ("float64", "float32", "int64", "int32")])
+def test_processes_compiling_at_once_leave_one_valid_entry_each(tmp_path, dtypes):
+    """Processes saving the same signature at once leave one entry; saving different signatures of one
+    function at once (the index's read-modify-write, under the lock) leave every one valid."""
     cache = tmp_path / "cache"
     src = _clone(tmp_path, "src")
-    env = dict(os.environ, PYTHONPATH=str(src), RIDECHAOS_CACHE_DIR=str(cache))
-    procs = [subprocess.Popen([sys.executable, "-c", PROBE], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True, cwd=src) for _ in range(3)]
+    procs = [subprocess.Popen([sys.executable, "-c", PROBE], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              cwd=src, env=dict(os.environ, PYTHONPATH=str(src), RIDECHAOS_CACHE_DIR=str(cache),
+                                                PROBE_DTYPE=d)) for d in dtypes]
     outs = [p.communicate(timeout=300) for p in procs]
     assert all(p.returncode == 0 for p in procs), [o[1] for o in outs]
     results = [json.loads(o[0].strip().splitlines()[-1]) for o in outs]
     assert len({json.dumps(r["out"]) for r in results}) == 1
     data = list(Path(results[0]["folder"]).rglob("rk.dense_eval-*.nbc"))
-    assert len(data) == 1, data
-    again, err = _probe(src, cache)
-    assert again["compiled"] == [] and again["hits"] == 1 and "unusable" not in err
+    assert len(data) == len(set(dtypes)), data
+    for d in set(dtypes):
+        env = dict(os.environ, PYTHONPATH=str(src), RIDECHAOS_CACHE_DIR=str(cache), PROBE_DTYPE=d)
+        r = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, timeout=300, cwd=src)
+        again = json.loads(r.stdout.strip().splitlines()[-1])
+        assert again["compiled"] == [] and again["hits"] == 1 and "unusable" not in r.stderr, (d, r.stderr)
+
+
+def test_a_source_changed_after_the_key_was_made_is_not_cached(tmp_path):
+    """A process that made its key, then imports a compiled module edited on disk meanwhile, must not store
+    that module's kernels under the key (a later process with the original sources would load them)."""
+    cache = tmp_path / "cache"
+    src = _clone(tmp_path, "src")
+    rk = src / "ridechaos" / "integrate" / "rk.py"
+    original = rk.read_text()
+    edit = ("import pathlib, ridechaos.roads\n"  # the key is made here, rk.py not yet imported
+            f"p = pathlib.Path({str(rk)!r}); p.write_text(p.read_text().replace('out[m] = 0.0', 'out[m] = 0.25'))\n")
+    tainted, err = _probe(src, cache, edit + PROBE)
+    assert "changed since this process made its cache key" in err
+    assert tainted["out"] != [1.05, 2.05]  # the edited code ran
+    rk.write_text(original)
+    clean, _ = _probe(src, cache)
+    assert clean["key"] == tainted["key"]
+    assert clean["out"] == pytest.approx([1.05, 2.05], abs=1e-12) and "dense_eval" in clean["compiled"]
 
 
 @pytest.mark.parametrize("damage", ["truncate", "flip", "garbage_index"])
@@ -193,6 +223,35 @@ def test_an_unwritable_cache_root_falls_back_to_numbas_cache_with_a_warning(tmp_
     env.pop("NUMBA_CACHE_DIR", None)
     r = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, timeout=300, cwd=src)
     assert r.returncode == 0, r.stderr
-    assert "not writable" in r.stderr and "numba's own cache" in r.stderr
+    assert "cannot be created or read" in r.stderr and "numba's own cache" in r.stderr
+    # numba's own locator (the clone's __pycache__) holds numba's own format, which any numba can read
+    fallback = list((src / "ridechaos" / "integrate" / "__pycache__").glob("rk.dense_eval-*.nbc"))
+    assert fallback and not fallback[0].read_bytes().startswith(_cache._MAGIC)
     # the dense output's weights sum to theta, so with every stage slope 1: y0 + h theta = y0 + 0.05
     assert json.loads(r.stdout.strip().splitlines()[-1])["out"] == pytest.approx([1.05, 2.05], abs=1e-12)
+
+
+def test_a_users_function_uses_numbas_cache_and_survives_a_corrupt_entry(tmp_path):
+    """Functions outside the package decorated with ridechaos._jit.njit use numba's own cache (its locator,
+    its format); an unreadable index there is reported and recompiled, not a crash (numba itself raises)."""
+    mod = tmp_path / "usermod.py"
+    mod.write_text("from ridechaos._jit import njit\n\n@njit\ndef twice(x):\n    return 2.0 * x\n")
+    code = "import usermod, json; print(json.dumps(usermod.twice(1.5)))"
+    env = dict(os.environ, PYTHONPATH=str(tmp_path), RIDECHAOS_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("NUMBA_CACHE_DIR", None)
+
+    def run():
+        r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300,
+                           cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        return json.loads(r.stdout), r.stderr
+
+    assert run()[0] == 3.0
+    index = next((tmp_path / "__pycache__").glob("usermod.twice-*.nbi"))
+    assert not index.read_bytes().startswith(_cache._MAGIC)  # numba's format
+    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").rglob("usermod*"))
+    index.write_bytes(b"\x80garbage")
+    value, err = run()
+    assert value == 3.0 and "unusable, recompiling" in err
+    value, err = run()  # rewritten: valid again
+    assert value == 3.0 and err.strip() == ""

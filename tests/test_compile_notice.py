@@ -40,6 +40,8 @@ def test_warmup_leaves_nothing_to_compile(tmp_path):
     w = _run(["warmup", "simulate"], cache)
     assert w.returncode == 0, w.stderr
     assert "warmup simulate" in w.stderr and w.stdout == ""
+    q = _run(["-q", "warmup", "simulate"], tmp_path / "cache2")
+    assert q.returncode == 0 and q.stderr == "" and q.stdout == ""
     r = _run(["simulate", "--periods", "200", "--out", str(tmp_path / "x.nc"), "--json"], cache)
     assert r.returncode == 0, r.stderr
     assert "compiling" not in r.stderr

@@ -38,6 +38,7 @@ from __future__ import annotations
 import contextlib
 import time
 import hashlib
+import inspect
 import os
 import pickle
 import re
@@ -60,6 +61,7 @@ _PACKAGE = Path(__file__).resolve().parent
 _MAGIC = b"RCNBC001"
 _warned_fallback = False
 _corrupt: list[str] = []
+_save_failed: list[str] = []
 
 
 def supported(version: str | None = None) -> bool:
@@ -72,7 +74,7 @@ def cache_root() -> Path:
     """The cache root: ``$RIDECHAOS_CACHE_DIR`` if set and not empty, else the platform's user cache folder."""
     env = os.environ.get(CACHE_ENV, "").strip()
     if env:
-        return Path(env).expanduser()
+        return Path(env).expanduser().absolute()  # a relative path names one folder, whatever the working folder
     import platformdirs
 
     return Path(platformdirs.user_cache_dir("ridechaos", appauthor=False))
@@ -91,16 +93,59 @@ def _cpu() -> str:
 _KEY: str | None = None
 
 
+#: numba settings (environment variables) that change the generated code.
+_CODEGEN_SETTINGS = ("OPT", "BOUNDSCHECK", "FASTMATH", "DEBUGINFO_DEFAULT", "DISABLE_INTEL_SVML", "LOOP_VECTORIZE",
+                     "SLP_VECTORIZE", "ENABLE_AVX", "DISABLE_JIT")
+
+#: sha-256 of each compiled source as it was when the key was made (a file changed on disk after that, and
+#: imported later by this process, must not be cached under the key).
+_SNAPSHOT: dict[str, str] = {}
+
+
+def _file_digest(path) -> str:
+    with open(path, "rb") as fh:
+        return hashlib.sha256(fh.read()).hexdigest()
+
+
 def key_parts() -> dict[str, str]:
     """What the cache key is made of (shown by ``ridechaos cache info``)."""
     import llvmlite
     import numpy
+    from numba.core import config
 
-    from ._jit import compiled_sources_digest
+    from ._jit import _COMPILED, compiled_sources_digest
 
+    if not _SNAPSHOT:
+        for path in sorted(_PACKAGE.rglob("*.py")):
+            if _COMPILED.search(path.read_bytes()):
+                _SNAPSHOT[str(path.resolve())] = _file_digest(path)
+    codegen = ",".join(f"{k}={getattr(config, k, None)}" for k in _CODEGEN_SETTINGS)
     return {"compiled_sources": compiled_sources_digest(), "numba": numba.__version__,
             "llvmlite": llvmlite.__version__, "numpy": numpy.__version__,
-            "python": f"{sys.implementation.cache_tag}{getattr(sys, 'abiflags', '')}", "cpu": _cpu()}
+            "python": f"{sys.implementation.cache_tag}{getattr(sys, 'abiflags', '')}", "cpu": _cpu(),
+            "numba_settings": codegen}
+
+
+_TAINTED: list[str] = []
+_CHECKED: dict[str, bool] = {}
+
+
+def _unchanged_since_key(py_file: str) -> bool:
+    """False (once reported) when ``py_file`` differs from its content when the key was made: this process
+    then caches nothing more (its code is not the key's)."""
+    cache_key()
+    path = str(Path(py_file).resolve())
+    same = _CHECKED.get(path)
+    if same is None:
+        try:
+            same = _CHECKED[path] = _SNAPSHOT.get(path) == _file_digest(path)
+        except OSError:
+            same = False
+    if not same and not _TAINTED:
+        _TAINTED.append(path)
+        print(f"ridechaos: {path} changed since this process made its cache key; kernels compiled from now on "
+              "are not cached", file=sys.stderr, flush=True)
+    return same and not _TAINTED
 
 
 def cache_key() -> str:
@@ -183,12 +228,13 @@ if supported():
             try:
                 self.ensure_cache_path()
             except OSError:
-                _fallback_warning(f"the cache folder {self._cache_path} is not writable")
+                if os.path.isdir(self._cache_path) and os.access(self._cache_path, os.R_OK | os.X_OK):
+                    return self  # a read-only, pre-warmed cache: loaded from, not saved to
                 return None
             return self
 
     class _ContentImpl(_nc.CompileResultCacheImpl):
-        _locator_classes = [ContentLocator] + list(_nc.CompileResultCacheImpl._locator_classes)
+        _locator_classes = [ContentLocator]  # nothing else: numba's own locators get numba's own format
 
     class CheckedIndexDataCacheFile(_nc.IndexDataCacheFile):
         """numba's index + data files, with checksums, the key stored in each data file, and a save lock."""
@@ -204,7 +250,11 @@ if supported():
                 yield
                 return
             with open(self._lock_path(), "a+b") as fh:
-                fcntl.flock(fh, fcntl.LOCK_EX)
+                try:
+                    fcntl.flock(fh, fcntl.LOCK_EX)
+                except OSError:  # a file system without flock (some NFS, Lustre): the stored-key check remains
+                    yield
+                    return
                 try:
                     yield
                 finally:
@@ -277,6 +327,22 @@ if supported():
             with self._open_for_write(self._data_path(name)) as fh:
                 fh.write(_pack(data))
 
+    class GuardedFunctionCache(_nc.FunctionCache):
+        """numba's own FunctionCache (its locators, its format) whose unreadable entry is reported and recompiled
+        instead of raising (numba itself raises, e.g. on an index written by another tool)."""
+
+        def load_overload(self, sig, target_context):
+            try:
+                return super().load_overload(sig, target_context)
+            except (KeyboardInterrupt, SystemExit, MemoryError):
+                raise
+            except Exception as exc:
+                _report(f"numba cache entry of {self._py_func.__qualname__} unusable, recompiling "
+                        f"({type(exc).__name__}: {exc})")
+                with contextlib.suppress(Exception):
+                    self.flush()  # an empty index: the next save rewrites it
+                return None
+
     class ContentFunctionCache(_nc.FunctionCache):
         """numba's FunctionCache on :class:`ContentLocator` and :class:`CheckedIndexDataCacheFile`; a bad entry
         is reported and recompiled instead of raising."""
@@ -287,11 +353,13 @@ if supported():
             super().__init__(py_func)
             self._cache_file = CheckedIndexDataCacheFile(self._cache_path, self._impl.filename_base,
                                                          self._impl.locator.get_source_stamp())
+            if not _unchanged_since_key(self._impl.locator._py_file):
+                self.disable()
 
         def load_overload(self, sig, target_context):
             try:
                 return super().load_overload(sig, target_context)
-            except (KeyboardInterrupt, SystemExit):
+            except (KeyboardInterrupt, SystemExit, MemoryError):
                 raise
             except Exception as exc:  # a truncated, corrupt or foreign entry: recompile, never crash
                 why = str(exc) if isinstance(exc, CorruptEntry) else f"{type(exc).__name__}: {exc}"
@@ -301,10 +369,15 @@ if supported():
                 return None
 
         def save_overload(self, sig, data):
+            if _TAINTED:
+                return
             try:
                 super().save_overload(sig, data)
             except OSError as exc:  # a full or read-only disk costs a recompile next time, not this run
-                _report(f"could not save the compiled kernel {self._py_func.__qualname__} ({exc})")
+                if not _save_failed:
+                    _save_failed.append(str(exc))
+                    _report(f"could not save the compiled kernel {self._py_func.__qualname__} ({exc}); "
+                            "compiled kernels are not kept")
 
 
 def _fallback_warning(why: str) -> None:
@@ -318,9 +391,19 @@ def _fallback_warning(why: str) -> None:
 def enable(dispatcher) -> None:
     """Turn the content-keyed cache on for a package ``dispatcher`` (numba's own cache on other numbas)."""
     if supported():
-        dispatcher._cache = ContentFunctionCache(dispatcher.py_func)
-        return
-    if not supported():
+        try:
+            Path(inspect.getfile(dispatcher.py_func)).resolve().relative_to(_PACKAGE)
+        except (TypeError, ValueError):  # not the package's own code (a user's or a test's): numba's cache
+            dispatcher._cache = GuardedFunctionCache(dispatcher.py_func)
+            return
+        try:
+            dispatcher._cache = ContentFunctionCache(dispatcher.py_func)
+            return
+        except RuntimeError:  # numba: "no locator available" (the cache root can be neither made nor read)
+            _fallback_warning(f"the cache folder under {cache_root()} cannot be created or read")
+            dispatcher._cache = GuardedFunctionCache(dispatcher.py_func)
+            return
+    else:
         _fallback_warning(f"numba {numba.__version__} is not one the content-keyed cache is tested with "
                           f"({', '.join(SUPPORTED_NUMBA)})")
     dispatcher.enable_caching()
@@ -336,9 +419,10 @@ def _key_folders(root: Path) -> list[Path]:
 def _entries(folder: Path) -> tuple[int, int]:
     n = size = 0
     for p in folder.rglob("*"):
-        if p.is_file():
-            size += p.stat().st_size
-            n += p.suffix == ".nbc"
+        with contextlib.suppress(FileNotFoundError):  # numba's temporary files are renamed meanwhile
+            if p.is_file():
+                size += p.stat().st_size
+                n += p.suffix == ".nbc"
     return n, size
 
 

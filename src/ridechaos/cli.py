@@ -1180,7 +1180,7 @@ def warmup_cmd(
                 _state["quiet"] = True
                 try:
                     with contextlib.redirect_stdout(io.StringIO()):
-                        rc = app(args=argv, prog_name="ridechaos", standalone_mode=False)
+                        rc = app(args=["--quiet", *argv], prog_name="ridechaos", standalone_mode=False)
                 except typer.Exit as exc:
                     rc = exc.exit_code
                 finally:
