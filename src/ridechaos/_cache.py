@@ -50,7 +50,7 @@ from pathlib import Path
 import numba
 
 __all__ = ["SUPPORTED_NUMBA", "CACHE_ENV", "supported", "cache_root", "cache_key", "cache_dir", "enable",
-           "info", "clear", "corrupt_reports", "watch_compilation"]
+           "info", "clear", "watch_compilation"]
 
 #: numba release series whose private caching classes this module is tested with.
 SUPPORTED_NUMBA = ("0.68",)
@@ -60,7 +60,6 @@ CACHE_ENV = "RIDECHAOS_CACHE_DIR"
 _PACKAGE = Path(__file__).resolve().parent
 _MAGIC = b"RCNBC001"
 _warned_fallback = False
-_corrupt: list[str] = []
 _save_failed: list[str] = []
 
 
@@ -113,14 +112,15 @@ def key_parts() -> dict[str, str]:
     import numpy
     from numba.core import config
 
-    from ._jit import _COMPILED, compiled_sources_digest
+    from ._jit import _COMPILED, SOURCE_HASH
 
     if not _SNAPSHOT:
         for path in sorted(_PACKAGE.rglob("*.py")):
-            if _COMPILED.search(path.read_bytes()):
-                _SNAPSHOT[str(path.resolve())] = _file_digest(path)
+            text = path.read_bytes()
+            if _COMPILED.search(text):
+                _SNAPSHOT[str(path.resolve())] = hashlib.sha256(text).hexdigest()
     codegen = ",".join(f"{k}={getattr(config, k, None)}" for k in _CODEGEN_SETTINGS)
-    return {"compiled_sources": compiled_sources_digest(), "numba": numba.__version__,
+    return {"compiled_sources": SOURCE_HASH, "numba": numba.__version__,
             "llvmlite": llvmlite.__version__, "numpy": numpy.__version__,
             "python": f"{sys.implementation.cache_tag}{getattr(sys, 'abiflags', '')}", "cpu": _cpu(),
             "numba_settings": codegen}
@@ -164,13 +164,7 @@ def cache_dir() -> Path:
     return cache_root() / cache_key()
 
 
-def corrupt_reports() -> list[str]:
-    """The corrupt entries met by this process (each also reported on stderr)."""
-    return list(_corrupt)
-
-
 def _report(msg: str) -> None:
-    _corrupt.append(msg)
     print(f"ridechaos: {msg}", file=sys.stderr, flush=True)
 
 

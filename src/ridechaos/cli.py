@@ -84,6 +84,7 @@ class _CompileNotice:
         self.watch = None
 
     def __enter__(self):
+        _state.pop("compiling", None)  # named afresh by each command (main may run several in one process)
         if self.command in _COMPILE_ESTIMATE_S and not self.help:
             from ._cache import watch_compilation
 
