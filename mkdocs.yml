@@ -21,6 +21,7 @@ nav:
       - Parameter maps, on a cluster: howto/maps.md
       - Reproduce the paper's report: howto/reproduce.md
       - Your own vehicle and road: howto/own-model.md
+      - Extend ridechaos (systems, observers, controllers): howto/extend.md
   - Reference:
       - Command line: reference/cli.md
       - Python API: reference/api.md

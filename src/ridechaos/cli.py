@@ -17,6 +17,7 @@ from typing import List, Optional
 import typer
 
 from ._version import __version__
+from . import registry
 from .config import ConfigError, load_config
 from .outputs import OutputFailed
 
@@ -64,10 +65,8 @@ def _info(msg: str) -> None:
 _COMPILE_ESTIMATE_S = {"simulate": 5, "sweep": 5, "lyapunov": 10, "poincare": 8, "bifurcation": 5,
                        "spectrum": 5, "classify": 15, "upo": 10, "continue": 10, "control": 15,
                        "stability": 20, "robustness": 40, "map": 10, "reproduce": 110, "ride": 20}
-#: The same for one controller's closed loop (the run; the closed-loop exponent adds about 5 s).
-_CONTROLLER_COMPILE_S = {"pyragas": 12, "sliding-delayed": 20, "fuzzy-sliding-delayed": 20, "fuzzy-sliding-ni": 20,
-                         "skyhook": 8,
-                         "lqr": 11, "sliding": 17, "ogy": 15, "passive": 8}
+#: The registered controllers (their files' declarations: no compiler is loaded to list them).
+_CONTROLLERS = " | ".join(registry.controllers())
 
 
 def _compiling(what: str, seconds: float | None = None) -> None:
@@ -728,9 +727,7 @@ def _write_table(rows: list, stem: Path) -> None:
 def control_cmd(
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
-    controller: Optional[str] = typer.Option(None, "--controller", help="passive | pyragas | sliding-delayed | "
-                                             "fuzzy-sliding-delayed | fuzzy-sliding-ni | skyhook | lqr | sliding (default: "
-                                             "control.kind)."),
+    controller: Optional[str] = typer.Option(None, "--controller", help=f"{_CONTROLLERS} (default: control.kind)."),
     compare: Optional[str] = typer.Option(None, "--compare", help="Comma-separated controllers run on the same "
                                           "case; writes the metrics table (CSV, Markdown) and Figures 4-6."),
     lle: bool = typer.Option(True, "--lle/--no-lle", help="Estimate the closed loop's largest Lyapunov exponent "
@@ -746,16 +743,14 @@ def control_cmd(
               ridechaos control --compare passive,pyragas,sliding-delayed,fuzzy-sliding-delayed --no-lle --out cmp/
     """
     cfg = _control_config(config, set_)
-    from .control.closedloop import CONTROLLERS, closed_loop_lle, simulate_controlled
+    from .control.closedloop import closed_loop_lle, simulate_controlled
     from .metrics import explain_undefined
 
     names = [c.strip() for c in compare.split(",")] if compare else [controller or cfg.control.kind]
     if len(set(names)) != len(names):
         raise ConfigError(f"--compare: {compare!r} names a controller twice (its files would overwrite each other)")
     for n in names:
-        if n not in CONTROLLERS:
-            raise ConfigError(f"{'--compare' if compare else '--controller'}: {n!r} is not one of "
-                              f"{', '.join(CONTROLLERS)}")
+        registry.controller(n, "--compare" if compare else "--controller")
     ctl_bytes = SMALL_BYTES + 17 * 8 * (cfg.control.on_periods + cfg.control.periods) * cfg.solver.steps_per_period \
         / max(cfg.control.output_stride, 1)
     if compare:
@@ -778,7 +773,7 @@ def control_cmd(
     runs = []
     for n in names:
         _info(f"running {n} at road.frequency = {cfg.road.frequency:g} Hz ...")
-        _compiling(f"the closed-loop kernels for {n}", _CONTROLLER_COMPILE_S.get(n, 15) + (5 if lle else 0))
+        _compiling(f"the closed-loop kernels for {n}", registry.controller(n).compile_s + (5 if lle else 0))
         ck_run, ck_lle = checkpoints(n)
         run = simulate_controlled(cfg, n, checkpoint=ck_run)
         if lle:
@@ -916,13 +911,11 @@ def stability_cmd(
     cfg = _control_config(config, set_)
     import numpy as np
 
-    from .control.closedloop import CONTROLLERS
     from .control.floquet import controlled_floquet, pyragas_gain_map  # noqa: F401
     from .control.sliding_delayed import PAPER_EIGENVALUES, error_eigenvalues
 
     name = controller or cfg.control.kind
-    if name not in CONTROLLERS:
-        raise ConfigError(f"--controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
+    registry.controller(name)
     if tau is not None and (kv_pitch is None or kv_heave is not None):
         raise ConfigError("--tau: give it with --kv-pitch (and without --kv-heave) for the delay map")
     if tau is None and (kv_heave is None) != (kv_pitch is None):
@@ -1180,12 +1173,10 @@ def robustness_cmd(
               ridechaos robustness --controller pyragas -n 50 --set robustness.spread=0.2 --out mc.nc
     """
     cfg = _control_config(config, set_)
-    from .control.closedloop import CONTROLLERS
     from .control.robustness import robustness
 
     name = controller or cfg.control.kind
-    if name not in CONTROLLERS:
-        raise ConfigError(f"--controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
+    registry.controller(name)
     if samples is not None and samples < 0:
         raise ConfigError(f"--samples: must be >= 0, got {samples}")
     _outputs((out, "netcdf", "--out", SMALL_BYTES + 2048 * (samples if samples is not None else cfg.robustness.samples)))
@@ -1324,8 +1315,6 @@ def cache_clear_cmd(stale: bool = typer.Option(False, "--stale", help="Only the 
 def _warmup_runs() -> dict[str, list[list[str]]]:
     """Each command's kernels, compiled by running it on a tiny case (same types as a full run: only the
     sizes differ).  OUT stands for a temporary folder."""
-    from .control.closedloop import CONTROLLERS
-
     few = ["--transient", "1", "--periods", "20"]
     sweep = ["--set", "sweep.num=2", "--set", "sweep.transient_periods=1", "--set", "sweep.record_periods=2"]
     ctl = ["--set", "control.on_periods=2", "--set", "control.periods=2"]
@@ -1342,7 +1331,7 @@ def _warmup_runs() -> dict[str, list[list[str]]]:
         "classify": [["classify", *few]],
         "upo": [["upo", "--max-period", "1", "--transient", "1", "--periods", "20"]],
         "continue": [["continue", "--start", "2.0", "--stop", "2.1"]],
-        "control": [["control", "--controller", c, *ctl] for c in CONTROLLERS],
+        "control": [["control", "--controller", c, *ctl] for c in registry.controllers()],
         "stability": [["stability", "--controller", "pyragas", *ctl]],
         "robustness": [["robustness", "--controller", "pyragas", "--samples", "2", "--no-fullcar", *ctl]],
         "ride": [["ride", "--set", "road.kind=iso8608", "--set", "road.length=300", "--speeds-kmh", "20:20:1",

@@ -23,6 +23,9 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Callable, Iterable, Mapping
 
+from . import registry
+from .errors import ConfigError
+
 __all__ = [
     "SCHEMA",
     "Config",
@@ -34,11 +37,6 @@ __all__ = [
 ]
 
 
-class ConfigError(ValueError):
-    """A configuration value is missing, unknown, of the wrong type or out of range.
-
-    The message is a single line that starts with the dotted key.
-    """
 
 
 @dataclass(frozen=True)
@@ -280,10 +278,8 @@ SCHEMA: tuple[Key, ...] = (
     _K("sweep", "jump_tolerance", float, 0.05, "-",
        "up and down branches differ when |up - down| exceeds this fraction of the variable's range", _tolerance),
     # --- [control]: the active suspension's chaos controller --------------
-    _K("control", "kind", str, "fuzzy-sliding-delayed", "",
-       "passive | pyragas | sliding-delayed | fuzzy-sliding-delayed",
-       choices=("passive", "pyragas", "sliding-delayed", "fuzzy-sliding-delayed", "skyhook", "lqr", "sliding", "ogy",
-                "fuzzy-sliding-ni")),
+    _K("control", "kind", str, "fuzzy-sliding-delayed", "", " | ".join(registry.controllers()),
+       choices=tuple(registry.controllers())),
     _K("control", "on_phase", float, 0.0, "rad",
        "switch-on phase within the forcing period: t_on = (on_periods + on_phase / 2 pi) T, on the step grid",
        lambda v: None if 0 <= v < 2 * math.pi else "must lie in [0, 2 pi)"),
@@ -298,56 +294,6 @@ SCHEMA: tuple[Key, ...] = (
        "history = constant: 8 numbers x_b theta x_f x_r v_b omega v_f v_r [SI, from the static equilibrium]; "
        "empty: the state at the switch-on"),
     _K("control", "output_stride", int, 4, "-", "keep every n-th solver step of the controlled run", _at_least(1)),
-    _K("control", "pyragas_signals", str, "body", "",
-       "pyragas: body (x_b, theta, v_b, omega) or suspension (deflections and rates)",
-       choices=("body", "suspension")),
-    _K("control", "pyragas_kx_heave", float, 0.0, "N/m", "pyragas, body: heave position gain"),
-    _K("control", "pyragas_kv_heave", float, 3000.0, "N s/m", "pyragas, body: heave velocity gain"),
-    _K("control", "pyragas_kx_pitch", float, 0.0, "N m/rad", "pyragas, body: pitch angle gain"),
-    _K("control", "pyragas_kv_pitch", float, 1500.0, "N m s/rad", "pyragas, body: pitch rate gain"),
-    _K("control", "pyragas_kx", float, 0.0, "N/m", "pyragas, suspension: deflection gain per corner"),
-    _K("control", "pyragas_kv", float, 1500.0, "N s/m", "pyragas, suspension: deflection-rate gain per corner"),
-    _K("control", "pyragas_matrix", str, "", "",
-       "pyragas: full gain matrix K (2 rows of 4, ';' between rows) on the chosen signals; empty: from the gains"),
-    _K("control", "skyhook_c", float, 3000.0, "N s/m", "skyhook: damping to the sky per corner", _nonnegative),
-    _K("control", "lqr_q", str, "1e4 1e4 0 0 100 100 0 0", "",
-       "lqr: state weights diag(Q) on x_b theta x_f x_r v_b omega v_f v_r [1/unit^2]"),
-    _K("control", "lqr_r", str, "1e-6 1e-6", "", "lqr: input weights diag(R) on u_f u_r [1/N^2]"),
-    _K("control", "sliding_lambda_heave", float, 5.0, "1/s", "sliding: surface S = e' + lambda e (heave)",
-       _positive),
-    _K("control", "sliding_lambda_pitch", float, 5.0, "1/s", "sliding: the same, pitch", _positive),
-    _K("control", "sliding_phi_heave", float, 0.05, "m/s", "sliding: boundary layer sat(S / phi) (heave); 0: sign",
-       _nonnegative),
-    _K("control", "sliding_phi_pitch", float, 0.05, "rad/s", "sliding: the same, pitch", _nonnegative),
-    _K("control", "ogy_force_max", float, 5000.0, "N",
-       "ogy: largest held force per actuator; the control waits until the computed one is smaller", _positive),
-    _K("control", "alpha1_heave", float, 0.56 * 7.87, "1/s^2",
-       "sliding surface a_1 (heave); default: error roots -0.56, -7.87 (the paper's eigenvalues)", _positive),
-    _K("control", "alpha2_heave", float, 0.56 + 7.87, "1/s", "sliding surface a_2 (heave)", _positive),
-    _K("control", "alpha3_heave", float, 1.0, "-", "sliding surface a_3 (heave)", _positive),
-    _K("control", "alpha1_pitch", float, 4.6 ** 2 + 0.343 ** 2, "1/s^2",
-       "sliding surface a_1 (pitch); default: error roots -4.6 +- 0.343j (the paper's eigenvalues)", _positive),
-    _K("control", "alpha2_pitch", float, 9.2, "1/s", "sliding surface a_2 (pitch)", _positive),
-    _K("control", "alpha3_pitch", float, 1.0, "-", "sliding surface a_3 (pitch)", _positive),
-    _K("control", "switching_gain_heave", float, 2.0, "m/s^2",
-       "switching gain K (heave), the fuzzy K_max", _nonnegative),
-    _K("control", "switching_gain_pitch", float, 2.0, "rad/s^2", "switching gain K (pitch), the fuzzy K_max",
-       _nonnegative),
-    _K("control", "boundary_layer_heave", float, 0.0, "m/s", "sat(S / phi) instead of sign(S) when > 0 (heave)",
-       _nonnegative),
-    _K("control", "boundary_layer_pitch", float, 0.0, "rad/s", "the same, pitch", _nonnegative),
-    _K("control", "ni_washout", float, 1.0, "1/s",
-       "fuzzy-sliding-ni: washout rate lambda of the error integral, z' = e - lambda z", _positive),
-    _K("control", "ni_layer_heave", float, 1.0, "m/s", "fuzzy-sliding-ni: boundary layer phi of sat(S / phi) (heave)",
-       _positive),
-    _K("control", "ni_layer_pitch", float, 1.0, "rad/s", "fuzzy-sliding-ni: the same, pitch", _positive),
-    _K("control", "delayed_switching", float, 1.0, "-",
-       "sliding: share of the known delayed switching term K~ sign(S~) cancelled (0: the paper's eq. 12)",
-       _unit_interval),
-    _K("control", "model_terms", float, 0.3, "-",
-       "sliding: weight of the model terms f^(t - T, y~) - f^(t, y) in the law (1: the paper's eq. 12, "
-       "unstable on this car; docs/paper-notes.md)",
-       _unit_interval),
     _K("control", "force_limit", float, 0.0, "N", "actuator saturation |u| <= F_max, every controller; 0: none",
        _nonnegative),
     _K("control", "actuator_bandwidth", float, 0.0, "Hz",
@@ -358,29 +304,6 @@ SCHEMA: tuple[Key, ...] = (
     _K("control", "noise_velocity", float, 0.0, "m/s",
        "full-car loop: sensor noise std on the measured rates (m/s, rad/s); 0: none", _nonnegative),
     _K("control", "noise_seed", int, 0, "-", "full-car loop: seed of the sensor noise", _at_least(0)),
-    _K("control", "uncertainty", float, 0.1, "-",
-       "eq. (13): relative uncertainty of the body mass and inertia (g_M / g_m = (1 + u) / (1 - u))", _tolerance),
-    _K("control", "model_error_heave", float, 0.0, "m/s^2", "eq. (13): model-error bound F (heave)",
-       _nonnegative),
-    _K("control", "model_error_pitch", float, 0.0, "rad/s^2", "eq. (13): model-error bound F (pitch)",
-       _nonnegative),
-    _K("control", "reaching_margin", float, 0.0, "m/s^2", "eq. (13): the margin theta (eta)", _nonnegative),
-    _K("control", "fuzzy_filter_tau", float, 0.005, "s", "fuzzy: time constant of the dS/dt filter", _positive),
-    _K("control", "fuzzy_gain_min_fraction", float, 0.0, "-", "fuzzy: K_min / K_max", _nonnegative),
-    _K("control", "fuzzy_s_ref_heave", float, 1.0, "m/s", "fuzzy: |S| at which the input is 'large' (heave)",
-       _positive),
-    _K("control", "fuzzy_s_ref_pitch", float, 1.0, "rad/s", "fuzzy: the same, pitch", _positive),
-    _K("control", "fuzzy_sdot_ref_heave", float, 20.0, "m/s^2", "fuzzy: |dS/dt| at which the input is 'large'",
-       _positive),
-    _K("control", "fuzzy_sdot_ref_pitch", float, 20.0, "rad/s^2", "fuzzy: the same, pitch", _positive),
-    _K("control", "fuzzy_input_mf", str, "0 0 0.5; 0 0.5 1; 0.5 1 1", "",
-       "fuzzy: triangles 'a b c' of Z, M, L on the normalised inputs"),
-    _K("control", "fuzzy_output_mf", str, "0 0 0.25; 0 0.25 0.5; 0.25 0.5 0.75; 0.5 0.75 1; 0.75 1 1", "",
-       "fuzzy: triangles of VS, S, M, L, VL on the normalised gain"),
-    _K("control", "fuzzy_rules", str, "VS S M; S M L; M L VL", "",
-       "fuzzy: output label per (|S| row Z M L, |dS/dt| column Z M L)"),
-    _K("control", "fuzzy_universe", int, 101, "-", "fuzzy: samples of the output universe (centroid)",
-       _at_least(2)),
     _K("control", "settle_tolerance", float, 1e-3, "m",
        "metrics: the error |x_b(t) - x_b(t - T)| counts as settled below this", _positive),
     # --- [fullcar]: the 7-DOF plant (models/fullcar.py); assumed values -----
@@ -436,6 +359,39 @@ SCHEMA: tuple[Key, ...] = (
     _K("validity", "tire_load_factor", float, 3.0, "-", "largest valid tire load, in static tire loads",
        _positive),
 )
+
+_CHECKS = {"positive": _positive, "nonnegative": _nonnegative, "unit_interval": _unit_interval, "tolerance": _tolerance}
+_KINDS = {"float": float, "int": int, "str": str, "bool": bool}
+
+
+def _declared(section: str, spec: tuple) -> Key:
+    """A key a plug-in file declares (:mod:`ridechaos.registry`): (name, kind, default, unit, doc[, check[,
+    choices]])."""
+    name, kind, default, unit, doc = spec[:5]
+    check = spec[5] if len(spec) > 5 else None
+    fn = _at_least(int(check.split()[1])) if isinstance(check, str) and check.startswith("at_least ") else \
+        _CHECKS.get(check)
+    return Key(section, name, _KINDS[kind], default, unit, doc, fn, tuple(spec[6]) if len(spec) > 6 else ())
+
+
+def _with_declared(keys: tuple[Key, ...]) -> tuple[Key, ...]:
+    """The schema with every plug-in's declared keys after its section's own, in declared order; a name
+    declared twice (or colliding with a built-in key) is an error of the plug-in."""
+    out = list(keys)
+    seen = {k.dotted for k in out}
+    for decl in registry.controllers().values():
+        at = max(i for i, k in enumerate(out) if k.section == "control") + 1
+        for spec in decl.keys:
+            k = _declared("control", spec)
+            if k.dotted in seen:
+                raise ValueError(f"{decl.module}: key {k.dotted} is declared twice")
+            seen.add(k.dotted)
+            out.insert(at, k)
+            at += 1
+    return tuple(out)
+
+
+SCHEMA = _with_declared(SCHEMA)
 
 _BY_DOTTED: dict[str, Key] = {k.dotted: k for k in SCHEMA}
 SECTIONS: tuple[str, ...] = tuple(dict.fromkeys(k.section for k in SCHEMA))

@@ -224,14 +224,15 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     runs them (each member's controller designed on its own configuration).  Both stretches are one
     parallel call over the members; only the switch-on (a few vector operations per member) runs in
     Python.  A member gives the stroboscopic samples simulate_controlled gives (tests/test_ensemble.py)."""
-    from ..control.closedloop import CONTROLLERS, closed_loop
+    from ..control import plugin
+    from ..control.closedloop import closed_loop
     from ..control.common import CL_OUTPUT_NAMES, N_CL_OUTPUTS
     from ..control.history import DELAY, history_start
     from ..models.halfcar import STATE_NAMES
 
     if config.solver.method != "rk4":
         raise ConfigError("solver.method: ensembles run the fixed-step rk4 kernel")
-    if controller in CONTROLLERS and hasattr(CONTROLLERS[controller], "per_period"):
+    if controller is not None and plugin.get(controller).per_period is not None:
         raise ConfigError(f"--controller: {controller} sets its input once per period, which the batched "
                           "kernel does not do; run it with ridechaos control")
     if on_periods < 1 or periods < 4:

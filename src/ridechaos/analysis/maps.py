@@ -294,11 +294,9 @@ def check_request(quantities, controller: str | None, periods: int, chunk: int =
     if controller is None and any(q in CONTROL_ONLY for q in quantities):
         raise ConfigError(f"--quantity: {', '.join(CONTROL_ONLY)} need --controller")
     if controller is not None:
-        from ..control.closedloop import CONTROLLERS
+        from ..control import plugin
 
-        if controller not in CONTROLLERS:
-            raise ConfigError(f"--controller: {controller!r} is not one of {', '.join(CONTROLLERS)}")
-        if hasattr(CONTROLLERS[controller], "per_period"):
+        if plugin.get(controller).per_period is not None:
             raise ConfigError(f"--controller: {controller} sets its input once per period, which the batched "
                               "kernel does not do; run it with ridechaos control")
         if "lle" in quantities:

@@ -23,22 +23,11 @@ from ..integrate.observers import Recorder
 from ..integrate.plugins import rhs_of
 from ..integrate.rk import RunStatus
 from ..integrate.tableau import DOPRI5, RK4
-from . import fuzzy_sliding_delayed, fuzzy_sliding_ni, lqr, ogy, passive, pyragas, skyhook, sliding, sliding_delayed
+from . import plugin
 from .common import CL_OUTPUT_NAMES, CL_OUTPUT_UNITS, C_ACTIVE, C_FMAX, C_LAG, C_TAU, N_ACTUATOR_STATES, N_CL_OUTPUTS, W_SIZE
 from .history import M_COUNT, delay_observer, hist_eval, history_start, make_history
 
-__all__ = ["CONTROLLERS", "ControlledRun", "closed_loop", "closed_loop_lle", "simulate_controlled"]
-
-CONTROLLERS = {"passive": passive, "pyragas": pyragas, "sliding-delayed": sliding_delayed,
-               "fuzzy-sliding-delayed": fuzzy_sliding_delayed, "skyhook": skyhook, "lqr": lqr,
-               "sliding": sliding, "ogy": ogy, "fuzzy-sliding-ni": fuzzy_sliding_ni}
-CONTROLLER_STATE_NAMES = {
-    "passive": (), "pyragas": (), "skyhook": (), "lqr": (), "sliding": (), "ogy": (),
-    "sliding-delayed": ("error_integral_heave", "error_integral_pitch", "sdot_filter_heave", "sdot_filter_pitch"),
-    "fuzzy-sliding-delayed": ("error_integral_heave", "error_integral_pitch", "sdot_filter_heave",
-                              "sdot_filter_pitch"),
-    "fuzzy-sliding-ni": ("error_integral_heave", "error_integral_pitch", "sdot_filter_heave", "sdot_filter_pitch"),
-}
+__all__ = ["ControlledRun", "closed_loop", "closed_loop_lle", "simulate_controlled"]
 
 
 @njit(cache=True)
@@ -86,8 +75,7 @@ class ClosedLoop:
             self.H[4][:8] = np.where(np.isnan(self.history_constant), y[:8], self.history_constant)
             self.H[4][8:] = y[8:]
             history_start(self.H, t, y, d)
-        if hasattr(CONTROLLERS[self.controller], "switch_on"):
-            CONTROLLERS[self.controller].switch_on(self.cp, y, self.delayed(t - self.tau))
+        plugin.get(self.controller).switch_on(self.cp, y, self.delayed(t - self.tau))
         self.cp[C_ACTIVE] = 1.0
 
 
@@ -96,9 +84,7 @@ def closed_loop(config: Config, controller: str | None = None, *, plant: Config 
     from ..models.halfcar import HalfCar
 
     name = config.control.kind if controller is None else controller
-    if name not in CONTROLLERS:
-        raise ConfigError(f"--controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
-    mod = CONTROLLERS[name]
+    ctl = plugin.get(name)
     nominal = HalfCar.from_config(config)
     model = nominal if plant is None else HalfCar.from_config(plant)
     T = model.road.period
@@ -110,18 +96,18 @@ def closed_loop(config: Config, controller: str | None = None, *, plant: Config 
     tau = config.control.tau if config.control.tau > 0 else T
     if tau < h:
         raise ConfigError(f"control.tau: the delay {tau:g} s must be at least one solver step ({h:g} s)")
-    n = 8 + mod.N_STATES + (N_ACTUATOR_STATES if config.control.actuator_bandwidth > 0 else 0)
-    cp = mod.parameters(config, nominal)
+    n = 8 + ctl.n_states + (N_ACTUATOR_STATES if config.control.actuator_bandwidth > 0 else 0)
+    cp = ctl.parameters(config, nominal)
     cp[C_TAU] = tau
     cp[C_ACTIVE] = 0.0
     cp[C_FMAX] = config.control.force_limit
     fa = config.control.actuator_bandwidth
     cp[C_LAG] = 1.0 / (2.0 * math.pi * fa) if fa > 0 else 0.0
     adaptive = config.solver.method != "rk4"
-    n_aux = N_CL_OUTPUTS if getattr(mod, "KEEPS_FORCE_HISTORY", False) else 0
+    n_aux = N_CL_OUTPUTS if ctl.decl.keeps_force_history else 0
     H = make_history(n, tau, h, np.zeros(n), uniform=not adaptive, h_min=h / 20 if adaptive else None,
                      n_aux=n_aux)
-    system = (mod.SYSTEM.tag, model.p, model.road.rp, cp, H, np.zeros(W_SIZE), nominal.p)
+    system = (ctl.system.tag, model.p, model.road.rp, cp, H, np.zeros(W_SIZE), nominal.p)
     return ClosedLoop(name, system, H, cp, n, h, T, tau, model, nominal, _history_constant(config))
 
 
@@ -179,10 +165,11 @@ class ControlledRun:
         from ..io import finite_json
         from ..models.halfcar import STATE_NAMES, STATE_UNITS
 
-        own = CONTROLLER_STATE_NAMES[self.controller]
+        decl = plugin.get(self.controller).decl
+        own = decl.state_names
         lag = ("actuator_force_f", "actuator_force_r") if self.y.shape[1] > 8 + len(own) else ()
         names = STATE_NAMES + own + lag
-        units = STATE_UNITS + ("m s", "rad s", "m/s", "rad/s")[: len(own)] + ("N", "N")[: len(lag)]
+        units = STATE_UNITS + decl.state_units + ("N", "N")[: len(lag)]
         data = {nm: ("time", self.y[:, i], {"units": units[i]}) for i, nm in enumerate(names)}
         data.update({nm: ("time", self.outputs[:, i], {"units": CL_OUTPUT_UNITS[i]})
                      for i, nm in enumerate(CL_OUTPUT_NAMES)})
@@ -206,7 +193,7 @@ def simulate_controlled(config: Config, controller: str | None = None, *, plant:
     OGY's per-period decisions), atomically, at most every ``checkpoint_every_s`` seconds of wall time (<= 0:
     between every two pieces).  A rerun of the same inputs resumes from it, bit-identical to an uninterrupted
     run; a damaged one is reported and the run starts over; removed when the run ends.  Every controller of
-    :data:`CONTROLLERS` resumes (their state is all in numpy arrays, OGY's decisions are saved with it).
+    the registry (:func:`ridechaos.control.plugin.names`) resumes (their state is all in numpy arrays, OGY's decisions are saved with it).
     """
     loop = closed_loop(config, controller, plant=plant)
     c = config.control
@@ -235,7 +222,7 @@ def simulate_controlled(config: Config, controller: str | None = None, *, plant:
     history_start(loop.H, 0.0, y, loop.derivative(0.0, y))
     obs = delay_observer(loop.H, rec.state, N_CL_OUTPUTS)
     t_on = n_on * h
-    per_period = getattr(CONTROLLERS[loop.controller], "per_period", None)
+    per_period = plugin.get(loop.controller).per_period
     if per_period is not None and config.solver.method != "rk4":
         raise ConfigError(f"solver.method: {loop.controller} updates its input once per period; use rk4")
     key = "" if checkpoint is None else pieces.run_key(
@@ -261,7 +248,7 @@ def simulate_controlled(config: Config, controller: str | None = None, *, plant:
                 st2 = pieces.run_fixed(seg, RK4, t_on, h, n_ctrl, ck)
                 st = RunStatus(st2.code, n_on + st2.steps, st2.t_end, 0, st2.message)
             else:  # the input is held over each period and set from the stroboscopic state (OGY)
-                design = CONTROLLERS[loop.controller].design(config)
+                design = plugin.get(loop.controller).design(config)
                 st2 = RunStatus(0, 0, t_on, 0, "completed")
                 while counts[2] < periods:
                     k = int(counts[2])

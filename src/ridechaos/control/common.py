@@ -23,9 +23,10 @@ from __future__ import annotations
 import math
 
 from .._jit import njit
+from ..integrate.plugins import register_system
 from ..models.halfcar import P_LF, P_LR, P_MB, P_J, P_XSF, P_XSR, _forces, rhs_actuated, stop_outputs
 
-__all__ = ["CL_OUTPUT_NAMES", "CL_OUTPUT_UNITS", "C_ACTIVE", "C_TAU", "C_FMAX", "C_LAG", "C_OWN", "N_ACTUATOR_STATES",
+__all__ = ["closed_loop_system", "CL_OUTPUT_NAMES", "CL_OUTPUT_UNITS", "C_ACTIVE", "C_TAU", "C_FMAX", "C_LAG", "C_OWN", "N_ACTUATOR_STATES",
            "W_SIZE", "W_DZ", "W_FZ", "actuate", "actuate_rhs", "forces_for", "cl_outputs", "nominal_accel"]
 
 C_ACTIVE, C_TAU, C_FMAX, C_LAG, C_OWN = 0, 1, 2, 3, 4
@@ -121,3 +122,36 @@ def cl_outputs(t, y, p, rp, u, aux, tmp, out, ucmd):
     out[17] = ucmd[0]
     out[18] = ucmd[1]
     stop_outputs(y, p, out, 19)
+
+
+def closed_loop_system(name: str, law, n_states: int):
+    """Register the closed loop of a controller ``law(t, y, system, dz)`` with ``n_states`` own states.
+
+    The law writes the commanded forces (u_f, u_r) [N] into ``w[W_U:W_U+2]``, its channels (sliding surfaces,
+    gains, switching terms) into ``w[W_AUX:W_AUX+6]`` (zeroed before it is called) and its states'
+    derivatives into ``dz`` (``n_states``); it reads the system's fields and may use the rest of ``w`` as
+    scratch.  The right-hand side is then law, actuator (:func:`actuate_rhs`), car (``rhs_actuated``); the
+    outputs are law, actuator, :func:`cl_outputs`: the one loop every controller shares
+    (docs/howto/extend.md)."""
+    nz = int(n_states)
+    if not 0 <= nz <= W_FZ - W_DZ:
+        raise ValueError(f"{name}: a controller has 0 to {W_FZ - W_DZ} own states, not {nz}")
+
+    @njit(inline="always", cache=False)
+    def rhs(t, y, system, out):
+        w = system[5]
+        law(t, y, system, out[8:8 + nz])
+        actuate_rhs(y, system[3], w, out)
+        rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
+
+    @njit(inline="always", cache=False)
+    def outputs(t, y, system, out):
+        w = system[5]
+        for m in range(6):
+            w[W_AUX + m] = 0.0
+        law(t, y, system, w[W_DZ:W_DZ + nz])
+        actuate(y, system[3], w, w[W_DA:W_DA + 2])
+        cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out,
+                   w[W_UC:W_UC + 2])
+
+    return register_system(f"closed_loop_{name}", rhs, outputs=outputs, n_outputs=N_CL_OUTPUTS)

@@ -19,6 +19,7 @@ stroboscopic cloud of the body states has shrunk to at most 10x the noise level 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,13 +31,11 @@ from ..integrate.plugins import observe_of, register_observer, register_system
 from ..integrate.rk import RunStatus, integrate_fixed
 from ..integrate.tableau import RK4
 from ..models import fullcar as fc
-from . import pyragas, sliding_delayed
+from . import plugin
 from .common import C_ACTIVE, C_FMAX, C_LAG, C_TAU, N_CL_OUTPUTS, W_AUX, W_SIZE, W_U, actuate
 from .history import hist_eval, hist_push, make_history
 
-__all__ = ["FULLCAR_CONTROLLERS", "FullCarRun", "simulate_fullcar_controlled"]
-
-FULLCAR_CONTROLLERS = ("passive", "pyragas", "sliding-delayed", "fuzzy-sliding-delayed", "fuzzy-sliding-ni")
+__all__ = ["FullCarRun", "simulate_fullcar_controlled"]
 #: scratch of the full loop: two side states (16 each) and their derivatives
 F_YS, F_DS, F_SIZE = 0, 32, 64
 
@@ -72,98 +71,87 @@ def _apply(side, left, u4, ys, dact):
     u4[j] = 0.5 * w[W_U + 1]
 
 
-@njit(inline="always")
-def _rhs_pyragas(t, y, system, out):
-    p, rp, sides, w, u4 = system[1], system[2], system[3], system[4], system[5]
-    for s in range(2):
-        left = s == 0
-        side = sides[s]
-        ys = w[F_YS + 16 * s:F_YS + 16 * s + 10]
-        _side_state(y, p, left, 0, ys)
-        _measure(t, ys, system, s)
-        pyragas._law(t, ys, side[1], side[3], side[4], side[5])
-        _apply(side, left, u4, ys, out[14 + 2 * s:16 + 2 * s])
-    fc.rhs_actuated(t, y, p, rp, u4, out[:14])
+def _fullcar_rhs(law, nown: int):
+    """The full car driven by ``law`` on each side (its own states after the car's 14, then the lag states)."""
+
+    @njit(inline="always", cache=False)
+    def rhs(t, y, system, out):
+        p, rp, sides, w, u4 = system[1], system[2], system[3], system[4], system[5]
+        for s in range(2):
+            left = s == 0
+            side = sides[s]
+            ys = w[F_YS + 16 * s:F_YS + 16 * s + 10 + nown]
+            _side_state(y, p, left, nown, ys)
+            _measure(t, ys, system, s)
+            off = 14 + s * nown
+            law(t, ys, side, out[off:off + nown])
+            lag = 14 + 2 * nown + 2 * s
+            _apply(side, left, u4, ys, out[lag:lag + 2])
+        fc.rhs_actuated(t, y, p, rp, u4, out[:14])
+
+    return rhs
 
 
-@njit(inline="always")
-def _rhs_sliding(t, y, system, out):
-    p, rp, sides, w, u4 = system[1], system[2], system[3], system[4], system[5]
-    nown = sliding_delayed.N_STATES
-    for s in range(2):
-        left = s == 0
-        side = sides[s]
-        ys = w[F_YS + 16 * s:F_YS + 16 * s + 10 + nown]
-        _side_state(y, p, left, nown, ys)
-        _measure(t, ys, system, s)
-        off = 14 + s * nown
-        sliding_delayed._law(t, ys, side, out[off:off + nown])
-        lag = 14 + 2 * nown + 2 * s
-        _apply(side, left, u4, ys, out[lag:lag + 2])
-    fc.rhs_actuated(t, y, p, rp, u4, out[:14])
+def _sides_observer(law):
+    """Each side's history push after every step, with ``law``'s own switching terms when it keeps them."""
+
+    @njit(inline="always", cache=False)
+    def observe(ostate, system, t0, h, y0, y1, K, P):
+        """Push each side's projected state, its derivative and (sliding laws) its switching terms."""
+        p = system[1]
+        sides = system[3]
+        w = system[4]
+        d = K[K.shape[0] - 1]
+        nown = int(ostate[2])
+        t1 = t0 + h
+        for s in range(2):
+            left = s == 0
+            side = sides[s]
+            H = side[4]
+            ys = w[F_YS + 16 * s:F_YS + 16 * s + 10 + nown]
+            ds = w[F_DS + 16 * s:F_DS + 16 * s + 10 + nown]
+            _side_state(y1, p, left, nown, ys)
+            sg = 1.0 if left else -1.0
+            b = 0.5 * (p[fc.Q_BF] + p[fc.Q_BR])
+            sph = np.sin(y1[2])
+            cph = np.cos(y1[2])
+            ds[0] = ys[4]
+            ds[1] = y1[8]
+            ds[2] = y1[10] if left else y1[11]
+            ds[3] = y1[12] if left else y1[13]
+            ds[4] = d[7] + sg * b * (cph * d[9] - sph * y1[9] * y1[9])
+            ds[5] = d[8]
+            ds[6] = d[10] if left else d[11]
+            ds[7] = d[12] if left else d[13]
+            off = 14 + s * nown
+            for m in range(nown):
+                ds[8 + m] = d[off + m]
+            lag = 14 + 2 * nown + 2 * s
+            ds[8 + nown] = d[lag]
+            ds[9 + nown] = d[lag + 1]
+            ab = H[5]
+            if ab.shape[1] > 0:  # the law's own switching terms at the new point (read back one period later)
+                i = int(H[3][0]) % int(H[3][1])
+                dz = ostate[3]
+                law(t1, ys, side, dz)
+                ab[i, 15] = side[5][W_AUX + 4]
+                ab[i, 16] = side[5][W_AUX + 5]
+            hist_push(H, t1, ys, ds)
+        return observe_of(ostate[1], system, t0, h, y0, y1, K, P)
+
+    return observe
 
 
-@njit(inline="always")
-def _rhs_passive(t, y, system, out):
-    u4 = system[5]
-    for m in range(4):
-        u4[m] = 0.0
-    fc.rhs_actuated(t, y, system[1], system[2], u4, out[:14])
-    for m in range(14, y.shape[0]):
-        out[m] = 0.0
-
-
-PYRAGAS = register_system("fullcar_pyragas", _rhs_pyragas)
-SLIDING = register_system("fullcar_sliding_delayed", _rhs_sliding)
-PASSIVE = register_system("fullcar_closed_loop_passive", _rhs_passive)
-
-
-@njit(inline="always")
-def _sides_observe(ostate, system, t0, h, y0, y1, K, P):
-    """Push each side's projected state, its derivative and (sliding laws) its switching terms."""
-    p = system[1]
-    sides = system[3]
-    w = system[4]
-    d = K[K.shape[0] - 1]
-    nown = int(ostate[2])
-    t1 = t0 + h
-    for s in range(2):
-        left = s == 0
-        side = sides[s]
-        H = side[4]
-        ys = w[F_YS + 16 * s:F_YS + 16 * s + 10 + nown]
-        ds = w[F_DS + 16 * s:F_DS + 16 * s + 10 + nown]
-        _side_state(y1, p, left, nown, ys)
-        sg = 1.0 if left else -1.0
-        b = 0.5 * (p[fc.Q_BF] + p[fc.Q_BR])
-        sph = np.sin(y1[2])
-        cph = np.cos(y1[2])
-        ds[0] = ys[4]
-        ds[1] = y1[8]
-        ds[2] = y1[10] if left else y1[11]
-        ds[3] = y1[12] if left else y1[13]
-        ds[4] = d[7] + sg * b * (cph * d[9] - sph * y1[9] * y1[9])
-        ds[5] = d[8]
-        ds[6] = d[10] if left else d[11]
-        ds[7] = d[12] if left else d[13]
-        off = 14 + s * nown
-        for m in range(nown):
-            ds[8 + m] = d[off + m]
-        lag = 14 + 2 * nown + 2 * s
-        ds[8 + nown] = d[lag]
-        ds[9 + nown] = d[lag + 1]
-        ab = H[5]
-        if ab.shape[1] > 0:  # the law's own switching terms at the new point (read back one period later)
-            i = int(H[3][0]) % int(H[3][1])
-            dz = ostate[3]
-            sliding_delayed._law(t1, ys, side, dz)
-            ab[i, 15] = side[5][W_AUX + 4]
-            ab[i, 16] = side[5][W_AUX + 5]
-        hist_push(H, t1, ys, ds)
-    return observe_of(ostate[1], system, t0, h, y0, y1, K, P)
-
-
-SIDES = register_observer("fullcar_side_histories", _sides_observe)
+@functools.lru_cache(maxsize=None)
+def _loop(name: str):
+    """(system spec, observer spec) of the full car under controller ``name``, registered once per process."""
+    ctl = plugin.get(name)
+    if not ctl.decl.fullcar:
+        raise ConfigError(f"--controller: the full-car plant runs {', '.join(plugin.names(fullcar=True))}, "
+                          f"not {name!r}")
+    stem = ctl.module.__name__.rsplit(".", 1)[1]
+    return (register_system(f"fullcar_{stem}", _fullcar_rhs(ctl.law, ctl.n_states)),
+            register_observer(f"fullcar_side_histories_{stem}", _sides_observer(ctl.law)))
 
 
 @dataclass
@@ -192,14 +180,12 @@ def simulate_fullcar_controlled(config: Config, controller: str | None = None, *
                                 on_periods: int | None = None, periods: int | None = None) -> FullCarRun:
     """The half-car ``controller`` designed on ``config`` driving the full car of ``plant`` (default: config)."""
     from ..models.halfcar import HalfCar
-    from .closedloop import CONTROLLERS
 
     name = config.control.kind if controller is None else controller
-    if name not in FULLCAR_CONTROLLERS:
-        raise ConfigError(f"--controller: the full-car plant runs {', '.join(FULLCAR_CONTROLLERS)}, not {name!r}")
+    spec, observer = _loop(name)
+    ctl = plugin.get(name)
     if config.solver.method != "rk4":
         raise ConfigError("solver.method: the full-car loop runs the fixed-step rk4 solver")
-    mod = CONTROLLERS[name]
     nominal = HalfCar.from_config(config)
     car = fc.FullCar.from_config(plant if plant is not None else config)
     T = car.road.period
@@ -208,12 +194,12 @@ def simulate_fullcar_controlled(config: Config, controller: str | None = None, *
     spp = config.solver.steps_per_period
     h = T / spp
     tau = config.control.tau if config.control.tau > 0 else T
-    nown = mod.N_STATES
+    nown = ctl.n_states
     n_side = 8 + nown + 2
-    keeps = getattr(mod, "KEEPS_FORCE_HISTORY", False)
+    keeps = ctl.decl.keeps_force_history
     sides = []
     for _ in range(2):
-        cp = mod.parameters(config, nominal)
+        cp = ctl.parameters(config, nominal)
         cp[C_TAU] = tau
         cp[C_ACTIVE] = 0.0
         cp[C_FMAX] = config.control.force_limit
@@ -221,7 +207,7 @@ def simulate_fullcar_controlled(config: Config, controller: str | None = None, *
         cp[C_LAG] = 1.0 / (2.0 * np.pi * fa) if fa > 0 else 0.0
         H = make_history(n_side, tau, h, np.zeros(n_side), n_aux=N_CL_OUTPUTS if keeps else 0)
         sides.append((np.zeros(0), nominal.p, nominal.road.rp, cp, H, np.zeros(W_SIZE), nominal.p))
-    tag = {"passive": PASSIVE, "pyragas": PYRAGAS}.get(name, SLIDING).tag
+    tag = spec.tag
     n = 14 + 2 * nown + 4
     c = config.control
     on_periods = c.on_periods if on_periods is None else int(on_periods)
@@ -235,7 +221,7 @@ def simulate_fullcar_controlled(config: Config, controller: str | None = None, *
               np.array([1.0 / h]))
     rec = Recorder(n_states=n, strobe_t0=0.0, strobe_period=T, strobe_count=on_periods + periods + 1,
                    bound=config.solver.divergence_bound, bound_states=14)
-    obs = (SIDES.tag, rec.state, float(nown), np.zeros(4))
+    obs = (observer.tag, rec.state, float(nown), np.zeros(4))
     y = np.zeros(n)
     for side in sides:
         hist_push(side[4], 0.0, np.zeros(n_side), np.zeros(n_side))  # rest (the controller is off until t_on)
@@ -243,11 +229,11 @@ def simulate_fullcar_controlled(config: Config, controller: str | None = None, *
     t_on = on_periods * spp * h
     if st.code == 0:
         for s, side in enumerate(sides):
-            if hasattr(mod, "switch_on"):
+            if "switch_on" in ctl.decl.hooks:
                 now, yd = np.zeros(n_side), np.zeros(n_side)
                 _side_delayed(side[4], t_on - tau, yd)
                 _side_now(y, car.p, s == 0, nown, now)
-                mod.switch_on(side[3], now, yd)
+                ctl.switch_on(side[3], now, yd)
             side[3][C_ACTIVE] = 1.0
         st2 = integrate_fixed(system, obs, RK4, y, t_on, h, periods * spp)
         st = RunStatus(st2.code, st.steps + st2.steps, st2.t_end, 0, st2.message)

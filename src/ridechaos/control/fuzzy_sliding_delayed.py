@@ -8,14 +8,17 @@ z' = (S - z) / tau_f, dS/dt ~ (S - z) / tau_f, integrated with the plant.
 
 from __future__ import annotations
 
-from ..integrate.plugins import register_system
-from .common import N_CL_OUTPUTS
-from .sliding_delayed import MODE_FUZZY, N_STATES, closed_loop_outputs, closed_loop_rhs, switch_on  # noqa: F401
 from . import sliding_delayed
+from .sliding_delayed import MODE_FUZZY, law, switch_on  # noqa: F401  (the shared law and hook)
 
-KEEPS_FORCE_HISTORY = True
-SYSTEM = register_system("closed_loop_fuzzy_sliding_delayed", closed_loop_rhs, outputs=closed_loop_outputs,
-                         n_outputs=N_CL_OUTPUTS)
+CONTROLLER = {
+    "name": "fuzzy-sliding-delayed", "order": 30,
+    "doc": "the paper's controller: sliding-mode delayed feedback with a fuzzy-tuned switching gain",
+    "hooks": ["switch_on"], "keeps_force_history": True, "fullcar": True,
+    "report": ["comparison", "robustness", "stops"], "compile_s": 20,
+    "states": [["error_integral_heave", "m s"], ["error_integral_pitch", "rad s"], ["sdot_filter_heave", "m/s"],
+               ["sdot_filter_pitch", "rad/s"]],
+}
 
 
 def parameters(config, model):

@@ -19,14 +19,24 @@ large, small near the orbit), which keeps the paper's low chattering.
 
 from __future__ import annotations
 
-from ..integrate.plugins import register_system
-from .common import N_CL_OUTPUTS
-from .sliding_delayed import MODE_FUZZY, N_STATES, closed_loop_outputs, closed_loop_rhs, switch_on  # noqa: F401
 from . import sliding_delayed
+from .sliding_delayed import MODE_FUZZY, law, switch_on  # noqa: F401  (the shared law and hook)
 
-KEEPS_FORCE_HISTORY = True
-SYSTEM = register_system("closed_loop_fuzzy_sliding_ni", closed_loop_rhs, outputs=closed_loop_outputs,
-                         n_outputs=N_CL_OUTPUTS)
+CONTROLLER = {
+    "name": "fuzzy-sliding-ni", "order": 80,
+    "doc": "the paper's law made non-invasive: no offsets, a washed-out integral, a boundary layer",
+    "hooks": ["switch_on"], "keeps_force_history": True, "fullcar": True,
+    "report": ["comparison", "robustness", "stops"], "compile_s": 20,
+    "states": [["error_integral_heave", "m s"], ["error_integral_pitch", "rad s"], ["sdot_filter_heave", "m/s"],
+               ["sdot_filter_pitch", "rad/s"]],
+    "keys": [
+        ('ni_washout', 'float', 1.0, '1/s',
+         "fuzzy-sliding-ni: washout rate lambda of the error integral, z' = e - lambda z", 'positive'),
+        ('ni_layer_heave', 'float', 1.0, 'm/s', 'fuzzy-sliding-ni: boundary layer phi of sat(S / phi) (heave)',
+         'positive'),
+        ('ni_layer_pitch', 'float', 1.0, 'rad/s', 'fuzzy-sliding-ni: the same, pitch', 'positive'),
+    ],
+}
 
 
 def parameters(config, model):

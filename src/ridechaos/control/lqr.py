@@ -17,19 +17,28 @@ import numpy as np
 
 from .._jit import njit
 from ..config import ConfigError
-from ..integrate.plugins import register_system
 from ..models.halfcar import rhs_actuated
-from .common import C_ACTIVE, C_OWN, N_CL_OUTPUTS, W_AUX, W_DA, W_T1, W_U, W_UC, actuate, actuate_rhs, cl_outputs
+from .common import C_ACTIVE, C_OWN, W_U
 
 __all__ = ["linearise", "lqr_gain", "gain_matrix"]
 
-N_STATES = 0
+CONTROLLER = {
+    "name": "lqr", "order": 50, "doc": "state feedback u = -K x from the linearised car (python-control's lqr)",
+    "fullcar": True, "compile_s": 11,
+    "keys": [
+        ('lqr_q', 'str', '1e4 1e4 0 0 100 100 0 0', '',
+         'lqr: state weights diag(Q) on x_b theta x_f x_r v_b omega v_f v_r [1/unit^2]'),
+        ('lqr_r', 'str', '1e-6 1e-6', '', 'lqr: input weights diag(R) on u_f u_r [1/N^2]'),
+    ],
+}
 CP_K = C_OWN  # K (2, 8) row-major
 CP_SIZE = CP_K + 16
 
 
 @njit(inline="always")
-def _law(y, cp, w):
+def law(t, y, system, dz):
+    """u = -K y into w[W_U:W_U+2]."""
+    cp, w = system[3], system[5]
     if cp[C_ACTIVE] == 0.0:
         w[W_U] = 0.0
         w[W_U + 1] = 0.0
@@ -41,28 +50,6 @@ def _law(y, cp, w):
         b -= cp[CP_K + 8 + j] * y[j]
     w[W_U] = a
     w[W_U + 1] = b
-
-
-@njit(inline="always")
-def _rhs(t, y, system, out):
-    w = system[5]
-    _law(y, system[3], w)
-    actuate_rhs(y, system[3], w, out)
-    rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
-
-
-@njit(inline="always")
-def _outputs(t, y, system, out):
-    w = system[5]
-    _law(y, system[3], w)
-    actuate(y, system[3], w, w[W_DA:W_DA + 2])
-    for m in range(6):
-        w[W_AUX + m] = 0.0
-    cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out,
-               w[W_UC:W_UC + 2])
-
-
-SYSTEM = register_system("closed_loop_lqr", _rhs, outputs=_outputs, n_outputs=N_CL_OUTPUTS)
 
 
 @njit(cache=True)

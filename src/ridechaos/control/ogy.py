@@ -28,13 +28,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import njit
-from ..integrate.plugins import register_system
-from ..models.halfcar import rhs_actuated
-from .common import C_ACTIVE, C_OWN, N_CL_OUTPUTS, W_AUX, W_DA, W_T1, W_U, W_UC, actuate, actuate_rhs, cl_outputs
+from .common import C_ACTIVE, C_OWN, N_CL_OUTPUTS, W_U
 
 __all__ = ["ogy_gain", "unstable_left_subspace", "MapControl", "control_map", "henon", "henon_fixed_point"]
 
-N_STATES = 0
+CONTROLLER = {
+    "name": "ogy", "order": 70, "doc": "Ott-Grebogi-Yorke: forces held over each period from the stroboscopic map",
+    "hooks": ["per_period", "design"], "compile_s": 15,
+    "keys": [
+        ('ogy_force_max', 'float', 5000.0, 'N',
+         'ogy: largest held force per actuator; the control waits until the computed one is smaller', 'positive'),
+    ],
+}
 CP_P = C_OWN  # the held forces (u_f, u_r) [N] of the current period
 CP_SIZE = CP_P + 2
 
@@ -110,32 +115,12 @@ def henon_fixed_point(a: float = 1.4, b: float = 0.3) -> tuple[np.ndarray, np.nd
 
 
 @njit(inline="always")
-def _law(cp, w):
+def law(t, y, system, dz):
+    """The held forces of this period (``cp[CP_P:CP_P+2]``) into w[W_U:W_U+2] once switched on."""
+    cp, w = system[3], system[5]
     on = cp[C_ACTIVE] != 0.0
     w[W_U] = cp[CP_P] if on else 0.0
     w[W_U + 1] = cp[CP_P + 1] if on else 0.0
-
-
-@njit(inline="always")
-def _rhs(t, y, system, out):
-    w = system[5]
-    _law(system[3], w)
-    actuate_rhs(y, system[3], w, out)
-    rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
-
-
-@njit(inline="always")
-def _outputs(t, y, system, out):
-    w = system[5]
-    _law(system[3], w)
-    actuate(y, system[3], w, w[W_DA:W_DA + 2])
-    for m in range(6):
-        w[W_AUX + m] = 0.0
-    cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out,
-               w[W_UC:W_UC + 2])
-
-
-SYSTEM = register_system("closed_loop_ogy", _rhs, outputs=_outputs, n_outputs=N_CL_OUTPUTS)
 
 
 @dataclass

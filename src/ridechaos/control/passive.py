@@ -2,38 +2,26 @@
 
 from __future__ import annotations
 
-from .._jit import njit
-from ..integrate.plugins import register_system
-from ..models.halfcar import rhs_actuated
-from .common import C_OWN, N_CL_OUTPUTS, W_AUX, W_T1, W_U, W_UC, cl_outputs
+import numpy as np
 
-N_STATES = 0
+from .._jit import njit
+from .common import C_OWN, W_U
+
+CONTROLLER = {
+    "name": "passive", "order": 0, "doc": "u = 0: the uncontrolled car through the closed-loop machinery",
+    "fullcar": True, "report": ["comparison", "stops"], "compile_s": 8,
+}
 CP_SIZE = C_OWN
 
 
 @njit(inline="always")
-def _rhs(t, y, system, out):
-    rhs_actuated(t, y, system[1], system[2], 0.0, 0.0, out)
-    for m in range(8, y.shape[0]):
-        out[m] = 0.0
-
-
-@njit(inline="always")
-def _outputs(t, y, system, out):
+def law(t, y, system, dz):
+    """u = 0."""
     w = system[5]
-    for m in range(8):
-        w[W_U + m] = 0.0
-    w[W_UC] = 0.0
-    w[W_UC + 1] = 0.0
-    cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out,
-               w[W_UC:W_UC + 2])
+    w[W_U] = 0.0
+    w[W_U + 1] = 0.0
 
 
-SYSTEM = register_system("closed_loop_passive", _rhs, outputs=_outputs, n_outputs=N_CL_OUTPUTS)
-
-
-def parameters(config, model):
+def parameters(config, model) -> np.ndarray:
     """No parameters beyond the common ones."""
-    import numpy as np
-
     return np.zeros(CP_SIZE)

@@ -24,21 +24,36 @@ import numpy as np
 
 from .._jit import njit
 from ..config import ConfigError
-from ..integrate.plugins import register_system
-from ..models.halfcar import P_LF, P_LR, rhs_actuated
-from .common import (C_ACTIVE, C_OWN, C_TAU, N_CL_OUTPUTS, W_AUX, W_DA, W_T1, W_U, W_UC, W_YD, actuate, actuate_rhs,
-                     cl_outputs)
+from ..models.halfcar import P_LF, P_LR
+from .common import C_ACTIVE, C_OWN, C_TAU, W_U, W_YD
 from .history import hist_eval
 
-N_STATES = 0
+CONTROLLER = {
+    "name": "pyragas", "order": 10, "doc": "delayed feedback u = K [s(t - tau) - s(t)] (Pyragas 1992)",
+    "fullcar": True, "report": ["comparison", "robustness", "stops"], "compile_s": 12,
+    "keys": [
+        ('pyragas_signals', 'str', 'body', '',
+         'pyragas: body (x_b, theta, v_b, omega) or suspension (deflections and rates)', None,
+         ('body', 'suspension')),
+        ('pyragas_kx_heave', 'float', 0.0, 'N/m', 'pyragas, body: heave position gain'),
+        ('pyragas_kv_heave', 'float', 3000.0, 'N s/m', 'pyragas, body: heave velocity gain'),
+        ('pyragas_kx_pitch', 'float', 0.0, 'N m/rad', 'pyragas, body: pitch angle gain'),
+        ('pyragas_kv_pitch', 'float', 1500.0, 'N m s/rad', 'pyragas, body: pitch rate gain'),
+        ('pyragas_kx', 'float', 0.0, 'N/m', 'pyragas, suspension: deflection gain per corner'),
+        ('pyragas_kv', 'float', 1500.0, 'N s/m', 'pyragas, suspension: deflection-rate gain per corner'),
+        ('pyragas_matrix', 'str', '', '',
+         "pyragas: full gain matrix K (2 rows of 4, ';' between rows) on the chosen signals; empty: from the gains"),
+    ],
+}
 CP_MODE = C_OWN  # 0 body, 1 suspension
 CP_K = C_OWN + 1  # 8 entries, row-major (2, 4)
 CP_SIZE = CP_K + 8
 
 
 @njit(inline="always")
-def _law(t, y, p, cp, H, w):
+def law(t, y, system, dz):
     """u = K [s(t - tau) - s(t)] into w[W_U], w[W_U + 1] (writes only: no return value)."""
+    p, cp, H, w = system[1], system[3], system[4], system[5]
     if cp[C_ACTIVE] == 0.0:
         w[W_U] = 0.0
         w[W_U + 1] = 0.0
@@ -68,28 +83,6 @@ def _law(t, y, p, cp, H, w):
     k = CP_K
     w[W_U] = cp[k] * d0 + cp[k + 1] * d1 + cp[k + 2] * d2 + cp[k + 3] * d3
     w[W_U + 1] = cp[k + 4] * d0 + cp[k + 5] * d1 + cp[k + 6] * d2 + cp[k + 7] * d3
-
-
-@njit(inline="always")
-def _rhs(t, y, system, out):
-    w = system[5]
-    _law(t, y, system[1], system[3], system[4], w)
-    actuate_rhs(y, system[3], w, out)
-    rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
-
-
-@njit(inline="always")
-def _outputs(t, y, system, out):
-    w = system[5]
-    _law(t, y, system[1], system[3], system[4], w)
-    actuate(y, system[3], w, w[W_DA:W_DA + 2])
-    for m in range(6):
-        w[W_AUX + m] = 0.0
-    cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out,
-               w[W_UC:W_UC + 2])
-
-
-SYSTEM = register_system("closed_loop_pyragas", _rhs, outputs=_outputs, n_outputs=N_CL_OUTPUTS)
 
 
 def gain_matrix(config) -> np.ndarray:

@@ -150,13 +150,14 @@ def robustness(config: Config, controller: str | None = None, *, samples: int | 
     mass_factor = r.mass_factor if mass_factor is None else float(mass_factor)
     name = config.control.kind if controller is None else controller
     factors, plants = random_plants(config, samples, spread, seed)
-    from .fullcar_loop import FULLCAR_CONTROLLERS, simulate_fullcar_controlled
+    from . import plugin
+    from .fullcar_loop import simulate_fullcar_controlled
 
     try:
         phases = [float(x) for x in r.fullcar_phases.replace(",", " ").split()] if fullcar else []
     except ValueError:
         raise ConfigError(f"robustness.fullcar_phases: expected numbers [rad], got {r.fullcar_phases!r}") from None
-    if name not in FULLCAR_CONTROLLERS:
+    if not plugin.get(name).decl.fullcar:
         phases = []
     total = samples + 2 + len(phases)
     out = []

@@ -19,17 +19,24 @@ import math
 import numpy as np
 
 from .._jit import njit
-from ..integrate.plugins import register_system
-from ..models.halfcar import P_LF, P_LR, rhs_actuated
-from .common import C_ACTIVE, C_OWN, N_CL_OUTPUTS, W_AUX, W_DA, W_T1, W_U, W_UC, actuate, actuate_rhs, cl_outputs
+from ..models.halfcar import P_LF, P_LR
+from .common import C_ACTIVE, C_OWN, W_U
 
-N_STATES = 0
+CONTROLLER = {
+    "name": "skyhook", "order": 40, "doc": "the classical active skyhook damper (Karnopp et al. 1974)",
+    "fullcar": True, "compile_s": 8,
+    "keys": [
+        ('skyhook_c', 'float', 3000.0, 'N s/m', 'skyhook: damping to the sky per corner', 'nonnegative'),
+    ],
+}
 CP_C = C_OWN  # c_sky [N s/m]
 CP_SIZE = CP_C + 1
 
 
 @njit(inline="always")
-def _law(y, p, cp, w):
+def law(t, y, system, dz):
+    """u = -c_sky (absolute body velocity above each actuator) into w[W_U:W_U+2]."""
+    p, cp, w = system[1], system[3], system[5]
     if cp[C_ACTIVE] == 0.0:
         w[W_U] = 0.0
         w[W_U + 1] = 0.0
@@ -38,28 +45,6 @@ def _law(y, p, cp, w):
     cth = math.cos(y[1])
     w[W_U] = -c * (y[4] - p[P_LF] * cth * y[5])
     w[W_U + 1] = -c * (y[4] + p[P_LR] * cth * y[5])
-
-
-@njit(inline="always")
-def _rhs(t, y, system, out):
-    w = system[5]
-    _law(y, system[1], system[3], w)
-    actuate_rhs(y, system[3], w, out)
-    rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
-
-
-@njit(inline="always")
-def _outputs(t, y, system, out):
-    w = system[5]
-    _law(y, system[1], system[3], w)
-    actuate(y, system[3], w, w[W_DA:W_DA + 2])
-    for m in range(6):
-        w[W_AUX + m] = 0.0
-    cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out,
-               w[W_UC:W_UC + 2])
-
-
-SYSTEM = register_system("closed_loop_skyhook", _rhs, outputs=_outputs, n_outputs=N_CL_OUTPUTS)
 
 
 def parameters(config, model) -> np.ndarray:

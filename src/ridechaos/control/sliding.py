@@ -24,14 +24,21 @@ import math
 import numpy as np
 
 from .._jit import njit
-from ..integrate.plugins import register_system
-from ..models.halfcar import rhs_actuated
-from .common import (C_ACTIVE, C_OWN, N_CL_OUTPUTS, W_AUX, W_DA, W_T1, W_U, W_UC, actuate, actuate_rhs, cl_outputs, forces_for,
-                     nominal_accel)
+from .common import C_ACTIVE, C_OWN, W_AUX, W_T1, W_U, forces_for, nominal_accel
 
 __all__ = ["target_orbit"]
 
-N_STATES = 0
+CONTROLLER = {
+    "name": "sliding", "order": 60, "doc": "sliding-mode tracking of a tabulated UPO (no delay)",
+    "fullcar": False, "compile_s": 17,
+    "keys": [
+        ('sliding_lambda_heave', 'float', 5.0, '1/s', "sliding: surface S = e' + lambda e (heave)", 'positive'),
+        ('sliding_lambda_pitch', 'float', 5.0, '1/s', 'sliding: the same, pitch', 'positive'),
+        ('sliding_phi_heave', 'float', 0.05, 'm/s', 'sliding: boundary layer sat(S / phi) (heave); 0: sign',
+         'nonnegative'),
+        ('sliding_phi_pitch', 'float', 0.05, 'rad/s', 'sliding: the same, pitch', 'nonnegative'),
+    ],
+}
 CP_LAMBDA = C_OWN  # lambda (heave, pitch) [1/s]
 CP_K = CP_LAMBDA + 2  # K (heave, pitch) [m/s^2, rad/s^2]
 CP_PHI = CP_K + 2  # boundary layer phi (heave, pitch) [m/s, rad/s]
@@ -67,8 +74,10 @@ def _reference(t, cp, r):
 
 
 @njit(inline="always")
-def _law(t, y, system, w):
-    pn, rp, cp = system[6], system[2], system[3]
+def law(t, y, system, dz):
+    """Sliding-mode tracking of the tabulated orbit: forces into w[W_U:W_U+2], S, K, K sat(S / phi) into
+    w[W_AUX:W_AUX+6]."""
+    pn, rp, cp, w = system[6], system[2], system[3], system[5]
     for m in range(8):
         w[W_U + m] = 0.0
     if cp[C_ACTIVE] == 0.0:
@@ -95,26 +104,6 @@ def _law(t, y, system, w):
         w[W_AUX + 2 + c] = K
         w[W_AUX + 4 + c] = K * sw
     forces_for(acc0, acc1, y, pn, w[W_U:W_U + 2])
-
-
-@njit(inline="always")
-def _rhs(t, y, system, out):
-    w = system[5]
-    _law(t, y, system, w)
-    actuate_rhs(y, system[3], w, out)
-    rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
-
-
-@njit(inline="always")
-def _outputs(t, y, system, out):
-    w = system[5]
-    _law(t, y, system, w)
-    actuate(y, system[3], w, w[W_DA:W_DA + 2])
-    cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out,
-               w[W_UC:W_UC + 2])
-
-
-SYSTEM = register_system("closed_loop_sliding", _rhs, outputs=_outputs, n_outputs=N_CL_OUTPUTS)
 
 
 @functools.lru_cache(maxsize=8)

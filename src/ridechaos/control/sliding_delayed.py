@@ -41,15 +41,61 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import njit
-from ..integrate.plugins import register_system
-from ..models.halfcar import rhs_actuated
 from . import fuzzy
-from .common import (C_ACTIVE, C_OWN, C_TAU, N_CL_OUTPUTS, W_AUX, W_DA, W_DZ, W_FZ, W_T1, W_T2, W_U, W_UC, W_YD,
-                     actuate, actuate_rhs, cl_outputs, forces_for, nominal_accel)
+from .common import C_ACTIVE, C_OWN, C_TAU, W_AUX, W_FZ, W_T1, W_T2, W_U, W_YD, forces_for, nominal_accel
 from .history import hist_aux_eval, hist_eval
 
-#: Internal states: the error integrals e^_1 (heave, pitch) and the dS/dt filter states (heave, pitch).
-N_STATES = 4
+CONTROLLER = {
+    "name": "sliding-delayed", "order": 20,
+    "doc": "sliding-mode delayed feedback, fixed switching gain (Salarieh & Alasty 2009)",
+    "hooks": ["switch_on"], "keeps_force_history": True, "fullcar": True, "report": ["comparison", "stops"],
+    "compile_s": 20,
+    # the error integrals e^_1 (heave, pitch) and the dS/dt filter states (heave, pitch)
+    "states": [["error_integral_heave", "m s"], ["error_integral_pitch", "rad s"], ["sdot_filter_heave", "m/s"],
+               ["sdot_filter_pitch", "rad/s"]],
+    "keys": [
+        ('alpha1_heave', 'float', 4.4072000000000005, '1/s^2',
+         "sliding surface a_1 (heave); default: error roots -0.56, -7.87 (the paper's eigenvalues)", 'positive'),
+        ('alpha2_heave', 'float', 8.43, '1/s', 'sliding surface a_2 (heave)', 'positive'),
+        ('alpha3_heave', 'float', 1.0, '-', 'sliding surface a_3 (heave)', 'positive'),
+        ('alpha1_pitch', 'float', 21.277648999999997, '1/s^2',
+         "sliding surface a_1 (pitch); default: error roots -4.6 +- 0.343j (the paper's eigenvalues)", 'positive'),
+        ('alpha2_pitch', 'float', 9.2, '1/s', 'sliding surface a_2 (pitch)', 'positive'),
+        ('alpha3_pitch', 'float', 1.0, '-', 'sliding surface a_3 (pitch)', 'positive'),
+        ('switching_gain_heave', 'float', 2.0, 'm/s^2', 'switching gain K (heave), the fuzzy K_max', 'nonnegative'),
+        ('switching_gain_pitch', 'float', 2.0, 'rad/s^2', 'switching gain K (pitch), the fuzzy K_max',
+         'nonnegative'),
+        ('boundary_layer_heave', 'float', 0.0, 'm/s', 'sat(S / phi) instead of sign(S) when > 0 (heave)',
+         'nonnegative'),
+        ('boundary_layer_pitch', 'float', 0.0, 'rad/s', 'the same, pitch', 'nonnegative'),
+        ('delayed_switching', 'float', 1.0, '-',
+         "sliding: share of the known delayed switching term K~ sign(S~) cancelled (0: the paper's eq. 12)",
+         'unit_interval'),
+        ('model_terms', 'float', 0.3, '-',
+         "sliding: weight of the model terms f^(t - T, y~) - f^(t, y) in the law (1: the paper's eq. 12, unstable on this car; docs/paper-notes.md)",
+         'unit_interval'),
+        ('uncertainty', 'float', 0.1, '-',
+         'eq. (13): relative uncertainty of the body mass and inertia (g_M / g_m = (1 + u) / (1 - u))',
+         'tolerance'),
+        ('model_error_heave', 'float', 0.0, 'm/s^2', 'eq. (13): model-error bound F (heave)', 'nonnegative'),
+        ('model_error_pitch', 'float', 0.0, 'rad/s^2', 'eq. (13): model-error bound F (pitch)', 'nonnegative'),
+        ('reaching_margin', 'float', 0.0, 'm/s^2', 'eq. (13): the margin theta (eta)', 'nonnegative'),
+        ('fuzzy_filter_tau', 'float', 0.005, 's', 'fuzzy: time constant of the dS/dt filter', 'positive'),
+        ('fuzzy_gain_min_fraction', 'float', 0.0, '-', 'fuzzy: K_min / K_max', 'nonnegative'),
+        ('fuzzy_s_ref_heave', 'float', 1.0, 'm/s', "fuzzy: |S| at which the input is 'large' (heave)", 'positive'),
+        ('fuzzy_s_ref_pitch', 'float', 1.0, 'rad/s', 'fuzzy: the same, pitch', 'positive'),
+        ('fuzzy_sdot_ref_heave', 'float', 20.0, 'm/s^2', "fuzzy: |dS/dt| at which the input is 'large'",
+         'positive'),
+        ('fuzzy_sdot_ref_pitch', 'float', 20.0, 'rad/s^2', 'fuzzy: the same, pitch', 'positive'),
+        ('fuzzy_input_mf', 'str', '0 0 0.5; 0 0.5 1; 0.5 1 1', '',
+         "fuzzy: triangles 'a b c' of Z, M, L on the normalised inputs"),
+        ('fuzzy_output_mf', 'str', '0 0 0.25; 0 0.25 0.5; 0.25 0.5 0.75; 0.5 0.75 1; 0.75 1 1', '',
+         'fuzzy: triangles of VS, S, M, L, VL on the normalised gain'),
+        ('fuzzy_rules', 'str', 'VS S M; S M L; M L VL', '',
+         'fuzzy: output label per (|S| row Z M L, |dS/dt| column Z M L)'),
+        ('fuzzy_universe', 'int', 101, '-', 'fuzzy: samples of the output universe (centroid)', 'at_least 2'),
+    ],
+}
 CP_ALPHA = C_OWN  # a1h a2h a3h a1p a2p a3p
 CP_K = CP_ALPHA + 6  # K_h [m/s^2], K_p [rad/s^2] (K_max when fuzzy)
 CP_EON = CP_K + 2  # e_h(t_on), e'_h(t_on), e_p(t_on), e'_p(t_on)
@@ -68,7 +114,7 @@ MODE_SIGN, MODE_LAYER, MODE_FUZZY = 0.0, 1.0, 2.0
 
 
 @njit
-def _law(t, y, system, dz):
+def law(t, y, system, dz):
     """Forces into w[W_U:W_U+2], S and K into w[W_AUX:W_AUX+4], internal-state derivatives into dz (4)."""
     rp, cp, H, w, pn = system[2], system[3], system[4], system[5], system[6]
     for m in range(8):
@@ -127,28 +173,6 @@ def _law(t, y, system, dz):
         w[W_AUX + 2 + c] = K
         w[W_AUX + 4 + c] = K * sw / a3
     forces_for(acc0, acc1, y, pn, w[W_U:W_U + 2])
-
-
-@njit(inline="always")
-def closed_loop_rhs(t, y, system, out):
-    w = system[5]
-    _law(t, y, system, out[8:12])
-    actuate_rhs(y, system[3], w, out)
-    rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
-
-
-@njit(inline="always")
-def closed_loop_outputs(t, y, system, out):
-    w = system[5]
-    _law(t, y, system, w[W_DZ:W_DZ + 4])
-    actuate(y, system[3], w, w[W_DA:W_DA + 2])
-    cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out,
-               w[W_UC:W_UC + 2])
-
-
-KEEPS_FORCE_HISTORY = True
-SYSTEM = register_system("closed_loop_sliding_delayed", closed_loop_rhs, outputs=closed_loop_outputs,
-                         n_outputs=N_CL_OUTPUTS)
 
 
 def parameters(config, model, mode: float = MODE_SIGN, *, non_invasive: bool = False) -> np.ndarray:

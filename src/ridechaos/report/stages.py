@@ -15,6 +15,7 @@ from typing import Callable
 
 import numpy as np
 
+from .. import registry
 from ..config import Config
 from ..io import atomic_path, write_netcdf
 
@@ -23,9 +24,9 @@ CHAOTIC_FREQUENCY_HZ = 4.2
 #: Quasi-periodic candidates of the frequency scan checked by a longer classification, largest exponent first.
 QUASI_CANDIDATES = 3
 #: The controllers compared in the control stage.
-CONTROL_COMPARISON = ("passive", "pyragas", "sliding-delayed", "fuzzy-sliding-delayed", "fuzzy-sliding-ni")
+CONTROL_COMPARISON = tuple(n for n, d in registry.controllers().items() if "comparison" in d.report)
 #: The controllers of the robustness stage.
-ROBUSTNESS_CONTROLLERS = ("pyragas", "fuzzy-sliding-delayed", "fuzzy-sliding-ni")
+ROBUSTNESS_CONTROLLERS = tuple(n for n, d in registry.controllers().items() if "robustness" in d.report)
 #: The paper's speeds for f = 1.075, 1.8234, 3.6 Hz [km/h] (Sec. 3).
 PAPER_SPEEDS_KMH = ((1.075, 12.92), (1.8234, 21.92), (3.6, 43.28))
 #: The paper's actuator power by its eq. (14) [W] (Sec. 5), front and rear.
@@ -434,7 +435,7 @@ STOPS_AMPLITUDE_RANGE = (0.02, 0.16)
 #: Stop damping c_max of the (damping x amplitude) map [N s/m]: elastic stops to 4x the default.
 STOPS_DAMPING_RANGE = (0.0, 8000.0)
 #: The controllers of the study with stops: the paper's two, the non-invasive variant and Pyragas.
-STOPS_CONTROLLERS = ("passive", "pyragas", "sliding-delayed", "fuzzy-sliding-delayed", "fuzzy-sliding-ni")
+STOPS_CONTROLLERS = tuple(n for n, d in registry.controllers().items() if "stops" in d.report)
 
 
 def _with_stops(ctx: Context) -> Config:

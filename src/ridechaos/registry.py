@@ -1,0 +1,187 @@
+"""Plug-in declarations, read from their files without importing them.
+
+A controller is one file in ``ridechaos/control/`` with a module-level ``CONTROLLER = {...}`` literal (its
+name, states, configuration keys, hooks; docs/howto/extend.md); a road is one file in ``ridechaos/roads/``
+with ``ROAD = {...}``.  The declarations are Python literals, read here with :func:`ast.literal_eval`, so the
+configuration schema, the CLI's choices and help and the report's lists come from them while the compiler is
+not yet loaded (``ridechaos --help`` and ``ridechaos config`` stay fast and never import numba).  The
+compiled part of a plug-in is imported only when it runs (:func:`ridechaos.control.plugin.get`,
+:func:`ridechaos.roads.make_road`).
+"""
+
+from __future__ import annotations
+
+import ast
+import functools
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import ConfigError
+
+__all__ = ["ControllerDecl", "RoadDecl", "controllers", "controller", "roads", "road"]
+
+_ROOT = Path(__file__).resolve().parent
+
+#: Checks a declared key may name (``config.Key.check``); ``"at_least N"`` for integers.
+KEY_CHECKS = ("positive", "nonnegative", "unit_interval", "tolerance")
+#: Hooks a controller may declare (functions of its module; docs/howto/extend.md).
+CONTROLLER_HOOKS = ("switch_on", "per_period", "design")
+#: Report studies a controller may join.
+REPORT_LISTS = ("comparison", "robustness", "stops")
+
+
+@dataclass(frozen=True)
+class ControllerDecl:
+    """What a controller file declares (``CONTROLLER = {...}``).
+
+    Attributes
+    ----------
+    name : str
+        The ``--controller`` / ``control.kind`` value.
+    module : str
+        Its module, ``ridechaos.control.<file>``.
+    doc : str
+        One line for the help.
+    order : int
+        Position in lists (CLI help, warmup, report).
+    states : tuple of (str, str)
+        The controller's own states (name, SI unit), integrated after the car's 8.
+    keys : tuple of tuple
+        ``[control]`` keys ``(name, kind, default, unit, doc[, check[, choices]])``, ``kind`` one of
+        ``"float"``, ``"int"``, ``"str"``.
+    hooks : tuple of str
+        Of :data:`CONTROLLER_HOOKS`: ``switch_on(cp, y, y_delayed)`` at t_on, ``per_period(cp, design, x)``
+        between periods (the run loop then holds its input over each period), ``design(config)``.
+    keeps_force_history : bool
+        Its delay history also keeps the closed-loop outputs (a law that reads its own past switching term).
+    fullcar : bool
+        Runs on each side of the full car (its law reads only its side's loop).
+    report : tuple of str
+        Of :data:`REPORT_LISTS`: the report's studies that include it.
+    compile_s : float
+        Typical first-compile time [s] of its loop on a 2-core machine (the CLI's compile notice).
+    """
+
+    name: str
+    module: str
+    doc: str
+    order: int
+    states: tuple[tuple[str, str], ...]
+    keys: tuple[tuple, ...]
+    hooks: tuple[str, ...]
+    keeps_force_history: bool
+    fullcar: bool
+    report: tuple[str, ...]
+    compile_s: float
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(s[0] for s in self.states)
+
+    @property
+    def state_units(self) -> tuple[str, ...]:
+        return tuple(s[1] for s in self.states)
+
+
+@dataclass(frozen=True)
+class RoadDecl:
+    """What a road file declares (``ROAD = {...}``): its ``road.kind`` name, module, help line, order and
+    ``[road]`` keys (the same form as a controller's)."""
+
+    name: str
+    module: str
+    doc: str
+    order: int
+    keys: tuple[tuple, ...]
+
+
+def _literal(path: Path, var: str):
+    """The literal assigned to ``var`` at module level in ``path``, or None."""
+    text = path.read_text(encoding="utf-8")
+    if f"\n{var} = " not in text:
+        return None
+    for node in ast.parse(text, filename=str(path)).body:
+        if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == var for t in node.targets):
+            try:
+                return ast.literal_eval(node.value)
+            except ValueError as e:
+                raise ValueError(f"{path.name}: {var} must be a Python literal ({e})") from None
+    return None
+
+
+def _check_keys(where: str, keys) -> tuple[tuple, ...]:
+    out = []
+    for k in keys:
+        if not isinstance(k, tuple) or not 5 <= len(k) <= 7:
+            raise ValueError(f"{where}: a key is (name, kind, default, unit, doc[, check[, choices]]), got {k!r}")
+        if k[1] not in ("float", "int", "str", "bool"):
+            raise ValueError(f"{where}: key {k[0]!r}: kind {k[1]!r} is not float, int, str or bool")
+        check = k[5] if len(k) > 5 else None
+        if check is not None and check not in KEY_CHECKS and not str(check).startswith("at_least "):
+            raise ValueError(f"{where}: key {k[0]!r}: check {check!r} is not one of {KEY_CHECKS} or 'at_least N'")
+        out.append(tuple(k))
+    return tuple(out)
+
+
+@functools.lru_cache(maxsize=1)
+def controllers() -> dict[str, ControllerDecl]:
+    """Every declared controller by name, in declared order."""
+    found = []
+    for path in sorted((_ROOT / "control").glob("*.py")):
+        d = _literal(path, "CONTROLLER")
+        if d is None:
+            continue
+        where = f"control/{path.name}"
+        unknown = set(d) - {"name", "doc", "order", "states", "keys", "hooks", "keeps_force_history", "fullcar",
+                            "report", "compile_s"}
+        if unknown:
+            raise ValueError(f"{where}: CONTROLLER has unknown fields {sorted(unknown)}")
+        hooks = tuple(d.get("hooks", ()))
+        if set(hooks) - set(CONTROLLER_HOOKS):
+            raise ValueError(f"{where}: hooks must be of {CONTROLLER_HOOKS}, got {hooks}")
+        report = tuple(d.get("report", ()))
+        if set(report) - set(REPORT_LISTS):
+            raise ValueError(f"{where}: report must be of {REPORT_LISTS}, got {report}")
+        found.append(ControllerDecl(
+            name=d["name"], module=f"ridechaos.control.{path.stem}", doc=d.get("doc", ""), order=int(d["order"]),
+            states=tuple(tuple(s) for s in d.get("states", ())), keys=_check_keys(where, d.get("keys", ())),
+            hooks=hooks, keeps_force_history=bool(d.get("keeps_force_history", False)),
+            fullcar=bool(d.get("fullcar", False)), report=report, compile_s=float(d.get("compile_s", 10.0))))
+    found.sort(key=lambda c: (c.order, c.name))
+    names = [c.name for c in found]
+    if len(set(names)) != len(names):
+        raise ValueError(f"controllers: a name is declared twice: {names}")
+    return {c.name: c for c in found}
+
+
+def controller(name: str, where: str = "--controller") -> ControllerDecl:
+    """The declaration of ``name``; an unknown name is a :class:`ConfigError` naming the known ones."""
+    try:
+        return controllers()[name]
+    except KeyError:
+        raise ConfigError(f"{where}: {name!r} is not one of {', '.join(controllers())}") from None
+
+
+@functools.lru_cache(maxsize=1)
+def roads() -> dict[str, RoadDecl]:
+    """Every declared road kind by name, in declared order."""
+    found = []
+    folder = _ROOT / "roads"
+    for path in sorted(folder.glob("*.py")) if folder.is_dir() else ():
+        d = _literal(path, "ROAD")
+        if d is None:
+            continue
+        where = f"roads/{path.name}"
+        for name in (d["name"],) if isinstance(d["name"], str) else tuple(d["name"]):
+            found.append(RoadDecl(name=name, module=f"ridechaos.roads.{path.stem}", doc=d.get("doc", ""),
+                                  order=int(d["order"]), keys=_check_keys(where, d.get("keys", ()))))
+    found.sort(key=lambda r: (r.order, r.name))
+    return {r.name: r for r in found}
+
+
+def road(name: str, where: str = "road.kind") -> RoadDecl:
+    """The declaration of road kind ``name``; unknown: :class:`ConfigError`."""
+    try:
+        return roads()[name]
+    except KeyError:
+        raise ConfigError(f"{where}: {name!r} is not one of {', '.join(roads())}") from None
