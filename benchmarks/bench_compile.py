@@ -52,7 +52,8 @@ import ridechaos as rc
 from ridechaos._jit import njit  # noqa: F401  (the compiled core's helpers)
 from ridechaos.analysis.lyapunov import lyapunov
 from ridechaos.analysis.orbits import find_periodic_orbit
-from ridechaos.analysis.ensemble import ensemble, controlled_ensemble
+from ridechaos.analysis.ensemble import ensemble
+from ridechaos.control.ensemble import controlled_ensemble
 from ridechaos.control.closedloop import simulate_controlled
 from ridechaos.control.floquet import controlled_floquet
 t_import = time.perf_counter() - t_import

@@ -28,7 +28,7 @@ def main() -> int:
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     import ridechaos as rc
-    from ridechaos.analysis.maps import parameter_map, parse_axis
+    from ridechaos.studies.maps import parameter_map, parse_axis
 
     warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
     cfg = rc.default_config().replace({"solver.steps_per_period": args.spp})

@@ -14,7 +14,7 @@ import numpy as np
 
 import ridechaos as rc
 from ridechaos.analysis.classify import LABELS
-from ridechaos.analysis.maps import parameter_map, parse_axis
+from ridechaos.studies.maps import parameter_map, parse_axis
 from ridechaos.plots import plot_map
 
 warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")

@@ -13,6 +13,11 @@ from ridechaos.control.closedloop import simulate_controlled
 from ridechaos.control.sliding_delayed import fuzzy_system
 from ridechaos.metrics import chattering_index, iso2631_wk, settling_time, wk_weighted_rms
 
+
+def infer_py(x1: float, x2: float, F: np.ndarray) -> float:
+    """:func:`ridechaos.control.fuzzy.infer` from Python."""
+    return float(fuzzy.infer(float(x1), float(x2), np.ascontiguousarray(F, dtype=np.float64), 0, np.empty(10)))
+
 CHAOTIC = {"road.frequency": 4.2}  # the default chaotic case (issue 3: lambda_1 ~ +0.15 1/s)
 
 
@@ -42,14 +47,14 @@ def test_fuzzy_inference_matches_scikit_fuzzy():
         for x2 in np.linspace(0, 1, 11):
             sim.input["s"], sim.input["sd"] = x1, x2
             sim.compute()
-            assert fuzzy.infer_py(x1, x2, F) == pytest.approx(sim.output["k"], abs=1e-9)
+            assert infer_py(x1, x2, F) == pytest.approx(sim.output["k"], abs=1e-9)
 
 
 def test_fuzzy_gain_is_small_near_the_surface_and_large_far():
     F = fuzzy_system(rc.default_config())
-    assert fuzzy.infer_py(0, 0, F) == pytest.approx(0.25 / 3, abs=1e-12)  # centroid of the VS triangle
-    assert fuzzy.infer_py(1, 1, F) == pytest.approx(1 - 0.25 / 3, abs=1e-12)
-    assert fuzzy.infer_py(0, 0, F) < fuzzy.infer_py(0.5, 0.5, F) < fuzzy.infer_py(1, 1, F)
+    assert infer_py(0, 0, F) == pytest.approx(0.25 / 3, abs=1e-12)  # centroid of the VS triangle
+    assert infer_py(1, 1, F) == pytest.approx(1 - 0.25 / 3, abs=1e-12)
+    assert infer_py(0, 0, F) < infer_py(0.5, 0.5, F) < infer_py(1, 1, F)
 
 
 def test_bad_fuzzy_tables_are_one_line_errors():

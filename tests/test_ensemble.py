@@ -75,7 +75,7 @@ def test_ensemble_largest_exponent_equals_the_serial_two_trajectory_method():
 def test_controlled_ensemble_members_equal_simulate_controlled(controller):
     """Each member of a batched closed-loop ensemble has exactly the stroboscopic samples of
     simulate_controlled for its configuration (the same kernel and history), and the same convergence verdict."""
-    from ridechaos.analysis.ensemble import controlled_ensemble
+    from ridechaos.control.ensemble import controlled_ensemble
     from ridechaos.control.closedloop import simulate_controlled
 
     cfg = rc.default_config()
@@ -90,7 +90,7 @@ def test_controlled_ensemble_members_equal_simulate_controlled(controller):
 
 
 def test_controlled_ensemble_bad_input():
-    from ridechaos.analysis.ensemble import controlled_ensemble
+    from ridechaos.control.ensemble import controlled_ensemble
 
     cfg = rc.default_config()
     with pytest.raises(ConfigError, match="--controller"):

@@ -101,7 +101,10 @@ def run_all(folder: Path) -> dict[str, dict[str, str]]:
     return {name: digest_file(folder / out) for name, _, out in COMMANDS}
 
 
+@pytest.mark.slow
 def test_outputs_are_bit_identical_to_the_recorded_ones(tmp_path):
+    """(slow: about 6 min cold, it compiles every controller's loop and three full-car loops; CI runs it first
+    among the slow cases.)"""
     reference = json.loads(REFERENCE_FILE.read_text())
     got = run_all(tmp_path)
     assert set(got) == set(reference)

@@ -7,9 +7,18 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import ridechaos as rc
-from ridechaos.models.halfcar import HalfCar, check_static, static_equilibrium
+from ridechaos.models.halfcar import PASSIVE, HalfCar, _eval, static_equilibrium
+from ridechaos.roads import make_road
 
 from .conftest import fd_jacobian
+
+
+def check_static(model: HalfCar) -> float:
+    """Largest |acceleration| of the zero state on a flat road (should be round-off)."""
+    flat = model.config.replace({"road.kind": "sine", "road.amplitude": 0.0})
+    out = np.empty(8)
+    _eval((PASSIVE.tag, model.p, make_road(flat).rp), 0.0, np.zeros(8), out)
+    return float(np.max(np.abs(out)))
 
 # The paper's Table 2 ("this research"), quoted to 4 decimals.
 PAPER_TABLE2 = (1.0750, 1.8234, 9.4976, 9.8139)

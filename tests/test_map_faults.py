@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import ridechaos as rc
-from ridechaos.analysis.maps import parameter_map, parse_axis
+from ridechaos.studies.maps import parameter_map, parse_axis
 from ridechaos.cli import main
 
 pytestmark = pytest.mark.filterwarnings("ignore:Consolidated metadata")
@@ -203,7 +203,7 @@ def test_a_store_of_an_older_ridechaos_resumes_and_gains_its_digests(tmp_path, r
 
 def test_the_digest_of_a_chunk_does_not_depend_on_the_sign_of_its_nans():
     """zarr reads every NaN of an all-NaN chunk back as its fill value's bit pattern; x86's inf - inf is -nan."""
-    from ridechaos.analysis.maps import _chunk_digest
+    from ridechaos.studies.maps import _chunk_digest
 
     neg = np.array([np.copysign(np.nan, -1.0)])
     assert np.signbit(neg[0])

@@ -10,7 +10,7 @@ import pytest
 import ridechaos as rc
 from ridechaos.analysis.classify import LABELS
 from ridechaos.analysis.ensemble import ensemble
-from ridechaos.analysis.maps import parameter_map, parse_axis
+from ridechaos.studies.maps import parameter_map, parse_axis
 from ridechaos.cli import main
 
 pytestmark = pytest.mark.filterwarnings("ignore:Consolidated metadata")
@@ -77,7 +77,7 @@ def test_cli_map_bad_input(tmp_path, capsys):
 def test_controlled_map_is_the_controlled_ensemble(tmp_path):
     """A --controller map holds the controlled ensemble's verdicts and forces point for point; Pyragas removes
     the chaos of the default case (4.2 Hz, 0.08 m) with a small force."""
-    from ridechaos.analysis.ensemble import controlled_ensemble
+    from ridechaos.control.ensemble import controlled_ensemble
 
     cfg = rc.default_config()
     ax, ay = parse_axis("road.frequency=4.0,4.2", "--x"), parse_axis("road.amplitude=0.06,0.08", "--y")

@@ -1,14 +1,67 @@
 """OGY control: the Henon map's saddle (a textbook case) and the car's stroboscopic map."""
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 from scipy import stats
 
 import ridechaos as rc
-from ridechaos.control.ogy import control_map, henon, henon_fixed_point, ogy_gain, unstable_left_subspace
+from ridechaos.control.ogy import ogy_gain, unstable_left_subspace
 
+
+# --- OGY on a map (the theory's test bed; the car's OGY is control/ogy.py) ---------------------------
+
+
+@dataclass
+class MapControl:
+    """An OGY-controlled orbit of a map: states, applied parameters, waiting time (None: never captured)."""
+
+    x: np.ndarray
+    p: np.ndarray
+    waiting_time: int | None
+    captured: bool
+
+
+def control_map(f, x_star, K, p_max, x0, n: int, *, radius: float = math.inf, capture_tol: float = 1e-9,
+                hold: int = 20) -> MapControl:
+    """Iterate x_(k+1) = f(x_k, p_k) with p_k = -K (x_k - x*) when max|p_k| <= p_max and max|x_k - x*| <=
+    radius (the activation region), else 0, for at most n iterations.  Captured: ``hold`` consecutive controlled iterates within ``capture_tol`` of x* (the run
+    stops there); the waiting time is the iterate at which that final controlled stretch began."""
+    x = np.array(x0, dtype=float)
+    xs = [x.copy()]
+    ps = []
+    start = None
+    near = 0
+    for k in range(n):
+        p = -K @ (x - x_star)
+        if np.max(np.abs(p)) <= p_max and np.max(np.abs(x - x_star)) <= radius:
+            if start is None:
+                start = k
+        else:
+            p = np.zeros(K.shape[0])
+            start = None
+        ps.append(p)
+        x = f(x, p)
+        xs.append(x.copy())
+        if not np.all(np.isfinite(x)):
+            break
+        near = near + 1 if (start is not None and np.max(np.abs(x - x_star)) < capture_tol) else 0
+        if near >= hold:
+            return MapControl(np.array(xs), np.array(ps), start, True)
+    return MapControl(np.array(xs), np.array(ps).reshape(-1, K.shape[0]), None, False)
+
+
+def henon(x, p, a: float = 1.4, b: float = 0.3):
+    """The Henon map (Henon, Commun. Math. Phys. 50 (1976) 69) with the parameter a + p[0]."""
+    return np.array([a + p[0] - x[0] ** 2 + b * x[1], x[0]])
+
+
+def henon_fixed_point(a: float = 1.4, b: float = 0.3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x*, A = df/dx, B = df/da) at the saddle fixed point x = y = (-(1 - b) + sqrt((1 - b)^2 + 4 a)) / 2."""
+    xs = (-(1 - b) + math.sqrt((1 - b) ** 2 + 4 * a)) / 2
+    return np.array([xs, xs]), np.array([[-2 * xs, b], [1.0, 0.0]]), np.array([[1.0], [0.0]])
 
 def test_ogy_gain_places_the_unstable_multiplier_at_zero():
     """Henon a = 1.4, b = 0.3: x* = (-(0.7) + sqrt(0.49 + 5.6)) / 2 = 0.88390, multipliers -1.92374, 0.15595;

@@ -34,7 +34,7 @@ def _chattr(flag: str, path: Path) -> bool:
 @pytest.fixture
 def no_compute(monkeypatch):
     """Any computation reached makes the test fail: the refusal must come first."""
-    import ridechaos.analysis.maps as maps
+    import ridechaos.studies.maps as maps
     import ridechaos.analysis.sweep as sweep
     import ridechaos.control.closedloop as closedloop
     import ridechaos.report as report

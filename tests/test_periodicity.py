@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from ridechaos.analysis.periodicity import PeriodResult, count_distinct_points, detect_period
+from ridechaos.analysis.periodicity import PeriodResult, detect_period
 
 RNG = np.random.default_rng(42)
 M = 200
@@ -33,7 +33,6 @@ def test_period_2():
     assert res.residuals.shape == (8,)
     assert res.residuals[0] > 1e5  # n = 1 mismatches by the full range
     assert res.residuals[3] <= 1.0  # period 2 is also period 4; the smallest is reported
-    assert count_distinct_points(s) == 2
 
 
 def test_period_3():
@@ -41,13 +40,11 @@ def test_period_3():
     res = detect_period(s)
     assert res.success and res.period == 3
     assert np.all(res.residuals[[0, 1, 3, 4, 6, 7]] > 1.0) and res.residuals[5] <= 1.0
-    assert count_distinct_points(s) == 3
 
 
 def test_constant_is_period_1():
     res = detect_period(np.full((50, 4), 0.123))
     assert res.success and res.period == 1 and res.residual == 0.0
-    assert count_distinct_points(np.full((50, 4), 0.123)) == 1
 
 
 def test_quasi_periodic_rotation_is_not_periodic():
@@ -60,8 +57,6 @@ def test_quasi_periodic_rotation_is_not_periodic():
     assert res.residual > 1e5
     assert res.residual == pytest.approx(float(np.min(res.residuals)), rel=1e-15)
     assert "not periodic" in res.message
-    # closest return within 200 steps is at 144 steps (Fibonacci): ||144 alpha|| ~ 2.8e-3 >> 1e-6: all distinct
-    assert count_distinct_points(s) == M
 
 
 def test_period_above_max_period_is_zero():
@@ -109,11 +104,6 @@ def test_absolute_tolerance_only():
 def test_bad_input_raises(samples, kwargs, name):
     with pytest.raises(ValueError, match=name):
         detect_period(samples, **kwargs)
-
-
-def test_count_distinct_points_bad_input_raises():
-    with pytest.raises(ValueError, match="rtol"):
-        count_distinct_points(np.ones((5, 2)), rtol=-1.0)
 
 
 def test_to_dataset():

@@ -131,13 +131,14 @@ def test_report_stage_key_follows_the_source_code(tmp_path, monkeypatch):
 
     import ridechaos
     from ridechaos import default_config, io, report
+    from ridechaos._digest import code_digest
 
     root = tmp_path / "ridechaos"
     shutil.copytree(Path(ridechaos.__file__).parent, root, ignore=shutil.ignore_patterns("__pycache__"))
-    assert io.code_digest(root) == io.CODE_DIGEST  # the same sources: the same digest
+    assert code_digest(root) == io.CODE_DIGEST  # the same sources: the same digest
     with open(root / "plots.py", "a") as f:  # pure Python, outside every kernel
         f.write("\n# edited\n")
-    edited = io.code_digest(root)
+    edited = code_digest(root)
     assert edited != io.CODE_DIGEST
     cfg = default_config()
     before = report.stage_key(cfg, "quick", "modes")

@@ -127,7 +127,7 @@ def test_a_w_and_dlc_on_an_iso8608_road_agree_with_the_frequency_domain():
 def test_map_ride_quantities_equal_the_single_runs(tmp_path):
     """A 2 x 2 map of a_w and dlc_r over (kf2, cf2) on an ISO 8608 road: each point equals the ride figures of
     the single run of the same configuration (one function behind both), and the figure has the carpet."""
-    from ridechaos.analysis.maps import parameter_map, parse_axis
+    from ridechaos.studies.maps import parameter_map, parse_axis
     from ridechaos.plots import plot_map
 
     cfg = rc.default_config().replace({"road.kind": "iso8608", "road.iso_class": "C", "road.speed": 15.0,
@@ -148,7 +148,7 @@ def test_controlled_map_ride_is_the_second_half_of_the_controlled_run(tmp_path):
     """--controller with ride quantities: each point's a_w and rear DLC are those of the closed loop's body
     heave and rear tire over the second half of the controlled stretch (computed here from
     simulate_controlled's own outputs)."""
-    from ridechaos.analysis.maps import parameter_map, parse_axis
+    from ridechaos.studies.maps import parameter_map, parse_axis
     from ridechaos.control.closedloop import simulate_controlled
     from ridechaos.metrics import ride_metrics
     from ridechaos.models.halfcar import static_equilibrium

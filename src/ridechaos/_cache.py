@@ -112,7 +112,9 @@ def key_parts() -> dict[str, str]:
     import numpy
     from numba.core import config
 
-    from ._jit import _COMPILED, SOURCE_HASH
+    from ._digest import COMPILED as _COMPILED, compiled_sources_digest
+
+    SOURCE_HASH = compiled_sources_digest()
 
     if not _SNAPSHOT:
         for path in sorted(_PACKAGE.rglob("*.py")):

@@ -19,31 +19,19 @@ generated loop is the same (bit-identical results), and compiling it is several 
 
 from __future__ import annotations
 
-import re
 import warnings
-from pathlib import Path
 
 import numba
 from numba.core.errors import NumbaIRAssumptionWarning
 
 from . import _cache
-from .io import code_digest
+from ._digest import compiled_sources_digest
 
 # numba's IR-inliner emits this internal "pedantic check" warning for inlined user plug-in code;
 # it is not actionable for users (the kernels are checked against a C loop bit for bit).
 warnings.filterwarnings("ignore", category=NumbaIRAssumptionWarning)
 
 __all__ = ["SOURCE_HASH", "OVERLOAD_OPTIONS", "njit", "compiled_sources_digest"]
-
-
-#: A source file that imports the compiler or these helpers, or registers a plug-in, may hold compiled code.
-_COMPILED = re.compile(rb"^\s*(import numba|from numba|from \.+_jit import|@njit)|register_(system|observer)\(", re.M)
-
-
-def compiled_sources_digest() -> str:
-    """:func:`ridechaos.io.code_digest` of the files that may hold compiled code (pure Python cannot be
-    compiled into a kernel), salted with the numba version."""
-    return code_digest(Path(__file__).resolve().parent, select=_COMPILED.search, salt=numba.__version__)
 
 
 SOURCE_HASH = compiled_sources_digest()

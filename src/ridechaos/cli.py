@@ -838,7 +838,7 @@ def _grid(text: str, what: str):
         raise ConfigError(f"{what}: expected START:STOP:COUNT, got {text!r}") from None
     if not (n >= 1 and np.isfinite(a) and np.isfinite(b)) or n > 10**6:
         raise ConfigError(f"{what}: expected a finite range and 1 <= COUNT <= 1e6, got {text!r}")
-    from .analysis.maps import check_range_text
+    from .studies.maps import check_range_text
 
     vals = np.linspace(a, b, n)
     check_range_text(text, vals, what)
@@ -1054,7 +1054,7 @@ def map_cmd(
     import numpy as np
 
     from .analysis.classify import LABELS
-    from .analysis.maps import parameter_map, parse_axis
+    from .studies.maps import parameter_map, parse_axis
 
     cfg = _load(config, set_)
     ax, ay = parse_axis(x, "--x"), parse_axis(y, "--y")
@@ -1065,7 +1065,7 @@ def map_cmd(
         raise ConfigError(f"--quantity: {quantity!r} names a quantity twice")
     if periods < 16 or transient < 0:
         raise ConfigError("--periods/--transient: need periods >= 16 and transient >= 0")
-    from .analysis.maps import check_request, map_store_bytes
+    from .studies.maps import check_request, map_store_bytes
 
     check_request(qs, controller, periods, chunk, scheduler, x=ax, y=ay, transient=transient)  # before any work
     _outputs((store, "store", "--store", map_store_bytes(ax, ay, qs)), (plot, "figure", "--plot", FIGURE_BYTES))

@@ -14,6 +14,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
+from ._digest import code_digest
 from ._version import __version__
 
 __all__ = ["PROVENANCE_KEYS", "atomic_path", "available_memory", "check_memory", "finite_json", "provenance",
@@ -58,23 +59,6 @@ def check_memory(nbytes: float, what: str, how: str, *, fraction: float = 0.8) -
     if nbytes > fraction * avail:
         raise ConfigError(f"{what} would need {nbytes / 2**30:.3g} GiB, more than the {avail / 2**30:.3g} GiB "
                           f"available; {how}")
-
-def code_digest(root: str | os.PathLike | None = None, *, select=None, salt: str = "") -> str:
-    """SHA-256 (first 16 hex digits) of ``salt`` and every ``.py`` file of the package below ``root`` (default:
-    this installed package), names and contents: which code wrote an output, finer than the version.
-    ``select(text: bytes) -> bool`` keeps only some files (the compiled ones: ``ridechaos._jit.SOURCE_HASH``)."""
-    import hashlib
-
-    root = Path(__file__).resolve().parent if root is None else Path(root)
-    h = hashlib.sha256(salt.encode())
-    for path in sorted(root.rglob("*.py")):
-        text = path.read_bytes()
-        if select is not None and not select(text):
-            continue
-        h.update(str(path.relative_to(root)).encode())
-        h.update(text)
-    return h.hexdigest()[:16]
-
 
 #: :func:`code_digest` of the package as imported (computed once, at import: about 10 ms).
 CODE_DIGEST = code_digest()

@@ -1,12 +1,10 @@
 """Plug-in declarations, read from their files without importing them.
 
 A controller is one file in ``ridechaos/control/`` with a module-level ``CONTROLLER = {...}`` literal (its
-name, states, configuration keys, hooks; docs/howto/extend.md); a road is one file in ``ridechaos/roads/``
-with ``ROAD = {...}``.  The declarations are Python literals, read here with :func:`ast.literal_eval`, so the
+name, states, configuration keys, hooks; docs/howto/extend.md).  The declarations are Python literals, read here with :func:`ast.literal_eval`, so the
 configuration schema, the CLI's choices and help and the report's lists come from them while the compiler is
 not yet loaded (``ridechaos --help`` and ``ridechaos config`` stay fast and never import numba).  The
-compiled part of a plug-in is imported only when it runs (:func:`ridechaos.control.plugin.get`,
-:func:`ridechaos.roads.make_road`).
+compiled part is imported only when it runs (:func:`ridechaos.control.plugin.get`).
 """
 
 from __future__ import annotations
@@ -18,7 +16,7 @@ from pathlib import Path
 
 from .errors import ConfigError
 
-__all__ = ["ControllerDecl", "RoadDecl", "controllers", "controller", "roads", "road"]
+__all__ = ["ControllerDecl", "controllers", "controller"]
 
 _ROOT = Path(__file__).resolve().parent
 
@@ -81,18 +79,6 @@ class ControllerDecl:
     @property
     def state_units(self) -> tuple[str, ...]:
         return tuple(s[1] for s in self.states)
-
-
-@dataclass(frozen=True)
-class RoadDecl:
-    """What a road file declares (``ROAD = {...}``): its ``road.kind`` name, module, help line, order and
-    ``[road]`` keys (the same form as a controller's)."""
-
-    name: str
-    module: str
-    doc: str
-    order: int
-    keys: tuple[tuple, ...]
 
 
 def _literal(path: Path, var: str):
@@ -160,28 +146,3 @@ def controller(name: str, where: str = "--controller") -> ControllerDecl:
         return controllers()[name]
     except KeyError:
         raise ConfigError(f"{where}: {name!r} is not one of {', '.join(controllers())}") from None
-
-
-@functools.lru_cache(maxsize=1)
-def roads() -> dict[str, RoadDecl]:
-    """Every declared road kind by name, in declared order."""
-    found = []
-    folder = _ROOT / "roads"
-    for path in sorted(folder.glob("*.py")) if folder.is_dir() else ():
-        d = _literal(path, "ROAD")
-        if d is None:
-            continue
-        where = f"roads/{path.name}"
-        for name in (d["name"],) if isinstance(d["name"], str) else tuple(d["name"]):
-            found.append(RoadDecl(name=name, module=f"ridechaos.roads.{path.stem}", doc=d.get("doc", ""),
-                                  order=int(d["order"]), keys=_check_keys(where, d.get("keys", ()))))
-    found.sort(key=lambda r: (r.order, r.name))
-    return {r.name: r for r in found}
-
-
-def road(name: str, where: str = "road.kind") -> RoadDecl:
-    """The declaration of road kind ``name``; unknown: :class:`ConfigError`."""
-    try:
-        return roads()[name]
-    except KeyError:
-        raise ConfigError(f"{where}: {name!r} is not one of {', '.join(roads())}") from None

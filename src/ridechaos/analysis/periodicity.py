@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PeriodResult", "count_distinct_points", "detect_period"]
+__all__ = ["PeriodResult", "detect_period"]
 
 
 @dataclass(frozen=True)
@@ -170,55 +170,3 @@ def detect_period(samples, *, max_period: int = 8, rtol: float = 1e-6, atol: flo
                             n_samples=m, success=True, message=f"period {n}")
     return PeriodResult(period=0, residual=best, residuals=residuals, max_period=max_period, n_samples=m,
                         success=True, message=f"not periodic with period <= {max_period} (best residual {best:.3g})")
-
-
-def count_distinct_points(samples, *, rtol: float = 1e-6, atol: float = 1e-9) -> int:
-    """Number of distinct points among stroboscopic samples, to the tolerance of :func:`detect_period`.
-
-    Parameters
-    ----------
-    samples : (m, d) array_like
-        The samples (1-D is read as d = 1).
-    rtol, atol : float, keyword-only
-        Tolerances as in :func:`detect_period`: points whose components all
-        differ by at most tau_k = atol + rtol * range_k count as one.
-
-    Returns
-    -------
-    int
-        Number of representatives of a greedy cover: in sample order, a point
-        not within tolerance of an earlier representative becomes one.  A
-        period-n orbit gives n, a quasi-periodic or chaotic one about m.
-
-    Raises
-    ------
-    ValueError
-        As :func:`detect_period`.
-
-    Notes
-    -----
-    "Within tolerance" is max_k |a_k - b_k| / tau_k <= 1 (Chebyshev distance
-    on the scaled coordinates), found with a k-d tree
-    (:class:`scipy.spatial.cKDTree`) in O(m log m) for well-separated points.
-
-    References
-    ----------
-    T. S. Parker and L. O. Chua, *Practical Numerical Algorithms for Chaotic
-    Systems*, Springer (1989), doi:10.1007/978-1-4612-3486-9.
-    """
-    from scipy.spatial import cKDTree
-
-    s = _samples(samples)
-    tau = _tolerances(s, rtol, atol)
-    # a component with tau = 0 is constant (atol = 0 and zero range): it cannot separate points
-    scaled = s[:, tau > 0] / tau[tau > 0]
-    if scaled.shape[1] == 0:
-        return 1
-    tree = cKDTree(scaled)
-    covered = np.zeros(s.shape[0], dtype=bool)
-    count = 0
-    for i in range(s.shape[0]):
-        if not covered[i]:
-            count += 1
-            covered[tree.query_ball_point(scaled[i], r=1.0, p=np.inf)] = True
-    return count

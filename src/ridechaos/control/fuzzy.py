@@ -29,7 +29,7 @@ import numpy as np
 from .._jit import njit
 from ..config import ConfigError
 
-__all__ = ["OUTPUT_LABELS", "INPUT_LABELS", "pack", "parse_mf", "parse_rules", "infer", "infer_py"]
+__all__ = ["OUTPUT_LABELS", "INPUT_LABELS", "pack", "parse_mf", "parse_rules", "infer"]
 
 INPUT_LABELS = ("Z", "M", "L")
 OUTPUT_LABELS = ("VS", "S", "M", "L", "VL")
@@ -176,8 +176,3 @@ def infer(x1, x2, F, off, extra):
     if area <= 0.0:
         return 0.0
     return moment / area
-
-
-def infer_py(x1: float, x2: float, F: np.ndarray) -> float:
-    """:func:`infer` from Python (tests, docs)."""
-    return float(infer(float(x1), float(x2), np.ascontiguousarray(F, dtype=np.float64), 0, np.empty(10)))

@@ -26,7 +26,7 @@ from .._jit import njit
 from .plugins import is_package_tag, observe_of, rhs_of
 
 __all__ = [
-    "STATUS_OK", "STATUS_NONFINITE", "STATUS_STEP_UNDERFLOW", "STATUS_MAX_STEPS", "STATUS_PAUSED", "STATUS_OBSERVER",
+    "STATUS_OK", "STATUS_NONFINITE", "STATUS_STEP_UNDERFLOW", "STATUS_MAX_STEPS", "STATUS_PAUSED",
     "STATUS_DIVERGED", "STATUS_BUFFER_FULL", "STATUS_DEGENERATE", "STATE_CHANGED",
     "RunStatus", "dense_eval", "fixed_kernel", "adaptive_kernel", "integrate_fixed", "integrate_adaptive",
 ]
@@ -38,8 +38,6 @@ STATUS_MAX_STEPS = 3
 #: The adaptive kernel stopped after its budget of accepted steps (``piece_steps``); continue it from t, y and the
 #: returned step (a run in pieces, :mod:`ridechaos.integrate.pieces`).
 STATUS_PAUSED = 4
-#: Observer stop codes start here; an observer documents its own.
-STATUS_OBSERVER = 10
 #: A state exceeded the divergence bound (observers that check it).
 STATUS_DIVERGED = 10
 #: An observer's output buffer is full.

@@ -48,8 +48,6 @@ class ButcherTableau:
         Embedded weights of order ``error_order``; None for a fixed-step method.
     error_order : int
         Order of the embedded solution (0 when there is none).
-    fsal : bool
-        First stage of the next step equals ``f(t1, y1)`` (the last stage).
 
     Raises
     ------
@@ -68,7 +66,6 @@ class ButcherTableau:
     P: np.ndarray
     b_hat: np.ndarray | None = None
     error_order: int = 0
-    fsal: bool = False
     E: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -159,7 +156,6 @@ DOPRI5 = ButcherTableau(
     name="dopri5",
     order=5,
     error_order=4,
-    fsal=True,
     c=np.array([0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0]),
     A=np.array([
         [0, 0, 0, 0, 0, 0],

@@ -729,11 +729,3 @@ def _chain_matrix(kf2, kr2, kf1, kr1, lf, lr) -> np.ndarray:
         [-kf2, kf2 * lf, kf2 + kf1, 0.0],
         [-kr2, -kr2 * lr, 0.0, kr2 + kr1],
     ])
-
-
-def check_static(model: HalfCar) -> float:
-    """Largest |acceleration| of the zero state on a flat road (should be round-off)."""
-    flat = model.config.replace({"road.kind": "sine", "road.amplitude": 0.0})
-    out = np.empty(8)
-    _eval((PASSIVE.tag, model.p, make_road(flat).rp), 0.0, np.zeros(8), out)
-    return float(np.max(np.abs(out)))

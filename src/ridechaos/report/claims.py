@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 
+from .format import value
+
 __all__ = ["claims", "derive", "finished_stages"]
 
 #: Relative tolerance for "reproduced" natural frequencies: the paper prints 4 decimals.
@@ -115,8 +117,6 @@ def derive(s: dict) -> dict:
 
 
 def _v(s, path, fmt=""):
-    from .html import value
-
     return value(s, path, fmt)
 
 

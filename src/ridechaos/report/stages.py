@@ -216,7 +216,7 @@ def lyapunov_scan(ctx: Context) -> dict:
     rest) and the regime of each point; picks the periodic, quasi-periodic and chaotic examples."""
     from ..analysis.classify import LABELS, classify
     from ..analysis.ensemble import ensemble
-    from ..analysis.maps import point_quantities
+    from ..studies.maps import point_quantities
     from ..plots import plot_lle_scan
 
     p = ctx.plan
@@ -326,7 +326,7 @@ def chaos_map(ctx: Context) -> dict:
     import warnings
 
     from ..analysis.classify import LABELS
-    from ..analysis.maps import parameter_map, parse_axis
+    from ..studies.maps import parameter_map, parse_axis
     from ..plots import plot_map
 
     p = ctx.plan
@@ -443,7 +443,7 @@ def _with_stops(ctx: Context) -> Config:
 
 
 def _labels_of(q) -> tuple[list, list, list]:
-    """(regime, dynamics, flag names) per point of :func:`ridechaos.analysis.maps.point_quantities`."""
+    """(regime, dynamics, flag names) per point of :func:`ridechaos.studies.maps.point_quantities`."""
     from ..analysis.classify import LABELS
     from ..validity import bits_names
 
@@ -466,7 +466,7 @@ def stops_sweep(ctx: Context) -> dict:
     """With the default bump and rebound stops: the up/down sweep and its jumps, and the largest exponent
     against frequency with each point's regime and validity flags."""
     from ..analysis.ensemble import ensemble
-    from ..analysis.maps import point_quantities
+    from ..studies.maps import point_quantities
     from ..analysis.sweep import sweep as run_sweep
     from ..plots import plot_lle_scan, plot_sweep
 
@@ -535,7 +535,7 @@ def _stops_map(ctx: Context, x, y, name: str, cfg: Config) -> dict:
     import warnings
 
     from ..analysis.classify import LABELS
-    from ..analysis.maps import parameter_map
+    from ..studies.maps import parameter_map
     from ..plots import plot_map
     from ..validity import bits_names
 
@@ -586,7 +586,7 @@ def _stops_map(ctx: Context, x, y, name: str, cfg: Config) -> dict:
 def stops_maps(ctx: Context) -> dict:
     """With the default stops: the regime map over (frequency, amplitude), and over (stop damping, amplitude)
     at the paper's chaotic frequency."""
-    from ..analysis.maps import parse_axis
+    from ..studies.maps import parse_axis
 
     nx, ny = ctx.plan.map_shape
     scfg = _with_stops(ctx)
@@ -695,7 +695,7 @@ def ride_carpet(ctx: Context) -> dict:
 
     import xarray as xr
 
-    from ..analysis.maps import parameter_map, parse_axis
+    from ..studies.maps import parameter_map, parse_axis
     from ..metrics import ride_metrics
     from ..models.halfcar import static_equilibrium
     from ..plots import plot_carpet

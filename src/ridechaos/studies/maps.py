@@ -22,7 +22,7 @@ larger of the jounce and rebound stop forces), ``stop_fraction_f``/``_r`` (the t
 ``liftoff_fraction_f``/``_r`` (the time with the tire off the road), all over the last quarter.
 
 With a controller (``controller=NAME``) every point runs ``transient`` periods uncontrolled, switches the
-controller on and runs ``periods`` more (:func:`ridechaos.analysis.ensemble.controlled_ensemble`); the
+controller on and runs ``periods`` more (:func:`ridechaos.control.ensemble.controlled_ensemble`); the
 regime and amplitudes are then those of the controlled motion (its second half), and three more
 quantities exist: ``control_success`` (1 when the run completed and its stroboscopic samples converged to
 one point, the ``strobe_converged`` criterion of ``ridechaos control``), ``force_rms_f`` and
@@ -40,8 +40,9 @@ import numpy as np
 from .. import validity
 from ..config import Config, ConfigError, SCHEMA
 from ..io import provenance
-from .classify import LABELS, classify_samples
-from .ensemble import controlled_ensemble, ensemble
+from ..analysis.classify import LABELS, classify_samples
+from ..analysis.ensemble import ensemble
+from ..control.ensemble import controlled_ensemble
 
 __all__ = ["QUANTITIES", "MapAxis", "parse_axis", "parameter_map"]
 
@@ -306,7 +307,7 @@ def check_request(quantities, controller: str | None, periods: int, chunk: int =
             raise ConfigError(f"--periods: a controlled map needs >= 8 controlled periods, got {periods}")
     if x is not None and y is not None:
         from ..io import check_memory
-        from .ensemble import _check_ensemble_memory
+        from ..analysis.ensemble import _check_ensemble_memory
 
         ny, nx = y.values.size, x.values.size
         per = sum(1 if q in _INT else 8 for q in quantities) + 1

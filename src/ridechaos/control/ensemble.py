@@ -1,0 +1,162 @@
+"""Controlled ensembles: N closed loops (each controller designed on its member's configuration) in one
+compiled call per stretch, parallel over cores.
+
+The members' packed parameters, roads, controller parameters and delay histories are stacked; the
+uncontrolled stretch and the controlled stretch are one ``numba.prange`` call each over the members
+(:func:`ridechaos.integrate.rk.fixed_kernel` per member, its own delay observer and recorder), only the
+switch-on runs in Python.  A member equals :func:`ridechaos.control.closedloop.simulate_controlled` bit for
+bit (tests/test_ensemble.py).  The uncontrolled ensembles are :mod:`ridechaos.analysis.ensemble`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import prange
+
+from .._jit import njit
+from ..analysis.ensemble import _check_ensemble_memory, _check_steps
+from ..config import Config, ConfigError
+from ..integrate.observers import F_NEXT, F_STROBE_T, F_STROBE_T0, F_WIN_T0, F_WIN_T1, Recorder
+from ..integrate.rk import _message, fixed_kernel
+from ..integrate.tableau import RK4
+
+__all__ = ["ControlledEnsembleResult", "controlled_ensemble"]
+
+
+@njit(parallel=True, cache=True)
+def _loop_ensemble_kernel(tag, P, RP, CP, TB, YB, DB, META, HC, AUX, AUXO, W, NP, dtag, OBS, otag, IP, FP, A, b, c,
+                          Pm, Y, T0, H, nsteps, WORK, CODES):
+    for i in prange(P.shape[0]):
+        hist = (TB[i], YB[i], DB[i], META[i], HC[i], AUX[i], AUXO[i])
+        system = (tag, P[i], RP[i], CP[i], hist, W[i], NP[i])
+        ostate = (dtag, hist, (otag, IP[i], FP[i]), OBS[i])
+        code, steps, t_end = fixed_kernel(system, ostate, A, b, c, Pm, Y[i], T0[i], H[i], nsteps, WORK[i], 0, False)
+        CODES[i] = code
+
+
+@dataclass
+class ControlledEnsembleResult:
+    """Per member of a controlled ensemble: status code, stroboscopic samples (N, on + periods + 1, 8)
+    from t = 0, max |.| and RMS over the last quarter of the controlled stretch (8 car states then the
+    closed-loop outputs, :attr:`names` order), the switch-on times [s] and whether the stroboscopic samples
+    converged to one point (:attr:`converged`, the criterion of :func:`ridechaos.metrics.control_metrics`)."""
+
+    updates: list
+    controller: str
+    codes: np.ndarray
+    strobe: np.ndarray
+    max_abs: np.ndarray
+    rms: np.ndarray
+    names: tuple
+    on_periods: int
+    periods: int
+    converged: np.ndarray
+    nonpositive: np.ndarray | None = None
+
+    @property
+    def success(self) -> np.ndarray:
+        return self.codes == 0
+
+    def messages(self) -> list[str]:
+        return [_message(int(c)) for c in self.codes]
+
+
+def controlled_ensemble(config: Config, controller: str, updates: list[dict], *, on_periods: int = 100,
+                        periods: int = 100) -> ControlledEnsembleResult:
+    """The closed loop of ``controller`` for every ``config.replace(u)``: ``on_periods`` forcing periods
+    uncontrolled, the switch-on, ``periods`` controlled, as :func:`ridechaos.control.closedloop.simulate_controlled`
+    runs them (each member's controller designed on its own configuration).  Both stretches are one
+    parallel call over the members; only the switch-on (a few vector operations per member) runs in
+    Python.  A member gives the stroboscopic samples simulate_controlled gives (tests/test_ensemble.py)."""
+    from . import plugin
+    from .closedloop import closed_loop
+    from .common import CL_OUTPUT_NAMES, N_CL_OUTPUTS
+    from .history import DELAY, history_start
+    from ..models.halfcar import STATE_NAMES
+
+    if config.solver.method != "rk4":
+        raise ConfigError("solver.method: ensembles run the fixed-step rk4 kernel")
+    if controller is not None and plugin.get(controller).per_period is not None:
+        raise ConfigError(f"--controller: {controller} sets its input once per period, which the batched "
+                          "kernel does not do; run it with ridechaos control")
+    if on_periods < 1 or periods < 4:
+        raise ConfigError(f"--periods: need >= 1 uncontrolled and >= 4 controlled periods, got {on_periods}, "
+                          f"{periods}")
+    if not updates:
+        raise ConfigError("the ensemble is empty")
+    _check_ensemble_memory(len(updates), on_periods + periods + 1, 2 * 20 + 8)
+    _check_steps((on_periods + periods) * config.solver.steps_per_period)
+    loops = [closed_loop(config.replace(u), controller) for u in updates]
+    if any(lp.model.road.period is None for lp in loops):
+        raise ConfigError("road.kind: controlled ensembles need a periodic road (sine or wavelength)")
+    shapes = {(lp.n, lp.cp.shape, lp.model.road.rp.shape, tuple(a.shape for a in lp.H)) for lp in loops}
+    if len(shapes) != 1:
+        raise ConfigError("the members' loops differ in size (the delay or road kind varies); "
+                          "keep control.tau and road.kind fixed across the map")
+    N, n = len(loops), loops[0].n
+    cols = [np.ascontiguousarray(np.stack([lp.system[k] for lp in loops])) for k in (1, 2, 3, 5, 6)]
+    P, RP, CP, W, NP = cols
+    Hs = [np.ascontiguousarray(np.stack([lp.H[k] for lp in loops])) for k in range(7)]
+    Y = np.zeros((N, n))
+    for i, lp in enumerate(loops):  # the loops now read and write the stacked arrays
+        lp.H = tuple(a[i] for a in Hs)
+        lp.cp = CP[i]
+        lp.system = (lp.system[0], P[i], RP[i], CP[i], lp.H, W[i], NP[i])
+        history_start(lp.H, 0.0, Y[i], lp.derivative(0.0, Y[i]))
+    spp = config.solver.steps_per_period
+    Hstep = np.array([lp.h for lp in loops])
+    T = np.array([lp.T for lp in loops])
+    n_on, n_ctrl = on_periods * spp, periods * spp
+    if any(round(t / h) != spp for t, h in zip(T, Hstep)):
+        raise ConfigError("solver.steps_per_period: every member must take the same steps per period")
+    n_mon = len(CL_OUTPUT_NAMES)
+    template = Recorder(n_states=n, n_monitor=n_mon, strobe_t0=0.0, strobe_period=1.0,
+                        strobe_count=on_periods + periods + 1, window=(0.0, 1.0), bound=config.solver.divergence_bound,
+                        bound_states=8)
+    IP = np.tile(template.ip, (N, 1))
+    FP = np.tile(template.fp, (N, 1))
+    FP[:, F_STROBE_T0] = 0.0
+    FP[:, F_STROBE_T] = T
+    FP[:, F_WIN_T0] = (n_on + 0.75 * n_ctrl) * Hstep
+    FP[:, F_WIN_T1] = (n_on + n_ctrl) * Hstep
+    FP[:, F_NEXT] = 0.0
+    OBS = np.zeros((N, max(N_CL_OUTPUTS, 1)))
+    WORK = np.empty((N, RK4.stages + 5, n))
+    codes = np.zeros(N, dtype=np.int64)
+    tag = loops[0].system[0]
+
+    def run(t0, nsteps):
+        c = np.zeros(N, dtype=np.int64)
+        _loop_ensemble_kernel(tag, P, RP, CP, *Hs, W, NP, DELAY.tag, OBS, template.state[0], IP, FP, RK4.A, RK4.b,
+                              RK4.c, RK4.P, Y, t0, Hstep, nsteps, WORK, c)
+        return c
+
+    codes[:] = run(np.zeros(N), n_on)
+    t_on = n_on * Hstep  # each member's switch-on on its own step grid
+    for i, lp in enumerate(loops):
+        if codes[i] == 0:
+            lp.switch_on(float(t_on[i]), Y[i])
+    c2 = run(t_on, n_ctrl)
+    codes = np.where(codes == 0, c2, codes)
+    strobe = np.full((N, on_periods + periods + 1, 8), np.nan)
+    mx = np.full((N, 8 + n_mon), np.nan)
+    rms = np.full_like(mx, np.nan)
+    conv = np.zeros(N, dtype=bool)
+    nonpos = np.full((N, n_mon), np.nan)
+    tol = config.control.settle_tolerance
+    from ..metrics import strobe_converged
+
+    for i in range(N):
+        template.ip, template.fp = IP[i], FP[i]
+        ts, ys = template.strobe()
+        strobe[i, :ys.shape[0]] = ys[:, :8]
+        st = template.window_stats()
+        if st["time"] > 0:
+            keep = list(range(8)) + list(range(n, n + n_mon))
+            mx[i], rms[i] = st["max_abs"][keep], st["rms"][keep]
+            nonpos[i] = st["nonpositive_time"][:n_mon] / st["time"]
+        conv[i] = codes[i] == 0 and strobe_converged(ys[on_periods:, :8], tol)[0]
+    return ControlledEnsembleResult(list(updates), controller, codes, strobe, mx, rms, STATE_NAMES + CL_OUTPUT_NAMES,
+                                    on_periods, periods, conv, nonpos)
