@@ -923,9 +923,12 @@ def stability_cmd(
     taus = _grid(tau, "--tau") if tau else None
     if taus is not None and not np.all(taus > 0):
         raise ConfigError(f"--tau: the delays must be > 0 forcing periods, got {tau!r}")
-    if taus is not None and cfg.road.kind != "sine":
-        raise ConfigError("--tau: the delay map needs the sine road (tau in forcing periods)")
-    T = 1.0 / cfg.road.frequency if cfg.road.kind == "sine" else None
+    periodic = registry.road(cfg.road.kind).periodic
+    if taus is not None and not periodic:
+        raise ConfigError("--tau: the delay map needs a periodic road (tau in forcing periods)")
+    from .roads import make_road
+
+    T = make_road(cfg).period if periodic else None
     gh = _grid(kv_heave, "--kv-heave") if kv_heave else None
     gp = _grid(kv_pitch, "--kv-pitch") if kv_pitch else None
     n_map = (0 if gp is None else gp.size) * (gh.size if gh is not None else (taus.size if taus is not None else 0))

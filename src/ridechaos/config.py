@@ -238,8 +238,8 @@ SCHEMA: tuple[Key, ...] = (
     # --- [road] ------------------------------------------------------------
     _K(
         "road", "kind", str, "sine", "",
-        "sine | wavelength | iso8608 | bump | table",
-        choices=("sine", "wavelength", "iso8608", "bump", "table"),
+        " | ".join(registry.roads()),
+        choices=tuple(registry.roads()),
     ),
     _K("road", "amplitude", float, 0.08, "m", "sine/wavelength: road amplitude A", _nonnegative),
     _K("road", "frequency", float, 2.5, "Hz", "sine: forcing frequency f", _positive),
@@ -379,10 +379,11 @@ def _with_declared(keys: tuple[Key, ...]) -> tuple[Key, ...]:
     declared twice (or colliding with a built-in key) is an error of the plug-in."""
     out = list(keys)
     seen = {k.dotted for k in out}
-    for decl in registry.controllers().values():
-        at = max(i for i, k in enumerate(out) if k.section == "control") + 1
+    for section, decl in [*(("road", d) for d in registry.roads().values()),
+                          *(("control", d) for d in registry.controllers().values())]:
+        at = max(i for i, k in enumerate(out) if k.section == section) + 1
         for spec in decl.keys:
-            k = _declared("control", spec)
+            k = _declared(section, spec)
             if k.dotted in seen:
                 raise ValueError(f"{decl.module}: key {k.dotted} is declared twice")
             seen.add(k.dotted)

@@ -1,7 +1,8 @@
 """Plug-in declarations, read from their files without importing them.
 
 A controller is one file in ``ridechaos/control/`` with a module-level ``CONTROLLER = {...}`` literal (its
-name, states, configuration keys, hooks; docs/howto/extend.md).  The declarations are Python literals, read here with :func:`ast.literal_eval`, so the
+name, states, configuration keys, hooks); a road kind is one file in ``ridechaos/roads/`` with ``ROAD = {...}``
+(its names, whether it is periodic, its keys and outputs; docs/howto/extend.md).  The declarations are Python literals, read here with :func:`ast.literal_eval`, so the
 configuration schema, the CLI's choices and help and the report's lists come from them while the compiler is
 not yet loaded (``ridechaos --help`` and ``ridechaos config`` stay fast and never import numba).  The
 compiled part is imported only when it runs (:func:`ridechaos.control.plugin.get`).
@@ -16,7 +17,7 @@ from pathlib import Path
 
 from .errors import ConfigError
 
-__all__ = ["ControllerDecl", "controllers", "controller"]
+__all__ = ["ControllerDecl", "RoadDecl", "controllers", "controller", "roads", "road"]
 
 _ROOT = Path(__file__).resolve().parent
 
@@ -79,6 +80,32 @@ class ControllerDecl:
     @property
     def state_units(self) -> tuple[str, ...]:
         return tuple(s[1] for s in self.states)
+
+
+@dataclass(frozen=True)
+class RoadDecl:
+    """What a road file declares (``ROAD = {...}``), per ``road.kind`` name.
+
+    Attributes
+    ----------
+    name, module, doc, order
+        As for a controller; a file may declare several names (``"name": [...]``) that its ``make`` tells apart.
+    periodic : bool
+        The kind is periodic (its ``make`` gives the period): the stroboscopic analyses, sweeps, maps and
+        delayed controllers with tau = T need it.
+    keys : tuple of tuple
+        Its own ``[road]`` keys, the form of a controller's.
+    outputs : tuple of (str, str)
+        Extra outputs ``Road.outputs(t)`` gives (name, SI unit), written by ``simulate``.
+    """
+
+    name: str
+    module: str
+    doc: str
+    order: int
+    periodic: bool
+    keys: tuple[tuple, ...]
+    outputs: tuple[tuple[str, str], ...]
 
 
 def _literal(path: Path, var: str):
@@ -146,3 +173,35 @@ def controller(name: str, where: str = "--controller") -> ControllerDecl:
         return controllers()[name]
     except KeyError:
         raise ConfigError(f"{where}: {name!r} is not one of {', '.join(controllers())}") from None
+
+
+@functools.lru_cache(maxsize=1)
+def roads() -> dict[str, RoadDecl]:
+    """Every declared road kind by name, in declared order."""
+    found = []
+    for path in sorted((_ROOT / "roads").glob("*.py")):
+        d = _literal(path, "ROAD")
+        if d is None:
+            continue
+        where = f"roads/{path.name}"
+        unknown = set(d) - {"name", "doc", "order", "periodic", "keys", "outputs"}
+        if unknown:
+            raise ValueError(f"{where}: ROAD has unknown fields {sorted(unknown)}")
+        keys = _check_keys(where, d.get("keys", ()))
+        for i, name in enumerate([d["name"]] if isinstance(d["name"], str) else d["name"]):
+            found.append(RoadDecl(name=name, module=f"ridechaos.roads.{path.stem}", doc=d.get("doc", ""),
+                                  order=int(d["order"]) + i, periodic=bool(d.get("periodic", False)),
+                                  keys=keys if i == 0 else (), outputs=tuple(tuple(o) for o in d.get("outputs", ()))))
+    found.sort(key=lambda r: (r.order, r.name))
+    names = [r.name for r in found]
+    if len(set(names)) != len(names):
+        raise ValueError(f"roads: a kind is declared twice: {names}")
+    return {r.name: r for r in found}
+
+
+def road(name: str, where: str = "road.kind") -> RoadDecl:
+    """The declaration of road kind ``name``; an unknown kind is a :class:`ConfigError`."""
+    try:
+        return roads()[name]
+    except KeyError:
+        raise ConfigError(f"{where}: {name!r} is not one of {', '.join(roads())}") from None

@@ -227,6 +227,16 @@ class SimulationResult:
                                                  "(--stride) or the window is shorter than 1 s, or the run failed"},
         }
 
+    def road_outputs(self) -> dict:
+        """The road kind's own outputs on the kept times (``ROAD["outputs"]``: the chirp's instantaneous
+        frequency), ``{name: (values, unit)}``; empty for the other kinds."""
+        from . import registry
+        from .roads import make_road
+
+        if not registry.road(self.config.road.kind).outputs:
+            return {}
+        return make_road(self.config).outputs(self.time)
+
     def to_dataset(self):
         """The run as an ``xarray.Dataset`` with CF-style units and the configuration in the attributes."""
         import xarray as xr
@@ -246,6 +256,8 @@ class SimulationResult:
         for name, series in self.ride_series().items():
             u, ln = self.RIDE_CHANNELS[name]
             data[name] = ("time", series, {"units": u, "long_name": ln})
+        for name, (values, unit) in self.road_outputs().items():
+            data[name] = ("time", values, {"units": unit, "long_name": f"road: {name}"})
         for name in self.state_names + self.output_names:
             data[f"max_abs_{name}"] = ((), self.max_abs[name], {"units": units[name],
                                                                   "long_name": f"max |{name}| over the window"})

@@ -29,24 +29,24 @@ __all__ = ["EnsembleResult", "ensemble", "grid_updates"]
 
 
 @njit(parallel=True, cache=True)
-def _ensemble_kernel(tag, P, RP, otag, IP, FP, A, b, c, Pm, Y, H, nsteps, WORK, CODES):
+def _ensemble_kernel(tag, P, rtag, RP, otag, IP, FP, A, b, c, Pm, Y, H, nsteps, WORK, CODES):
     for i in prange(P.shape[0]):
-        system = (tag, P[i], RP[i])
+        system = (tag, P[i], (rtag, RP[i]))
         ostate = (otag, IP[i], FP[i])
         code, steps, t_end = fixed_kernel(system, ostate, A, b, c, Pm, Y[i], 0.0, H[i], nsteps, WORK[i], 0, False)
         CODES[i] = code
 
 
 @njit(parallel=True, cache=True)
-def _pair_kernel(ptag, btag, P, RP, rtag, IPR, FPR, A, b, c, Pm, Y2, H, T0, nsteps, WORK, CODES):
+def _pair_kernel(ptag, btag, P, roadtag, RP, rtag, IPR, FPR, A, b, c, Pm, Y2, H, T0, nsteps, WORK, CODES):
     for i in prange(P.shape[0]):
-        system = (ptag, (btag, P[i], RP[i]))
+        system = (ptag, (btag, P[i], (roadtag, RP[i])))
         ostate = (rtag, IPR[i], FPR[i])
         code, steps, t_end = fixed_kernel(system, ostate, A, b, c, Pm, Y2[i], T0[i], H[i], nsteps, WORK[i], 0, False)
         CODES[i] = code
 
 
-def _pair_lle(tag, P, RP, Y, H, t0, spp: int, periods: int, bound: float, seed: int = 0) -> np.ndarray:
+def _pair_lle(tag, P, roadtag, RP, Y, H, t0, spp: int, periods: int, bound: float, seed: int = 0) -> np.ndarray:
     """Largest exponent [1/s] per member: the two-trajectory method of
     :func:`ridechaos.analysis.lyapunov.lyapunov_two_trajectory` (twin at 1e-8, rescaled every period) from
     the states Y at times t0, over ``periods`` periods, all members in one parallel call.  NaN if a pair failed."""
@@ -62,7 +62,7 @@ def _pair_lle(tag, P, RP, Y, H, t0, spp: int, periods: int, bound: float, seed: 
     FPR = np.zeros((N, 1 + 2 * cap))
     FPR[:, 0] = bound
     codes = np.zeros(N, dtype=np.int64)
-    _pair_kernel(PAIR.tag, tag, P, RP, RENORM.tag, IPR, FPR, RK4.A, RK4.b, RK4.c, RK4.P, Y2, H, t0, periods * spp,
+    _pair_kernel(PAIR.tag, tag, P, roadtag, RP, RENORM.tag, IPR, FPR, RK4.A, RK4.b, RK4.c, RK4.P, Y2, H, t0, periods * spp,
                  np.empty((N, RK4.stages + 5, 16)), codes)
     counts = IPR[:, Q_COUNT]
     logs = FPR[:, 1:1 + cap]
@@ -132,10 +132,11 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
     _check_ensemble_memory(len(updates), periods + 1, 2 * (8 + 8) + 16)
     _check_steps((periods + lle_periods) * config.solver.steps_per_period)
     models = [HalfCar.from_config(config.replace(u)) for u in updates]
-    rps = [m.road.rp for m in models]
+    rps = [m.road.data for m in models]
     if any(m.road.period is None for m in models) or any(not isinstance(r, np.ndarray) for r in rps) \
-            or len({r.shape for r in rps}) != 1:
+            or len({r.shape for r in rps}) != 1 or len({m.road.rp[0].dtype for m in models}) != 1:
         raise ConfigError("road.kind: ensembles need a periodic road of one kind (sine or wavelength)")
+    rtag = models[0].road.rp[0]
     N = len(models)
     spp = config.solver.steps_per_period
     T = np.array([m.road.period for m in models])
@@ -157,7 +158,7 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
     Y = np.zeros((N, 8))
     WORK = np.empty((N, RK4.stages + 5, 8))
     CODES = np.zeros(N, dtype=np.int64)
-    _ensemble_kernel(PASSIVE.tag, P, RP, template.state[0], IP, FP, RK4.A, RK4.b, RK4.c, RK4.P, Y, H, nsteps, WORK,
+    _ensemble_kernel(PASSIVE.tag, P, rtag, RP, template.state[0], IP, FP, RK4.A, RK4.b, RK4.c, RK4.P, Y, H, nsteps, WORK,
                      CODES)
     strobe = np.full((N, periods + 1, 8), np.nan)
     mx = np.full((N, 8 + n_mon), np.nan)
@@ -173,7 +174,7 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
             nonpos[i] = st["nonpositive_time"] / st["time"]
     lle = None
     if lle_periods > 0:
-        lle = _pair_lle(PASSIVE.tag, P, RP, Y, H, nsteps * H, spp, int(lle_periods), config.solver.divergence_bound)
+        lle = _pair_lle(PASSIVE.tag, P, rtag, RP, Y, H, nsteps * H, spp, int(lle_periods), config.solver.divergence_bound)
         lle[CODES != 0] = np.nan
     return EnsembleResult(list(updates), CODES, strobe, mx, rms, models[0].state_names + models[0].output_names,
                           periods, lle, nonpos)

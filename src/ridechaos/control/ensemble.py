@@ -26,11 +26,11 @@ __all__ = ["ControlledEnsembleResult", "controlled_ensemble"]
 
 
 @njit(parallel=True, cache=True)
-def _loop_ensemble_kernel(tag, P, RP, CP, TB, YB, DB, META, HC, AUX, AUXO, W, NP, dtag, OBS, otag, IP, FP, A, b, c,
+def _loop_ensemble_kernel(tag, P, rtag, RP, CP, TB, YB, DB, META, HC, AUX, AUXO, W, NP, dtag, OBS, otag, IP, FP, A, b, c,
                           Pm, Y, T0, H, nsteps, WORK, CODES):
     for i in prange(P.shape[0]):
         hist = (TB[i], YB[i], DB[i], META[i], HC[i], AUX[i], AUXO[i])
-        system = (tag, P[i], RP[i], CP[i], hist, W[i], NP[i])
+        system = (tag, P[i], (rtag, RP[i]), CP[i], hist, W[i], NP[i])
         ostate = (dtag, hist, (otag, IP[i], FP[i]), OBS[i])
         code, steps, t_end = fixed_kernel(system, ostate, A, b, c, Pm, Y[i], T0[i], H[i], nsteps, WORK[i], 0, False)
         CODES[i] = code
@@ -91,19 +91,22 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     loops = [closed_loop(config.replace(u), controller) for u in updates]
     if any(lp.model.road.period is None for lp in loops):
         raise ConfigError("road.kind: controlled ensembles need a periodic road (sine or wavelength)")
-    shapes = {(lp.n, lp.cp.shape, lp.model.road.rp.shape, tuple(a.shape for a in lp.H)) for lp in loops}
+    shapes = {(lp.n, lp.cp.shape, lp.model.road.data.shape, lp.model.road.rp[0].dtype, tuple(a.shape for a in lp.H))
+              for lp in loops}
     if len(shapes) != 1:
         raise ConfigError("the members' loops differ in size (the delay or road kind varies); "
                           "keep control.tau and road.kind fixed across the map")
     N, n = len(loops), loops[0].n
-    cols = [np.ascontiguousarray(np.stack([lp.system[k] for lp in loops])) for k in (1, 2, 3, 5, 6)]
-    P, RP, CP, W, NP = cols
+    cols = [np.ascontiguousarray(np.stack([lp.system[k] for lp in loops])) for k in (1, 3, 5, 6)]
+    P, CP, W, NP = cols
+    rtag = loops[0].model.road.rp[0]
+    RP = np.ascontiguousarray(np.stack([lp.model.road.data for lp in loops]))
     Hs = [np.ascontiguousarray(np.stack([lp.H[k] for lp in loops])) for k in range(7)]
     Y = np.zeros((N, n))
     for i, lp in enumerate(loops):  # the loops now read and write the stacked arrays
         lp.H = tuple(a[i] for a in Hs)
         lp.cp = CP[i]
-        lp.system = (lp.system[0], P[i], RP[i], CP[i], lp.H, W[i], NP[i])
+        lp.system = (lp.system[0], P[i], (rtag, RP[i]), CP[i], lp.H, W[i], NP[i])
         history_start(lp.H, 0.0, Y[i], lp.derivative(0.0, Y[i]))
     spp = config.solver.steps_per_period
     Hstep = np.array([lp.h for lp in loops])
@@ -129,7 +132,7 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
 
     def run(t0, nsteps):
         c = np.zeros(N, dtype=np.int64)
-        _loop_ensemble_kernel(tag, P, RP, CP, *Hs, W, NP, DELAY.tag, OBS, template.state[0], IP, FP, RK4.A, RK4.b,
+        _loop_ensemble_kernel(tag, P, rtag, RP, CP, *Hs, W, NP, DELAY.tag, OBS, template.state[0], IP, FP, RK4.A, RK4.b,
                               RK4.c, RK4.P, Y, t0, Hstep, nsteps, WORK, c)
         return c
 

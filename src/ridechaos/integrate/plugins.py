@@ -39,12 +39,13 @@ from numba.extending import overload
 
 from .._jit import OVERLOAD_OPTIONS, SOURCE_HASH
 
-__all__ = ["SystemSpec", "ObserverSpec", "register_system", "register_observer", "rhs_of", "outputs_of",
-           "jacobian_of", "tangent_of", "observe_of", "is_package_tag"]
+__all__ = ["SystemSpec", "ObserverSpec", "RoadSpec", "register_system", "register_observer", "register_road",
+           "rhs_of", "outputs_of", "jacobian_of", "tangent_of", "observe_of", "road_of", "is_package_tag"]
 
 _TAG_PREFIX = "rc_"
 _SYSTEMS: dict[str, "SystemSpec"] = {}
 _OBSERVERS: dict[str, "ObserverSpec"] = {}
+_ROADS: dict[str, "RoadSpec"] = {}
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,13 @@ class SystemSpec:
 class ObserverSpec:
     name: str
     observe: object
+    tag: np.ndarray
+
+
+@dataclass(frozen=True)
+class RoadSpec:
+    name: str
+    evaluate: object
     tag: np.ndarray
 
 
@@ -117,6 +125,14 @@ def register_observer(name: str, observe) -> ObserverSpec:
     return spec
 
 
+def register_road(name: str, evaluate) -> RoadSpec:
+    """Register a road kind: ``evaluate(t, rp) -> (z_f, z_r, dz_f/dt, dz_r/dt)`` [m, m/s] for packed roads
+    ``rp = (spec.tag, ...)`` (the rest is the kind's own data)."""
+    spec = RoadSpec(name, evaluate, _make_tag("road", name, evaluate))
+    _ROADS[spec.tag.dtype.names[0]] = spec
+    return spec
+
+
 def _lookup(registry, tuple_type, what):
     if not isinstance(tuple_type, types.BaseTuple) or len(tuple_type) == 0:
         return None
@@ -169,6 +185,24 @@ def tangent_of(system, t, y, out, jac):
 def observe_of(ostate, system, t0, h, y0, y1, K, P):
     """Feed one accepted step to the observer ``ostate``; returns 0 or a stop code (compiled code only)."""
     raise NotImplementedError("observe_of is available in compiled code only")
+
+
+def road_of(t, rp):
+    """The road ``rp`` at time ``t`` [s]: ``(z_f, z_r, dz_f/dt, dz_r/dt)`` [m, m/s] (compiled code only)."""
+    raise NotImplementedError("road_of is available in compiled code only; use Road.evaluate")
+
+
+@overload(road_of, **OVERLOAD_OPTIONS)
+def _road_of(t, rp):
+    spec = _lookup(_ROADS, rp, "road")
+    if spec is None:
+        return None
+    fn = spec.evaluate
+
+    def impl(t, rp):
+        return fn(t, rp)
+
+    return impl
 
 
 @overload(rhs_of, **OVERLOAD_OPTIONS)

@@ -90,7 +90,7 @@ class Context:
 
     @property
     def periodic(self) -> bool:
-        return self.cfg.road.kind in ("sine", "wavelength")
+        return registry.road(self.cfg.road.kind).periodic
 
     def path(self, rel: str) -> Path:
         p = self.out / rel

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import validity
+from .. import registry, validity
 from ..config import Config, ConfigError, SCHEMA
 from ..io import provenance
 from ..analysis.classify import LABELS, classify_samples
@@ -198,7 +198,7 @@ def ride_quantities(config: Config, updates: list[dict], controller: str | None 
             cfg = cfg.replace({"road.length": max(cfg.road.length, cfg.road.speed * r.duration + 10.0)})
         if controller is not None:
             m = _controlled_ride(cfg, controller, transient, periods)
-        elif cfg.road.kind in ("sine", "wavelength"):  # RK4 on a periodic road runs whole periods
+        elif registry.road(cfg.road.kind).periodic:  # RK4 on a periodic road runs whole periods
             from ..models.halfcar import HalfCar
 
             T = HalfCar.from_config(cfg).road.period

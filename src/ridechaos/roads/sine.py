@@ -1,0 +1,61 @@
+"""``sine`` and ``wavelength``: the paper's sinusoidal road.
+
+X_fd = A sin(omega t), X_rd = A sin(omega t + alpha).  ``sine``: omega = 2 pi f (``road.frequency``), alpha =
+``road.phase``.  ``wavelength``: omega = 2 pi v / lambda and the rear wheel sees the front profile delayed
+by the wheelbase, alpha = -omega (l_f + l_r) / v.  The packed data ``(A, omega, cos alpha, sin alpha,
+t_last, sin, cos)`` caches its last evaluation: RK4's stages 2 and 3 ask for the same time, which then
+costs no sin or cos (so a packed road is private to one run at a time).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import njit
+from ..integrate.plugins import register_road
+from . import Road, frequency_from_speed
+
+ROAD = {"name": ["sine", "wavelength"], "order": 0, "periodic": True,
+        "doc": "A sin(omega t), the rear at phase alpha (the paper's road); or by wavelength and speed"}
+
+
+@njit(inline="always")
+def evaluate(t, rp):
+    """(z_f, z_r, dz_f/dt, dz_r/dt) [m, m/s]: one sin and one cos per new time, the rear by angle addition."""
+    d = rp[1]
+    amp = d[0]
+    omega = d[1]
+    if t == d[4]:  # the same stage time again (RK4 stages 2 and 3): reuse sin, cos
+        s = d[5]
+        c = d[6]
+    else:
+        s = math.sin(omega * t)
+        c = math.cos(omega * t)
+        d[4] = t
+        d[5] = s
+        d[6] = c
+    ca = d[2]
+    sa = d[3]
+    return amp * s, amp * (s * ca + c * sa), amp * omega * c, amp * omega * (c * ca - s * sa)
+
+
+SINE = register_road("sine", evaluate)
+
+
+def make(cfg) -> Road:
+    r = cfg.road
+    if r.kind == "sine":
+        omega = 2 * math.pi * r.frequency
+        d = np.array([r.amplitude, omega, math.cos(r.phase), math.sin(r.phase), math.nan, 0.0, 0.0])
+        return Road("sine", (SINE.tag, d), 1.0 / r.frequency,
+                    f"sine A={r.amplitude:g} m f={r.frequency:g} Hz alpha={r.phase:g} rad")
+    wheelbase = cfg.vehicle.lf + cfg.vehicle.lr
+    f = frequency_from_speed(r.speed, r.wavelength)
+    omega = 2 * math.pi * f
+    alpha = -omega * wheelbase / r.speed
+    d = np.array([r.amplitude, omega, math.cos(alpha), math.sin(alpha), math.nan, 0.0, 0.0])
+    return Road("wavelength", (SINE.tag, d), 1.0 / f,
+                f"sinusoidal road lambda={r.wavelength:g} m at v={r.speed:g} m/s (f={f:g} Hz), "
+                f"rear delay {wheelbase / r.speed:g} s")
