@@ -131,8 +131,8 @@ def _command_line() -> list[str]:
     return ["ridechaos"] + list(_state.get("argv", sys.argv[1:]))
 
 
-def _load(config: Optional[Path], sets: Optional[List[str]]):
-    cfg = load_config(config, sets or [])
+def _load(config: Optional[Path], sets: Optional[List[str]], defaults=None):
+    cfg = load_config(config, sets or [], defaults=defaults)
     _state["config"] = cfg  # recorded in every file the command writes (provenance)
     return cfg
 
@@ -662,7 +662,6 @@ def upo_cmd(
 
 
 #: The default chaotic case of ``ridechaos control`` when neither --config nor --set gives the frequency [Hz].
-CONTROL_DEFAULT_FREQUENCY = 4.2
 METRIC_TABLE_KEYS = ("settling_time_s", "settling_time_orbit_s", "overshoot", "force_rms_n", "force_peak_n",
                      "sws_peak_m", "power_paper_eq14_w", "power_eq14_velocity_w", "mechanical_power_mean_w", "energy_j", "chattering_index_n2",
                      "iso2631_wk_rms_m_s2", "dynamic_tire_load_rms", "liftoff_fraction", "largest_lyapunov_exponent",
@@ -670,16 +669,9 @@ METRIC_TABLE_KEYS = ("settling_time_s", "settling_time_orbit_s", "overshoot", "f
 
 
 def _control_config(config, set_):
-    cfg = _load(config, set_)
-    given = any(s.strip().startswith("road.frequency") for s in (set_ or []))
-    if config is not None:
-        import tomllib
+    from .control.study import CONTROL_DEFAULTS
 
-        try:
-            given = given or "frequency" in tomllib.loads(Path(config).read_text()).get("road", {})
-        except (OSError, tomllib.TOMLDecodeError):
-            pass  # load_config has already reported a bad file
-    return cfg if given else cfg.replace({"road.frequency": CONTROL_DEFAULT_FREQUENCY})
+    return _load(config, set_, defaults=CONTROL_DEFAULTS)
 
 
 def _flat_metrics(m: dict) -> dict:
@@ -743,8 +735,7 @@ def control_cmd(
               ridechaos control --compare passive,pyragas,sliding-delayed,fuzzy-sliding-delayed --no-lle --out cmp/
     """
     cfg = _control_config(config, set_)
-    from .control.closedloop import closed_loop_lle, simulate_controlled
-    from .metrics import explain_undefined
+    from .control.study import run_controlled
 
     names = [c.strip() for c in compare.split(",")] if compare else [controller or cfg.control.kind]
     if len(set(names)) != len(names):
@@ -775,13 +766,7 @@ def control_cmd(
         _info(f"running {n} at road.frequency = {cfg.road.frequency:g} Hz ...")
         _compiling(f"the closed-loop kernels for {n}", registry.controller(n).compile_s + (5 if lle else 0))
         ck_run, ck_lle = checkpoints(n)
-        run = simulate_controlled(cfg, n, checkpoint=ck_run)
-        if lle:
-            run.metrics["largest_lyapunov_exponent"] = closed_loop_lle(cfg, n, checkpoint=ck_lle)
-            run.metrics["chaos_removed"] = bool(run.metrics["strobe_converged"]
-                                                and run.metrics["largest_lyapunov_exponent"] < 0)
-            run.metrics = explain_undefined(run.metrics)
-        runs.append(run)
+        runs.append(run_controlled(cfg, n, lle=lle, checkpoint=ck_run, lle_checkpoint=ck_lle))
     if compare:
         from .plots import plot_control_comparison
 
@@ -909,97 +894,41 @@ def stability_cmd(
               ridechaos stability --kv-heave 0:6000:13 --kv-pitch 0:3000:13 --plot gains.png --out gains.nc
     """
     cfg = _control_config(config, set_)
-    import numpy as np
-
-    from .control.floquet import controlled_floquet, pyragas_gain_map  # noqa: F401
-    from .control.sliding_delayed import PAPER_EIGENVALUES, error_eigenvalues
+    from .analysis.orbits import RunFailed
+    from .control.sliding_delayed import PAPER_EIGENVALUES
+    from .control.study import check_stability, stability
 
     name = controller or cfg.control.kind
     registry.controller(name)
-    if tau is not None and (kv_pitch is None or kv_heave is not None):
-        raise ConfigError("--tau: give it with --kv-pitch (and without --kv-heave) for the delay map")
-    if tau is None and (kv_heave is None) != (kv_pitch is None):
-        raise ConfigError("--kv-heave/--kv-pitch: give both for a gain map")
     taus = _grid(tau, "--tau") if tau else None
-    if taus is not None and not np.all(taus > 0):
-        raise ConfigError(f"--tau: the delays must be > 0 forcing periods, got {tau!r}")
-    periodic = registry.road(cfg.road.kind).periodic
-    if taus is not None and not periodic:
-        raise ConfigError("--tau: the delay map needs a periodic road (tau in forcing periods)")
-    from .roads import make_road
-
-    T = make_road(cfg).period if periodic else None
     gh = _grid(kv_heave, "--kv-heave") if kv_heave else None
     gp = _grid(kv_pitch, "--kv-pitch") if kv_pitch else None
+    check_stability(cfg, name, kv_heave=gh, kv_pitch=gp, tau_periods=taus)
     n_map = (0 if gp is None else gp.size) * (gh.size if gh is not None else (taus.size if taus is not None else 0))
     if out is not None and n_map == 0:
         raise ConfigError("--out: the file holds a gain or delay map; give --kv-heave/--kv-pitch or --tau/--kv-pitch")
     if plot is not None and n_map == 0:
         raise ConfigError("--plot: the figure shows a gain or delay map; give --kv-heave/--kv-pitch or --tau/--kv-pitch")
     _outputs((out, "netcdf", "--out", SMALL_BYTES + 16 * n_map), (plot, "figure", "--plot", FIGURE_BYTES))
-    eig = error_eigenvalues(cfg)
     _info(f"{name}: controlled orbit at road.frequency = {cfg.road.frequency:g} Hz ...")
-    fl = controlled_floquet(cfg, name)
-    summary = {"sliding_error_eigenvalues": {k: [[z.real, z.imag] for z in v] for k, v in eig.items()},
-               "paper_eigenvalues": [[complex(z).real, complex(z).imag] for z in PAPER_EIGENVALUES],
-               "floquet": fl.summary()}
-    if taus is not None:
-        from .control.floquet import pyragas_delay_map
+    try:
+        import contextlib
 
-        with _Progress("Pyragas delay map") as bar:
-            m, res = pyragas_delay_map(cfg, gp, taus * T, progress=bar)
-        import xarray as xr
+        what = "Pyragas gain map" if gh is not None else "Pyragas delay map"
+        with _Progress(what) if n_map else contextlib.nullcontext() as bar:
+            res = stability(cfg, name, kv_heave=gh, kv_pitch=gp, tau_periods=taus, progress=bar)
+    except RunFailed as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(EXIT_FAILED) from None
+    summary, fl, eig = res.summary, res.floquet, res.eigenvalues
+    if res.dataset is not None:
+        from .plots import plot_delay_map, plot_gain_map
 
-        ds = xr.Dataset({"max_abs_multiplier": (("kv_pitch", "tau_periods"), m),
-                         "fixed_point_residual": (("kv_pitch", "tau_periods"), res)},
-                        coords={"kv_pitch": ("kv_pitch", gp, {"units": "N m s/rad"}),
-                                "tau_periods": ("tau_periods", taus, {"units": "1", "long_name": "tau / T"})},
-                        attrs={"road_frequency_hz": cfg.road.frequency, "kv_heave": cfg.control.pyragas_kv_heave})
-        settled = res <= 1e-4
-        summary["delay_map"] = {"stable_fraction": float(np.mean(settled & (m < 1))),
-                                "settled_fraction": float(np.mean(settled))}
         if out is not None:
-            _save_netcdf(ds, out)
+            _save_netcdf(res.dataset, out)
         if plot is not None:
-            from .plots import plot_delay_map
-
-            _save(plot, lambda p: plot_delay_map(ds, p))
-    if gh is not None:
-        from .analysis.orbits import find_periodic_orbit
-
-        _info("the period-1 orbit the Pyragas loop stabilises ...")
-        run_fl = controlled_floquet(cfg, "pyragas", k=2) if name != "pyragas" else fl
-        from .control.closedloop import simulate_controlled
-
-        from .analysis.orbits import RunFailed
-
-        x = simulate_controlled(cfg, "pyragas", metrics=False).strobe_y[-1, :8]
-        try:
-            upo = find_periodic_orbit(cfg, guess=x)
-        except RunFailed as exc:
-            typer.echo(f"error: no period-1 orbit for the gain map ({exc})", err=True)
-            raise typer.Exit(EXIT_FAILED) from None
-        if not upo.success:
-            typer.echo(f"error: no period-1 orbit for the gain map ({upo.message})", err=True)
-            raise typer.Exit(EXIT_FAILED)
-        with _Progress("Pyragas gain map") as bar:
-            m = pyragas_gain_map(cfg, upo.x0, gh, gp, progress=bar)
-        import xarray as xr
-
-        ds = xr.Dataset({"max_abs_multiplier": (("kv_heave", "kv_pitch"), m)},
-                        coords={"kv_heave": ("kv_heave", gh, {"units": "N s/m"}),
-                                "kv_pitch": ("kv_pitch", gp, {"units": "N m s/rad"})},
-                        attrs={"upo_x0": upo.x0, "upo_max_abs_multiplier": float(np.max(np.abs(upo.multipliers))),
-                               "road_frequency_hz": cfg.road.frequency})
-        summary["gain_map"] = {"stable_fraction": float(np.mean(m < 1)), "min_max_abs_multiplier": float(np.nanmin(m)),
-                               "upo_max_abs_multiplier": float(np.max(np.abs(upo.multipliers))),
-                               "default_gains_max_abs_multiplier": run_fl.max_abs}
-        if out is not None:
-            _save_netcdf(ds, out)
-        if plot is not None:
-            from .plots import plot_gain_map
-
-            _save(plot, lambda p: plot_gain_map(ds, p))
+            figure = plot_gain_map if gh is not None else plot_delay_map
+            _save(plot, lambda p: figure(res.dataset, p))
     if json_:
         _json_out(_finite(summary))
     else:

@@ -264,6 +264,9 @@ SCHEMA: tuple[Key, ...] = (
     _K("solver", "method", str, "rk4", "", "rk4 (fixed step, the paper) | dopri5 (adaptive 5(4))", choices=("rk4", "dopri5")),
     _K("solver", "steps_per_period", int, 400, "-", "rk4 on a periodic road: steps per forcing period", _at_least(4)),
     _K("solver", "dt", float, 1e-3, "s", "rk4 on a non-periodic road: step size", _positive),
+    _K("solver", "step_control", str, "standard", "",
+       "dopri5: step-size controller, standard (Hairer's I controller) | pi (the PI controller of Hairer's DOPRI5)",
+       choices=("standard", "pi")),
     _K("solver", "rtol", float, 1e-8, "-", "dopri5: relative tolerance", _tolerance),
     _K("solver", "atol", float, 1e-10, "-", "dopri5: absolute tolerance", _positive),
     _K("solver", "max_steps", int, 100_000_000, "-", "dopri5: step limit of one run", _at_least(1)),
@@ -690,7 +693,8 @@ def default_config() -> Config:
     return Config()
 
 
-def load_config(path: str | Path | None = None, sets: Iterable[str] = ()) -> Config:
+def load_config(path: str | Path | None = None, sets: Iterable[str] = (),
+                defaults: Mapping[str, Any] | None = None) -> Config:
     """Load a TOML file (or the defaults) and apply ``--set`` overrides.
 
     A file key's relative path (``stops.curve_file``) is taken relative to the TOML file's folder when it
@@ -703,6 +707,9 @@ def load_config(path: str | Path | None = None, sets: Iterable[str] = ()) -> Con
         TOML file; None for the defaults.
     sets : iterable of str
         ``section.key=value`` overrides applied after the file.
+    defaults : mapping, optional
+        Values (dotted keys) that replace the schema's defaults where neither the file nor ``sets`` give the
+        key: a command's own defaults (``ridechaos control`` runs at the chaotic 4.2 Hz).
 
     Raises
     ------
@@ -726,4 +733,4 @@ def load_config(path: str | Path | None = None, sets: Iterable[str] = ()) -> Con
             if key is not None and key.reader is not None and isinstance(v, str) and v.strip():
                 flat[dotted] = os.path.join(os.path.dirname(os.path.abspath(p)), os.path.expanduser(v.strip()))
     flat.update(parse_set(sets))
-    return Config(flat)
+    return Config({**(defaults or {}), **flat})

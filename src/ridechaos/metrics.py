@@ -37,7 +37,7 @@ import numpy as np
 from .config import ConfigError
 
 __all__ = ["iso2631_wk", "wk_weighted_rms", "settling_time", "chattering_index", "control_metrics", "gain_bound",
-           "explain_undefined", "UNDEFINED_REASONS"]
+           "explain_undefined", "UNDEFINED_REASONS", "chaos_removed"]
 
 #: ISO 2631-1:1997 Annex A, weighting Wk (vertical, seated): band limits and weighting poles.
 WK = dict(f1=0.4, f2=100.0, f3=12.5, f4=12.5, q4=0.63, f5=2.37, q5=0.91, f6=3.35, q6=0.91)
@@ -114,6 +114,13 @@ def settling_time(t: np.ndarray, err: np.ndarray, tol: float, t_on: float) -> fl
     if bad.size == 0:
         return 0.0
     return float(tt[min(bad[-1] + 1, tt.size - 1)] - t_on)
+
+
+def chaos_removed(strobe_converged: bool, lle: float | None) -> bool:
+    """The verdict of a controlled run: its stroboscopic samples converge to one point (the last quarter's
+    increments below ``control.settle_tolerance``, :func:`strobe_converged`) and, when it was estimated, the
+    closed loop's largest Lyapunov exponent is negative."""
+    return bool(strobe_converged and (lle is None or lle < 0))
 
 
 def control_metrics(run, *, nominal=None, cutoff_hz: float = CHATTER_CUTOFF_HZ) -> dict:
@@ -202,7 +209,7 @@ def control_metrics(run, *, nominal=None, cutoff_hz: float = CHATTER_CUTOFF_HZ) 
         out["gain_bound_eq13"] = gain_bound(run, nominal)
     lle = run.metrics.get("largest_lyapunov_exponent") if run.metrics else None
     out["largest_lyapunov_exponent"] = lle
-    out["chaos_removed"] = bool(conv and (lle is None or lle < 0))
+    out["chaos_removed"] = chaos_removed(conv, lle)
     out["settled"] = bool(math.isfinite(out["settling_time_s"]))
     # the controlled motion's validity over the controlled stretch (ridechaos.validity)
     from .validity import check

@@ -13,6 +13,7 @@ from .config import Config, ConfigError
 from .integrate import pieces
 from .integrate.observers import Recorder
 from .integrate.rk import RunStatus, integrate_adaptive, integrate_fixed
+from .integrate.stepsize import make_step_control
 from .integrate.tableau import get_tableau
 from .models.halfcar import HalfCar, StaticEquilibrium
 
@@ -410,12 +411,16 @@ def simulate(
                                                          window, y, t_end)
     run = pieces.Resumable(checkpoint, key, checkpoint_every_s)
     seg = run.segment("simulate", model.system, rec.state, y)
+    ctrl = make_step_control(config.solver.step_control)
+    if tableau.adaptive:
+        run.track("step_control", ctrl)
     resumed = int(seg.pos[0]) if run.resume() else 0
     sizes = dict(piece_seconds=PIECE_SECONDS, first_steps=PIECE_FIRST_STEPS, min_steps=PIECE_MIN_STEPS)
     if tableau.adaptive:  # in pieces of accepted steps, continued from (t, y, h, counts)
         status = pieces.run_adaptive(seg, tableau, t0, t_end, rtol=config.solver.rtol, atol=config.solver.atol,
                                      h_max=ADAPTIVE_MAX_STEP_FACTOR * h, max_steps=config.solver.max_steps, run=run,
-                                     integrate=integrate_adaptive, max_piece_steps=PIECE_MAX_STEPS, **sizes)
+                                     integrate=integrate_adaptive, max_piece_steps=PIECE_MAX_STEPS, control=ctrl,
+                                     **sizes)
     else:  # in pieces continued by step index (bit-identical to one call)
         status = pieces.run_fixed(seg, tableau, t0, h, nsteps, run, integrate=integrate_fixed,
                                   max_steps=PIECE_MAX_STEPS, **sizes)

@@ -22,6 +22,7 @@ from ..integrate import pieces
 from ..integrate.observers import Recorder
 from ..integrate.plugins import rhs_of
 from ..integrate.rk import RunStatus
+from ..integrate.stepsize import make_step_control
 from ..integrate.tableau import DOPRI5, RK4
 from . import plugin
 from .common import CL_OUTPUT_NAMES, CL_OUTPUT_UNITS, C_ACTIVE, C_FMAX, C_LAG, C_TAU, N_ACTUATOR_STATES, N_CL_OUTPUTS, W_SIZE
@@ -234,6 +235,9 @@ def simulate_controlled(config: Config, controller: str | None = None, *, plant:
     t_next = np.zeros(1)  # start [s] of the next period of the per-period loop
     active = np.zeros(max(periods, 1) if per_period is not None else 0, dtype=np.int8)
     ck.track("driver", counts, t_next, active)
+    ctrl = make_step_control(config.solver.step_control)
+    if config.solver.method != "rk4":
+        ck.track("step_control", ctrl)
     ck.resume()
     if config.solver.method == "rk4":
         st = RunStatus(0, n_on, t_on, 0, "completed")
@@ -266,7 +270,7 @@ def simulate_controlled(config: Config, controller: str | None = None, *, plant:
         # the Hermite history is O(h^4) on each stored step, which the error control does not see:
         # bound the steps by the RK4 step (tests/test_delay.py)
         hmax = min(loop.tau, h)
-        adaptive = dict(rtol=s.rtol, atol=s.atol, h_max=hmax, max_steps=s.max_steps, run=ck)
+        adaptive = dict(rtol=s.rtol, atol=s.atol, h_max=hmax, max_steps=s.max_steps, run=ck, control=ctrl)
         st = RunStatus(0, int(counts[0]), t_on, int(counts[1]), "completed")
         if ck.phase == 0:
             st = pieces.run_adaptive(seg, DOPRI5, 0.0, t_on, **adaptive) if n_on else st

@@ -252,10 +252,11 @@ def run_fixed(seg: Segment, tableau, t0: float, h: float, nsteps: int, run: Resu
 
 def run_adaptive(seg: Segment, tableau, t0: float, t_end: float, *, rtol: float, atol: float, h_max: float,
                  max_steps: int, h0: float = 0.0, run: Resumable | None = None, integrate=None, piece_seconds=None,
-                 first_steps=None, min_steps=None, max_piece_steps=None) -> RunStatus:
+                 first_steps=None, min_steps=None, max_piece_steps=None, control=None) -> RunStatus:
     """:func:`~ridechaos.integrate.rk.integrate_adaptive` from ``t0`` to ``t_end`` [s] in pieces of accepted
     steps, continued from ``seg.pos``/``seg.ft`` (a resumed run); bit-identical to one call, and the same
-    status (``steps``/``rejected`` of the whole run).  ``max_steps`` bounds the whole run's accepted steps."""
+    status (``steps``/``rejected`` of the whole run).  ``max_steps`` bounds the whole run's accepted steps;
+    ``control``: the step-size controller state (default standard), whose arrays a checkpointed run tracks."""
     integrate = integrate_adaptive if integrate is None else integrate
     ps = PIECE_SECONDS if piece_seconds is None else piece_seconds
     lo = PIECE_MIN_STEPS if min_steps is None else min_steps
@@ -269,7 +270,7 @@ def run_adaptive(seg: Segment, tableau, t0: float, t_end: float, *, rtol: float,
         c0 = _time.perf_counter()
         st = integrate(seg.system, seg.ostate, tableau, seg.y, t, t_end, rtol=rtol, atol=atol, h_max=h_max, h0=hn,
                        max_steps=max_steps, piece_steps=chunk, accepted0=acc, rejected0=rej, k0=seg.k0,
-                       k0_given=bool(seg.pos[2]))
+                       k0_given=bool(seg.pos[2]), control=control)
         n = st.steps - acc
         t, hn, acc, rej = st.t_end, st.h_next, st.steps, st.rejected
         if st.code != STATUS_PAUSED:

@@ -40,12 +40,14 @@ from numba.extending import overload
 from .._jit import OVERLOAD_OPTIONS, SOURCE_HASH
 
 __all__ = ["SystemSpec", "ObserverSpec", "RoadSpec", "register_system", "register_observer", "register_road",
-           "rhs_of", "outputs_of", "jacobian_of", "tangent_of", "observe_of", "road_of", "is_package_tag"]
+           "register_step_control", "rhs_of", "outputs_of", "jacobian_of", "tangent_of", "observe_of", "road_of",
+           "step_factor_of", "is_package_tag"]
 
 _TAG_PREFIX = "rc_"
 _SYSTEMS: dict[str, "SystemSpec"] = {}
 _OBSERVERS: dict[str, "ObserverSpec"] = {}
 _ROADS: dict[str, "RoadSpec"] = {}
+_STEP_CONTROLS: dict[str, "StepControlSpec"] = {}
 
 
 @dataclass(frozen=True)
@@ -70,6 +72,13 @@ class ObserverSpec:
 class RoadSpec:
     name: str
     evaluate: object
+    tag: np.ndarray
+
+
+@dataclass(frozen=True)
+class StepControlSpec:
+    name: str
+    factor: object
     tag: np.ndarray
 
 
@@ -130,6 +139,17 @@ def register_road(name: str, evaluate) -> RoadSpec:
     ``rp = (spec.tag, ...)`` (the rest is the kind's own data)."""
     spec = RoadSpec(name, evaluate, _make_tag("road", name, evaluate))
     _ROADS[spec.tag.dtype.names[0]] = spec
+    return spec
+
+
+def register_step_control(name: str, factor) -> StepControlSpec:
+    """Register a step-size controller of the adaptive kernel: ``factor(ctrl, err, expo, accepted,
+    just_rejected) -> float``, the factor the step is multiplied by after a step with scaled error ``err``
+    (accepted when err <= 1; ``expo`` = -1 / (q + 1), q the order of the embedded error estimate;
+    ``just_rejected``: the step before was rejected).  Its state tuples are ``(spec.tag, ...)``; what it
+    keeps between steps lives in their arrays."""
+    spec = StepControlSpec(name, factor, _make_tag("step", name, factor))
+    _STEP_CONTROLS[spec.tag.dtype.names[0]] = spec
     return spec
 
 
@@ -201,6 +221,24 @@ def _road_of(t, rp):
 
     def impl(t, rp):
         return fn(t, rp)
+
+    return impl
+
+
+def step_factor_of(ctrl, err, expo, accepted, just_rejected):
+    """The step-size factor of the controller ``ctrl`` (compiled code only; :func:`register_step_control`)."""
+    raise NotImplementedError("step_factor_of is available in compiled code only")
+
+
+@overload(step_factor_of, **OVERLOAD_OPTIONS)
+def _step_factor_of(ctrl, err, expo, accepted, just_rejected):
+    spec = _lookup(_STEP_CONTROLS, ctrl, "step-size controller")
+    if spec is None:
+        return None
+    fn = spec.factor
+
+    def impl(ctrl, err, expo, accepted, just_rejected):
+        return fn(ctrl, err, expo, accepted, just_rejected)
 
     return impl
 

@@ -23,7 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import njit
-from .plugins import is_package_tag, observe_of, rhs_of
+from .plugins import is_package_tag, observe_of, rhs_of, step_factor_of
+from .stepsize import make_step_control
 
 __all__ = [
     "STATUS_OK", "STATUS_NONFINITE", "STATUS_STEP_UNDERFLOW", "STATUS_MAX_STEPS", "STATUS_PAUSED",
@@ -61,10 +62,6 @@ _MESSAGES = {
     STATUS_DEGENERATE: "degenerate state: a separation or tangent vector shrank to exactly zero",
 }
 
-# Step-size controller constants (Hairer, Norsett & Wanner, Solving ODE I, sec. II.4).
-SAFETY = 0.9  # Safety factor applied to the optimal step.
-MIN_FACTOR = 0.2  # Minimum allowed decrease of the step size.
-MAX_FACTOR = 10.0  # Maximum allowed increase of the step size.
 
 
 @dataclass(frozen=True)
@@ -185,14 +182,15 @@ def fixed_kernel(system, ostate, A, b, c, P, y, t0, h, nsteps, work, step0=0, k0
 
 
 @njit(_nrt=False)
-def adaptive_kernel(system, ostate, A, b, c, E, P, err_order, y, t0, t_end, h0, h_max, rtol, atol, max_steps, work,
-                    piece_steps=0, accepted0=0, rejected0=0, k0_given=False):
+def adaptive_kernel(system, ostate, ctrl, A, b, c, E, P, err_order, y, t0, t_end, h0, h_max, rtol, atol, max_steps,
+                    work, piece_steps=0, accepted0=0, rejected0=0, k0_given=False):
     """Embedded explicit Runge–Kutta with error control, from ``t0`` exactly to ``t_end``.
 
     The local error estimate ``h * sum_j E_j K_j`` is measured in the RMS norm
-    scaled by ``atol + rtol * max(|y0|, |y1|)``; the step factor is
-    ``SAFETY * err**(-1 / (err_order + 1))`` clipped to [MIN_FACTOR, MAX_FACTOR]
-    (no increase right after a rejection).  ``h0 <= 0`` selects the initial
+    scaled by ``atol + rtol * max(|y0|, |y1|)``; the step factor comes from the
+    step-size controller ``ctrl`` (:mod:`ridechaos.integrate.stepsize`; the
+    standard one: ``0.9 * err**(-1 / (err_order + 1))`` clipped to [0.2, 10], no
+    increase right after a rejection).  ``h0 <= 0`` selects the initial
     step by Hairer's algorithm.  ``work`` is a (s + 5, n) scratch array.
 
     In pieces: with ``piece_steps`` > 0 the kernel returns :data:`STATUS_PAUSED`
@@ -314,9 +312,7 @@ def adaptive_kernel(system, ostate, A, b, c, E, P, err_order, y, t0, t_end, h0, 
                 return code, accepted, rejected, t, h
             for m in range(n):
                 K[0, m] = K[s, m]
-            factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**expo)
-            if just_rejected:
-                factor = min(factor, 1.0)
+            factor = step_factor_of(ctrl, err, expo, True, just_rejected)
             just_rejected = False
             h *= factor
             if piece_steps > 0 and accepted - accepted0 >= piece_steps and t < t_end:
@@ -324,10 +320,7 @@ def adaptive_kernel(system, ostate, A, b, c, E, P, err_order, y, t0, t_end, h0, 
         else:
             rejected += 1
             just_rejected = True
-            if math.isfinite(err):
-                h *= max(MIN_FACTOR, SAFETY * err**expo)
-            else:
-                h *= MIN_FACTOR
+            h *= step_factor_of(ctrl, err, expo, False, False)
     return STATUS_OK, accepted, rejected, t, h
 
 
@@ -335,10 +328,10 @@ def _message(code: int) -> str:
     return _MESSAGES.get(code, f"stopped by the observer (code {code})")
 
 
-def _kernels(system, ostate):
+def _kernels(system, ostate, ctrl=None):
     """The cached kernels for the package's own plug-ins, uncached ones otherwise (numba cannot see
     when user plug-in code changes, so their specialisations must not outlive the process)."""
-    if is_package_tag(system[0]) and is_package_tag(ostate[0]):
+    if is_package_tag(system[0]) and is_package_tag(ostate[0]) and (ctrl is None or is_package_tag(ctrl[0])):
         return fixed_kernel, adaptive_kernel
     return _fixed_kernel_uncached, _adaptive_kernel_uncached
 
@@ -385,22 +378,25 @@ def integrate_fixed(system, ostate, tableau, y, t0, h, nsteps, step0=0, *, k0=No
 
 def integrate_adaptive(system, ostate, tableau, y, t0, t_end, *, rtol, atol, h_max, h0=0.0,
                        max_steps=100_000_000, piece_steps=0, accepted0=0, rejected0=0, k0=None,
-                       k0_given=False) -> RunStatus:
+                       k0_given=False, control=None) -> RunStatus:
     """Run :func:`adaptive_kernel` from ``t0`` to ``t_end`` [s]; ``y`` is updated in place.
 
     ``h0`` [s] the first step (<= 0: chosen); ``piece_steps`` > 0 pauses after that many accepted steps
     (code :data:`STATUS_PAUSED`; continue from ``t_end`` with ``h0 = h_next``, ``accepted0 = steps``,
     ``rejected0 = rejected`` and ``k0_given``); ``k0`` (n,) as in :func:`integrate_fixed`: f at the state
-    on return (after a completed or paused call), the initial f with ``k0_given``.
+    on return (after a completed or paused call), the initial f with ``k0_given``; ``control`` the
+    step-size controller state (:func:`ridechaos.integrate.stepsize.make_step_control`, default standard;
+    its arrays carry its memory between pieces).
     """
     if not tableau.adaptive:
         raise ValueError(f"{tableau.name} has no embedded error estimate")
-    kern = _kernels(system, ostate)[1]
+    ctrl = make_step_control() if control is None else control
+    kern = _kernels(system, ostate, ctrl)[1]
     work = _work(tableau, y)
     given = k0 is not None and bool(k0_given)
     if given:
         work[0] = k0
-    code, acc, rej, t, h = kern(system, ostate, tableau.A, tableau.b, tableau.c, tableau.E, tableau.P,
+    code, acc, rej, t, h = kern(system, ostate, ctrl, tableau.A, tableau.b, tableau.c, tableau.E, tableau.P,
                                 tableau.error_order, y, float(t0), float(t_end), float(h0), float(h_max), float(rtol),
                                 float(atol), int(max_steps), work, int(piece_steps), int(accepted0), int(rejected0),
                                 given)

@@ -394,19 +394,19 @@ def control(ctx: Context) -> dict:
 def stability_robustness(ctx: Context) -> dict:
     """The sliding design's error eigenvalues beside the paper's, the Pyragas orbit's Floquet multipliers, and
     per controller the +8 % mass test, the full car at a 0.1 rad track phase and a short Monte Carlo."""
-    from ..control.floquet import controlled_floquet
     from ..control.robustness import robustness
-    from ..control.sliding_delayed import PAPER_EIGENVALUES, error_eigenvalues
+    from ..control.sliding_delayed import PAPER_EIGENVALUES
+    from ..control.study import stability
 
     cfg = ctx.chaos_cfg
-    eig = error_eigenvalues(cfg)
-    fl = controlled_floquet(cfg, "pyragas")
+    st = stability(cfg, "pyragas")  # the study `ridechaos stability --controller pyragas` runs
+    eig, fl = st.eigenvalues, st.floquet
     ctx.log("      sliding error eigenvalues " + ", ".join(f"{z.real:.3g}{z.imag:+.3g}j" for z in eig["heave"] + eig["pitch"])
             + " (paper: " + ", ".join(f"{complex(z).real:.3g}{complex(z).imag:+.3g}j" for z in PAPER_EIGENVALUES) + ")")
     ctx.log(f"      Pyragas orbit: max |Floquet multiplier| {fl.max_abs:.4f} ({'stable' if fl.stable else 'UNSTABLE'})")
-    out = {"sliding_error_eigenvalues": {k: [[z.real, z.imag] for z in v] for k, v in eig.items()},
-           "paper_eigenvalues": [[complex(z).real, complex(z).imag] for z in PAPER_EIGENVALUES],
-           "pyragas_floquet": fl.summary(), "robustness": {}}
+    out = {"sliding_error_eigenvalues": st.summary["sliding_error_eigenvalues"],
+           "paper_eigenvalues": st.summary["paper_eigenvalues"], "pyragas_floquet": st.summary["floquet"],
+           "robustness": {}}
     rcfg = cfg.replace({"robustness.fullcar_phases": "0.1"})
     n = ctx.plan.robustness_samples
     rows = []
