@@ -21,7 +21,7 @@ from numba import prange
 
 from .._jit import njit
 from ..config import Config, ConfigError
-from ..integrate.observers import (F_NEXT, F_STROBE_T, F_STROBE_T0, F_WIN_T0, F_WIN_T1, Recorder)
+from ..integrate.observers import Recorder
 from ..integrate.rk import _message, fixed_kernel
 from ..integrate.tableau import RK4
 
@@ -145,14 +145,8 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
     n_mon = len(models[0].output_names)
     template = Recorder(n_states=8, n_monitor=n_mon, strobe_t0=0.0, strobe_period=1.0, strobe_count=periods + 1,
                         window=(0.0, 1.0), bound=config.solver.divergence_bound)
-    IP = np.tile(template.ip, (N, 1))
-    FP = np.tile(template.fp, (N, 1))
     duration = nsteps * H
-    FP[:, F_STROBE_T0] = 0.0
-    FP[:, F_STROBE_T] = T
-    FP[:, F_WIN_T0] = 0.75 * duration  # simulate's default window: the last quarter
-    FP[:, F_WIN_T1] = duration
-    FP[:, F_NEXT] = 0.0
+    IP, FP = template.stacked(T, 0.75 * duration, duration)  # simulate's default window: the last quarter
     P = np.ascontiguousarray(np.stack([m.p for m in models]))
     RP = np.ascontiguousarray(np.stack(rps))
     Y = np.zeros((N, 8))

@@ -25,7 +25,8 @@ from ..integrate.rk import RunStatus
 from ..integrate.stepsize import make_step_control
 from ..integrate.tableau import DOPRI5, RK4
 from . import plugin
-from .common import CL_OUTPUT_NAMES, CL_OUTPUT_UNITS, C_ACTIVE, C_FMAX, C_LAG, C_TAU, N_ACTUATOR_STATES, N_CL_OUTPUTS, W_SIZE
+from .common import (CL_OUTPUT_NAMES, CL_OUTPUT_UNITS, C_ACTIVE, C_FMAX, C_LAG, C_TAU, N_ACTUATOR_STATES, N_CL_OUTPUTS,
+                     W_SIZE, LoopSystem)
 from .history import M_COUNT, delay_observer, hist_eval, history_start, make_history
 
 __all__ = ["ControlledRun", "closed_loop", "closed_loop_lle", "simulate_controlled"]
@@ -72,9 +73,9 @@ class ClosedLoop:
         restarts at t and reads the constant before it."""
         if self.history_constant is not None:
             d = self.derivative(t, y)
-            self.H[3][M_COUNT] = 0.0
-            self.H[4][:8] = np.where(np.isnan(self.history_constant), y[:8], self.history_constant)
-            self.H[4][8:] = y[8:]
+            self.H.meta[M_COUNT] = 0.0
+            self.H.hconst[:8] = np.where(np.isnan(self.history_constant), y[:8], self.history_constant)
+            self.H.hconst[8:] = y[8:]
             history_start(self.H, t, y, d)
         plugin.get(self.controller).switch_on(self.cp, y, self.delayed(t - self.tau))
         self.cp[C_ACTIVE] = 1.0
@@ -108,7 +109,7 @@ def closed_loop(config: Config, controller: str | None = None, *, plant: Config 
     n_aux = N_CL_OUTPUTS if ctl.decl.keeps_force_history else 0
     H = make_history(n, tau, h, np.zeros(n), uniform=not adaptive, h_min=h / 20 if adaptive else None,
                      n_aux=n_aux)
-    system = (ctl.system.tag, model.p, model.road.rp, cp, H, np.zeros(W_SIZE), nominal.p)
+    system = LoopSystem(ctl.system.tag, model.p, model.road.rp, cp, H, np.zeros(W_SIZE), nominal.p)
     return ClosedLoop(name, system, H, cp, n, h, T, tau, model, nominal, _history_constant(config))
 
 

@@ -21,12 +21,13 @@ derived outputs :data:`CL_OUTPUT_NAMES`.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 from .._jit import njit
 from ..integrate.plugins import register_system
 from ..models.halfcar import P_LF, P_LR, P_MB, P_J, P_XSF, P_XSR, _forces, rhs_actuated, stop_outputs
 
-__all__ = ["closed_loop_system", "CL_OUTPUT_NAMES", "CL_OUTPUT_UNITS", "C_ACTIVE", "C_TAU", "C_FMAX", "C_LAG", "C_OWN", "N_ACTUATOR_STATES",
+__all__ = ["LoopSystem", "closed_loop_system", "CL_OUTPUT_NAMES", "CL_OUTPUT_UNITS", "C_ACTIVE", "C_TAU", "C_FMAX", "C_LAG", "C_OWN", "N_ACTUATOR_STATES",
            "W_SIZE", "W_DZ", "W_FZ", "actuate", "actuate_rhs", "forces_for", "cl_outputs", "nominal_accel"]
 
 C_ACTIVE, C_TAU, C_FMAX, C_LAG, C_OWN = 0, 1, 2, 3, 4
@@ -43,6 +44,11 @@ CL_OUTPUT_NAMES = ("road_f", "road_r", "u_f", "u_r", "tire_force_f", "tire_force
 CL_OUTPUT_UNITS = ("m", "m", "N", "N", "N", "N", "m", "m", "m/s", "m/s", "m/s^2", "m/s", "rad/s", "m/s^2",
                    "rad/s^2", "m/s^2", "rad/s^2", "N", "N", "N", "N", "N", "N")
 N_CL_OUTPUTS = len(CL_OUTPUT_NAMES)
+
+#: The closed-loop system the kernels run (a numba-compatible named tuple; module docstring): the tag, the
+#: plant's packed parameters ``p`` and road ``rp``, the controller's parameters ``cp``, the delay history ``H``
+#: (:class:`ridechaos.control.history.History`), the scratch ``w`` (``W_*`` slots), the nominal parameters ``pn``.
+LoopSystem = namedtuple("LoopSystem", ["tag", "p", "rp", "cp", "H", "w", "pn"])
 
 
 @njit(inline="always")
@@ -139,19 +145,19 @@ def closed_loop_system(name: str, law, n_states: int):
 
     @njit(inline="always", cache=False)
     def rhs(t, y, system, out):
-        w = system[5]
+        w = system.w
         law(t, y, system, out[8:8 + nz])
-        actuate_rhs(y, system[3], w, out)
-        rhs_actuated(t, y, system[1], system[2], w[W_U], w[W_U + 1], out)
+        actuate_rhs(y, system.cp, w, out)
+        rhs_actuated(t, y, system.p, system.rp, w[W_U], w[W_U + 1], out)
 
     @njit(inline="always", cache=False)
     def outputs(t, y, system, out):
-        w = system[5]
+        w = system.w
         for m in range(6):
             w[W_AUX + m] = 0.0
         law(t, y, system, w[W_DZ:W_DZ + nz])
-        actuate(y, system[3], w, w[W_DA:W_DA + 2])
-        cl_outputs(t, y, system[1], system[2], w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out,
+        actuate(y, system.cp, w, w[W_DA:W_DA + 2])
+        cl_outputs(t, y, system.p, system.rp, w[W_U:W_U + 2], w[W_AUX:W_AUX + 6], w[W_T1:W_T1 + 8], out,
                    w[W_UC:W_UC + 2])
 
     return register_system(f"closed_loop_{name}", rhs, outputs=outputs, n_outputs=N_CL_OUTPUTS)

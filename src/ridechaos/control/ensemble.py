@@ -18,9 +18,11 @@ from numba import prange
 from .._jit import njit
 from ..analysis.ensemble import _check_ensemble_memory, _check_steps
 from ..config import Config, ConfigError
-from ..integrate.observers import F_NEXT, F_STROBE_T, F_STROBE_T0, F_WIN_T0, F_WIN_T1, Recorder
+from ..integrate.observers import Recorder
 from ..integrate.rk import _message, fixed_kernel
 from ..integrate.tableau import RK4
+from .common import LoopSystem
+from .history import History
 
 __all__ = ["ControlledEnsembleResult", "controlled_ensemble"]
 
@@ -29,8 +31,8 @@ __all__ = ["ControlledEnsembleResult", "controlled_ensemble"]
 def _loop_ensemble_kernel(tag, P, rtag, RP, CP, TB, YB, DB, META, HC, AUX, AUXO, W, NP, dtag, OBS, otag, IP, FP, A, b, c,
                           Pm, Y, T0, H, nsteps, WORK, CODES):
     for i in prange(P.shape[0]):
-        hist = (TB[i], YB[i], DB[i], META[i], HC[i], AUX[i], AUXO[i])
-        system = (tag, P[i], (rtag, RP[i]), CP[i], hist, W[i], NP[i])
+        hist = History(TB[i], YB[i], DB[i], META[i], HC[i], AUX[i], AUXO[i])
+        system = LoopSystem(tag, P[i], (rtag, RP[i]), CP[i], hist, W[i], NP[i])
         ostate = (dtag, hist, (otag, IP[i], FP[i]), OBS[i])
         code, steps, t_end = fixed_kernel(system, ostate, A, b, c, Pm, Y[i], T0[i], H[i], nsteps, WORK[i], 0, False)
         CODES[i] = code
@@ -97,16 +99,16 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
         raise ConfigError("the members' loops differ in size (the delay or road kind varies); "
                           "keep control.tau and road.kind fixed across the map")
     N, n = len(loops), loops[0].n
-    cols = [np.ascontiguousarray(np.stack([lp.system[k] for lp in loops])) for k in (1, 3, 5, 6)]
-    P, CP, W, NP = cols
+    P, CP, W, NP = [np.ascontiguousarray(np.stack([getattr(lp.system, f) for lp in loops]))
+                    for f in ("p", "cp", "w", "pn")]
     rtag = loops[0].model.road.rp[0]
     RP = np.ascontiguousarray(np.stack([lp.model.road.data for lp in loops]))
-    Hs = [np.ascontiguousarray(np.stack([lp.H[k] for lp in loops])) for k in range(7)]
+    Hs = [np.ascontiguousarray(np.stack([getattr(lp.H, f) for lp in loops])) for f in History._fields]
     Y = np.zeros((N, n))
     for i, lp in enumerate(loops):  # the loops now read and write the stacked arrays
-        lp.H = tuple(a[i] for a in Hs)
+        lp.H = History(*(a[i] for a in Hs))
         lp.cp = CP[i]
-        lp.system = (lp.system[0], P[i], (rtag, RP[i]), CP[i], lp.H, W[i], NP[i])
+        lp.system = LoopSystem(lp.system.tag, P[i], (rtag, RP[i]), CP[i], lp.H, W[i], NP[i])
         history_start(lp.H, 0.0, Y[i], lp.derivative(0.0, Y[i]))
     spp = config.solver.steps_per_period
     Hstep = np.array([lp.h for lp in loops])
@@ -118,17 +120,11 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     template = Recorder(n_states=n, n_monitor=n_mon, strobe_t0=0.0, strobe_period=1.0,
                         strobe_count=on_periods + periods + 1, window=(0.0, 1.0), bound=config.solver.divergence_bound,
                         bound_states=8)
-    IP = np.tile(template.ip, (N, 1))
-    FP = np.tile(template.fp, (N, 1))
-    FP[:, F_STROBE_T0] = 0.0
-    FP[:, F_STROBE_T] = T
-    FP[:, F_WIN_T0] = (n_on + 0.75 * n_ctrl) * Hstep
-    FP[:, F_WIN_T1] = (n_on + n_ctrl) * Hstep
-    FP[:, F_NEXT] = 0.0
+    IP, FP = template.stacked(T, (n_on + 0.75 * n_ctrl) * Hstep, (n_on + n_ctrl) * Hstep)
     OBS = np.zeros((N, max(N_CL_OUTPUTS, 1)))
     WORK = np.empty((N, RK4.stages + 5, n))
     codes = np.zeros(N, dtype=np.int64)
-    tag = loops[0].system[0]
+    tag = loops[0].system.tag
 
     def run(t0, nsteps):
         c = np.zeros(N, dtype=np.int64)

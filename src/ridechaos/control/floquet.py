@@ -70,7 +70,7 @@ def segment_multipliers(system: tuple, H: tuple, y: np.ndarray, t0: float, h: fl
     segment's steps, ceil(tau / h) (default N: tau = the period)."""
     from scipy.sparse.linalg import LinearOperator, eigs
 
-    tb, yb, db, meta, ab = H[0], H[1], H[2], H[3], H[5]
+    tb, yb, db, meta, ab = H.t, H.y, H.dy, H.meta, H.aux
     count = int(meta[M_COUNT])
     nbuf = int(meta[M_NBUF])
     Ns = N if n_seg is None else int(n_seg)
@@ -79,7 +79,7 @@ def segment_multipliers(system: tuple, H: tuple, y: np.ndarray, t0: float, h: fl
     n, na = yb.shape[1], ab.shape[1]
     idx0 = (np.arange(count - Ns - 1, count)) % nbuf
     base = [a.copy() for a in (tb, yb, db, meta, ab)]
-    w0 = system[5].copy() if len(system) > 5 else None
+    w0 = system.w.copy() if hasattr(system, "w") else None  # a closed loop's scratch (LoopSystem)
 
     live = np.arange(n - int(inert_tail))
     nl = live.size
@@ -95,7 +95,7 @@ def segment_multipliers(system: tuple, H: tuple, y: np.ndarray, t0: float, h: fl
         for a, b in zip((tb, yb, db, meta, ab), base):
             a[...] = b
         if w0 is not None:
-            system[5][:] = w0
+            system.w[:] = w0
 
     def phi(z):
         restore()

@@ -20,6 +20,7 @@ stroboscopic cloud of the body states has shrunk to at most 10x the noise level 
 from __future__ import annotations
 
 import functools
+from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,12 +33,19 @@ from ..integrate.rk import RunStatus, integrate_fixed
 from ..integrate.tableau import RK4
 from ..models import fullcar as fc
 from . import plugin
-from .common import C_ACTIVE, C_FMAX, C_LAG, C_TAU, N_CL_OUTPUTS, W_AUX, W_SIZE, W_U, actuate
-from .history import hist_eval, hist_push, make_history
+from .common import C_ACTIVE, C_FMAX, C_LAG, C_TAU, N_CL_OUTPUTS, W_AUX, W_SIZE, W_U, LoopSystem, actuate
+from .history import M_COUNT, M_NBUF, hist_eval, hist_push, make_history
 
 __all__ = ["FullCarRun", "simulate_fullcar_controlled"]
 #: scratch of the full loop: two side states (16 each) and their derivatives
 F_YS, F_DS, F_SIZE = 0, 32, 64
+
+#: The full car under two half-car laws (a numba-compatible named tuple): the tag, the full car's packed
+#: parameters ``p`` and road ``rp``, the two sides' closed loops ``sides`` (each a
+#: :class:`~ridechaos.control.common.LoopSystem` on the nominal half car, with its own history), the scratch
+#: ``w`` (``F_*`` slots), the four corner forces ``u4`` [N], the sensor ``noise`` (2, steps, 8) and ``rate``
+#: (1 / h: the noise sample of a time).
+FullCarSystem = namedtuple("FullCarSystem", ["tag", "p", "rp", "sides", "w", "u4", "noise", "rate"])
 
 
 @njit(inline="always")
@@ -55,8 +63,8 @@ def _side_state(y, p, left, nown, ys):
 @njit(inline="always")
 def _measure(t, ys, system, s):
     """Add the sensor noise of the current step (held over the step's stages) to the projected car states."""
-    noise = system[6]
-    k = int(t * system[7][0] + 1e-6)
+    noise = system.noise
+    k = int(t * system.rate[0] + 1e-6)
     k = min(max(k, 0), noise.shape[1] - 1)
     for m in range(8):
         ys[m] += noise[s, k, m]
@@ -64,8 +72,8 @@ def _measure(t, ys, system, s):
 
 @njit(inline="always")
 def _apply(side, left, u4, ys, dact):
-    w = side[5]
-    actuate(ys, side[3], w, dact)
+    w = side.w
+    actuate(ys, side.cp, w, dact)
     i, j = (0, 2) if left else (1, 3)
     u4[i] = 0.5 * w[W_U]
     u4[j] = 0.5 * w[W_U + 1]
@@ -76,7 +84,7 @@ def _fullcar_rhs(law, nown: int):
 
     @njit(inline="always", cache=False)
     def rhs(t, y, system, out):
-        p, rp, sides, w, u4 = system[1], system[2], system[3], system[4], system[5]
+        p, rp, sides, w, u4 = system.p, system.rp, system.sides, system.w, system.u4
         for s in range(2):
             left = s == 0
             side = sides[s]
@@ -98,16 +106,16 @@ def _sides_observer(law):
     @njit(inline="always", cache=False)
     def observe(ostate, system, t0, h, y0, y1, K, P):
         """Push each side's projected state, its derivative and (sliding laws) its switching terms."""
-        p = system[1]
-        sides = system[3]
-        w = system[4]
+        p = system.p
+        sides = system.sides
+        w = system.w
         d = K[K.shape[0] - 1]
         nown = int(ostate[2])
         t1 = t0 + h
         for s in range(2):
             left = s == 0
             side = sides[s]
-            H = side[4]
+            H = side.H
             ys = w[F_YS + 16 * s:F_YS + 16 * s + 10 + nown]
             ds = w[F_DS + 16 * s:F_DS + 16 * s + 10 + nown]
             _side_state(y1, p, left, nown, ys)
@@ -129,13 +137,13 @@ def _sides_observer(law):
             lag = 14 + 2 * nown + 2 * s
             ds[8 + nown] = d[lag]
             ds[9 + nown] = d[lag + 1]
-            ab = H[5]
+            ab = H.aux
             if ab.shape[1] > 0:  # the law's own switching terms at the new point (read back one period later)
-                i = int(H[3][0]) % int(H[3][1])
+                i = int(H.meta[M_COUNT]) % int(H.meta[M_NBUF])
                 dz = ostate[3]
                 law(t1, ys, side, dz)
-                ab[i, 15] = side[5][W_AUX + 4]
-                ab[i, 16] = side[5][W_AUX + 5]
+                ab[i, 15] = side.w[W_AUX + 4]
+                ab[i, 16] = side.w[W_AUX + 5]
             hist_push(H, t1, ys, ds)
         return observe_of(ostate[1], system, t0, h, y0, y1, K, P)
 
@@ -206,7 +214,7 @@ def simulate_fullcar_controlled(config: Config, controller: str | None = None, *
         fa = config.control.actuator_bandwidth
         cp[C_LAG] = 1.0 / (2.0 * np.pi * fa) if fa > 0 else 0.0
         H = make_history(n_side, tau, h, np.zeros(n_side), n_aux=N_CL_OUTPUTS if keeps else 0)
-        sides.append((np.zeros(0), nominal.p, nominal.road.rp, cp, H, np.zeros(W_SIZE), nominal.p))
+        sides.append(LoopSystem(np.zeros(0), nominal.p, nominal.road.rp, cp, H, np.zeros(W_SIZE), nominal.p))
     tag = spec.tag
     n = 14 + 2 * nown + 4
     c = config.control
@@ -217,24 +225,24 @@ def simulate_fullcar_controlled(config: Config, controller: str | None = None, *
         rng = np.random.default_rng(c.noise_seed)
         std = np.array([c.noise_position] * 4 + [c.noise_velocity] * 4)
         noise = rng.standard_normal((2, (on_periods + periods) * spp + 1, 8)) * std
-    system = (tag, car.p, car.road.rp, (sides[0], sides[1]), np.zeros(F_SIZE), np.zeros(4), noise,
+    system = FullCarSystem(tag, car.p, car.road.rp, (sides[0], sides[1]), np.zeros(F_SIZE), np.zeros(4), noise,
               np.array([1.0 / h]))
     rec = Recorder(n_states=n, strobe_t0=0.0, strobe_period=T, strobe_count=on_periods + periods + 1,
                    bound=config.solver.divergence_bound, bound_states=14)
     obs = (observer.tag, rec.state, float(nown), np.zeros(4))
     y = np.zeros(n)
     for side in sides:
-        hist_push(side[4], 0.0, np.zeros(n_side), np.zeros(n_side))  # rest (the controller is off until t_on)
+        hist_push(side.H, 0.0, np.zeros(n_side), np.zeros(n_side))  # rest (the controller is off until t_on)
     st = integrate_fixed(system, obs, RK4, y, 0.0, h, on_periods * spp)
     t_on = on_periods * spp * h
     if st.code == 0:
         for s, side in enumerate(sides):
             if "switch_on" in ctl.decl.hooks:
                 now, yd = np.zeros(n_side), np.zeros(n_side)
-                _side_delayed(side[4], t_on - tau, yd)
+                _side_delayed(side.H, t_on - tau, yd)
                 _side_now(y, car.p, s == 0, nown, now)
-                ctl.switch_on(side[3], now, yd)
-            side[3][C_ACTIVE] = 1.0
+                ctl.switch_on(side.cp, now, yd)
+            side.cp[C_ACTIVE] = 1.0
         st2 = integrate_fixed(system, obs, RK4, y, t_on, h, periods * spp)
         st = RunStatus(st2.code, st.steps + st2.steps, st2.t_end, 0, st2.message)
     ts, ysb = rec.strobe()

@@ -45,7 +45,7 @@ CP_SIZE = C_OWN + 2
 @njit(inline="always")
 def law(t, y, system, dz):
     """u = -c [a v_body_point - (1 - a) v_wheel] per axle into w[W_U:W_U+2]."""
-    p, cp, w = system[1], system[3], system[5]
+    p, cp, w = system.p, system.cp, system.w
     if cp[C_ACTIVE] == 0.0:
         w[W_U] = 0.0
         w[W_U + 1] = 0.0

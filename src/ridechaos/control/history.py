@@ -29,16 +29,22 @@ Fixed steps use a direct index; variable steps (the adaptive solver with
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
 from .._jit import njit
 from ..integrate.plugins import observe_of, outputs_of, register_observer
 
-__all__ = ["DELAY", "make_history", "history_start", "hist_eval", "hist_aux_eval", "hist_push", "delay_observer"]
+__all__ = ["DELAY", "History", "make_history", "history_start", "hist_eval", "hist_aux_eval", "hist_push", "delay_observer"]
 
 # meta slots
 M_COUNT, M_NBUF, M_UNIFORM, M_T0, M_H, M_INVH, M_SIZE = range(7)
+
+#: The delay history (a numba-compatible named tuple): the ring of times ``t`` (nbuf,), states ``y`` and
+#: derivatives ``dy`` (nbuf, n), the bookkeeping ``meta`` (``M_*`` slots), the constant history before the
+#: first point ``hconst`` (n,), the kept outputs ``aux`` (nbuf, n_aux) and their read-back scratch ``aux_out``.
+History = namedtuple("History", ["t", "y", "dy", "meta", "hconst", "aux", "aux_out"])
 
 
 def make_history(n: int, tau_max: float, h: float, hconst: np.ndarray, *, uniform: bool = True,
@@ -58,14 +64,14 @@ def make_history(n: int, tau_max: float, h: float, hconst: np.ndarray, *, unifor
     meta[M_UNIFORM] = 1.0 if uniform else 0.0
     meta[M_H] = h
     meta[M_INVH] = 1.0 / h
-    return (np.zeros(nbuf), np.zeros((nbuf, n)), np.zeros((nbuf, n)), meta,
-            np.ascontiguousarray(hconst, dtype=np.float64), np.zeros((nbuf, n_aux)), np.zeros(max(n_aux, 1)))
+    return History(np.zeros(nbuf), np.zeros((nbuf, n)), np.zeros((nbuf, n)), meta,
+                   np.ascontiguousarray(hconst, dtype=np.float64), np.zeros((nbuf, n_aux)), np.zeros(max(n_aux, 1)))
 
 
 @njit
 def hist_push(H, t, y, d):
     """Append the point (t, y, d = y'(t))."""
-    tb, yb, db, meta = H[0], H[1], H[2], H[3]
+    tb, yb, db, meta = H.t, H.y, H.dy, H.meta
     count = int(meta[M_COUNT])
     i = count & (int(meta[M_NBUF]) - 1)  # nbuf is a power of two
     tb[i] = t
@@ -106,7 +112,7 @@ def _hermite(tb, yb, db, j0, j1, s, out, lo, hi):
 @njit(inline="always")
 def _locate(H, s):
     """Global index j of the stored step [t_j, t_j+1] holding s (clipped to the kept range)."""
-    tb, meta = H[0], H[3]
+    tb, meta = H.t, H.meta
     count = int(meta[M_COUNT])
     nbuf = int(meta[M_NBUF])
     first = max(0, count - nbuf)
@@ -133,7 +139,7 @@ def _locate(H, s):
 @njit(inline="always")
 def hist_aux_eval(H, s, out, lo, hi):
     """Auxiliary channels lo..hi-1 at time s, linear between stored points (0 before the first)."""
-    tb, meta, ab = H[0], H[3], H[5]
+    tb, meta, ab = H.t, H.meta, H.aux
     count = int(meta[M_COUNT])
     if count < 2 or s < meta[M_T0]:
         for m in range(lo, hi):
@@ -152,7 +158,7 @@ def hist_aux_eval(H, s, out, lo, hi):
 def hist_eval(H, s, out, lo, hi):
     """Components lo..hi-1 of y(s) into out[0:hi-lo]: Hermite on the stored step holding s, the constant
     history before the first point, the last step's extrapolation after the last (never for tau >= 2 dt)."""
-    tb, yb, db, meta, hc = H[0], H[1], H[2], H[3], H[4]
+    tb, yb, db, meta, hc = H.t, H.y, H.dy, H.meta, H.hconst
     count = int(meta[M_COUNT])
     if count == 0 or s < meta[M_T0]:
         for m in range(lo, hi):
@@ -170,9 +176,9 @@ def hist_eval(H, s, out, lo, hi):
 @njit(inline="always")
 def _delay_observe(ostate, system, t0, h, y0, y1, K, P):
     H = ostate[1]
-    ab = H[5]
+    ab = H.aux
     if ab.shape[1] > 0:
-        i = int(H[3][M_COUNT]) & (int(H[3][M_NBUF]) - 1)
+        i = int(H.meta[M_COUNT]) & (int(H.meta[M_NBUF]) - 1)
         buf = ostate[3]
         outputs_of(system, t0 + h, y1, buf)
         for m in range(ab.shape[1]):

@@ -38,7 +38,7 @@ CP_SIZE = CP_K + 16
 @njit(inline="always")
 def law(t, y, system, dz):
     """u = -K y into w[W_U:W_U+2]."""
-    cp, w = system[3], system[5]
+    cp, w = system.cp, system.w
     if cp[C_ACTIVE] == 0.0:
         w[W_U] = 0.0
         w[W_U + 1] = 0.0

@@ -67,7 +67,7 @@ def ogy_gain(A: np.ndarray, B: np.ndarray) -> np.ndarray:
 @njit(inline="always")
 def law(t, y, system, dz):
     """The held forces of this period (``cp[CP_P:CP_P+2]``) into w[W_U:W_U+2] once switched on."""
-    cp, w = system[3], system[5]
+    cp, w = system.cp, system.w
     on = cp[C_ACTIVE] != 0.0
     w[W_U] = cp[CP_P] if on else 0.0
     w[W_U + 1] = cp[CP_P + 1] if on else 0.0

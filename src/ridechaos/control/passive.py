@@ -17,7 +17,7 @@ CP_SIZE = C_OWN
 @njit(inline="always")
 def law(t, y, system, dz):
     """u = 0."""
-    w = system[5]
+    w = system.w
     w[W_U] = 0.0
     w[W_U + 1] = 0.0
 

@@ -53,7 +53,7 @@ CP_SIZE = CP_K + 8
 @njit(inline="always")
 def law(t, y, system, dz):
     """u = K [s(t - tau) - s(t)] into w[W_U], w[W_U + 1] (writes only: no return value)."""
-    p, cp, H, w = system[1], system[3], system[4], system[5]
+    p, cp, H, w = system.p, system.cp, system.H, system.w
     if cp[C_ACTIVE] == 0.0:
         w[W_U] = 0.0
         w[W_U + 1] = 0.0

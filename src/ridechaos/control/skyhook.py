@@ -36,7 +36,7 @@ CP_SIZE = CP_C + 1
 @njit(inline="always")
 def law(t, y, system, dz):
     """u = -c_sky (absolute body velocity above each actuator) into w[W_U:W_U+2]."""
-    p, cp, w = system[1], system[3], system[5]
+    p, cp, w = system.p, system.cp, system.w
     if cp[C_ACTIVE] == 0.0:
         w[W_U] = 0.0
         w[W_U + 1] = 0.0

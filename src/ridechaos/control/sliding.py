@@ -77,7 +77,7 @@ def _reference(t, cp, r):
 def law(t, y, system, dz):
     """Sliding-mode tracking of the tabulated orbit: forces into w[W_U:W_U+2], S, K, K sat(S / phi) into
     w[W_AUX:W_AUX+6]."""
-    pn, rp, cp, w = system[6], system[2], system[3], system[5]
+    pn, rp, cp, w = system.pn, system.rp, system.cp, system.w
     for m in range(8):
         w[W_U + m] = 0.0
     if cp[C_ACTIVE] == 0.0:

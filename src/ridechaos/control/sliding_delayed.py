@@ -116,7 +116,7 @@ MODE_SIGN, MODE_LAYER, MODE_FUZZY = 0.0, 1.0, 2.0
 @njit
 def law(t, y, system, dz):
     """Forces into w[W_U:W_U+2], S and K into w[W_AUX:W_AUX+4], internal-state derivatives into dz (4)."""
-    rp, cp, H, w, pn = system[2], system[3], system[4], system[5], system[6]
+    rp, cp, H, w, pn = system.rp, system.cp, system.H, system.w, system.pn
     for m in range(8):
         w[W_U + m] = 0.0
     for m in range(4):

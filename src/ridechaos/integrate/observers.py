@@ -216,6 +216,21 @@ class Recorder:
             return self.fp[start:start + rows]
         return self.fp[start:start + rows * cols].reshape(rows, cols)
 
+    def stacked(self, strobe_period, window_start, window_end) -> tuple[np.ndarray, np.ndarray]:
+        """(IP, FP): this recorder's integer and float blocks repeated for N ensemble members, each member's
+        stroboscopic period [s] and statistics window [s] set (strobe from t = 0; arrays of N).  A member's
+        blocks, set into a recorder (``ip``, ``fp``), read back as its own."""
+        strobe_period = np.asarray(strobe_period, dtype=float)
+        n = strobe_period.shape[0]
+        ip = np.tile(self.ip, (n, 1))
+        fp = np.tile(self.fp, (n, 1))
+        fp[:, F_STROBE_T0] = 0.0
+        fp[:, F_STROBE_T] = strobe_period
+        fp[:, F_WIN_T0] = window_start
+        fp[:, F_WIN_T1] = window_end
+        fp[:, F_NEXT] = 0.0
+        return ip, fp
+
     @property
     def state(self) -> tuple:
         return (RECORD.tag, self.ip, self.fp)
