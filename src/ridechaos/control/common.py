@@ -44,6 +44,12 @@ CL_OUTPUT_NAMES = ("road_f", "road_r", "u_f", "u_r", "tire_force_f", "tire_force
 CL_OUTPUT_UNITS = ("m", "m", "N", "N", "N", "N", "m", "m", "m/s", "m/s", "m/s^2", "m/s", "rad/s", "m/s^2",
                    "rad/s^2", "m/s^2", "rad/s^2", "N", "N", "N", "N", "N", "N")
 N_CL_OUTPUTS = len(CL_OUTPUT_NAMES)
+#: Where the outputs' groups start: the six controller channels (w[W_AUX:W_AUX+6]), the two switching terms
+#: among them (read back one period later by the sliding laws), the commanded forces, the four stop forces.
+O_AUX = CL_OUTPUT_NAMES.index("sliding_surface_heave")
+O_SWITCHING = CL_OUTPUT_NAMES.index("switching_term_heave")
+O_UCMD = CL_OUTPUT_NAMES.index("u_cmd_f")
+O_STOPS = CL_OUTPUT_NAMES.index("jounce_stop_force_f")
 
 #: The closed-loop system the kernels run (a numba-compatible named tuple; module docstring): the tag, the
 #: plant's packed parameters ``p`` and road ``rp``, the controller's parameters ``cp``, the delay history ``H``
@@ -124,10 +130,10 @@ def cl_outputs(t, y, p, rp, u, aux, tmp, out, ucmd):
     out[9] = y[4] - y[7] + p[P_LR] * cth * y[5]
     out[10] = tmp[4]
     for m in range(6):
-        out[11 + m] = aux[m]
-    out[17] = ucmd[0]
-    out[18] = ucmd[1]
-    stop_outputs(y, p, out, 19)
+        out[O_AUX + m] = aux[m]
+    out[O_UCMD] = ucmd[0]
+    out[O_UCMD + 1] = ucmd[1]
+    stop_outputs(y, p, out, O_STOPS)
 
 
 def closed_loop_system(name: str, law, n_states: int):

@@ -33,7 +33,7 @@ from ..integrate.rk import RunStatus, integrate_fixed
 from ..integrate.tableau import RK4
 from ..models import fullcar as fc
 from . import plugin
-from .common import C_ACTIVE, C_FMAX, C_LAG, C_TAU, N_CL_OUTPUTS, W_AUX, W_SIZE, W_U, LoopSystem, actuate
+from .common import C_ACTIVE, C_FMAX, C_LAG, C_TAU, N_CL_OUTPUTS, O_SWITCHING, W_AUX, W_SIZE, W_U, LoopSystem, actuate
 from .history import M_COUNT, M_NBUF, hist_eval, hist_push, make_history
 
 __all__ = ["FullCarRun", "simulate_fullcar_controlled"]
@@ -142,8 +142,8 @@ def _sides_observer(law):
                 i = int(H.meta[M_COUNT]) % int(H.meta[M_NBUF])
                 dz = ostate[3]
                 law(t1, ys, side, dz)
-                ab[i, 15] = side.w[W_AUX + 4]
-                ab[i, 16] = side.w[W_AUX + 5]
+                ab[i, O_SWITCHING] = side.w[W_AUX + 4]
+                ab[i, O_SWITCHING + 1] = side.w[W_AUX + 5]
             hist_push(H, t1, ys, ds)
         return observe_of(ostate[1], system, t0, h, y0, y1, K, P)
 

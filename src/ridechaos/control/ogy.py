@@ -22,7 +22,6 @@ with multipliers l_u, l_s (OGY 1990): tests/test_ogy.py checks both on the Henon
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

@@ -42,7 +42,7 @@ import numpy as np
 
 from .._jit import njit
 from . import fuzzy
-from .common import C_ACTIVE, C_OWN, C_TAU, W_AUX, W_FZ, W_T1, W_T2, W_U, W_YD, forces_for, nominal_accel
+from .common import C_ACTIVE, C_OWN, C_TAU, O_SWITCHING, W_AUX, W_FZ, W_T1, W_T2, W_U, W_YD, forces_for, nominal_accel
 from .history import hist_aux_eval, hist_eval
 
 CONTROLLER = {
@@ -131,7 +131,7 @@ def law(t, y, system, dz):
     R = cp[CP_UDELAY]
     sd = w[W_T2:W_T2 + 2]  # the switching terms K~ sign(S~) / a_3 of one period ago
     if R != 0.0:
-        hist_aux_eval(H, t - tau, sd, 15, 17)
+        hist_aux_eval(H, t - tau, sd, O_SWITCHING, O_SWITCHING + 2)
     acc0 = 0.0
     acc1 = 0.0
     for c in range(2):
