@@ -130,7 +130,8 @@ def test_a_source_changed_after_the_key_was_made_is_not_cached(tmp_path):
     src = _clone(tmp_path, "src")
     rk = src / "ridechaos" / "integrate" / "rk.py"
     original = rk.read_text()
-    edit = ("import pathlib, ridechaos.roads\n"  # the key is made here, rk.py not yet imported
+    # the key is made here, rk.py not yet imported
+    edit = ("import pathlib, ridechaos._cache\nridechaos._cache.cache_key()\n"
             f"p = pathlib.Path({str(rk)!r}); p.write_text(p.read_text().replace('out[m] = 0.0', 'out[m] = 0.25'))\n")
     tainted, err = _probe(src, cache, edit + PROBE)
     assert "changed since this process made its cache key" in err

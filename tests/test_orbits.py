@@ -245,5 +245,11 @@ def test_car_builder_equals_a_full_build(cfg, param, value):
     system, period = car_builder(cfg, param)(value)
     full = HalfCar.from_config(cfg.replace({param: value}))
     assert period == full.road.period and system[0].dtype == full.system[0].dtype
-    for a, b in zip(system[1:], full.system[1:]):
-        assert np.array_equal(a, b, equal_nan=True)  # the road's unset sin/cos cache is NaN
+    def leaves(x):  # the arrays of a (nested) system tuple: the road is (tag, data)
+        return [y for e in x for y in leaves(e)] if isinstance(x, tuple) else [x]
+
+    for a, b in zip(leaves(system[1:]), leaves(full.system[1:]), strict=True):
+        if a.dtype.names:  # a tag: its type is the identity
+            assert a.dtype == b.dtype
+        else:
+            assert np.array_equal(a, b, equal_nan=True)  # the road's unset sin/cos cache is NaN
