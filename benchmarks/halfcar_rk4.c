@@ -1,7 +1,7 @@
 /*
  * Hand-written reference loop for benchmarks/bench_rk4.py: classical RK4 on
  * the nonlinear 4-DOF half car of ridechaos (src/ridechaos/models/halfcar.py)
- * with the sine road (src/ridechaos/roads.py), passive (u = 0).
+ * with the sine road (src/ridechaos/roads/sine.py), passive (u = 0).
  *
  * Build (the benchmark does this itself):
  *     gcc -O3 -march=native -ffp-contract=off -shared -fPIC halfcar_rk4.c -o halfcar_rk4.so -lm

@@ -41,6 +41,7 @@ def test_profile_and_rate_are_the_closed_form():
     assert f[0] == f0 and f[-1] == f1 and f[np.searchsorted(t, 10.0)] == pytest.approx(f0 + (f1 - f0) * 0.5)
 
 
+@pytest.mark.slow
 def test_a_sweep_in_one_run_finds_the_body_resonance():
     """The linear car on a slow chirp 0.3 -> 3 Hz over 200 s: the body-heave envelope peaks where f(t) is near
     the heave natural frequency (paper's Table 2: 1.0750 Hz, the pitch mode 1.8234 Hz is the other body mode);

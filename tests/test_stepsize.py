@@ -77,6 +77,7 @@ def test_standard_controller_is_the_textbook_factor():
     assert _factor_standard(ctrl, math.inf, -0.2, False, False) == MIN_FACTOR
 
 
+@pytest.mark.slow
 def test_pi_memory_survives_a_checkpoint(cfg, tmp_path, monkeypatch, small_pieces):
     """An adaptive run with the PI controller interrupted and resumed from its checkpoint equals the
     uninterrupted run bit for bit (the controller's memory err_prev is saved with the run)."""

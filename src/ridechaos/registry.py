@@ -111,7 +111,7 @@ class RoadDecl:
 def _literal(path: Path, var: str):
     """The literal assigned to ``var`` at module level in ``path``, or None."""
     text = path.read_text(encoding="utf-8")
-    if f"\n{var} = " not in text:
+    if f"\n{var} = " not in text and not text.startswith(f"{var} = "):
         return None
     for node in ast.parse(text, filename=str(path)).body:
         if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == var for t in node.targets):
@@ -152,6 +152,10 @@ def controllers() -> dict[str, ControllerDecl]:
         hooks = tuple(d.get("hooks", ()))
         if set(hooks) - set(CONTROLLER_HOOKS):
             raise ValueError(f"{where}: hooks must be of {CONTROLLER_HOOKS}, got {hooks}")
+        if "per_period" in hooks and "design" not in hooks:
+            raise ValueError(f"{where}: a per_period hook needs the design hook that builds its input")
+        if "per_period" in hooks and d.get("fullcar", False):
+            raise ValueError(f"{where}: the full-car loop has no per-period hook; declare fullcar false")
         report = tuple(d.get("report", ()))
         if set(report) - set(REPORT_LISTS):
             raise ValueError(f"{where}: report must be of {REPORT_LISTS}, got {report}")

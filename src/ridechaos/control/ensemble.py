@@ -91,7 +91,7 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     _check_ensemble_memory(len(updates), on_periods + periods + 1, 2 * 20 + 8)
     _check_steps((on_periods + periods) * config.solver.steps_per_period)
     loops = [closed_loop(config.replace(u), controller) for u in updates]
-    if any(lp.model.road.period is None for lp in loops):
+    if any(lp.model.road.period is None or not isinstance(lp.model.road.data, np.ndarray) for lp in loops):
         raise ConfigError("road.kind: controlled ensembles need a periodic road (sine or wavelength)")
     shapes = {(lp.n, lp.cp.shape, lp.model.road.data.shape, lp.model.road.rp[0].dtype, tuple(a.shape for a in lp.H))
               for lp in loops}

@@ -1,5 +1,6 @@
-"""The control studies the CLI and the report run: one controlled case with its verdict, and the closed-loop
-stability study (error eigenvalues, Floquet multipliers, Pyragas gain and delay maps).  The command line
+"""The control studies of the CLI (and, for the stability study, the report): one controlled case with its
+verdict, and the closed-loop stability study (error eigenvalues, Floquet multipliers, Pyragas gain and delay
+maps).  The command line
 parses and prints; what is decided (the chaos-removed verdict, which orbit a gain map linearises about,
 what a map point means) is decided here."""
 
@@ -61,7 +62,8 @@ def check_stability(config: Config, name: str, *, kv_heave=None, kv_pitch=None, 
     if tau_periods is None and (kv_heave is None) != (kv_pitch is None):
         raise ConfigError("--kv-heave/--kv-pitch: give both for a gain map")
     if tau_periods is not None and not np.all(tau_periods > 0):
-        raise ConfigError(f"--tau: the delays must be > 0 forcing periods, got {tau_periods!r}")
+        raise ConfigError("--tau: the delays must be > 0 forcing periods, got "
+                          + ", ".join(f"{v:g}" for v in np.asarray(tau_periods).ravel()))
     if tau_periods is not None and not registry.road(config.road.kind).periodic:
         raise ConfigError("--tau: the delay map needs a periodic road (tau in forcing periods)")
 
@@ -105,8 +107,7 @@ def stability(config: Config, name: str, *, kv_heave: np.ndarray | None = None, 
                          "fixed_point_residual": (("kv_pitch", "tau_periods"), res)},
                         coords={"kv_pitch": ("kv_pitch", kv_pitch, {"units": "N m s/rad"}),
                                 "tau_periods": ("tau_periods", tau_periods, {"units": "1", "long_name": "tau / T"})},
-                        attrs={"road_frequency_hz": config.road.frequency,
-                               "kv_heave": config.control.pyragas_kv_heave})
+                        attrs={"road_frequency_hz": 1.0 / T, "kv_heave": config.control.pyragas_kv_heave})
         settled = res <= 1e-4  # the loop reached a T-periodic orbit (the map point is meaningful)
         summary["delay_map"] = {"stable_fraction": float(np.mean(settled & (m < 1))),
                                 "settled_fraction": float(np.mean(settled))}
@@ -115,7 +116,10 @@ def stability(config: Config, name: str, *, kv_heave: np.ndarray | None = None, 
 
         run_fl = controlled_floquet(config, "pyragas", k=2) if name != "pyragas" else fl
         x = simulate_controlled(config, "pyragas", metrics=False).strobe_y[-1, :8]
-        upo = find_periodic_orbit(config, guess=x)
+        try:
+            upo = find_periodic_orbit(config, guess=x)
+        except RunFailed as exc:
+            raise RunFailed(f"no period-1 orbit for the gain map ({exc})") from None
         if not upo.success:
             raise RunFailed(f"no period-1 orbit for the gain map ({upo.message})")
         m = pyragas_gain_map(config, upo.x0, kv_heave, kv_pitch, progress=progress)
@@ -124,7 +128,7 @@ def stability(config: Config, name: str, *, kv_heave: np.ndarray | None = None, 
                         coords={"kv_heave": ("kv_heave", kv_heave, {"units": "N s/m"}),
                                 "kv_pitch": ("kv_pitch", kv_pitch, {"units": "N m s/rad"})},
                         attrs={"upo_x0": upo.x0, "upo_max_abs_multiplier": mu,
-                               "road_frequency_hz": config.road.frequency})
+                               "road_frequency_hz": 1.0 / make_road(config).period})
         summary["gain_map"] = {"stable_fraction": float(np.mean(m < 1)), "min_max_abs_multiplier": float(np.nanmin(m)),
                                "upo_max_abs_multiplier": mu, "default_gains_max_abs_multiplier": run_fl.max_abs}
     return StabilityStudy(summary, fl, eig, ds)
