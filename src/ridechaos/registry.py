@@ -122,6 +122,35 @@ def _literal(path: Path, var: str):
     return None
 
 
+def _declarations(folder: str, var: str, fields: set[str]):
+    """(path, where, literal) of every file of ``folder`` that declares ``var``; unknown fields are refused."""
+    for path in sorted((_ROOT / folder).glob("*.py")):
+        d = _literal(path, var)
+        if d is None:
+            continue
+        where = f"{folder}/{path.name}"
+        unknown = set(d) - fields
+        if unknown:
+            raise ValueError(f"{where}: {var} has unknown fields {sorted(unknown)}")
+        yield path, where, d
+
+
+def _by_name(found: list, what: str) -> dict:
+    """The declarations by name in declared order; a name declared twice is an error."""
+    found.sort(key=lambda c: (c.order, c.name))
+    names = [c.name for c in found]
+    if len(set(names)) != len(names):
+        raise ValueError(f"{what}: a name is declared twice: {names}")
+    return {c.name: c for c in found}
+
+
+def _find(table: dict, name: str, where: str):
+    try:
+        return table[name]
+    except KeyError:
+        raise ConfigError(f"{where}: {name!r} is not one of {', '.join(table)}") from None
+
+
 def _check_keys(where: str, keys) -> tuple[tuple, ...]:
     out = []
     for k in keys:
@@ -140,15 +169,9 @@ def _check_keys(where: str, keys) -> tuple[tuple, ...]:
 def controllers() -> dict[str, ControllerDecl]:
     """Every declared controller by name, in declared order."""
     found = []
-    for path in sorted((_ROOT / "control").glob("*.py")):
-        d = _literal(path, "CONTROLLER")
-        if d is None:
-            continue
-        where = f"control/{path.name}"
-        unknown = set(d) - {"name", "doc", "order", "states", "keys", "hooks", "keeps_force_history", "fullcar",
-                            "report", "compile_s"}
-        if unknown:
-            raise ValueError(f"{where}: CONTROLLER has unknown fields {sorted(unknown)}")
+    fields = {"name", "doc", "order", "states", "keys", "hooks", "keeps_force_history", "fullcar", "report",
+              "compile_s"}
+    for path, where, d in _declarations("control", "CONTROLLER", fields):
         hooks = tuple(d.get("hooks", ()))
         if set(hooks) - set(CONTROLLER_HOOKS):
             raise ValueError(f"{where}: hooks must be of {CONTROLLER_HOOKS}, got {hooks}")
@@ -164,48 +187,27 @@ def controllers() -> dict[str, ControllerDecl]:
             states=tuple(tuple(s) for s in d.get("states", ())), keys=_check_keys(where, d.get("keys", ())),
             hooks=hooks, keeps_force_history=bool(d.get("keeps_force_history", False)),
             fullcar=bool(d.get("fullcar", False)), report=report, compile_s=float(d.get("compile_s", 10.0))))
-    found.sort(key=lambda c: (c.order, c.name))
-    names = [c.name for c in found]
-    if len(set(names)) != len(names):
-        raise ValueError(f"controllers: a name is declared twice: {names}")
-    return {c.name: c for c in found}
+    return _by_name(found, "controllers")
 
 
 def controller(name: str, where: str = "--controller") -> ControllerDecl:
     """The declaration of ``name``; an unknown name is a :class:`ConfigError` naming the known ones."""
-    try:
-        return controllers()[name]
-    except KeyError:
-        raise ConfigError(f"{where}: {name!r} is not one of {', '.join(controllers())}") from None
+    return _find(controllers(), name, where)
 
 
 @functools.lru_cache(maxsize=1)
 def roads() -> dict[str, RoadDecl]:
     """Every declared road kind by name, in declared order."""
     found = []
-    for path in sorted((_ROOT / "roads").glob("*.py")):
-        d = _literal(path, "ROAD")
-        if d is None:
-            continue
-        where = f"roads/{path.name}"
-        unknown = set(d) - {"name", "doc", "order", "periodic", "keys", "outputs"}
-        if unknown:
-            raise ValueError(f"{where}: ROAD has unknown fields {sorted(unknown)}")
+    for path, where, d in _declarations("roads", "ROAD", {"name", "doc", "order", "periodic", "keys", "outputs"}):
         keys = _check_keys(where, d.get("keys", ()))
         for i, name in enumerate([d["name"]] if isinstance(d["name"], str) else d["name"]):
             found.append(RoadDecl(name=name, module=f"ridechaos.roads.{path.stem}", doc=d.get("doc", ""),
                                   order=int(d["order"]) + i, periodic=bool(d.get("periodic", False)),
                                   keys=keys if i == 0 else (), outputs=tuple(tuple(o) for o in d.get("outputs", ()))))
-    found.sort(key=lambda r: (r.order, r.name))
-    names = [r.name for r in found]
-    if len(set(names)) != len(names):
-        raise ValueError(f"roads: a kind is declared twice: {names}")
-    return {r.name: r for r in found}
+    return _by_name(found, "roads")
 
 
 def road(name: str, where: str = "road.kind") -> RoadDecl:
     """The declaration of road kind ``name``; an unknown kind is a :class:`ConfigError`."""
-    try:
-        return roads()[name]
-    except KeyError:
-        raise ConfigError(f"{where}: {name!r} is not one of {', '.join(roads())}") from None
+    return _find(roads(), name, where)

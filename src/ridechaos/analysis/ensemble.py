@@ -93,8 +93,22 @@ def grid_updates(axes: dict[str, np.ndarray]) -> list[dict]:
     return [dict(zip(keys, map(float, vals))) for vals in itertools.product(*(np.asarray(axes[k]) for k in keys))]
 
 
+class MemberStatus:
+    """Per-member status of a batched result (its ``codes``: 0 for a completed member, else the kernel's stop
+    code)."""
+
+    codes: np.ndarray
+
+    @property
+    def success(self) -> np.ndarray:
+        return self.codes == 0
+
+    def messages(self) -> list[str]:
+        return [_message(int(c)) for c in self.codes]
+
+
 @dataclass
-class EnsembleResult:
+class EnsembleResult(MemberStatus):
     """Per member: status code and message, stroboscopic samples (N, periods + 1, 8), and max |.| and RMS
     over the last quarter (N, 8 states + 8 outputs, in :attr:`names` order)."""
 
@@ -108,13 +122,6 @@ class EnsembleResult:
     lle: np.ndarray | None = None
     #: (N, n outputs): fraction of the window each output was <= 0 (tire lift-off; 1 - time on a stop)
     nonpositive: np.ndarray | None = None
-
-    @property
-    def success(self) -> np.ndarray:
-        return self.codes == 0
-
-    def messages(self) -> list[str]:
-        return [_message(int(c)) for c in self.codes]
 
 
 def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_periods: int = 0) -> EnsembleResult:

@@ -16,10 +16,10 @@ import numpy as np
 from numba import prange
 
 from .._jit import njit
-from ..analysis.ensemble import _check_ensemble_memory, _check_steps
+from ..analysis.ensemble import MemberStatus, _check_ensemble_memory, _check_steps
 from ..config import Config, ConfigError
 from ..integrate.observers import Recorder
-from ..integrate.rk import _message, fixed_kernel
+from ..integrate.rk import fixed_kernel
 from ..integrate.tableau import RK4
 from .common import LoopSystem
 from .history import History
@@ -39,7 +39,7 @@ def _loop_ensemble_kernel(tag, P, rtag, RP, CP, TB, YB, DB, META, HC, AUX, AUXO,
 
 
 @dataclass
-class ControlledEnsembleResult:
+class ControlledEnsembleResult(MemberStatus):
     """Per member of a controlled ensemble: status code, stroboscopic samples (N, on + periods + 1, 8)
     from t = 0, max |.| and RMS over the last quarter of the controlled stretch (8 car states then the
     closed-loop outputs, :attr:`names` order), the switch-on times [s] and whether the stroboscopic samples
@@ -56,13 +56,6 @@ class ControlledEnsembleResult:
     periods: int
     converged: np.ndarray
     nonpositive: np.ndarray | None = None
-
-    @property
-    def success(self) -> np.ndarray:
-        return self.codes == 0
-
-    def messages(self) -> list[str]:
-        return [_message(int(c)) for c in self.codes]
 
 
 def controlled_ensemble(config: Config, controller: str, updates: list[dict], *, on_periods: int = 100,
