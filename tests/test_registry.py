@@ -39,6 +39,7 @@ def test_the_package_declares_every_controller_and_road_without_the_compiler():
     ('{"name": "x", "order": 1, "keys": [("k", "complex", 0, "", "doc")]}', "kind 'complex'"),
     ('{"name": "x", "order": 1, "keys": [("k", "float", 0.0, "", "doc", "sometimes")]}', "check 'sometimes'"),
     ('{"name": "x", "order": int("1")}', "must be a Python literal"),
+    ('{"name": "x", "order": 1, "metrics": ["comfort"]}', "metrics must be"),
 ])
 def test_a_bad_declaration_is_refused_naming_the_file(fake_root, decl, fragment):
     declare(fake_root, "bad", f"CONTROLLER = {decl}\n")
@@ -58,3 +59,9 @@ def test_an_unknown_name_is_a_one_line_config_error(fake_root):
     declare(fake_root, "a", 'CONTROLLER = {"name": "alpha", "order": 1}\n')
     with pytest.raises(registry.ConfigError, match=r"--controller: 'beta' is not one of alpha"):
         registry.controller("beta")
+
+
+def test_the_eq13_bound_is_computed_for_the_laws_that_declare_it():
+    """metrics.control_metrics adds gain_bound_eq13 by the declaration, not by the controller's name."""
+    declared = {n for n, d in registry.controllers().items() if "gain_bound_eq13" in d.metrics}
+    assert declared == {"sliding-delayed", "fuzzy-sliding-delayed", "fuzzy-sliding-ni"}

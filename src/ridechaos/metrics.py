@@ -34,6 +34,7 @@ import math
 
 import numpy as np
 
+from . import registry
 from .config import ConfigError
 
 __all__ = ["iso2631_wk", "wk_weighted_rms", "settling_time", "chattering_index", "control_metrics", "gain_bound",
@@ -93,6 +94,12 @@ def chattering_index(u: np.ndarray, dt: float, cutoff_hz: float = CHATTER_CUTOFF
     return float(p[f > cutoff_hz].sum() / n**2)
 
 
+def last_quarter(n: int) -> int:
+    """How many of ``n`` stroboscopic samples (or increments) make "the last quarter" over which convergence
+    is judged: n // 4, at least 2 (every strobe-convergence verdict of the package uses this window)."""
+    return max(2, n // 4)
+
+
 def strobe_converged(samples: np.ndarray, tol: float) -> tuple[bool, float | None]:
     """Whether stroboscopic samples (m, 8) of a controlled run converge to one point: every increment
     max_i |s_k+1,i - s_k,i| of the last quarter (at least 2) is <= ``tol`` [m, rad]; with the last increment.
@@ -100,7 +107,7 @@ def strobe_converged(samples: np.ndarray, tol: float) -> tuple[bool, float | Non
     if samples.shape[0] < 8:
         return False, None
     inc = np.max(np.abs(np.diff(samples, axis=0)), axis=1)
-    q = max(2, inc.size // 4)
+    q = last_quarter(inc.size)
     return bool(inc[-q:].max() <= tol), float(inc[-1])
 
 
@@ -204,8 +211,7 @@ def control_metrics(run, *, nominal=None, cutoff_hz: float = CHATTER_CUTOFF_HZ) 
         out["strobe_increment_last_m"] = last
     conv = conv and run.success
     out["strobe_converged"] = conv
-    if run.controller in ("sliding-delayed", "fuzzy-sliding-delayed", "fuzzy-sliding-ni") and nominal is not None \
-            and run.success:
+    if "gain_bound_eq13" in registry.controller(run.controller).metrics and nominal is not None and run.success:
         out["gain_bound_eq13"] = gain_bound(run, nominal)
     lle = run.metrics.get("largest_lyapunov_exponent") if run.metrics else None
     out["largest_lyapunov_exponent"] = lle

@@ -27,6 +27,9 @@ KEY_CHECKS = ("positive", "nonnegative", "unit_interval", "tolerance")
 CONTROLLER_HOOKS = ("switch_on", "per_period", "design")
 #: Report studies a controller may join.
 REPORT_LISTS = ("comparison", "robustness", "stops")
+#: The optional metrics a controller may declare: ``gain_bound_eq13``, the paper's switching-gain bound (13) along
+#: its run (:func:`ridechaos.metrics.gain_bound`), defined for the sliding laws only.
+CONTROLLER_METRICS = ("gain_bound_eq13",)
 
 
 @dataclass(frozen=True)
@@ -57,6 +60,8 @@ class ControllerDecl:
         Runs on each side of the full car (its law reads only its side's loop).
     report : tuple of str
         Of :data:`REPORT_LISTS`: the report's studies that include it.
+    metrics : tuple of str
+        Of :data:`CONTROLLER_METRICS`: the optional metrics its runs get.
     compile_s : float
         Typical first-compile time [s] of its loop on a 2-core machine (the CLI's compile notice).
     """
@@ -71,6 +76,7 @@ class ControllerDecl:
     keeps_force_history: bool
     fullcar: bool
     report: tuple[str, ...]
+    metrics: tuple[str, ...]
     compile_s: float
 
     @property
@@ -170,7 +176,7 @@ def controllers() -> dict[str, ControllerDecl]:
     """Every declared controller by name, in declared order."""
     found = []
     fields = {"name", "doc", "order", "states", "keys", "hooks", "keeps_force_history", "fullcar", "report",
-              "compile_s"}
+              "metrics", "compile_s"}
     for path, where, d in _declarations("control", "CONTROLLER", fields):
         hooks = tuple(d.get("hooks", ()))
         if set(hooks) - set(CONTROLLER_HOOKS):
@@ -182,11 +188,15 @@ def controllers() -> dict[str, ControllerDecl]:
         report = tuple(d.get("report", ()))
         if set(report) - set(REPORT_LISTS):
             raise ValueError(f"{where}: report must be of {REPORT_LISTS}, got {report}")
+        metrics = tuple(d.get("metrics", ()))
+        if set(metrics) - set(CONTROLLER_METRICS):
+            raise ValueError(f"{where}: metrics must be of {CONTROLLER_METRICS}, got {metrics}")
         found.append(ControllerDecl(
             name=d["name"], module=f"ridechaos.control.{path.stem}", doc=d.get("doc", ""), order=int(d["order"]),
             states=tuple(tuple(s) for s in d.get("states", ())), keys=_check_keys(where, d.get("keys", ())),
             hooks=hooks, keeps_force_history=bool(d.get("keeps_force_history", False)),
-            fullcar=bool(d.get("fullcar", False)), report=report, compile_s=float(d.get("compile_s", 10.0))))
+            fullcar=bool(d.get("fullcar", False)), report=report, metrics=metrics,
+            compile_s=float(d.get("compile_s", 10.0))))
     return _by_name(found, "controllers")
 
 

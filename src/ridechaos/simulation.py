@@ -123,7 +123,7 @@ class SimulationResult:
             return None
         from .models.halfcar import P_LF, P_LR, P_SJC, stop_series
 
-        p = HalfCar.from_config(self.config).system[1]
+        p = HalfCar.from_config(self.config).p
         y = self.states
         cth = np.cos(y[:, 1])
         rates = {"front": y[:, 4] - y[:, 6] - p[P_LF] * cth * y[:, 5],

@@ -84,6 +84,7 @@ class ClosedLoop:
 def closed_loop(config: Config, controller: str | None = None, *, plant: Config | None = None) -> ClosedLoop:
     """Assemble the loop of ``controller`` (default ``control.kind``) designed on ``config``, driving ``plant``."""
     from ..models.halfcar import HalfCar
+    from ..simulation import step_size
 
     name = config.control.kind if controller is None else controller
     ctl = plugin.get(name)
@@ -94,7 +95,7 @@ def closed_loop(config: Config, controller: str | None = None, *, plant: Config 
         if config.control.tau <= 0:
             raise ConfigError("control.tau: the road is not periodic, so the delay must be given (> 0)")
         T = config.control.tau
-    h = T / config.solver.steps_per_period if model.road.period is not None else config.solver.dt
+    h = step_size(config, model.road.period)
     tau = config.control.tau if config.control.tau > 0 else T
     if tau < h:
         raise ConfigError(f"control.tau: the delay {tau:g} s must be at least one solver step ({h:g} s)")

@@ -31,6 +31,7 @@ from ..integrate.observers import Recorder
 from ..integrate.plugins import observe_of, register_observer, register_system
 from ..integrate.rk import RunStatus, integrate_fixed
 from ..integrate.tableau import RK4
+from ..metrics import last_quarter
 from ..models import fullcar as fc
 from . import plugin
 from .common import C_ACTIVE, C_FMAX, C_LAG, C_TAU, N_CL_OUTPUTS, O_SWITCHING, W_AUX, W_SIZE, W_U, LoopSystem, actuate
@@ -248,7 +249,7 @@ def simulate_fullcar_controlled(config: Config, controller: str | None = None, *
     ts, ysb = rec.strobe()
     s = ysb[ts >= t_on - 1e-12, :14]
     inc = np.max(np.abs(np.diff(s, axis=0)), axis=1) if s.shape[0] > 1 else np.array([np.inf])
-    q = max(2, inc.size // 4)
+    q = last_quarter(inc.size)
     noisy = bool(c.noise_position > 0 or c.noise_velocity > 0)
     spread = float("nan")
     if noisy and s.shape[0] >= 8:

@@ -15,7 +15,7 @@ CONTROLLER = {
     "name": "fuzzy-sliding-delayed", "order": 30,
     "doc": "the paper's controller: sliding-mode delayed feedback with a fuzzy-tuned switching gain",
     "hooks": ["switch_on"], "keeps_force_history": True, "fullcar": True,
-    "report": ["comparison", "robustness", "stops"], "compile_s": 20,
+    "report": ["comparison", "robustness", "stops"], "metrics": ["gain_bound_eq13"], "compile_s": 20,
     "states": [["error_integral_heave", "m s"], ["error_integral_pitch", "rad s"], ["sdot_filter_heave", "m/s"],
                ["sdot_filter_pitch", "rad/s"]],
 }

@@ -26,7 +26,7 @@ CONTROLLER = {
     "name": "fuzzy-sliding-ni", "order": 80,
     "doc": "the paper's law made non-invasive: no offsets, a washed-out integral, a boundary layer",
     "hooks": ["switch_on"], "keeps_force_history": True, "fullcar": True,
-    "report": ["comparison", "robustness", "stops"], "compile_s": 20,
+    "report": ["comparison", "robustness", "stops"], "metrics": ["gain_bound_eq13"], "compile_s": 20,
     "states": [["error_integral_heave", "m s"], ["error_integral_pitch", "rad s"], ["sdot_filter_heave", "m/s"],
                ["sdot_filter_pitch", "rad/s"]],
     "keys": [

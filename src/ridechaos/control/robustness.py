@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..config import SCHEMA, Config, ConfigError
-from ..metrics import UNDEFINED_REASONS
+from ..metrics import UNDEFINED_REASONS, last_quarter
 
 __all__ = ["PERTURBED_KEYS", "RobustnessResult", "mass_perturbed", "random_plants", "robustness"]
 
@@ -51,7 +51,7 @@ def _verdict(run, lle: float | None) -> dict:
     m = run.metrics
     removed = bool(run.success and m.get("strobe_converged") and (lle is None or lle < 0))
     s = run.strobe_y[run.strobe_t < run.t_on - 1e-12, :8]
-    q = max(2, s.shape[0] // 4)
+    q = last_quarter(s.shape[0])
     inc = np.max(np.abs(np.diff(s[-q:], axis=0)), axis=1) if s.shape[0] > q else np.array([math.inf])
     out = {"success": removed, "run_completed": run.success, "status": run.status.message,
            "uncontrolled_periodic": bool(inc.max() <= run.config.control.settle_tolerance),

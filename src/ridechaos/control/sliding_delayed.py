@@ -49,7 +49,7 @@ CONTROLLER = {
     "name": "sliding-delayed", "order": 20,
     "doc": "sliding-mode delayed feedback, fixed switching gain (Salarieh & Alasty 2009)",
     "hooks": ["switch_on"], "keeps_force_history": True, "fullcar": True, "report": ["comparison", "stops"],
-    "compile_s": 20,
+    "metrics": ["gain_bound_eq13"], "compile_s": 20,
     # the error integrals e^_1 (heave, pitch) and the dS/dt filter states (heave, pitch)
     "states": [["error_integral_heave", "m s"], ["error_integral_pitch", "rad s"], ["sdot_filter_heave", "m/s"],
                ["sdot_filter_pitch", "rad/s"]],
