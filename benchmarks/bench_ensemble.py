@@ -9,11 +9,17 @@ Candidates (best of ``--repeats`` after a warm-up, interleaved so that a noisy m
 * ``C loop, OpenMP``: ``halfcar_rk4.c``'s ``halfcar_rk4_ensemble`` (the hand-written loop of bench_rk4.py,
   members shared among threads by ``#pragma omp parallel for``), ``gcc -O3 -march=native -ffp-contract=off
   -fopenmp``; ``C loop, 1 thread`` the same without ``-fopenmp``.
+* ``optimised C, OpenMP``: ``halfcar_rk4_opt.c`` (bench_rk4.py's optimised scalar peer: FMA, 6 sincos per
+  step) with OpenMP, the bar of a lane kernel.
+* ``SIMD C lanes, OpenMP``: ``halfcar_rk4_simd.c``, 8 members per block in SIMD lanes (structure of arrays,
+  ``#pragma omp simd``, the inline sincos of ridechaos.integrate.vecmath in C), blocks shared among threads:
+  the limit a lane kernel aims at.
 * ``plain numba prange``: the same equations written as one flat ``@njit(parallel=True)`` function (no plug-in
   dispatch, no observer), the way a numba user would write it.
 
 Correctness: every candidate's final states must equal ridechaos's to 1e-9 relative to each state's max |.|
-(exit 1 otherwise).  Target on 2 cores: ridechaos >= 16 M RK4 steps/s total.
+(exit 1 otherwise), except the optimised peer's, which rounds otherwise (its chaotic members part; the
+fraction within 1e-7 is printed).  Target on 2 cores: ridechaos >= 16 M RK4 steps/s total.
 
 Run: python benchmarks/bench_ensemble.py [--json FILE] [--side 32] [--repeats 3]
 """
@@ -35,15 +41,38 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 TOLERANCE = 1e-9  # final states, relative to each state's max |.| over the members
+#: The optimised scalar C peer with OpenMP (FMA and shared sincos round differently, so its chaotic members
+#: part from the others': its agreement is reported as the fraction of members within OPT_TOLERANCE).
+OPTIMISED = "optimised C, OpenMP"
+#: The SIMD C loop (members in lanes, inline sincos), the limit a lane kernel aims at; agreement as OPTIMISED.
+SIMD = "SIMD C lanes, OpenMP"
+OPT_TOLERANCE = 1e-7
 PERIODS = 100
 
 
-def compile_c_ensemble(openmp: bool) -> ctypes.CDLL:
+def compile_c_simd() -> ctypes.CDLL:
+    """halfcar_rk4_simd.c (members in SIMD lanes, inline sincos) with OpenMP, called as ``halfcar_rk4_ensemble``."""
     import bench_rk4
 
-    dll = bench_rk4.compile_c("_omp" if openmp else "", ("-fopenmp",) if openmp else ())
-    dll.halfcar_rk4_ensemble.restype = None
-    dll.halfcar_rk4_ensemble.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_long, ctypes.c_long] + [ctypes.c_void_p] * 2
+    dll = bench_rk4.compile_c("_omp", ("-fopenmp",), source=bench_rk4.SIMD_SOURCE, flags=bench_rk4.OPT_CFLAGS)
+    fn = dll.halfcar_rk4_simd_ensemble
+    fn.restype = None
+    fn.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_long, ctypes.c_long] + [ctypes.c_void_p] * 2
+    dll.halfcar_rk4_ensemble = fn
+    return dll
+
+
+def compile_c_ensemble(openmp: bool, optimised: bool = False) -> ctypes.CDLL:
+    """The reference C ensemble (halfcar_rk4.c) or, with ``optimised``, the optimised scalar peer's
+    (halfcar_rk4_opt.c: FMA, 6 sincos per step), with or without OpenMP; called as ``halfcar_rk4_ensemble``."""
+    import bench_rk4
+
+    extra = {"source": bench_rk4.OPT_SOURCE, "flags": bench_rk4.OPT_CFLAGS} if optimised else {}
+    dll = bench_rk4.compile_c("_omp" if openmp else "", ("-fopenmp",) if openmp else (), **extra)
+    fn = dll.halfcar_rk4_opt_ensemble if optimised else dll.halfcar_rk4_ensemble
+    fn.restype = None
+    fn.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_long, ctypes.c_long] + [ctypes.c_void_p] * 2
+    dll.halfcar_rk4_ensemble = fn
     return dll
 
 
@@ -152,6 +181,8 @@ def main() -> int:
     try:
         cands["C loop, OpenMP"] = c_run(compile_c_ensemble(True))
         cands["C loop, 1 thread"] = c_run(compile_c_ensemble(False))
+        cands[OPTIMISED] = c_run(compile_c_ensemble(True, optimised=True))
+        cands[SIMD] = c_run(compile_c_simd())
     except (subprocess.CalledProcessError, SystemExit, OSError) as exc:
         print(f"  C peers unavailable: {exc}")
     cands["plain numba prange"] = nb_run
@@ -176,12 +207,16 @@ def main() -> int:
     for k in names:
         b = min(times[k])
         ok = np.isfinite(ref).all(axis=1)
-        diff = float(np.max(np.abs(finals[k][ok] - ref[ok]) / scale))
-        if diff > TOLERANCE:
+        per = np.max(np.abs(finals[k][ok] - ref[ok]) / scale, axis=1)
+        diff = float(per.max())
+        within = float(np.mean(per <= OPT_TOLERANCE))
+        if diff > TOLERANCE and k not in (OPTIMISED, SIMD):
             bad.append(k)
         rows.append({"name": k, "best_s": b, "steps_per_s": steps / b, "ridechaos_speed_ratio": b / best_rc,
-                     "max_rel_diff": diff})
-        print(f"  {k:<22} {b:8.3f} {steps / b / 1e6:10.2f} {best_rc / b:12.2f}x {diff:14.1e}")
+                     "max_rel_diff": diff, "fraction_within_1e-7": within})
+        print(f"  {k:<22} {b:8.3f} {steps / b / 1e6:10.2f} {best_rc / b:12.2f}x {diff:14.1e}"
+              + (f"  ({within:.0%} of the members within {OPT_TOLERANCE:g}: FMA rounds otherwise, chaotic "
+                 "members part)" if k in (OPTIMISED, SIMD) else ""))
     print("  target: ridechaos >= 16 M steps/s on 2 cores")
     if args.json:
         args.json.write_text(json.dumps({"seconds": best_rc, "steps": steps, "threads": numba.get_num_threads(),

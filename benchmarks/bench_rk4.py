@@ -31,6 +31,12 @@ What is compared:
   sin/cos between stages 2 and 3 (7 sincos per step), which a generic
   tableau loop cannot; it is shown for information, the reference is
   ``C loop``.
+* ``C loop, optimised``: ``halfcar_rk4_opt.c``, the honest peer: the same
+  model written for speed rather than for bit-for-bit agreement (FMA
+  contraction on, the road's sincos once per distinct time and the rear road
+  by angle addition, sincos(theta) once per stage: 6 sincos per step,
+  reciprocals precomputed, rhs inlined), ``gcc -O3 -march=native
+  -ffp-contract=fast``.  ``vs opt`` is its best time over the candidate's.
 * ``scipy DOP853``: :func:`scipy.integrate.solve_ivp` (rtol 1e-8, atol 1e-10)
   on the model's compiled right-hand side (``HalfCar.derivative``), over the
   same 80 s; its speed is quoted as equivalent RK4 steps/s = 80,000 / wall time.
@@ -68,6 +74,16 @@ HERE = Path(__file__).resolve().parent
 C_SOURCE = HERE / "halfcar_rk4.c"
 BUILD_DIR = HERE / "_build"
 CFLAGS = ["-O3", "-march=native", "-ffp-contract=off", "-shared", "-fPIC"]
+#: The optimised scalar peer (halfcar_rk4_opt.c): FMA contraction allowed, 6 sincos per step.
+OPT_SOURCE = HERE / "halfcar_rk4_opt.c"
+OPT_CFLAGS = ["-O3", "-march=native", "-ffp-contract=fast", "-shared", "-fPIC"]
+#: The SIMD limit of the ensemble (halfcar_rk4_simd.c: members in lanes, inline sincos), bench_ensemble.py.
+SIMD_SOURCE = HERE / "halfcar_rk4_simd.c"
+#: Row of the optimised scalar peer.
+C_OPTIMISED = "C loop, optimised (FMA, 6 sincos)"
+#: Its final state agrees with the reference loop to this (relative to each state's max |.|): FMA and the
+#: shared sincos change the rounding, not the trajectory of this periodic case.
+OPT_TOLERANCE = 1e-7
 
 PERIODS = 200
 STEPS_PER_PERIOD = 400
@@ -122,25 +138,30 @@ def pack_c_parameters(cfg) -> np.ndarray:
     return np.array([values[name] for name in C_PARAMS], dtype=np.float64)
 
 
-def compile_c(variant: str = "", defines: tuple[str, ...] = ()) -> ctypes.CDLL:
-    """Build halfcar_rk4.c into benchmarks/_build/ (rebuilt when the source or flags change)."""
+def compile_c(variant: str = "", defines: tuple[str, ...] = (), source: Path = C_SOURCE,
+              flags: list[str] | None = None) -> ctypes.CDLL:
+    """Build ``source`` (default halfcar_rk4.c, with CFLAGS) into benchmarks/_build/ (rebuilt when the source
+    or flags change)."""
     gcc = shutil.which("gcc")
     if gcc is None:
         sys.exit("bench_rk4: gcc not found")
     BUILD_DIR.mkdir(exist_ok=True)
-    lib = BUILD_DIR / f"halfcar_rk4{variant}.so"
-    stamp = BUILD_DIR / f"halfcar_rk4{variant}.flags"
-    cflags = [*CFLAGS, *defines]
-    flags = " ".join(cflags)
-    fresh = (lib.exists() and stamp.exists() and stamp.read_text() == flags
-             and lib.stat().st_mtime >= C_SOURCE.stat().st_mtime)
+    lib = BUILD_DIR / f"{source.stem}{variant}.so"
+    stamp = BUILD_DIR / f"{source.stem}{variant}.flags"
+    cflags = [*(CFLAGS if flags is None else flags), *defines]
+    text = " ".join(cflags)
+    fresh = (lib.exists() and stamp.exists() and stamp.read_text() == text
+             and lib.stat().st_mtime >= source.stat().st_mtime)
     if not fresh:
-        subprocess.run([gcc, *cflags, str(C_SOURCE), "-o", str(lib), "-lm"], check=True)
-        stamp.write_text(flags)
+        subprocess.run([gcc, *cflags, str(source), "-o", str(lib), "-lm"], check=True)
+        stamp.write_text(text)
     dll = ctypes.CDLL(str(lib))
-    dll.halfcar_rk4.restype = ctypes.c_long
-    dll.halfcar_rk4.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_long,
-                                ctypes.c_void_p]
+    fn = getattr(dll, source.stem, None)  # halfcar_rk4 or halfcar_rk4_opt (the SIMD source has only an ensemble)
+    if fn is not None:
+        fn.restype = ctypes.c_long
+        fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_long,
+                       ctypes.c_void_p]
+        dll.halfcar_rk4 = fn  # the candidates call every build by this name
     return dll
 
 
@@ -218,6 +239,7 @@ def make_candidates(cfg):
     candidates = {
         C_REFERENCE: c_loop(compile_c()),
         "C loop, rhs inlined (7 sincos)": c_loop(compile_c("_inline", ("-DHALFCAR_INLINE_RHS",))),
+        C_OPTIMISED: c_loop(compile_c(source=OPT_SOURCE, flags=OPT_CFLAGS)),
         "ridechaos kernel": kernel(None),
         "ridechaos kernel + window stats": kernel(window),
         "ridechaos simulate()": simulate,
@@ -348,19 +370,21 @@ def main(argv=None) -> int:
         diff = np.abs(y - y_c)
         rel = float(np.max(diff / scale))
         adaptive = name.startswith(("scipy", "jitcode"))
-        tol = SCIPY_TOLERANCE if adaptive else C_TOLERANCE
+        tol = SCIPY_TOLERANCE if adaptive else (OPT_TOLERANCE if name == C_OPTIMISED else C_TOLERANCE)
         ok = rel <= tol
         failed |= not ok and not adaptive
         check[name] = {"max_abs_diff": float(diff.max()), "max_rel_diff": rel, "tolerance": tol, "ok": ok}
 
     # Table.
     best_c = min(times[c_name])
+    best_opt = min(times[C_OPTIMISED])
     rows = []
     for name in names[:-1] + ["ridechaos simulate() kernel", names[-1]]:
         ts = times[name]
         best = min(ts)
         rows.append({"name": name, "best_s": best, "median_s": statistics.median(ts),
-                     "msteps_per_s": NSTEPS / best / 1e6, "speed_vs_c": best_c / best, "repeats": len(ts)})
+                     "msteps_per_s": NSTEPS / best / 1e6, "speed_vs_c": best_c / best,
+                     "speed_vs_optimised_c": best_opt / best, "repeats": len(ts)})
 
     mach = machine_info()
     print(f"ridechaos RK4 benchmark  {mach['date']}")
@@ -375,10 +399,10 @@ def main(argv=None) -> int:
           f"t_end = {info['t_end_s']:.6g} s; best/median of {opts.repeats} interleaved repeats")
     print()
     width = max(len(r["name"]) for r in rows)
-    print(f"  {'candidate':<{width}}  {'best [ms]':>10}  {'median [ms]':>11}  {'Msteps/s':>9}  {'vs C':>6}")
+    print(f"  {'candidate':<{width}}  {'best [ms]':>10}  {'median [ms]':>11}  {'Msteps/s':>9}  {'vs C':>6}  {'vs opt':>6}")
     for r in rows:
         print(f"  {r['name']:<{width}}  {1e3 * r['best_s']:10.2f}  {1e3 * r['median_s']:11.2f}  "
-              f"{r['msteps_per_s']:9.3f}  {r['speed_vs_c']:5.2f}x")
+              f"{r['msteps_per_s']:9.3f}  {r['speed_vs_c']:5.2f}x  {r['speed_vs_optimised_c']:5.2f}x")
     nfev, nsteps_scipy = extras["scipy_nfev"][-1]
     print(f"  (vs C = C best time / candidate best time; scipy: {nsteps_scipy} adaptive steps, {nfev} rhs "
           f"evaluations, Msteps/s counted as {NSTEPS} equivalent RK4 steps; RK4 makes {4 * NSTEPS} rhs evaluations)")

@@ -56,8 +56,12 @@ def main() -> int:
             c = by.get("C loop (gcc -O3)", c)  # bench_rk4's reference build
             rows.append(("W1 one trajectory (80k RK4 steps)", k["best_s"], "C loop (gcc -O3)", c["best_s"],
                          ">= 0.80x C", k["speed_vs_c"] >= 0.8))
+            opt = by.get("C loop, optimised (FMA, 6 sincos)")
+            if opt:  # issue 24's bar: >= 0.9x the optimised scalar C loop
+                rows.append(("W1 vs optimised scalar C", k["best_s"], "C loop, optimised", opt["best_s"],
+                             ">= 0.90x opt. C", opt["best_s"] / k["best_s"] >= 0.9))
             for n, r in by.items():
-                if n.startswith("C loop") and r is not c:
+                if n.startswith("C loop") and r is not c and r is not opt:
                     rows.append(("W1 vs " + n, k["best_s"], n[:20], r["best_s"], "-", None))
         for name, r in by.items():
             if name.startswith(("scipy", "jitcode")) and k:
@@ -80,6 +84,13 @@ def main() -> int:
             # the issue's 16 M against its C-with-OpenMP 21 M: the same ratio on this machine
             rows.append(("W3 vs C loop, OpenMP", ens["seconds"], "C loop, OpenMP", c, ">= 0.76x C (16/21)",
                          c / ens["seconds"] >= 16 / 21))
+        if "optimised C, OpenMP" in by:  # issue 24's bar for the lane kernel: >= 5x this
+            c = by["optimised C, OpenMP"]["best_s"]
+            rows.append(("W3 vs optimised C, OpenMP", ens["seconds"], "optimised C, OpenMP", c, ">= 5x opt. C",
+                         c / ens["seconds"] >= 5))
+        if "SIMD C lanes, OpenMP" in by:
+            rows.append(("W3 vs SIMD C lanes (the limit)", ens["seconds"], "SIMD C lanes, OpenMP",
+                         by["SIMD C lanes, OpenMP"]["best_s"], "-", None))
         for name in ("C loop, 1 thread", "plain numba prange"):
             if name in by:
                 rows.append((f"W3 vs {name}", ens["seconds"], name, by[name]["best_s"], "-", None))

@@ -78,7 +78,7 @@ def test_a_changed_compiled_source_recompiles(tmp_path):
     assert "dense_eval" in second["compiled"] and second["hits"] == 0
     # an edit of a pure-Python module (the CLI) keeps the key
     c = _clone(tmp_path, "c")
-    cli = c / "ridechaos" / "cli.py"
+    cli = c / "ridechaos" / "cli" / "commands.py"
     cli.write_text(cli.read_text() + "\n# an edit of the CLI\n")
     third, _ = _probe(c, cache)
     assert third["key"] == first["key"] and third["compiled"] == []

@@ -216,3 +216,23 @@ def write_netcdf(dataset, path: str | os.PathLike, *, command_line: list[str] | 
 
 #: datasets up to this size [bytes] are written through memory (:func:`write_netcdf`)
 IN_MEMORY_NETCDF_BYTES = 512 << 20
+
+
+def write_table(rows: list[dict], path: str | os.PathLike) -> None:
+    """Write ``rows`` (dicts with the same keys, in column order) atomically as CSV (``.csv``) or as a
+    Markdown table (``.md``, floats to 4 significant digits)."""
+    import csv
+
+    path = Path(path)
+    keys = list(rows[0].keys())
+    with atomic_path(path) as tmp:
+        if path.suffix == ".md":
+            fmt = lambda v: f"{v:.4g}" if isinstance(v, float) else str(v)  # noqa: E731
+            lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+            lines += ["| " + " | ".join(fmt(r[k]) for k in keys) + " |" for r in rows]
+            Path(tmp).write_text("\n".join(lines) + "\n")
+        else:
+            with open(tmp, "w", newline="") as fh:
+                w = csv.DictWriter(fh, fieldnames=keys)
+                w.writeheader()
+                w.writerows(rows)

@@ -408,6 +408,61 @@ def continue_orbits(config: Config, *, param: str = "road.frequency", start: flo
                   br.message)
 
 
+@dataclass
+class ContinuationStudy:
+    """What ``ridechaos continue`` computes: the period-k branch, optionally the period-2k branch switched onto
+    at its first period doubling, and optionally the up/down sweep over the branch's range (for the figure)."""
+
+    branch: Branch
+    switched: Branch | None = None
+    sweep: object | None = None
+
+    @property
+    def success(self) -> bool:
+        return self.branch.success
+
+    def summary(self) -> dict:
+        s = self.branch.summary()
+        if self.switched is not None:
+            s["switched"] = self.switched.summary()
+        return s
+
+    def to_dataset(self):
+        return self.branch.to_dataset()
+
+
+def continuation_study(config: Config, *, param: str = "road.frequency", start: float | None = None,
+                       stop: float | None = None, k: int = 1, switch: bool = False,
+                       with_sweep: bool = False) -> ContinuationStudy:
+    """:func:`continue_orbits` from ``start`` to ``stop`` (default sweep.fmin, sweep.fmax); with ``switch`` the
+    period-2k branch born at the first period doubling (:func:`switch_period_doubling`, over the branch's
+    range); with ``with_sweep`` the up/down sweep over that range.  Raises :class:`RunFailed` when the first
+    run fails, :class:`ConfigError` for a bad request."""
+    import math
+
+    if k < 1:
+        raise ConfigError(f"--k: must be >= 1, got {k!r}")
+    for name, v in (("--start", start), ("--stop", stop)):
+        if v is not None and not math.isfinite(v):
+            raise ConfigError(f"{name}: must be finite, got {v!r}")
+    lo = config.sweep.fmin if start is None else start
+    hi = config.sweep.fmax if stop is None else stop
+    if lo == hi:
+        raise ConfigError(f"--start/--stop: the range is empty (both {lo!r}); give two different values")
+    br = continue_orbits(config, param=param, start=start, stop=stop, k=k)
+    study = ContinuationStudy(br)
+    lo, hi = (sorted((float(br.p.min()), float(br.p.max()))) if br.p.size else (lo, hi))
+    pds = [b for b in br.bifurcations if b.kind == "period-doubling"]
+    if switch and pds:
+        study.switched = switch_period_doubling(car_builder(config, param), br, pds[0],
+                                                steps_per_period=config.solver.steps_per_period, p_min=lo, p_max=hi)
+    if with_sweep:
+        from .sweep import sweep
+
+        study.sweep = sweep(config.replace({"sweep.fmin": lo, "sweep.fmax": hi}), param=param)
+    return study
+
+
 def switch_period_doubling(build, branch: Branch, bifurcation: Bifurcation, *,
                            steps_per_period: int | None = None, p_min: float, p_max: float, eps: float = 1e-3,
                            ds: float = 0.005, ds_max: float = 0.05, max_points: int = 500,

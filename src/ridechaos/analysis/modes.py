@@ -63,6 +63,24 @@ class ModalResult:
     success: bool = True
     message: str = "completed"
 
+    def text(self) -> str:
+        """The tables of ``ridechaos modes``: the natural frequencies beside the paper's Table 2, the static
+        deflections [mm] and the tangent modes at rest."""
+        st = self.static
+        lines = ["Natural frequencies of the linear part, ([K] - w^2 [M]) = 0  [Hz]",
+                 f"{'mode':<18}{'ridechaos':>11}{'paper':>9}{'ref [10]':>10}"]
+        lines += [f"{n:<18}{f:>11.4f}{p:>9.4f}{r:>10.2f}" for n, f, p, r in
+                  zip(self.mode_names, self.natural_frequencies_hz, PAPER_TABLE2_HZ, REF10_TABLE2_HZ)]
+        lines += ["", "Static equilibrium (deflections from the unloaded length, compression negative)",
+                  f"  suspension  front {st.suspension_deflection_f * 1e3:9.3f} mm   rear "
+                  f"{st.suspension_deflection_r * 1e3:9.3f} mm",
+                  f"  tire        front {st.tire_deflection_f * 1e3:9.3f} mm   rear {st.tire_deflection_r * 1e3:9.3f} mm",
+                  "", "Tangent modes at the static equilibrium (cubic terms and dampers included)",
+                  f"{'f_n [Hz]':>10}{'f_d [Hz]':>10}{'zeta':>9}"]
+        lines += [f"{fn:>10.4f}{fd:>10.4f}{z:>9.4f}" for fn, fd, z in
+                  zip(self.tangent_frequencies_hz, self.tangent_damped_frequencies_hz, self.tangent_damping_ratios)]
+        return "\n".join(lines)
+
     def summary(self) -> dict:
         """The JSON object of ``ridechaos modes --json``."""
         return {

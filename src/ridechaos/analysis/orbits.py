@@ -246,6 +246,8 @@ def find_upos(config: Config, *, periods_max: int = 2, transient_periods: int = 
     closest recurrences |s_{i+k} - s_i| start Newton; converged orbits with a multiplier outside
     the unit circle, distinct from those found (and from the lower-k orbits they repeat), are kept.
     """
+    if periods_max < 1 or transient_periods < 0 or sample_periods < 10:
+        raise ConfigError("--max-period/--transient/--periods: need k >= 1, transient >= 0, periods >= 10")
     model = _car(config)
     T = model.road.period
     spp = config.solver.steps_per_period

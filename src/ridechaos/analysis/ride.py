@@ -65,6 +65,17 @@ class RideResult:
                 lo[i], hi[i] = r.mean() - h, r.mean() + h
         return lo, hi
 
+    def text(self) -> str:
+        """One line per speed: the mean seat a_w [m/s^2], the mean rear DLC and the comfort reaction."""
+        sm = self.summary()
+        n = len(sm["speeds_kmh"])
+        aw = sm.get("a_w_seat_m_s2", {}).get("mean", [None] * n)
+        dlc = sm.get("dlc_rear", {}).get("mean", [None] * n)
+        word = sm["comfort_reaction_of_the_mean_seat_a_w"] or [""] * n
+        fmt = lambda v: "None" if v is None else format(v, ".3f")  # noqa: E731
+        return "\n".join(f"{v:7.1f} km/h  a_w seat {fmt(aw[i])} m/s^2  DLC rear {fmt(dlc[i])}  {word[i]}"
+                         for i, v in enumerate(sm["speeds_kmh"]))
+
     def summary(self) -> dict:
         out = {"road": self.config.road.kind, "speeds_kmh": [float(v * 3.6) for v in self.speeds],
                "realisations": self.realisations, "duration_s": self.duration, "transient_s": self.transient,
@@ -119,11 +130,11 @@ def ride(config: Config, speeds, *, realisations: int = 1, duration: float = 60.
         raise ConfigError(f"road.kind: ride drives a road at a speed: iso8608 or wavelength, got {kind!r}")
     if speeds.size == 0 or not np.all(np.isfinite(speeds)) or np.any(speeds <= 0):
         raise ConfigError("--speeds-kmh: the speeds must be finite and > 0")
-    if realisations < 1:
-        raise ConfigError(f"--realisations: at least 1, got {realisations}")
+    if not 1 <= realisations <= 10**4:
+        raise ConfigError(f"--realisations: expected 1 .. 10000, got {realisations}")
     if kind == "wavelength" and realisations != 1:
         raise ConfigError("--realisations: a wavelength road is deterministic: give 1 (or use road.kind = iso8608)")
-    if not (duration > 0 and 0 <= transient < duration):
+    if not (math.isfinite(duration) and duration > 0 and math.isfinite(transient) and 0 <= transient < duration):
         raise ConfigError(f"--duration/--transient: need 0 <= transient < duration, got {transient!r}, {duration!r}")
     dt = config.solver.dt
     if config.solver.method != "rk4":

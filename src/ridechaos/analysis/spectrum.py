@@ -245,3 +245,11 @@ def state_spectrum(config, state: str = "x_b", *, transient_periods: int = 200, 
     spec = power_spectrum(run.time[sel], run.states[sel, k])
     z = zero_one_test(run.strobe_states[run.strobe_time >= t0 - 1e-9, k])
     return spec, z, run
+
+
+def spectrum_summary(spec: SpectrumResult, z, state: str) -> dict:
+    """The JSON summary of :func:`state_spectrum`'s result: the peaks [Hz], the broadband fraction and the
+    0-1 test's K."""
+    return {"state": state, "peaks_hz": [float(f) for f in spec.peaks_hz],
+            "broadband_fraction": float(spec.broadband_fraction), "k_01": float(z.k) if z.success else None,
+            "success": bool(spec.success and z.success), "message": f"{spec.message}; {z.message}"}

@@ -114,6 +114,20 @@ class SweepResult:
         """max |name| as (2, num)."""
         return self.max_abs[:, :, self.channels.index(name)]
 
+    def text(self) -> str:
+        """The hysteresis intervals with their up and down jumps of max |x_b|, and the count of flagged runs."""
+        lines = [f"{len(self.jumps)} hysteresis interval(s) of {self.param}:"]
+        for j in self.jumps:
+            up, dn = j.jumps_up["x_b"], j.jumps_down["x_b"]
+            lines.append(f"  [{j.f_low:.6g}, {j.f_high:.6g}]  up jump of max|x_b| {up[2]:+.4g} m at {up[0]:.6g}-"
+                         f"{up[1]:.6g},  down jump {dn[2]:+.4g} m at {dn[0]:.6g}-{dn[1]:.6g}"
+                         + ("  [flagged non-physical]" if j.flagged else ""))
+        n_flag = int((self.nonphysical | self.diverged).sum())
+        if n_flag:
+            lines.append(f"{n_flag} of {2 * self.values.size} runs flagged (non-physical or diverged): see "
+                         "flag_reason in the output")
+        return "\n".join(lines)
+
     def summary(self) -> dict:
         return {
             "param": self.param,

@@ -90,6 +90,29 @@ class RobustnessResult:
     def success_rate(self) -> float:
         return float(np.mean([c["success"] for c in self.cases])) if self.cases else math.nan
 
+    @property
+    def completed(self) -> bool:
+        """Whether the nominal and the mass-perturbed runs completed (the verdicts mean something)."""
+        return bool(self.nominal["run_completed"] and self.mass["run_completed"])
+
+    def text(self) -> str:
+        """The verdicts: nominal, mass-perturbed, each full-car track phase, and the Monte Carlo's success rate."""
+        s = self.summary()
+        lines = []
+        for label, v in (("nominal", s["nominal"]), (f"mass x{self.mass_factor:g}", s["mass_perturbed"])):
+            lines.append(f"  {label:<12} chaos removed: {v['success']!s:<5}  settling {v['settling_time_s']:.2f} s")
+        for fcase in s["fullcar"]:
+            lines.append(f"  full car, track phase {fcase['track_phase_rad']:.3g} rad: chaos removed: "
+                         f"{fcase['success']!s:<5} (uncontrolled periodic: {fcase['uncontrolled_periodic']}, "
+                         f"max |roll| {fcase['max_abs_roll_rad']:.4f} rad)")
+        if not self.cases:
+            lines.append("  Monte Carlo: no plants (--samples 0)")
+        else:
+            lines.append(f"  Monte Carlo: {len(self.cases)} plants (+-{self.spread:.0%}, seed {self.seed}): success "
+                         f"rate {s['success_rate']:.1%}; already periodic without control: "
+                         f"{s['uncontrolled_periodic_fraction'] or 0:.1%}")
+        return "\n".join(lines)
+
     def summary(self) -> dict:
         st = np.array([c["settling_time_s"] for c in self.cases if c["success"]], dtype=float)
         pf = np.array([c["power_paper_eq14_w"].get("front", math.nan) for c in self.cases if c["success"]])
@@ -145,6 +168,8 @@ def robustness(config: Config, controller: str | None = None, *, samples: int | 
 
     r = config.robustness
     samples = r.samples if samples is None else int(samples)
+    if samples < 0:
+        raise ConfigError(f"--samples: must be >= 0, got {samples}")
     spread = r.spread if spread is None else float(spread)
     seed = r.seed if seed is None else int(seed)
     mass_factor = r.mass_factor if mass_factor is None else float(mass_factor)

@@ -13,11 +13,48 @@ import numpy as np
 from ..config import Config, ConfigError
 from . import plugin
 
-__all__ = ["CONTROL_DEFAULTS", "StabilityStudy", "check_stability", "run_controlled", "stability"]
+__all__ = ["CONTROL_DEFAULTS", "METRIC_TABLE_KEYS", "StabilityStudy", "check_stability", "controller_names",
+           "metrics_row", "run_controlled", "run_text", "stability"]
 
 #: The control commands' own defaults: the paper's chaotic case (4.2 Hz, docs/paper-notes.md), unless the
 #: configuration file or --set gives the frequency.
 CONTROL_DEFAULTS = {"road.frequency": 4.2}
+
+
+#: The metrics of the comparison table (``control --compare``), in its column order; a per-side metric
+#: becomes one column per side.
+METRIC_TABLE_KEYS = ("settling_time_s", "settling_time_orbit_s", "overshoot", "force_rms_n", "force_peak_n",
+                     "sws_peak_m", "power_paper_eq14_w", "power_eq14_velocity_w", "mechanical_power_mean_w",
+                     "energy_j", "chattering_index_n2", "iso2631_wk_rms_m_s2", "dynamic_tire_load_rms",
+                     "liftoff_fraction", "largest_lyapunov_exponent", "chaos_removed")
+
+
+def controller_names(config: Config, controller: str | None = None, compare: str | None = None) -> list[str]:
+    """The controllers a control command runs: the comma-separated ``compare`` list, else ``controller``, else
+    ``control.kind``; each must be declared, none twice (its files would overwrite each other)."""
+    from .. import registry
+
+    names = [c.strip() for c in compare.split(",")] if compare else [controller or config.control.kind]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"--compare: {compare!r} names a controller twice (its files would overwrite each other)")
+    for n in names:
+        registry.controller(n, "--compare" if compare else "--controller")
+    return names
+
+
+def metrics_row(m: dict) -> dict:
+    """One row of the comparison table from a run's metrics: :data:`METRIC_TABLE_KEYS`, and ``undefined``
+    naming those of them that are undefined (NaN; their reasons are in the JSON and the NetCDF)."""
+    row = {}
+    for k in METRIC_TABLE_KEYS:
+        v = m.get(k)
+        if isinstance(v, dict):
+            for side, x in v.items():
+                row[f"{k}_{side}"] = x
+        else:
+            row[k] = v
+    row["undefined"] = "; ".join(k for k in m.get("undefined", {}) if k.split(".")[0] in METRIC_TABLE_KEYS)
+    return row
 
 
 def run_controlled(config: Config, name: str, *, lle: bool = True, checkpoint: str | None = None,
@@ -51,9 +88,46 @@ class StabilityStudy:
     dataset: object = None
     extra: dict = field(default_factory=dict)
 
+    def text(self, name: str) -> str:
+        """The eigenvalues beside the paper's, the controlled orbit's multipliers and the map summaries."""
+        from .sliding_delayed import PAPER_EIGENVALUES
 
-def check_stability(config: Config, name: str, *, kv_heave=None, kv_pitch=None, tau_periods=None) -> None:
-    """The inputs of :func:`stability` checked before any work: a :class:`ConfigError` naming the option."""
+        fmt = lambda z: f"{z.real:.3f}{z.imag:+.3f}j" if abs(z.imag) > 0 else f"{z.real:.3f}"  # noqa: E731
+        eig, fl = self.eigenvalues, self.floquet
+        lines = ["sliding error eigenvalues (ours):  heave " + ", ".join(fmt(z) for z in eig["heave"])
+                 + ";  pitch " + ", ".join(fmt(z) for z in eig["pitch"]),
+                 "paper:                             " + ", ".join(fmt(complex(z)) for z in PAPER_EIGENVALUES),
+                 f"{name}: controlled orbit multipliers |mu| = " + ", ".join(f"{abs(z):.4f}" for z in fl.multipliers[:6])
+                 + f"  ({'stable' if fl.stable else 'UNSTABLE'}; fixed-point residual {fl.residual:.1e})"]
+        if "delay_map" in self.summary:
+            g = self.summary["delay_map"]
+            lines.append(f"delay map: the loop settles on a T-periodic orbit at {g['settled_fraction']:.0%} of the "
+                         f"points, stable there at {g['stable_fraction']:.0%}")
+        if "gain_map" in self.summary:
+            g = self.summary["gain_map"]
+            lines.append(f"gain map: {g['stable_fraction']:.0%} of the gains stabilise the UPO "
+                         f"(uncontrolled max |mu| = {g['upo_max_abs_multiplier']:.4f})")
+        return "\n".join(lines)
+
+
+def run_text(run) -> str:
+    """The summary of one controlled run (``ridechaos control``): the status and switch-on time, the verdict,
+    settling time, RMS forces and the power by the paper's eq. (14), beside the paper's figures."""
+    m = run.metrics
+    lines = [f"{run.controller}: {run.status.message}; control on at {run.t_on:.2f} s"]
+    if "force_rms_n" not in m:  # the run failed before anything could be measured
+        return lines[0]
+    p, pv, f = m["power_paper_eq14_w"], m["power_eq14_velocity_w"], m["force_rms_n"]
+    lines += [f"  chaos removed: {m['chaos_removed']}  (strobe increment {m.get('strobe_increment_last_m')})",
+              f"  settling time {m.get('settling_time_s')} s; force RMS front {f['front']:.1f} N, rear {f['rear']:.1f} N",
+              f"  power (paper eq. 14) front {p['front']:.1f} W, rear {p['rear']:.1f} W (paper: 1211.7 W, 411.4 W); "
+              f"with the suspension velocity front {pv['front']:.1f} W, rear {pv['rear']:.1f} W"]
+    return "\n".join(lines)
+
+
+def check_stability(config: Config, name: str, *, kv_heave=None, kv_pitch=None, tau_periods=None) -> int:
+    """The inputs of :func:`stability` checked before any work: a :class:`ConfigError` naming the option.
+    Returns the number of points of the gain or delay map (0 without one)."""
     from .. import registry
 
     plugin.get(name)
@@ -66,6 +140,8 @@ def check_stability(config: Config, name: str, *, kv_heave=None, kv_pitch=None, 
                           + ", ".join(f"{v:g}" for v in np.asarray(tau_periods).ravel()))
     if tau_periods is not None and not registry.road(config.road.kind).periodic:
         raise ConfigError("--tau: the delay map needs a periodic road (tau in forcing periods)")
+    size = lambda a: 0 if a is None else np.asarray(a).size  # noqa: E731
+    return size(kv_pitch) * (size(kv_heave) if kv_heave is not None else size(tau_periods))
 
 
 def stability(config: Config, name: str, *, kv_heave: np.ndarray | None = None, kv_pitch: np.ndarray | None = None,

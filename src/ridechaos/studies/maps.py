@@ -281,6 +281,12 @@ def check_request(quantities, controller: str | None, periods: int, chunk: int =
                   transient: int = 0) -> str | None:
     """Validate a map request (quantities against the controller, chunk, scheduler; with the axes, the
     memory the grid and one chunk need); returns the controller (None for the passive car)."""
+    if x is not None and y is not None and x.key == y.key:
+        raise ConfigError("--y: the two axes must vary different keys")
+    if len(set(quantities)) != len(tuple(quantities)):
+        raise ConfigError(f"--quantity: {','.join(quantities)!r} names a quantity twice")
+    if periods < 16 or transient < 0:
+        raise ConfigError("--periods/--transient: need periods >= 16 and transient >= 0")
     if chunk < 1:
         raise ConfigError(f"--chunk: must be >= 1, got {chunk}")
     if chunk > 4096:
@@ -319,6 +325,43 @@ def check_request(quantities, controller: str | None, periods: int, chunk: int =
         else:
             _check_ensemble_memory(members, transient + periods + 1, 2 * 20 + 8)
     return controller
+
+
+def parse_quantities(text: str) -> tuple[str, ...]:
+    """``regime,max_abs_x_b`` as a tuple of quantity names (checked by :func:`check_request`)."""
+    return tuple(q.strip() for q in text.split(",") if q.strip())
+
+
+def parse_range(text: str, what: str) -> np.ndarray:
+    """``START:STOP:COUNT`` (finite ends, 1 <= COUNT <= 1e6) as its values."""
+    try:
+        a, b, n = text.split(":")
+        a, b, n = float(a), float(b), int(n)
+    except ValueError:
+        raise ConfigError(f"{what}: expected START:STOP:COUNT, got {text!r}") from None
+    if not (n >= 1 and np.isfinite(a) and np.isfinite(b)) or n > 10**6:
+        raise ConfigError(f"{what}: expected a finite range and 1 <= COUNT <= 1e6, got {text!r}")
+    vals = np.linspace(a, b, n)
+    check_range_text(text, vals, what)
+    return vals
+
+
+def map_summary(ds, quantities, controller: str | None, store) -> dict:
+    """The JSON summary of a finished map: its shape and keys, the finished fraction, the count of each regime
+    and, for a controlled map, the fraction of the grid where the controller succeeds."""
+    from ..analysis.classify import LABELS
+
+    summary = {"store": str(store), "shape": [int(ds.sizes["y"]), int(ds.sizes["x"])],
+               "x_key": ds.attrs.get("x_key"), "y_key": ds.attrs.get("y_key"),
+               "done_fraction": float(ds["done"].values.mean())}
+    if "regime" in quantities:
+        codes, counts = np.unique(ds["regime"].values, return_counts=True)
+        summary["regime_counts"] = {LABELS[int(c)]: int(n) for c, n in zip(codes, counts) if c >= 0}
+    if "control_success" in quantities:
+        v = ds["control_success"].values
+        summary["controller"] = controller
+        summary["control_success_fraction"] = float((v == 1).sum() / max((v >= 0).sum(), 1))
+    return summary
 
 
 def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime", "max_abs_x_b"),

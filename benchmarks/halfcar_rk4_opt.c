@@ -1,0 +1,144 @@
+/*
+ * The optimised scalar peer of benchmarks/bench_rk4.py: the same half car, sine road and classical RK4 as
+ * halfcar_rk4.c, written the way one writes a fast loop by hand when bit-for-bit agreement with another code
+ * is not required:
+ *
+ *   - FMA contraction allowed (built with -O3 -march=native -ffp-contract=fast);
+ *   - the road's sin/cos once per distinct time: RK4 evaluates the right-hand side at t, t + h/2 (twice)
+ *     and t + h, and t + h is the next step's t, so two sincos per step; the rear road from the front's by
+ *     the angle-addition formulas (sin(wt + a), cos(wt + a) from sin wt, cos wt and the constants cos a,
+ *     sin a);
+ *   - sincos(theta) once per stage (glibc's sincos: one range reduction for both), so 6 sincos per step in
+ *     all against the reference loop's 8 sin/cos pairs;
+ *   - reciprocals of the masses and inertia precomputed, the stage loops unrolled by the compiler, the
+ *     right-hand side inlined.
+ *
+ * Build (the benchmark does this itself):
+ *     gcc -O3 -march=native -ffp-contract=fast -shared -fPIC halfcar_rk4_opt.c -o halfcar_rk4_opt.so -lm
+ * The parameter vector p has the layout of halfcar_rk4.c (bench_rk4.py: C_PARAMS).
+ */
+
+#define _GNU_SOURCE
+#include <math.h>
+
+enum {
+    P_MB, P_J, P_MF, P_MR,
+    P_KF2, P_KR2, P_KF1, P_KR1,
+    P_CF2, P_CR2, P_CF1, P_CR1,
+    P_LF, P_LR, P_G,
+    P_KF2C, P_KR2C, P_CF2C, P_CR2C,
+    P_KF1C, P_KR1C,
+    P_NMIN,
+    P_XSF, P_XSR, P_ZSF, P_ZSR,
+    P_AMP, P_OMEGA, P_COSA, P_SINA,
+    P_COUNT
+};
+
+#define N 8
+
+typedef struct {
+    double kf2, kr2, kf1, kr1, cf2, cr2, cf1, cr1, lf, lr, g;
+    double kf2c, kr2c, cf2c, cr2c, kf1c, kr1c, nmin, xsf, xsr, zsf, zsr;
+    double amp, omega, cosa, sina, amp_omega;
+    double inv_mb, inv_j, inv_mf, inv_mr;
+} car_t;
+
+typedef struct {
+    double zf, zr, dzf, dzr; /* road displacements [m] and rates [m/s], front and rear */
+} road_t;
+
+static inline road_t road_at(const car_t *c, double t)
+{
+    double s, co;
+    sincos(c->omega * t, &s, &co);
+    road_t r;
+    r.zf = c->amp * s;
+    r.zr = c->amp * (s * c->cosa + co * c->sina);
+    r.dzf = c->amp_omega * co;
+    r.dzr = c->amp_omega * (co * c->cosa - s * c->sina);
+    return r;
+}
+
+static inline void rhs(const car_t *restrict c, const road_t *restrict r, const double *restrict y,
+                       double *restrict out)
+{
+    double sth, cth;
+    sincos(y[1], &sth, &cth);
+    const double xf = c->xsf + y[0] - y[2] - c->lf * sth;
+    const double xr = c->xsr + y[0] - y[3] + c->lr * sth;
+    const double vf = y[4] - y[6] - c->lf * cth * y[5];
+    const double vr = y[4] - y[7] + c->lr * cth * y[5];
+    const double ff = (c->kf2 + c->kf2c * xf * xf) * xf + (c->cf2 + c->cf2c * vf * vf) * vf;
+    const double fr = (c->kr2 + c->kr2c * xr * xr) * xr + (c->cr2 + c->cr2c * vr * vr) * vr;
+    const double zetf = c->zsf + y[2] - r->zf;
+    const double zetr = c->zsr + y[3] - r->zr;
+    double nf = -((c->kf1 + c->kf1c * zetf * zetf) * zetf + c->cf1 * (y[6] - r->dzf));
+    double nr = -((c->kr1 + c->kr1c * zetr * zetr) * zetr + c->cr1 * (y[7] - r->dzr));
+    nf = nf >= c->nmin ? nf : c->nmin;
+    nr = nr >= c->nmin ? nr : c->nmin;
+    out[0] = y[4];
+    out[1] = y[5];
+    out[2] = y[6];
+    out[3] = y[7];
+    out[4] = -(ff + fr) * c->inv_mb - c->g;
+    out[5] = (ff * c->lf - fr * c->lr) * cth * c->inv_j;
+    out[6] = (ff + nf) * c->inv_mf - c->g;
+    out[7] = (fr + nr) * c->inv_mr - c->g;
+}
+
+static car_t unpack(const double *p)
+{
+    car_t c = {p[P_KF2], p[P_KR2], p[P_KF1], p[P_KR1], p[P_CF2], p[P_CR2], p[P_CF1], p[P_CR1], p[P_LF], p[P_LR],
+               p[P_G], p[P_KF2C], p[P_KR2C], p[P_CF2C], p[P_CR2C], p[P_KF1C], p[P_KR1C], p[P_NMIN], p[P_XSF],
+               p[P_XSR], p[P_ZSF], p[P_ZSR], p[P_AMP], p[P_OMEGA], p[P_COSA], p[P_SINA], p[P_AMP] * p[P_OMEGA],
+               1.0 / p[P_MB], 1.0 / p[P_J], 1.0 / p[P_MF], 1.0 / p[P_MR]};
+    return c;
+}
+
+/* As halfcar_rk4 in halfcar_rk4.c: nsteps steps of h from t0, y in/out, ymax = max |y_m| over the step ends;
+ * returns the steps taken (fewer when the state became non-finite). */
+long halfcar_rk4_opt(const double *restrict p, double *restrict y, double t0, double h, long nsteps,
+                     double *restrict ymax)
+{
+    const car_t c = unpack(p);
+    double k1[N], k2[N], k3[N], k4[N], yt[N];
+    const double h2 = 0.5 * h, h6 = h / 6.0, h3 = h / 3.0;
+    for (int m = 0; m < N; m++)
+        ymax[m] = 0.0;
+    road_t r0 = road_at(&c, t0);
+    for (long step = 0; step < nsteps; step++) {
+        const double t = t0 + (double)step * h;
+        const road_t rm = road_at(&c, t + h2);
+        const road_t r1 = road_at(&c, t0 + (double)(step + 1) * h);
+        rhs(&c, &r0, y, k1);
+        for (int m = 0; m < N; m++)
+            yt[m] = y[m] + h2 * k1[m];
+        rhs(&c, &rm, yt, k2);
+        for (int m = 0; m < N; m++)
+            yt[m] = y[m] + h2 * k2[m];
+        rhs(&c, &rm, yt, k3);
+        for (int m = 0; m < N; m++)
+            yt[m] = y[m] + h * k3[m];
+        rhs(&c, &r1, yt, k4);
+        double total = 0.0;
+        for (int m = 0; m < N; m++) {
+            y[m] += h6 * (k1[m] + k4[m]) + h3 * (k2[m] + k3[m]);
+            total += y[m];
+            const double a = fabs(y[m]);
+            ymax[m] = a > ymax[m] ? a : ymax[m];
+        }
+        if (!isfinite(total))
+            return step + 1;
+        r0 = r1;
+    }
+    return nsteps;
+}
+
+/* The W3 ensemble with this loop (bench_ensemble.py): as halfcar_rk4_ensemble in halfcar_rk4.c. */
+void halfcar_rk4_opt_ensemble(const double *restrict P, double *restrict Y, const double *restrict H, long nsteps,
+                              long n, double *restrict YMAX, long *restrict steps)
+{
+#pragma omp parallel for schedule(dynamic, 4)
+    for (long i = 0; i < n; i++)
+        steps[i] = halfcar_rk4_opt(P + i * P_COUNT, Y + i * N, 0.0, H[i], nsteps, YMAX + i * N);
+}

@@ -1,0 +1,227 @@
+/*
+ * The SIMD limit of benchmarks/bench_ensemble.py: the W3 ensemble (the half car of halfcar_rk4.c, classical
+ * RK4, each member its own parameters and step) with LANES members stepping in lockstep in SIMD lanes,
+ * structure of arrays, blocks of lanes shared among threads by OpenMP.
+ *
+ *   - every lane loop is `#pragma omp simd` over straight-line code;
+ *   - sin and cos come from an inline sincos with one range reduction for both (the algorithm of
+ *     src/ridechaos/integrate/vecmath.py: fdlibm's Cody-Waite reduction against a 151-bit pi/2 and its
+ *     kernels, within 1 ulp for |x| <= 2^20 pi/2, which every argument here is), so the loop has no call;
+ *   - the road's sincos once per distinct time (two per step) and the rear road by angle addition,
+ *     sincos(theta) once per stage: 6 per step as halfcar_rk4_opt.c; FMA contraction on, reciprocals
+ *     precomputed;
+ *   - a lane whose state became non-finite is frozen (its state kept, its step count recorded) while the
+ *     block goes on.
+ *
+ * Build (the benchmark does this itself):
+ *     gcc -O3 -march=native -ffp-contract=fast -fopenmp -shared -fPIC halfcar_rk4_simd.c -o ... -lm
+ * The parameter vector of each member has the layout of halfcar_rk4.c (bench_rk4.py: C_PARAMS).
+ */
+
+#include <math.h>
+#include <string.h>
+
+enum {
+    P_MB, P_J, P_MF, P_MR,
+    P_KF2, P_KR2, P_KF1, P_KR1,
+    P_CF2, P_CR2, P_CF1, P_CR1,
+    P_LF, P_LR, P_G,
+    P_KF2C, P_KR2C, P_CF2C, P_CR2C,
+    P_KF1C, P_KR1C,
+    P_NMIN,
+    P_XSF, P_XSR, P_ZSF, P_ZSR,
+    P_AMP, P_OMEGA, P_COSA, P_SINA,
+    P_COUNT
+};
+
+#ifndef LANES
+#define LANES 8
+#endif
+#define N 8
+
+#pragma omp declare simd notinbranch
+static inline void sincos_inline(double x, double *restrict s_out, double *restrict c_out)
+{
+    const double fn = floor(x * 6.36619772367581382433e-01 + 0.5);
+    double r = x - fn * 1.57079632673412561417e+00;
+    double t = r, w = fn * 6.07710050630396597660e-11;
+    r = t - w;
+    w = fn * 2.02226624879595063154e-21 - ((t - r) - w);
+    t = r;
+    const double w2 = fn * 2.02226624871116645580e-21;
+    r = t - w2;
+    w = fn * 8.47842766036889956997e-32 - ((t - r) - w2);
+    const double y0 = r - w, y1 = (r - y0) - w;
+    const double z = y0 * y0, v = z * y0;
+    const double ps = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * (2.75573137070700676789e-06
+                      + z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
+    const double s = y0 - ((z * (0.5 * y1 - v * ps) - y1) - v * -1.66666666666666324348e-01);
+    const double pc = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * (2.48015872894767294178e-05
+                      + z * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09
+                      + z * -1.13596475577881948265e-11)))));
+    const double hz = 0.5 * z, w1 = 1.0 - hz;
+    const double c = w1 + (((1.0 - w1) - hz) + (z * pc - y0 * y1));
+    const double q = fn - 4.0 * floor(fn * 0.25);
+    *s_out = q == 0.0 ? s : (q == 1.0 ? c : (q == 2.0 ? -s : -c));
+    *c_out = q == 0.0 ? c : (q == 1.0 ? -s : (q == 2.0 ? -c : s));
+}
+
+typedef struct {
+    double kf2[LANES], kr2[LANES], kf1[LANES], kr1[LANES], cf2[LANES], cr2[LANES], cf1[LANES], cr1[LANES];
+    double lf[LANES], lr[LANES], g[LANES], kf2c[LANES], kr2c[LANES], cf2c[LANES], cr2c[LANES], kf1c[LANES];
+    double kr1c[LANES], nmin[LANES], xsf[LANES], xsr[LANES], zsf[LANES], zsr[LANES], amp[LANES], omega[LANES];
+    double cosa[LANES], sina[LANES], ampw[LANES], imb[LANES], ij[LANES], imf[LANES], imr[LANES], h[LANES];
+} block_t;
+
+typedef struct {
+    double zf[LANES], zr[LANES], dzf[LANES], dzr[LANES];
+} road_t;
+
+static inline void road_at(const block_t *restrict b, const double *restrict t, road_t *restrict r)
+{
+#pragma omp simd
+    for (int l = 0; l < LANES; l++) {
+        double s, c;
+        sincos_inline(b->omega[l] * t[l], &s, &c);
+        r->zf[l] = b->amp[l] * s;
+        r->zr[l] = b->amp[l] * (s * b->cosa[l] + c * b->sina[l]);
+        r->dzf[l] = b->ampw[l] * c;
+        r->dzr[l] = b->ampw[l] * (c * b->cosa[l] - s * b->sina[l]);
+    }
+}
+
+/* k = f(y) per lane; y and k are [N][LANES] */
+static inline void rhs(const block_t *restrict b, const road_t *restrict r, const double (*restrict y)[LANES],
+                       double (*restrict k)[LANES])
+{
+#pragma omp simd
+    for (int l = 0; l < LANES; l++) {
+        double sth, cth;
+        sincos_inline(y[1][l], &sth, &cth);
+        const double xf = b->xsf[l] + y[0][l] - y[2][l] - b->lf[l] * sth;
+        const double xr = b->xsr[l] + y[0][l] - y[3][l] + b->lr[l] * sth;
+        const double vf = y[4][l] - y[6][l] - b->lf[l] * cth * y[5][l];
+        const double vr = y[4][l] - y[7][l] + b->lr[l] * cth * y[5][l];
+        const double ff = (b->kf2[l] + b->kf2c[l] * xf * xf) * xf + (b->cf2[l] + b->cf2c[l] * vf * vf) * vf;
+        const double fr = (b->kr2[l] + b->kr2c[l] * xr * xr) * xr + (b->cr2[l] + b->cr2c[l] * vr * vr) * vr;
+        const double zetf = b->zsf[l] + y[2][l] - r->zf[l];
+        const double zetr = b->zsr[l] + y[3][l] - r->zr[l];
+        double nf = -((b->kf1[l] + b->kf1c[l] * zetf * zetf) * zetf + b->cf1[l] * (y[6][l] - r->dzf[l]));
+        double nr = -((b->kr1[l] + b->kr1c[l] * zetr * zetr) * zetr + b->cr1[l] * (y[7][l] - r->dzr[l]));
+        nf = nf >= b->nmin[l] ? nf : b->nmin[l];
+        nr = nr >= b->nmin[l] ? nr : b->nmin[l];
+        k[0][l] = y[4][l];
+        k[1][l] = y[5][l];
+        k[2][l] = y[6][l];
+        k[3][l] = y[7][l];
+        k[4][l] = -(ff + fr) * b->imb[l] - b->g[l];
+        k[5][l] = (ff * b->lf[l] - fr * b->lr[l]) * cth * b->ij[l];
+        k[6][l] = (ff + nf) * b->imf[l] - b->g[l];
+        k[7][l] = (fr + nr) * b->imr[l] - b->g[l];
+    }
+}
+
+static void load_block(const double *P, const double *H, long first, long count, block_t *b)
+{
+    for (int l = 0; l < LANES; l++) {
+        const double *p = P + (first + (l < count ? l : count - 1)) * P_COUNT; /* pad with the last member */
+        b->kf2[l] = p[P_KF2]; b->kr2[l] = p[P_KR2]; b->kf1[l] = p[P_KF1]; b->kr1[l] = p[P_KR1];
+        b->cf2[l] = p[P_CF2]; b->cr2[l] = p[P_CR2]; b->cf1[l] = p[P_CF1]; b->cr1[l] = p[P_CR1];
+        b->lf[l] = p[P_LF]; b->lr[l] = p[P_LR]; b->g[l] = p[P_G];
+        b->kf2c[l] = p[P_KF2C]; b->kr2c[l] = p[P_KR2C]; b->cf2c[l] = p[P_CF2C]; b->cr2c[l] = p[P_CR2C];
+        b->kf1c[l] = p[P_KF1C]; b->kr1c[l] = p[P_KR1C]; b->nmin[l] = p[P_NMIN];
+        b->xsf[l] = p[P_XSF]; b->xsr[l] = p[P_XSR]; b->zsf[l] = p[P_ZSF]; b->zsr[l] = p[P_ZSR];
+        b->amp[l] = p[P_AMP]; b->omega[l] = p[P_OMEGA]; b->cosa[l] = p[P_COSA]; b->sina[l] = p[P_SINA];
+        b->ampw[l] = p[P_AMP] * p[P_OMEGA];
+        b->imb[l] = 1.0 / p[P_MB]; b->ij[l] = 1.0 / p[P_J]; b->imf[l] = 1.0 / p[P_MF]; b->imr[l] = 1.0 / p[P_MR];
+        b->h[l] = H[first + (l < count ? l : count - 1)];
+    }
+}
+
+/* As halfcar_rk4_ensemble in halfcar_rk4.c: n members, parameters P + i P_COUNT, state Y + 8 i (in: start,
+ * out: final), step H[i], nsteps steps from t = 0; YMAX + 8 i the max |y_m| over the step ends; steps[i] the
+ * steps taken (fewer when the member's state became non-finite: that lane is frozen). */
+void halfcar_rk4_simd_ensemble(const double *restrict P, double *restrict Y, const double *restrict H, long nsteps,
+                               long n, double *restrict YMAX, long *restrict steps)
+{
+    const long nblocks = (n + LANES - 1) / LANES;
+#pragma omp parallel for schedule(dynamic, 1)
+    for (long blk = 0; blk < nblocks; blk++) {
+        const long first = blk * LANES, count = n - first < LANES ? n - first : LANES;
+        block_t b;
+        road_t r0, rm, r1;
+        double y[N][LANES], yt[N][LANES], k1[N][LANES], k2[N][LANES], k3[N][LANES], k4[N][LANES], ym[N][LANES];
+        double t[LANES], live[LANES];
+        long done[LANES];
+        load_block(P, H, first, count, &b);
+        for (int m = 0; m < N; m++)
+            for (int l = 0; l < LANES; l++) {
+                y[m][l] = Y[(first + (l < count ? l : count - 1)) * N + m];
+                ym[m][l] = 0.0;
+            }
+        for (int l = 0; l < LANES; l++) {
+            t[l] = 0.0;
+            live[l] = 1.0;
+            done[l] = nsteps;
+        }
+        road_at(&b, t, &r0);
+        for (long step = 0; step < nsteps; step++) {
+            double tm[LANES], t1[LANES];
+#pragma omp simd
+            for (int l = 0; l < LANES; l++) {
+                tm[l] = (double)step * b.h[l] + 0.5 * b.h[l];
+                t1[l] = (double)(step + 1) * b.h[l];
+            }
+            road_at(&b, tm, &rm);
+            road_at(&b, t1, &r1);
+            rhs(&b, &r0, (const double(*)[LANES])y, k1);
+            for (int m = 0; m < N; m++)
+#pragma omp simd
+                for (int l = 0; l < LANES; l++)
+                    yt[m][l] = y[m][l] + 0.5 * b.h[l] * k1[m][l];
+            rhs(&b, &rm, (const double(*)[LANES])yt, k2);
+            for (int m = 0; m < N; m++)
+#pragma omp simd
+                for (int l = 0; l < LANES; l++)
+                    yt[m][l] = y[m][l] + 0.5 * b.h[l] * k2[m][l];
+            rhs(&b, &rm, (const double(*)[LANES])yt, k3);
+            for (int m = 0; m < N; m++)
+#pragma omp simd
+                for (int l = 0; l < LANES; l++)
+                    yt[m][l] = y[m][l] + b.h[l] * k3[m][l];
+            rhs(&b, &r1, (const double(*)[LANES])yt, k4);
+            double total[LANES];
+#pragma omp simd
+            for (int l = 0; l < LANES; l++)
+                total[l] = 0.0;
+            for (int m = 0; m < N; m++)
+#pragma omp simd
+                for (int l = 0; l < LANES; l++) {
+                    const double ynew = y[m][l] + (b.h[l] * (1.0 / 6.0)) * (k1[m][l] + k4[m][l])
+                                        + (b.h[l] * (1.0 / 3.0)) * (k2[m][l] + k3[m][l]);
+                    y[m][l] = live[l] != 0.0 ? ynew : y[m][l]; /* a frozen lane keeps its state */
+                    total[l] += ynew;
+                    const double a = fabs(y[m][l]);
+                    ym[m][l] = a > ym[m][l] ? a : ym[m][l];
+                }
+            int any_live = 0;
+            for (int l = 0; l < LANES; l++) {
+                if (live[l] != 0.0 && !isfinite(total[l])) {
+                    live[l] = 0.0;
+                    done[l] = step + 1;
+                }
+                any_live |= live[l] != 0.0;
+            }
+            if (!any_live)
+                break;
+            memcpy(&r0, &r1, sizeof r0);
+        }
+        for (int l = 0; l < count; l++) {
+            for (int m = 0; m < N; m++) {
+                Y[(first + l) * N + m] = y[m][l];
+                YMAX[(first + l) * N + m] = ym[m][l];
+            }
+            steps[first + l] = done[l];
+        }
+    }
+}

@@ -1,0 +1,490 @@
+"""The study commands of the passive car (the control commands are in :mod:`.control`): each parses its
+options, calls one API function, and prints or writes the result.
+What is decided (the verdicts, the defaults of a study, the estimated output sizes) is decided in the API
+(:mod:`ridechaos.control.study`, :mod:`ridechaos.studies`, the analyses), so the report decides the same."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from ..config import ConfigError
+from ..studies.sizes import FIGURE_BYTES, SMALL_BYTES
+from .app import app
+from .shell import (ConfigOpt, JsonOpt, OutOpt, PlotOpt, Progress, SetOpt, checkpoint, command_line, compiling,
+                    echo, fail, info, json_out, load, outputs, save, save_netcdf, write)
+
+
+def _files(out, plot, netcdf_bytes, ckpt=None):
+    """The output checks of a command writing a NetCDF ``out`` (and its checkpoint) and a figure ``plot``."""
+    outputs((out, "netcdf", "--out", netcdf_bytes), (ckpt, "checkpoint", "--out", 0),
+            (plot, "figure", "--plot", FIGURE_BYTES))
+
+
+@app.command("config")
+def config_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt) -> None:
+    """Print the complete configuration (defaults, or FILE with --set applied) as TOML, units as comments.
+
+    Example: ridechaos config > car.toml
+    """
+    echo(load(config, set_).to_toml())
+
+
+@app.command("modes")
+def modes_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt, json_: bool = JsonOpt) -> None:
+    """Natural frequencies and mode shapes (the paper's Table 2) and the tangent modes at rest.
+
+    Example: ridechaos modes --json
+    """
+    from ..analysis.modes import modes
+
+    res = modes(load(config, set_))
+    if json_:
+        return json_out(res.summary())
+    echo(res.text())
+
+
+@app.command("simulate")
+def simulate_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    periods: Optional[int] = typer.Option(None, "--periods", "-n",
+                                          help="Run length in forcing periods (periodic roads; default 200)."),
+    duration: Optional[float] = typer.Option(None, "--duration", help="Run length [s] (any road)."),
+    stride: int = typer.Option(1, "--stride", help="Keep every STRIDE-th step of the trajectory."),
+    out: Optional[Path] = OutOpt,
+    plot: Optional[Path] = PlotOpt,
+    json_: bool = JsonOpt,
+) -> None:
+    """Simulate the car on its road and write the trajectory (NetCDF), a figure and a summary.
+
+    Example: ridechaos simulate --set road.frequency=2.5 --periods 200 --out run.nc --plot run.png --json
+    """
+    from ..plots import plot_simulation
+    from ..simulation import simulate
+    from ..studies.sizes import trajectory_bytes
+
+    cfg = load(config, set_)
+    if periods is not None and duration is not None:
+        raise ConfigError("--periods/--duration: give one, not both")
+    periods = 200 if periods is None and duration is None else periods
+    _files(out, plot, trajectory_bytes(cfg, periods, duration, stride), ckpt := checkpoint(out))
+    res = simulate(cfg, periods=periods, duration=duration, output_stride=stride, checkpoint=ckpt)
+    write(res, out, plot, plot_simulation)
+    if json_:
+        json_out(res.summary())
+    else:
+        if res.resumed_at_step:
+            info(f"resumed from the checkpoint at step {res.resumed_at_step} of {res.status.steps}")
+        info(f"{'success' if res.success else 'FAILED'}: {res.message}; {res.status.steps} steps in "
+             f"{res.wall_time:.3g} s")
+        for name in res.state_names:
+            info(f"  max|{name}| over the last quarter = {res.max_abs[name]:.6g}")
+        for flag in res.validity():
+            info(f"  flagged: {flag}")
+    if not res.success:
+        raise fail()
+
+
+@app.command("sweep")
+def sweep_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    param: Optional[str] = typer.Option(None, "--param", help="Swept key (default sweep.param = road.frequency)."),
+    out: Optional[Path] = OutOpt,
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Figure to write (the paper's Figure 2)."),
+    json_: bool = JsonOpt,
+) -> None:
+    """Up/down sweep with continuation: max |x_b|, |theta|, |x_f|, |x_r| per value, jumps (hysteresis), flags.
+
+    Example: ridechaos sweep --set sweep.fmin=1 --set sweep.fmax=6 --set sweep.num=201 --out sweep.nc --plot sweep.png
+    """
+    from ..analysis.sweep import sweep
+    from ..plots import plot_sweep
+    from ..studies.sizes import sweep_bytes
+
+    cfg = load(config, set_)
+    _files(out, plot, sweep_bytes(cfg), ckpt := checkpoint(out))
+    with Progress("sweep") as bar:
+        res = sweep(cfg, param=param, progress=bar, checkpoint=ckpt)
+    write(res, out, plot, plot_sweep)
+    if json_:
+        return json_out(res.summary())
+    echo(res.text())
+
+
+@app.command("lyapunov")
+def lyapunov_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    spectrum: bool = typer.Option(False, "--spectrum", help="All 8 exponents (default: the largest)."),
+    transient: int = typer.Option(200, "--transient", help="Forcing periods dropped."),
+    periods: int = typer.Option(1000, "--periods", "-n", help="Forcing periods measured."),
+    method: str = typer.Option("variational", "--method", help="variational (Benettin QR) or two-trajectory."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="NetCDF file (exponents, running estimate)."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Figure of the running estimates."),
+    json_: bool = JsonOpt,
+) -> None:
+    """Lyapunov exponents [1/s] from the variational equations, with a 95 % confidence band.
+
+    Example: ridechaos lyapunov --set nonlinear.kf2_cubic=3e5 --set road.frequency=4.2 --spectrum --json
+    """
+    from ..analysis.lyapunov import lyapunov
+    from ..plots import plot_lyapunov
+    from ..studies.sizes import lyapunov_bytes
+
+    cfg = load(config, set_)
+    _files(out, plot, lyapunov_bytes(periods), ckpt := checkpoint(out))
+    res = lyapunov(cfg, spectrum=spectrum, transient_periods=transient, periods=periods, method=method,
+                   checkpoint=ckpt)
+    write(res, out, plot if res.success else None, plot_lyapunov)
+    if json_:
+        json_out(res.summary())
+    else:
+        echo(f"Lyapunov exponents [1/s] ({res.method}): {res.message}")
+        for i, (lam, (lo, hi)) in enumerate(zip(res.exponents, res.band), 1):
+            echo(f"  lambda_{i} = {lam:+.5f}   95 % band [{lo:+.5f}, {hi:+.5f}]")
+    if not res.success:
+        raise fail()
+
+
+@app.command("poincare")
+def poincare_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    plane: Optional[str] = typer.Option(None, "--plane", help="Crossing plane STATE=LEVEL (e.g. v_b=0); "
+                                                               "default: the stroboscopic section."),
+    direction: int = typer.Option(1, "--direction", help="+1 upward crossings, -1 downward, 0 both."),
+    phase: float = typer.Option(0.0, "--phase", help="Phase of the stroboscopic section [rad]."),
+    transient: int = typer.Option(200, "--transient", help="Forcing periods dropped."),
+    periods: int = typer.Option(500, "--periods", "-n", help="Forcing periods sampled."),
+    out: Optional[Path] = OutOpt,
+    plot: Optional[Path] = PlotOpt,
+    json_: bool = JsonOpt,
+) -> None:
+    """Poincaré section: stroboscopic (once per forcing period) or plane crossings located by root finding.
+
+    Example: ridechaos poincare --set road.frequency=4.2 --plane v_b=0 --direction -1 --plot section.png
+    """
+    from ..analysis.poincare import poincare
+    from ..plots import plot_poincare
+    from ..studies.sizes import poincare_bytes
+
+    cfg = load(config, set_)
+    if not math.isfinite(phase):
+        raise ConfigError(f"--phase: must be finite, got {phase!r}")
+    name, level = None, 0.0
+    if plane is not None:
+        name, sep, text = plane.partition("=")
+        if not sep:
+            raise ConfigError(f"--plane {plane!r}: expected STATE=LEVEL, e.g. v_b=0")
+        try:
+            level = float(text)
+        except ValueError:
+            raise ConfigError(f"--plane {plane!r}: LEVEL must be a number") from None
+    _files(out, plot, poincare_bytes(periods, plane is not None))
+    res = poincare(cfg, plane=name, level=level, direction=direction, phase=phase, transient_periods=transient,
+                   periods=periods)
+    write(res, out, plot, plot_poincare)
+    if json_:
+        json_out(res.summary())
+    else:
+        echo(f"{res.time.size} points on the section {res.description}: {res.message}")
+    if not res.success:
+        raise fail()
+
+
+@app.command("bifurcation")
+def bifurcation_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    param: Optional[str] = typer.Option(None, "--param", help="Swept key (default sweep.param)."),
+    state: str = typer.Option("x_b", "--state", help="State sampled once per forcing period."),
+    no_continuation: bool = typer.Option(False, "--no-continuation", help="Start every value from rest."),
+    out: Optional[Path] = OutOpt,
+    plot: Optional[Path] = PlotOpt,
+    json_: bool = JsonOpt,
+) -> None:
+    """Bifurcation diagram: stroboscopic samples of a state against a parameter (range from [sweep]).
+
+    Example: ridechaos bifurcation --set sweep.fmin=3.5 --set sweep.fmax=4.6 --set sweep.num=111 --plot bif.png
+    """
+    from ..analysis.bifurcation import bifurcation
+    from ..plots import plot_bifurcation
+    from ..studies.sizes import bifurcation_bytes
+
+    cfg = load(config, set_)
+    _files(out, plot, bifurcation_bytes(cfg))
+    with Progress("bifurcation") as bar:
+        res = bifurcation(cfg, param=param, state=state, continuation=not no_continuation, progress=bar)
+    write(res, out, plot, plot_bifurcation)
+    if json_:
+        return json_out(res.summary())
+    echo(f"{res.values.size} values of {res.param}; periods detected: " + " ".join(str(p) for p in res.period))
+
+
+@app.command("spectrum")
+def spectrum_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    state: str = typer.Option("x_b", "--state", help="State whose spectrum is taken."),
+    transient: int = typer.Option(200, "--transient", help="Forcing periods dropped."),
+    periods: int = typer.Option(500, "--periods", "-n", help="Forcing periods analysed."),
+    out: Optional[Path] = OutOpt,
+    plot: Optional[Path] = PlotOpt,
+    json_: bool = JsonOpt,
+) -> None:
+    """Welch power spectrum of a state and the 0-1 test for chaos of its stroboscopic samples.
+
+    Example: ridechaos spectrum --set road.frequency=4.2 --plot psd.png --json
+    """
+    from ..analysis.spectrum import spectrum_summary, state_spectrum
+    from ..plots import plot_spectrum
+
+    cfg = load(config, set_)
+    _files(out, plot, SMALL_BYTES)
+    spec, z, run = state_spectrum(cfg, state, transient_periods=transient, periods=periods)
+    if spec is None:
+        raise fail(f"the run failed: {run.message}")
+    write(spec, out, None, None)
+    if plot is not None:
+        save(plot, lambda p: plot_spectrum(spec, p, state=state, zero_one=z))
+    summary = spectrum_summary(spec, z, state)
+    if json_:
+        return json_out(summary)
+    echo(f"peaks [Hz]: {', '.join(f'{f:.4g}' for f in spec.peaks_hz[:5])}; broadband fraction "
+         f"{spec.broadband_fraction:.3g}; 0-1 test K = {summary['k_01']}")
+
+
+@app.command("classify")
+def classify_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    transient: int = typer.Option(200, "--transient", help="Forcing periods dropped."),
+    periods: int = typer.Option(500, "--periods", "-n", help="Forcing periods examined."),
+    out: Optional[Path] = OutOpt,
+    json_: bool = JsonOpt,
+) -> None:
+    """Label the regime (periodic-n, quasi-periodic, chaotic, non-physical, diverged) with its evidence.
+
+    Example: ridechaos classify --set nonlinear.kf2_cubic=3e5 --set road.frequency=4.2 --json
+    """
+    from ..analysis.classify import classify
+
+    cfg = load(config, set_)
+    _files(out, None, SMALL_BYTES)
+    res = classify(cfg, transient_periods=transient, periods=periods)
+    write(res, out, None, None)
+    if json_:
+        return json_out(res.summary())
+    echo(f"{res.label} ({', '.join(res.flags)}; the motion itself: {res.dynamics})" if res.flags else f"{res.label}")
+    for r in res.reasons:
+        echo(f"  - {r}")
+
+
+@app.command("continue")
+def continue_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    param: str = typer.Option("road.frequency", "--param", help="Continued key."),
+    start: Optional[float] = typer.Option(None, "--start", help="Start value (default sweep.fmin)."),
+    stop: Optional[float] = typer.Option(None, "--stop", help="End value (default sweep.fmax)."),
+    k: int = typer.Option(1, "--k", help="Period of the orbits in forcing periods."),
+    with_sweep: bool = typer.Option(False, "--with-sweep", help="Draw the up/down sweep under the branch."),
+    switch: bool = typer.Option(False, "--switch", help="Also continue the period-2k branch born at the first "
+                                                        "period doubling."),
+    out: Optional[Path] = OutOpt,
+    plot: Optional[Path] = PlotOpt,
+    json_: bool = JsonOpt,
+) -> None:
+    """Pseudo-arclength continuation of period-k orbits, stable and unstable, with folds and period doublings.
+
+    Example: ridechaos continue --param road.frequency --start 3 --stop 5 --plot branch.png --with-sweep --json
+    """
+    from ..analysis.continuation import continuation_study
+    from ..analysis.orbits import RunFailed
+    from ..plots import plot_branch
+
+    cfg = load(config, set_)
+    _files(out, plot, SMALL_BYTES)
+    try:
+        res = continuation_study(cfg, param=param, start=start, stop=stop, k=k, switch=switch,
+                                 with_sweep=with_sweep and plot is not None)
+    except RunFailed as exc:  # flagged, exit 1: the run failed, the input was valid
+        if json_:
+            json_out({"success": False, "message": str(exc)})
+        raise fail(str(exc)) from None
+    if out is not None:
+        save_netcdf(res.to_dataset(), out)
+    if plot is not None:
+        save(plot, lambda p: plot_branch(res.branch, p, sweep=res.sweep))
+    if json_:
+        json_out(res.summary())
+    else:
+        for br in (b for b in (res.branch, res.switched) if b is not None):
+            echo(f"period-{br.k} branch: {br.p.size} points, {br.message}; bifurcations:")
+            for b in br.bifurcations:
+                echo(f"  {b.kind} at {param} = {b.p:.6g}")
+    if not res.success:
+        raise fail()
+
+
+@app.command("upo")
+def upo_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    max_period: int = typer.Option(2, "--max-period", help="Largest period k (forcing periods)."),
+    transient: int = typer.Option(200, "--transient", help="Forcing periods dropped before sampling."),
+    periods: int = typer.Option(2000, "--periods", "-n", help="Forcing periods sampled for recurrences."),
+    json_: bool = JsonOpt,
+) -> None:
+    """Unstable periodic orbits (period 1..k) inside a chaotic regime, with their Floquet multipliers.
+
+    Example: ridechaos upo --set road.frequency=4.2 --json
+    """
+    from ..analysis.orbits import RunFailed, find_upos
+
+    cfg = load(config, set_)
+    try:
+        orbits = find_upos(cfg, periods_max=max_period, transient_periods=transient, sample_periods=periods)
+    except RunFailed as exc:  # flagged, exit 1: the run failed, the input was valid
+        if json_:
+            json_out({"upos": [], "success": False, "message": str(exc)})
+        raise fail(str(exc)) from None
+    if json_:
+        return json_out({"upos": [o.summary() for o in orbits], "success": True})
+    echo(f"{len(orbits)} unstable periodic orbit(s):")
+    for o in orbits:
+        echo(f"  period {o.k}: residual {o.residual:.2e}, unstable multipliers "
+             + ", ".join(f"{z.real:+.4f}{z.imag:+.4f}j" for z in o.unstable_multipliers))
+
+
+@app.command("map")
+def map_cmd(
+    x: str = typer.Option(..., "--x", help="x axis: section.key=START:STOP:COUNT (or a comma list)."),
+    y: str = typer.Option(..., "--y", help="y axis: section.key=START:STOP:COUNT (or a comma list)."),
+    quantity: str = typer.Option("regime,max_abs_x_b", "--quantity", help="Comma-separated: regime, period, converging, "
+                                 "max_abs_x_b, max_abs_theta, lle (the largest exponent: twice the time), dynamics, validity, "
+                                 "stop forces and fractions; ride: a_w, vdv, dlc_f, dlc_r, travel_rms_f, travel_rms_r "
+                                 "(one run of ride.duration s per point, any road; a_w with a dlc also draws the "
+                                 "comfort / road-holding carpet); with --controller also control_success, "
+                                 "force_rms_f, force_rms_r (no lle)."),
+    controller: Optional[str] = typer.Option(None, "--controller", help="Map the closed loop of this controller "
+                                             "(switched on after --transient periods; ogy excepted)."),
+    store: Path = typer.Option(..., "--store", help="Zarr store (a folder); an existing one is resumed."),
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    periods: int = typer.Option(200, "--periods", help="Forcing periods kept after the transient."),
+    transient: int = typer.Option(200, "--transient", help="Forcing periods discarded first."),
+    chunk: int = typer.Option(16, "--chunk", help="Chunk side (points): one batched task and one store region."),
+    scheduler: str = typer.Option("local", "--scheduler", help="local (in-process, all cores) | processes (a local "
+                                  "dask.distributed cluster) | tcp://HOST:PORT (an existing dask scheduler)."),
+    plot: Optional[Path] = PlotOpt,
+    json_: bool = JsonOpt,
+) -> None:
+    """A map over two config keys: each chunk of the grid is one batched, all-core ensemble and one region of
+    the Zarr store; rerunning with the same store computes only the missing chunks.  With --controller the
+    controller is switched on after --transient periods and the map shows where it succeeds.
+
+    Examples: ridechaos map --x road.frequency=1:6:200 --y road.amplitude=0.01:0.1:100 --quantity regime,max_abs_x_b
+              --store map.zarr --plot map.png --json;
+              ridechaos map --x road.frequency=3:5:40 --y road.amplitude=0.02:0.1:20 --controller pyragas
+              --quantity control_success,regime,force_rms_f --store ctl.zarr --plot ctl.png
+    """
+    import warnings
+
+    from ..studies.maps import check_request, map_store_bytes, map_summary, parameter_map, parse_axis, parse_quantities
+
+    cfg = load(config, set_)
+    ax, ay, qs = parse_axis(x, "--x"), parse_axis(y, "--y"), parse_quantities(quantity)
+    check_request(qs, controller, periods, chunk, scheduler, x=ax, y=ay, transient=transient)  # before any work
+    outputs((store, "store", "--store", map_store_bytes(ax, ay, qs)), (plot, "figure", "--plot", FIGURE_BYTES))
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
+        with Progress(f"map {ay.values.size} x {ax.values.size}") as bar:
+            ds = parameter_map(cfg, ax, ay, quantities=qs, store=store, chunk=chunk, periods=periods,
+                               transient=transient, progress=bar, scheduler=scheduler, controller=controller,
+                               command_line=command_line())
+    info(f"wrote {store}")
+    if plot is not None:
+        from ..plots import plot_map
+
+        save(plot, lambda p: plot_map(ds, p))
+    s = map_summary(ds, qs, controller, store)
+    if json_:
+        return json_out(s)
+    echo(f"map {s['shape'][0]} x {s['shape'][1]} in {store}: "
+         + ", ".join(f"{k} {v}" for k, v in s.get("regime_counts", {}).items())
+         + (f"; control succeeds at {s['control_success_fraction']:.0%}" if "control_success_fraction" in s else ""))
+
+
+@app.command("ride")
+def ride_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    speeds_kmh: str = typer.Option("20:140:13", "--speeds-kmh", help="Speeds START:STOP:COUNT [km/h]."),
+    realisations: int = typer.Option(1, "--realisations", help="Road realisations per speed (iso8608: seeds "
+                                     "road.seed, road.seed + 1, ...)."),
+    duration: float = typer.Option(60.0, "--duration", help="Seconds of road per run."),
+    transient: float = typer.Option(10.0, "--transient", help="Seconds discarded at the start of each run (the "
+                                    "car's and the weighting filters' start-up; >= 8 s for the peaks of 1 Hz motion)."),
+    out: Optional[Path] = OutOpt,
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Figure: a_w, VDV, DLC and travel against speed."),
+    json_: bool = JsonOpt,
+) -> None:
+    """Ride against speed: ISO 2631-1 comfort (a_w, VDV, comfort reaction), road holding (dynamic load
+    coefficients) and suspension travel, on an ISO 8608 road (several seeded realisations, 95 % bands) or a
+    wavelength road.
+
+    Example: ridechaos ride --set road.kind=iso8608 --set road.iso_class=C --speeds-kmh 20:140:13 --realisations 8 --plot ride.png --json
+    """
+    from ..analysis.ride import ride
+    from ..plots import plot_ride
+    from ..roads import KMH
+    from ..studies.maps import parse_range
+    from ..studies.sizes import ride_bytes
+
+    cfg = load(config, set_)
+    speeds = parse_range(speeds_kmh, "--speeds-kmh")
+    _files(out, plot, ride_bytes(speeds.size, max(realisations, 1)))
+    with Progress("ride") as bar:
+        res = ride(cfg, speeds * KMH, realisations=realisations, duration=duration, transient=transient,
+                   progress=bar)
+    write(res, out, plot, plot_ride)
+    if json_:
+        json_out(res.summary())
+    else:
+        echo(res.text())
+    if res.failed.any():
+        info(f"{int(res.failed.sum())} of {res.failed.size} runs failed: {res.messages[0]}")
+        raise fail()
+
+
+@app.command("reproduce")
+def reproduce_cmd(
+    out: Path = typer.Option(Path("report"), "--out", "-o", help="Output folder."),
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    quick: bool = typer.Option(False, "--quick", help="Coarser grids and fewer periods (about a minute)."),
+    cache: bool = typer.Option(True, "--cache/--no-cache", help="Reuse the stages whose inputs did not change "
+                               "(keyed by the configuration hash, the plan and the package version)."),
+    json_: bool = JsonOpt,
+) -> None:
+    """Reproduce the paper's whole study as one report: OUT/index.html (self-contained, opens offline) with the
+    figures (PNG, SVG), tables (CSV) and data (NetCDF, Zarr) behind it, and a "Paper vs ridechaos" table.
+
+    Examples: ridechaos reproduce --out report/;  ridechaos reproduce --quick --out quick/ --json
+    """
+    from ..report import estimated_report_bytes, reproduce
+
+    cfg = load(config, set_)
+    outputs((out, "folder", "--out", estimated_report_bytes(quick)))
+    compiling("the kernels of the study")
+    summary = reproduce(cfg, out, quick=quick, log=info, use_cache=cache, command_line=command_line())
+    if json_:
+        json_out({k: summary[k] for k in ("success", "claims", "timing")} | {"out": str(out)})
+    if not summary["success"]:
+        raise fail()

@@ -1,0 +1,96 @@
+"""The inline sincos (ridechaos.integrate.vecmath) against numpy, glibc and mpmath.
+
+Reference values: numpy's np.sin/np.cos and glibc's sin/cos (through numba's math.sin, which calls libm) over
+10^7 arguments; mpmath at 60 digits, rounded to double, on arguments that are hard for a reduction (next to
+multiples of pi/2).  Tolerances: the module's contract, 1 ulp against the correctly rounded value (mpmath);
+against numpy and glibc, which are themselves within 1 ulp of it, 2 ulp.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import pytest
+
+from ridechaos.integrate.vecmath import SINCOS_MAX_ARG, sincos, sincos_array
+
+
+@numba.njit(cache=False)
+def _libm(x, s, c):
+    for i in range(x.shape[0]):
+        s[i] = math.sin(x[i])
+        c[i] = math.cos(x[i])
+
+
+def _ours(x):
+    s, c = np.empty_like(x), np.empty_like(x)
+    sincos_array(x, s, c)
+    return s, c
+
+
+def _ulps(got, ref):
+    """|got - ref| in units in the last place of ref (the spacing of ref's binade; at least the subnormal ulp)."""
+    return np.abs(got - ref) / np.spacing(np.maximum(np.abs(ref), np.finfo(float).tiny))
+
+
+def _arguments(n: int, seed: int = 20261222) -> np.ndarray:
+    """n arguments: half uniform on [-SINCOS_MAX_ARG, SINCOS_MAX_ARG], half log-uniform in magnitude from 1e-300
+    (random signs), so that small, moderate and large arguments are all well represented."""
+    rng = np.random.default_rng(seed)
+    half = n // 2
+    uni = rng.uniform(-SINCOS_MAX_ARG, SINCOS_MAX_ARG, half)
+    mag = 10.0 ** rng.uniform(-300, math.log10(SINCOS_MAX_ARG), n - half)
+    return np.concatenate([uni, mag * rng.choice([-1.0, 1.0], n - half)])
+
+
+def test_within_2_ulp_of_numpy_and_glibc_over_ten_million_arguments():
+    x = _arguments(10_000_000)
+    s, c = _ours(x)
+    ls, lc = np.empty_like(x), np.empty_like(x)
+    _libm(x, ls, lc)
+    worst = {"numpy sin": _ulps(s, np.sin(x)).max(), "numpy cos": _ulps(c, np.cos(x)).max(),
+             "glibc sin": _ulps(s, ls).max(), "glibc cos": _ulps(c, lc).max()}
+    assert all(v <= 2.0 for v in worst.values()), worst
+    # and it is not a copy of libm: the two differ somewhere by one rounding
+    assert np.count_nonzero(s != ls) + np.count_nonzero(c != lc) > 0
+
+
+def test_within_1_ulp_of_the_correctly_rounded_value_next_to_multiples_of_pi_over_2():
+    mpmath = pytest.importorskip("mpmath")
+    mpmath.mp.dps = 60
+    rng = np.random.default_rng(7)
+    ks = np.concatenate([np.arange(1, 200), rng.integers(1, 2**20, 800)])
+    # the doubles nearest k pi/2 and a few ulp either side: where |r| is smallest and the reduction cancels most
+    base = np.array([float(mpmath.mpf(int(k)) * mpmath.pi / 2) for k in ks])
+    x = np.concatenate([np.nextafter(base, np.inf * s) if s else base for s in (-1, 0, 1)])
+    x = np.concatenate([x, -x, rng.uniform(-SINCOS_MAX_ARG, SINCOS_MAX_ARG, 3000)])
+    s, c = _ours(x)
+    ref_s = np.array([float(mpmath.sin(mpmath.mpf(v))) for v in x])
+    ref_c = np.array([float(mpmath.cos(mpmath.mpf(v))) for v in x])
+    assert _ulps(s, ref_s).max() <= 1.0 and _ulps(c, ref_c).max() <= 1.0
+
+
+def test_special_values_and_arguments_beyond_the_reduction():
+    x = np.array([0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, SINCOS_MAX_ARG * 1.5, -1e300, 1e22])
+    s, c = _ours(x)
+    assert s[0] == 0.0 and math.copysign(1.0, s[1]) == -1.0 and c[0] == c[1] == 1.0
+    assert np.isnan(s[2:5]).all() and np.isnan(c[2:5]).all()  # a non-finite argument is not hidden
+    assert s[5] == 5e-324
+    ls, lc = np.empty_like(x), np.empty_like(x)
+    _libm(x, ls, lc)
+    np.testing.assert_array_equal(s[6:], ls[6:])  # beyond SINCOS_MAX_ARG: libm's values
+    np.testing.assert_array_equal(c[6:], lc[6:])
+    for v in (0.5, 1e7, -3e300):  # the scalar form: the same values
+        assert sincos(v) == tuple(a[0] for a in _ours(np.array([v])))
+
+
+def test_the_lane_loop_vectorises():
+    """The loop over an array that calls sincos is compiled to SIMD instructions (LLVM vector types in its
+    optimised IR): the point of writing it without calls or branches on the common path."""
+    fresh = numba.njit(cache=False)(sincos_array.py_func)
+    x = np.linspace(-10, 10, 64)
+    fresh(x, np.empty_like(x), np.empty_like(x))
+    ir = next(iter(fresh.inspect_llvm().values()))
+    assert " x double>" in ir
