@@ -54,7 +54,7 @@ def compile_c_simd() -> ctypes.CDLL:
     """halfcar_rk4_simd.c (members in SIMD lanes, inline sincos) with OpenMP, called as ``halfcar_rk4_ensemble``."""
     import bench_rk4
 
-    dll = bench_rk4.compile_c("_omp", ("-fopenmp",), source=bench_rk4.SIMD_SOURCE, flags=bench_rk4.OPT_CFLAGS)
+    dll = bench_rk4.compile_c("_omp", ("-fopenmp",), source=bench_rk4.SIMD_SOURCE, flags=bench_rk4.SIMD_CFLAGS)
     fn = dll.halfcar_rk4_simd_ensemble
     fn.restype = None
     fn.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_long, ctypes.c_long] + [ctypes.c_void_p] * 2

@@ -79,6 +79,9 @@ OPT_SOURCE = HERE / "halfcar_rk4_opt.c"
 OPT_CFLAGS = ["-O3", "-march=native", "-ffp-contract=fast", "-shared", "-fPIC"]
 #: The SIMD limit of the ensemble (halfcar_rk4_simd.c: members in lanes, inline sincos), bench_ensemble.py.
 SIMD_SOURCE = HERE / "halfcar_rk4_simd.c"
+#: -fno-trapping-math lets gcc vectorise floor() (FP exception flags are not observed; NaN and inf keep their
+#: IEEE meaning, unlike -ffast-math)
+SIMD_CFLAGS = [*OPT_CFLAGS, "-fno-trapping-math"]
 #: Row of the optimised scalar peer.
 C_OPTIMISED = "C loop, optimised (FMA, 6 sincos)"
 #: Its final state agrees with the reference loop to this (relative to each state's max |.|): FMA and the

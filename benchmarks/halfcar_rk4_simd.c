@@ -14,7 +14,8 @@
  *     block goes on.
  *
  * Build (the benchmark does this itself):
- *     gcc -O3 -march=native -ffp-contract=fast -fopenmp -shared -fPIC halfcar_rk4_simd.c -o ... -lm
+ *     gcc -O3 -march=native -ffp-contract=fast -fno-trapping-math -fopenmp -shared -fPIC halfcar_rk4_simd.c ... -lm
+ * (-fno-trapping-math: without it gcc does not vectorise floor(); NaN and inf keep their IEEE meaning).
  * The parameter vector of each member has the layout of halfcar_rk4.c (bench_rk4.py: C_PARAMS).
  */
 
@@ -39,8 +40,11 @@ enum {
 #endif
 #define N 8
 
-#pragma omp declare simd notinbranch
-static inline void sincos_inline(double x, double *restrict s_out, double *restrict c_out)
+typedef struct {
+    double s, c;
+} sc_t;
+
+static inline sc_t sincos_inline(double x)
 {
     const double fn = floor(x * 6.36619772367581382433e-01 + 0.5);
     double r = x - fn * 1.57079632673412561417e+00;
@@ -62,8 +66,10 @@ static inline void sincos_inline(double x, double *restrict s_out, double *restr
     const double hz = 0.5 * z, w1 = 1.0 - hz;
     const double c = w1 + (((1.0 - w1) - hz) + (z * pc - y0 * y1));
     const double q = fn - 4.0 * floor(fn * 0.25);
-    *s_out = q == 0.0 ? s : (q == 1.0 ? c : (q == 2.0 ? -s : -c));
-    *c_out = q == 0.0 ? c : (q == 1.0 ? -s : (q == 2.0 ? -c : s));
+    sc_t out;
+    out.s = q == 0.0 ? s : (q == 1.0 ? c : (q == 2.0 ? -s : -c));
+    out.c = q == 0.0 ? c : (q == 1.0 ? -s : (q == 2.0 ? -c : s));
+    return out;
 }
 
 typedef struct {
@@ -81,8 +87,8 @@ static inline void road_at(const block_t *restrict b, const double *restrict t, 
 {
 #pragma omp simd
     for (int l = 0; l < LANES; l++) {
-        double s, c;
-        sincos_inline(b->omega[l] * t[l], &s, &c);
+        const sc_t sc = sincos_inline(b->omega[l] * t[l]);
+        const double s = sc.s, c = sc.c;
         r->zf[l] = b->amp[l] * s;
         r->zr[l] = b->amp[l] * (s * b->cosa[l] + c * b->sina[l]);
         r->dzf[l] = b->ampw[l] * c;
@@ -96,8 +102,8 @@ static inline void rhs(const block_t *restrict b, const road_t *restrict r, cons
 {
 #pragma omp simd
     for (int l = 0; l < LANES; l++) {
-        double sth, cth;
-        sincos_inline(y[1][l], &sth, &cth);
+        const sc_t sc = sincos_inline(y[1][l]);
+        const double sth = sc.s, cth = sc.c;
         const double xf = b->xsf[l] + y[0][l] - y[2][l] - b->lf[l] * sth;
         const double xr = b->xsr[l] + y[0][l] - y[3][l] + b->lr[l] * sth;
         const double vf = y[4][l] - y[6][l] - b->lf[l] * cth * y[5][l];
