@@ -99,3 +99,24 @@ def test_controlled_ensemble_bad_input():
         controlled_ensemble(cfg, "nonesuch", [{}])
     with pytest.raises(ConfigError, match="empty"):
         controlled_ensemble(cfg, "pyragas", [])
+
+
+def test_the_members_are_packed_as_from_config_packs_them():
+    """pack_members shares the nominal car's p for road-only updates: the same values, bit for bit, as packing
+    every member's configuration whole (HalfCar.from_config), and the car is packed anew when a car key
+    changes."""
+    from ridechaos.analysis.ensemble import pack_members
+    from ridechaos.models.halfcar import HalfCar
+
+    cfg = rc.default_config()
+    ups = [{"road.frequency": 3.0, "road.amplitude": 0.05}, {"vehicle.mb": 700.0}, {"road.phase": 0.1},
+           {"road.frequency": 4.2, "nonlinear.kf2_cubic": 2e5}]
+    ps, roads = pack_members(cfg, ups)
+    for u, p, r in zip(ups, ps, roads):
+        ref = HalfCar.from_config(cfg.replace(u))
+        np.testing.assert_array_equal(p, ref.p)
+        np.testing.assert_array_equal(r.data, ref.road.data)
+        assert r.period == ref.road.period and r.rp[0].dtype == ref.road.rp[0].dtype
+    assert ps[0] is ps[2] and ps[1] is not ps[0]  # the road-only members share the nominal car
+    with pytest.raises(ConfigError, match="road.amplitude"):
+        pack_members(cfg, [{"road.amplitude": -1.0}])  # each member's configuration is still checked

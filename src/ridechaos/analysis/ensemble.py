@@ -124,6 +124,31 @@ class EnsembleResult(MemberStatus):
     nonpositive: np.ndarray | None = None
 
 
+def pack_members(config: Config, updates: list[dict]) -> tuple[list[np.ndarray], list]:
+    """The packed parameters ``p`` and roads of ``config.replace(u)`` for every u in ``updates``: what
+    ``HalfCar.from_config`` gives, member by member, bit for bit.  A member that changes only ``road.*`` keys
+    shares the nominal car's ``p`` (the car's parameters and static equilibrium do not depend on the road:
+    :func:`ridechaos.models.halfcar.pack_parameters`), so only its configuration is checked and its road
+    packed: about 50 us a member instead of 150 us (docs/performance.md), which matters for maps of 10^6
+    points.  Returns ``(ps, roads)``."""
+    from ..models.halfcar import HalfCar
+    from ..roads import make_road
+
+    nominal = None
+    ps, roads = [], []
+    for u in updates:
+        cfg = config.replace(u)
+        if all(k.startswith("road.") for k in u):
+            nominal = HalfCar.from_config(config) if nominal is None else nominal
+            ps.append(nominal.p)
+            roads.append(make_road(cfg))
+        else:
+            m = HalfCar.from_config(cfg)
+            ps.append(m.p)
+            roads.append(m.road)
+    return ps, roads
+
+
 def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_periods: int = 0) -> EnsembleResult:
     """Integrate ``config.replace(u)`` for every u in ``updates`` (``periods`` forcing periods from rest);
     ``lle_periods`` > 0 then continues each member with its twin for that many periods and estimates its
@@ -138,23 +163,23 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
         raise ConfigError("the ensemble is empty")
     _check_ensemble_memory(len(updates), periods + 1, 2 * (8 + 8) + 16)
     _check_steps((periods + lle_periods) * config.solver.steps_per_period)
-    models = [HalfCar.from_config(config.replace(u)) for u in updates]
-    rps = [m.road.data for m in models]
-    if any(m.road.period is None for m in models) or any(not isinstance(r, np.ndarray) for r in rps) \
-            or len({r.shape for r in rps}) != 1 or len({m.road.rp[0].dtype for m in models}) != 1:
+    ps, roads = pack_members(config, updates)
+    rps = [r.data for r in roads]
+    if any(r.period is None for r in roads) or any(not isinstance(d, np.ndarray) for d in rps) \
+            or len({d.shape for d in rps}) != 1 or len({r.rp[0].dtype for r in roads}) != 1:
         raise ConfigError("road.kind: ensembles need a periodic road of one kind (sine or wavelength)")
-    rtag = models[0].road.rp[0]
-    N = len(models)
+    rtag = roads[0].rp[0]
+    N = len(roads)
     spp = config.solver.steps_per_period
-    T = np.array([m.road.period for m in models])
+    T = np.array([r.period for r in roads])
     H = T / spp
     nsteps = periods * spp
-    n_mon = len(models[0].output_names)
+    n_mon = len(HalfCar.output_names)
     template = Recorder(n_states=8, n_monitor=n_mon, strobe_t0=0.0, strobe_period=1.0, strobe_count=periods + 1,
                         window=(0.0, 1.0), bound=config.solver.divergence_bound)
     duration = nsteps * H
     IP, FP = template.stacked(T, 0.75 * duration, duration)  # simulate's default window: the last quarter
-    P = np.ascontiguousarray(np.stack([m.p for m in models]))
+    P = np.ascontiguousarray(np.stack(ps))
     RP = np.ascontiguousarray(np.stack(rps))
     Y = np.zeros((N, 8))
     WORK = np.empty((N, RK4.stages + 5, 8))
@@ -177,5 +202,5 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
     if lle_periods > 0:
         lle = _pair_lle(PASSIVE.tag, P, rtag, RP, Y, H, nsteps * H, spp, int(lle_periods), config.solver.divergence_bound)
         lle[CODES != 0] = np.nan
-    return EnsembleResult(list(updates), CODES, strobe, mx, rms, models[0].state_names + models[0].output_names,
+    return EnsembleResult(list(updates), CODES, strobe, mx, rms, HalfCar.state_names + HalfCar.output_names,
                           periods, lle, nonpos)
