@@ -98,7 +98,7 @@ C_TOLERANCE = 1e-9
 SCIPY_TOLERANCE = 1e-5
 #: Row of the C reference loop (the denominator of "vs C").
 C_REFERENCE = "C loop (gcc -O3)"
-#: Order of the C loop's parameter vector (enum P_* in halfcar_rk4.c).
+#: Order of the C loops' parameter vector (enum P_* in halfcar_params.h).
 C_PARAMS = ("mb", "J", "mf", "mr", "kf2", "kr2", "kf1", "kr1", "cf2", "cr2", "cf1", "cr1", "lf", "lr", "g",
             "kf2_cubic", "kr2_cubic", "cf2_cubic", "cr2_cubic", "kf1_cubic", "kr1_cubic", "n_min",
             "xs_f", "xs_r", "zs_f", "zs_r", "amp", "omega", "cos_alpha", "sin_alpha")
@@ -154,7 +154,7 @@ def compile_c(variant: str = "", defines: tuple[str, ...] = (), source: Path = C
     cflags = [*(CFLAGS if flags is None else flags), *defines]
     text = " ".join(cflags)
     fresh = (lib.exists() and stamp.exists() and stamp.read_text() == text
-             and lib.stat().st_mtime >= source.stat().st_mtime)
+             and lib.stat().st_mtime >= max(source.stat().st_mtime, (HERE / "halfcar_params.h").stat().st_mtime))
     if not fresh:
         subprocess.run([gcc, *cflags, str(source), "-o", str(lib), "-lm"], check=True)
         stamp.write_text(text)

@@ -16,24 +16,13 @@
  * Build (the benchmark does this itself):
  *     gcc -O3 -march=native -ffp-contract=fast -fno-trapping-math -fopenmp -shared -fPIC halfcar_rk4_simd.c ... -lm
  * (-fno-trapping-math: without it gcc does not vectorise floor(); NaN and inf keep their IEEE meaning).
- * The parameter vector of each member has the layout of halfcar_rk4.c (bench_rk4.py: C_PARAMS).
+ * The parameter vector of each member has the layout of halfcar_params.h (bench_rk4.py: C_PARAMS).
  */
 
 #include <math.h>
 #include <string.h>
 
-enum {
-    P_MB, P_J, P_MF, P_MR,
-    P_KF2, P_KR2, P_KF1, P_KR1,
-    P_CF2, P_CR2, P_CF1, P_CR1,
-    P_LF, P_LR, P_G,
-    P_KF2C, P_KR2C, P_CF2C, P_CR2C,
-    P_KF1C, P_KR1C,
-    P_NMIN,
-    P_XSF, P_XSR, P_ZSF, P_ZSR,
-    P_AMP, P_OMEGA, P_COSA, P_SINA,
-    P_COUNT
-};
+#include "halfcar_params.h"
 
 #ifndef LANES
 #define LANES 8

@@ -62,6 +62,7 @@ def test_an_unknown_name_is_a_one_line_config_error(fake_root):
 
 
 def test_the_eq13_bound_is_computed_for_the_laws_that_declare_it():
-    """metrics.control_metrics adds gain_bound_eq13 by the declaration, not by the controller's name."""
+    """The three sliding laws declare the eq. (13) bound (metrics.control_metrics adds it by this declaration;
+    tests/test_control.py checks that a sliding run reports it)."""
     declared = {n for n, d in registry.controllers().items() if "gain_bound_eq13" in d.metrics}
     assert declared == {"sliding-delayed", "fuzzy-sliding-delayed", "fuzzy-sliding-ni"}

@@ -14,14 +14,8 @@ import typer
 from ..config import ConfigError
 from ..studies.sizes import FIGURE_BYTES, SMALL_BYTES
 from .app import app
-from .shell import (ConfigOpt, JsonOpt, OutOpt, PlotOpt, Progress, SetOpt, checkpoint, command_line, compiling,
+from .shell import (ConfigOpt, files, JsonOpt, OutOpt, PlotOpt, Progress, SetOpt, checkpoint, command_line, compiling,
                     echo, fail, info, json_out, load, outputs, save, save_netcdf, write)
-
-
-def _files(out, plot, netcdf_bytes, ckpt=None):
-    """The output checks of a command writing a NetCDF ``out`` (and its checkpoint) and a figure ``plot``."""
-    outputs((out, "netcdf", "--out", netcdf_bytes), (ckpt, "checkpoint", "--out", 0),
-            (plot, "figure", "--plot", FIGURE_BYTES))
 
 
 @app.command("config")
@@ -71,7 +65,7 @@ def simulate_cmd(
     if periods is not None and duration is not None:
         raise ConfigError("--periods/--duration: give one, not both")
     periods = 200 if periods is None and duration is None else periods
-    _files(out, plot, trajectory_bytes(cfg, periods, duration, stride), ckpt := checkpoint(out))
+    files(out, plot, trajectory_bytes(cfg, periods, duration, stride), ckpt := checkpoint(out))
     res = simulate(cfg, periods=periods, duration=duration, output_stride=stride, checkpoint=ckpt)
     write(res, out, plot, plot_simulation)
     if json_:
@@ -107,7 +101,7 @@ def sweep_cmd(
     from ..studies.sizes import sweep_bytes
 
     cfg = load(config, set_)
-    _files(out, plot, sweep_bytes(cfg), ckpt := checkpoint(out))
+    files(out, plot, sweep_bytes(cfg), ckpt := checkpoint(out))
     with Progress("sweep") as bar:
         res = sweep(cfg, param=param, progress=bar, checkpoint=ckpt)
     write(res, out, plot, plot_sweep)
@@ -137,7 +131,7 @@ def lyapunov_cmd(
     from ..studies.sizes import lyapunov_bytes
 
     cfg = load(config, set_)
-    _files(out, plot, lyapunov_bytes(periods), ckpt := checkpoint(out))
+    files(out, plot, lyapunov_bytes(periods), ckpt := checkpoint(out))
     res = lyapunov(cfg, spectrum=spectrum, transient_periods=transient, periods=periods, method=method,
                    checkpoint=ckpt)
     write(res, out, plot if res.success else None, plot_lyapunov)
@@ -185,7 +179,7 @@ def poincare_cmd(
             level = float(text)
         except ValueError:
             raise ConfigError(f"--plane {plane!r}: LEVEL must be a number") from None
-    _files(out, plot, poincare_bytes(periods, plane is not None))
+    files(out, plot, poincare_bytes(periods, plane is not None))
     res = poincare(cfg, plane=name, level=level, direction=direction, phase=phase, transient_periods=transient,
                    periods=periods)
     write(res, out, plot, plot_poincare)
@@ -217,7 +211,7 @@ def bifurcation_cmd(
     from ..studies.sizes import bifurcation_bytes
 
     cfg = load(config, set_)
-    _files(out, plot, bifurcation_bytes(cfg))
+    files(out, plot, bifurcation_bytes(cfg))
     with Progress("bifurcation") as bar:
         res = bifurcation(cfg, param=param, state=state, continuation=not no_continuation, progress=bar)
     write(res, out, plot, plot_bifurcation)
@@ -245,7 +239,7 @@ def spectrum_cmd(
     from ..plots import plot_spectrum
 
     cfg = load(config, set_)
-    _files(out, plot, SMALL_BYTES)
+    files(out, plot, SMALL_BYTES)
     spec, z, run = state_spectrum(cfg, state, transient_periods=transient, periods=periods)
     if spec is None:
         raise fail(f"the run failed: {run.message}")
@@ -275,7 +269,7 @@ def classify_cmd(
     from ..analysis.classify import classify
 
     cfg = load(config, set_)
-    _files(out, None, SMALL_BYTES)
+    files(out, None, SMALL_BYTES)
     res = classify(cfg, transient_periods=transient, periods=periods)
     write(res, out, None, None)
     if json_:
@@ -309,7 +303,7 @@ def continue_cmd(
     from ..plots import plot_branch
 
     cfg = load(config, set_)
-    _files(out, plot, SMALL_BYTES)
+    files(out, plot, SMALL_BYTES)
     try:
         res = continuation_study(cfg, param=param, start=start, stop=stop, k=k, switch=switch,
                                  with_sweep=with_sweep and plot is not None)
@@ -449,7 +443,7 @@ def ride_cmd(
 
     cfg = load(config, set_)
     speeds = parse_range(speeds_kmh, "--speeds-kmh")
-    _files(out, plot, ride_bytes(speeds.size, max(realisations, 1)))
+    files(out, plot, ride_bytes(speeds.size, max(realisations, 1)))
     with Progress("ride") as bar:
         res = ride(cfg, speeds * KMH, realisations=realisations, duration=duration, transient=transient,
                    progress=bar)

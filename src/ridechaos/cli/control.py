@@ -14,7 +14,7 @@ from .. import registry
 from ..config import ConfigError
 from ..studies.sizes import FIGURE_BYTES, SMALL_BYTES
 from .app import app
-from .shell import (ConfigOpt, JsonOpt, Progress, SetOpt, checkpoint, compiling, echo, fail, info, json_out, load,
+from .shell import (ConfigOpt, files, JsonOpt, Progress, SetOpt, checkpoint, compiling, echo, fail, info, json_out, load,
                     outputs, save, save_netcdf, write, write_text)
 
 #: The registered controllers (their files' declarations: no compiler is loaded to list them).
@@ -26,10 +26,6 @@ def _control_config(config, set_):
     from ..control.study import CONTROL_DEFAULTS
 
     return load(config, set_, defaults=CONTROL_DEFAULTS)
-
-
-def _files(out, plot, netcdf_bytes):
-    outputs((out, "netcdf", "--out", netcdf_bytes), (plot, "figure", "--plot", FIGURE_BYTES))
 
 
 @app.command("control")
@@ -175,7 +171,7 @@ def stability_cmd(
     for opt, what, path in (("--out", "file holds", out), ("--plot", "figure shows", plot)):
         if path is not None and n_map == 0:
             raise ConfigError(f"{opt}: the {what} a gain or delay map; give --kv-heave/--kv-pitch or --tau/--kv-pitch")
-    _files(out, plot, stability_bytes(n_map))
+    files(out, plot, stability_bytes(n_map))
     info(f"{name}: controlled orbit at road.frequency = {cfg.road.frequency:g} Hz ...")
     try:
         with Progress("Pyragas gain map" if gh is not None else "Pyragas delay map", enabled=n_map > 0) as bar:
@@ -221,9 +217,7 @@ def robustness_cmd(
     cfg = _control_config(config, set_)
     name = controller or cfg.control.kind
     registry.controller(name)
-    if samples is not None and samples < 0:
-        raise ConfigError(f"--samples: must be >= 0, got {samples}")
-    _files(out, None, robustness_bytes(cfg, samples))
+    files(out, None, robustness_bytes(cfg, samples))  # robustness() refuses a negative --samples
     with Progress(f"{name}: nominal, mass x{cfg.robustness.mass_factor:g}, Monte Carlo") as bar:
         res = robustness(cfg, name, samples=samples, lle=lle, fullcar=fullcar, progress=bar)
     write(res, out, None, None)

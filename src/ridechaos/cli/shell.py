@@ -81,6 +81,15 @@ def outputs(*targets) -> None:
     check_outputs([Target(Path(p), k, o, n) for p, k, o, n in targets if p is not None])
 
 
+def files(out, plot, netcdf_bytes, ckpt=None) -> None:
+    """The output checks of a command writing a NetCDF ``out`` (and its checkpoint ``ckpt``) and a figure
+    ``plot`` (each when given)."""
+    from ..studies.sizes import FIGURE_BYTES
+
+    outputs((out, "netcdf", "--out", netcdf_bytes), (ckpt, "checkpoint", "--out", 0),
+            (plot, "figure", "--plot", FIGURE_BYTES))
+
+
 def checkpoint(out: Optional[Path]) -> str | None:
     """The checkpoint beside ``out`` that lets an interrupted run resume where it stopped (None without out)."""
     from .._checkpoint import checkpoint_path

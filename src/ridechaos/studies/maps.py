@@ -82,19 +82,13 @@ def parse_axis(text: str, what: str) -> MapAxis:
     key = key.strip()
     if not sep or key not in _KEYS or _KEYS[key].kind is not float:
         raise ConfigError(f"{what}: expected section.key=START:STOP:COUNT with a numeric config key, got {text!r}")
+    if ":" in rng:
+        return MapAxis(key, parse_range(rng, what, max_count=10**7))
     try:
-        if ":" in rng:
-            a, b, n = rng.split(":")
-            a, b, n = float(a), float(b), int(n)
-            if n < 1 or not (math.isfinite(a) and math.isfinite(b)) or n > 10**7:
-                raise ValueError
-            vals = np.linspace(a, b, n)
-        else:
-            vals = np.array([float(v) for v in rng.split(",")])
+        vals = np.array([float(v) for v in rng.split(",")])
     except ValueError:
-        raise ConfigError(f"{what}: expected START:STOP:COUNT (finite ends, 1 <= COUNT <= 1e7) or a comma list, "
-                          f"got {rng!r}") from None
-    if vals.size == 0 or not np.all(np.isfinite(vals)):
+        raise ConfigError(f"{what}: expected START:STOP:COUNT or a comma list, got {rng!r}") from None
+    if not np.all(np.isfinite(vals)):
         raise ConfigError(f"{what}: the values must be finite, got {rng!r}")
     check_range_text(rng, vals, what)
     return MapAxis(key, vals)
@@ -332,15 +326,15 @@ def parse_quantities(text: str) -> tuple[str, ...]:
     return tuple(q.strip() for q in text.split(",") if q.strip())
 
 
-def parse_range(text: str, what: str) -> np.ndarray:
-    """``START:STOP:COUNT`` (finite ends, 1 <= COUNT <= 1e6) as its values."""
+def parse_range(text: str, what: str, max_count: int = 10**6) -> np.ndarray:
+    """``START:STOP:COUNT`` (finite ends, 1 <= COUNT <= ``max_count``) as its values."""
     try:
         a, b, n = text.split(":")
         a, b, n = float(a), float(b), int(n)
     except ValueError:
         raise ConfigError(f"{what}: expected START:STOP:COUNT, got {text!r}") from None
-    if not (n >= 1 and np.isfinite(a) and np.isfinite(b)) or n > 10**6:
-        raise ConfigError(f"{what}: expected a finite range and 1 <= COUNT <= 1e6, got {text!r}")
+    if not (n >= 1 and np.isfinite(a) and np.isfinite(b)) or n > max_count:
+        raise ConfigError(f"{what}: expected a finite range and 1 <= COUNT <= {max_count:.0e}, got {text!r}")
     vals = np.linspace(a, b, n)
     check_range_text(text, vals, what)
     return vals

@@ -69,4 +69,4 @@ def ride_bytes(n_speeds: int, realisations: int) -> float:
 
 def robustness_bytes(cfg: Config, samples: int | None) -> float:
     """The Monte Carlo's factors and verdicts per plant."""
-    return 2048 * (cfg.robustness.samples if samples is None else samples) + SMALL_BYTES
+    return 2048 * max(cfg.robustness.samples if samples is None else samples, 0) + SMALL_BYTES
