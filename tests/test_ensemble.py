@@ -1,4 +1,5 @@
-"""Batched ensembles: one compiled parallel call gives exactly the serial runs' numbers."""
+"""Batched ensembles: one compiled parallel call gives exactly the serial runs' numbers (the scalar reference
+kernel, ``solver.ensemble = "exact"``; the SIMD lanes are tested against it in tests/test_lanes.py)."""
 
 import numpy as np
 import pytest
@@ -7,6 +8,8 @@ import ridechaos as rc
 from ridechaos.analysis.ensemble import ensemble, grid_updates
 from ridechaos.config import ConfigError
 from ridechaos.simulation import simulate
+
+EXACT = rc.default_config().replace({"solver.ensemble": "exact"})
 
 
 def test_grid_updates_is_the_cartesian_product():
@@ -18,7 +21,7 @@ def test_grid_updates_is_the_cartesian_product():
 def test_ensemble_members_equal_serial_simulations():
     """Each member's stroboscopic samples and window max |x_b| equal simulate()'s for its configuration bit for
     bit (the same kernel), including a chaotic member (4.2 Hz) and the lift-off of the large amplitudes."""
-    cfg = rc.default_config()
+    cfg = EXACT
     ups = grid_updates({"road.frequency": [1.5, 2.5, 4.2, 6.0], "road.amplitude": [0.02, 0.08]})
     r = ensemble(cfg, ups, periods=40)
     assert np.all(r.success) and r.strobe.shape == (8, 41, 8)
@@ -36,10 +39,11 @@ def test_ensemble_bad_input():
         ensemble(cfg, [{}], periods=0)
 
 
-def test_ensemble_is_independent_of_the_thread_count():
+@pytest.mark.parametrize("kernel", ["exact", "lanes"])
+def test_ensemble_is_independent_of_the_thread_count(kernel):
     import numba
 
-    cfg = rc.default_config()
+    cfg = rc.default_config().replace({"solver.ensemble": kernel})
     ups = grid_updates({"road.frequency": np.linspace(3.5, 4.6, 6)})
     old = numba.get_num_threads()
     try:
@@ -58,7 +62,7 @@ def test_ensemble_largest_exponent_equals_the_serial_two_trajectory_method():
     from ridechaos.analysis.lyapunov import lyapunov_two_trajectory
     from ridechaos.models.halfcar import HalfCar
 
-    cfg = rc.default_config()
+    cfg = EXACT
     ups = [{"road.frequency": 1.5}, {"road.frequency": 4.2}]
     r = ensemble(cfg, ups, periods=100, lle_periods=100)
     for i, u in enumerate(ups):

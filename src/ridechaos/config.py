@@ -270,6 +270,10 @@ SCHEMA: tuple[Key, ...] = (
     _K("solver", "rtol", float, 1e-8, "-", "dopri5: relative tolerance", _tolerance),
     _K("solver", "atol", float, 1e-10, "-", "dopri5: absolute tolerance", _positive),
     _K("solver", "max_steps", int, 100_000_000, "-", "dopri5: step limit of one run", _at_least(1)),
+    _K("solver", "ensemble", str, "lanes", "",
+       "kernel of the batched runs (map, exponent map, the report's scans): lanes (members in SIMD lanes, "
+       "within 1e-12 of exact on regular members) | exact (the scalar reference, bit for bit with simulate)",
+       choices=("lanes", "exact")),
     _K("solver", "divergence_bound", float, 1e3, "m or rad", "a run stops when any |state| exceeds this", _positive),
     # --- [sweep]: forcing-frequency (or any key) sweeps --------------------
     _K("sweep", "param", str, "road.frequency", "", "the swept configuration key (any numeric key)"),

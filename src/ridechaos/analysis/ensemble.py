@@ -7,8 +7,13 @@ stacked into arrays and one ``numba.prange`` loop runs the ordinary stepping ker
 (:func:`ridechaos.integrate.rk.fixed_kernel`) on each row with its own recorder: the stroboscopic
 samples and the max |.| / RMS over the last quarter (the window of :func:`ridechaos.simulation.simulate`).
 No Python runs per step; per member only the packing (static equilibrium, road) before the call.
-A member gives exactly the numbers :func:`~ridechaos.simulation.simulate` gives for its configuration
-(the same kernel; tests/test_ensemble.py), whatever the thread count.
+With ``solver.ensemble = "exact"`` a member gives exactly the numbers :func:`~ridechaos.simulation.simulate`
+gives for its configuration (the same kernel; tests/test_ensemble.py), whatever the thread count.
+
+By default (``solver.ensemble = "lanes"``) the members run in SIMD lanes instead
+(:mod:`ridechaos.integrate.lanes`), about 2x the scalar speed on AVX2 (docs/performance.md), within 1e-12
+relative of the scalar kernel on regular members (tests/test_lanes.py); a system or road without a lane
+form, and a road whose phase outgrows the lanes' sincos, runs the scalar kernel.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from numba import prange
 
 from .._jit import njit
 from ..config import Config, ConfigError
+from ..integrate.lanes import lane_width, lanes_of, provenance as lanes_provenance, road_lanes_valid, run_ensemble, run_pairs
 from ..integrate.observers import Recorder
 from ..integrate.rk import _message, fixed_kernel
 from ..integrate.tableau import RK4
@@ -46,15 +52,23 @@ def _pair_kernel(ptag, btag, P, roadtag, RP, rtag, IPR, FPR, A, b, c, Pm, Y2, H,
         CODES[i] = code
 
 
-def _pair_lle(tag, P, roadtag, RP, Y, H, t0, spp: int, periods: int, bound: float, seed: int = 0) -> np.ndarray:
+def _pair_lle(tag, P, roadtag, RP, Y, H, t0, spp: int, periods: int, bound: float, seed: int = 0,
+              lanes: int | None = None, band: bool = False):
     """Largest exponent [1/s] per member: the two-trajectory method of
     :func:`ridechaos.analysis.lyapunov.lyapunov_two_trajectory` (twin at 1e-8, rescaled every period) from
-    the states Y at times t0, over ``periods`` periods, all members in one parallel call.  NaN if a pair failed."""
+    the states Y at times t0, over ``periods`` periods, all members in one parallel call (in SIMD lanes of
+    ``lanes`` members, :func:`ridechaos.integrate.lanes.run_pairs`, unless None).  NaN if a pair failed.
+    ``band``: also return the standard error of the estimate [1/s], std(log growth per period) /
+    sqrt(periods) / T (the periods taken as independent)."""
     from .lyapunov import MODE_PAIR, PAIR, PAIR_SEPARATION, Q_CAP, Q_COUNT, Q_EVERY, Q_ISIZE, Q_K, Q_MODE, Q_N, RENORM
 
     N = P.shape[0]
     d = np.random.default_rng(seed).normal(size=8)
     d *= PAIR_SEPARATION / np.linalg.norm(d)
+    if lanes is not None:
+        out = run_pairs(tag, P, roadtag, RP, Y, Y + d, H, t0, periods * spp, every=spp, cap=periods,
+                        separation=PAIR_SEPARATION, bound=bound, lanes=lanes)
+        return _lle_of(out["logs"], (out["codes"] == 0) & (out["counts"] == periods), periods * spp * H, band)
     Y2 = np.ascontiguousarray(np.concatenate([Y, Y + d], axis=1))
     cap = periods
     IPR = np.zeros((N, Q_ISIZE), dtype=np.int64)
@@ -65,9 +79,18 @@ def _pair_lle(tag, P, roadtag, RP, Y, H, t0, spp: int, periods: int, bound: floa
     _pair_kernel(PAIR.tag, tag, P, roadtag, RP, RENORM.tag, IPR, FPR, RK4.A, RK4.b, RK4.c, RK4.P, Y2, H, t0, periods * spp,
                  np.empty((N, RK4.stages + 5, 16)), codes)
     counts = IPR[:, Q_COUNT]
-    logs = FPR[:, 1:1 + cap]
-    ok = (codes == 0) & (counts == cap)
-    return np.where(ok, logs.sum(axis=1) / (periods * spp * H), np.nan)
+    return _lle_of(FPR[:, 1:1 + cap], (codes == 0) & (counts == cap), periods * spp * H, band)
+
+
+def _lle_of(logs: np.ndarray, ok: np.ndarray, span: np.ndarray, band: bool):
+    """The summed log growth / ``span`` (the pairs' time [s]) [1/s], NaN where not ``ok``; with ``band`` also
+    its standard error (the periods' log growths taken as independent)."""
+    lle = np.where(ok, logs.sum(axis=1) / span, np.nan)
+    if not band:
+        return lle
+    k = logs.shape[1]
+    se = np.where(ok, logs.std(axis=1) * np.sqrt(k) / span, np.nan)
+    return lle, se
 
 
 def _check_ensemble_memory(members: int, samples: int, per_sample: int) -> None:
@@ -122,6 +145,19 @@ class EnsembleResult(MemberStatus):
     lle: np.ndarray | None = None
     #: (N, n outputs): fraction of the window each output was <= 0 (tire lift-off; 1 - time on a stop)
     nonpositive: np.ndarray | None = None
+    #: which kernel ran: "exact" (the scalar reference) or the lanes, their width and instruction set
+    kernel: str = "exact"
+
+
+def ensemble_lanes(config: Config, system_tag, road_tag, RP, t_end: float) -> int | None:
+    """The lane count the batched runs of ``config`` use (``solver.ensemble = "lanes"``, the system and its
+    road have a lane form, the road's lane form is accurate up to ``t_end`` [s]), or None for the scalar
+    reference kernel."""
+    if config.solver.ensemble != "lanes" or lanes_of(system_tag) is None:
+        return None
+    if not road_lanes_valid(road_tag, RP, t_end):
+        return None
+    return lane_width()
 
 
 def pack_members(config: Config, updates: list[dict]) -> tuple[list[np.ndarray], list]:
@@ -169,7 +205,6 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
             or len({d.shape for d in rps}) != 1 or len({r.rp[0].dtype for r in roads}) != 1:
         raise ConfigError("road.kind: ensembles need a periodic road of one kind (sine or wavelength)")
     rtag = roads[0].rp[0]
-    N = len(roads)
     spp = config.solver.steps_per_period
     T = np.array([r.period for r in roads])
     H = T / spp
@@ -178,9 +213,39 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
     template = Recorder(n_states=8, n_monitor=n_mon, strobe_t0=0.0, strobe_period=1.0, strobe_count=periods + 1,
                         window=(0.0, 1.0), bound=config.solver.divergence_bound)
     duration = nsteps * H
-    IP, FP = template.stacked(T, 0.75 * duration, duration)  # simulate's default window: the last quarter
     P = np.ascontiguousarray(np.stack(ps))
     RP = np.ascontiguousarray(np.stack(rps))
+    L = ensemble_lanes(config, PASSIVE.tag, rtag, RP, float(np.max((nsteps + lle_periods * spp) * H)))
+    if L is None:
+        CODES, Y, strobe, mx, rms, nonpos = _ensemble_exact(P, rtag, RP, H, T, nsteps, periods, n_mon, template)
+        kernel = "exact"
+    else:
+        out = run_ensemble(PASSIVE.tag, P, rtag, RP, H, nsteps, every=spp, n_strobe=periods + 1,
+                           window=(0.75 * duration, duration), bound=config.solver.divergence_bound, lanes=L)
+        CODES, Y, strobe = out["codes"], out["y"], out["strobe"]
+        span = out["time"][:, None]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mx = np.where(span > 0, out["max_abs"], np.nan)
+            rms = np.where(span > 0, np.sqrt(out["sumsq"] / span), np.nan)
+            nonpos = np.where(span > 0, out["nonpositive"] / span, np.nan)
+        kernel = lanes_provenance(L)
+    lle = None
+    if lle_periods > 0:
+        lle = _pair_lle(PASSIVE.tag, P, rtag, RP, Y, H, nsteps * H, spp, int(lle_periods),
+                        config.solver.divergence_bound, lanes=L)
+        lle[CODES != 0] = np.nan
+    return EnsembleResult(list(updates), CODES, strobe, mx, rms, HalfCar.state_names + HalfCar.output_names,
+                          periods, lle, nonpos, kernel)
+
+
+def _ensemble_exact(P, rtag, RP, H, T, nsteps, periods, n_mon, template):
+    """The scalar reference: one :func:`~ridechaos.integrate.rk.fixed_kernel` per member, its recorder read
+    back (bit for bit what ``simulate`` gives)."""
+    from ..models.halfcar import PASSIVE
+
+    N = P.shape[0]
+    duration = nsteps * H
+    IP, FP = template.stacked(T, 0.75 * duration, duration)  # simulate's default window: the last quarter
     Y = np.zeros((N, 8))
     WORK = np.empty((N, RK4.stages + 5, 8))
     CODES = np.zeros(N, dtype=np.int64)
@@ -198,9 +263,4 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
         if st["time"] > 0:
             mx[i], rms[i] = st["max_abs"], st["rms"]
             nonpos[i] = st["nonpositive_time"] / st["time"]
-    lle = None
-    if lle_periods > 0:
-        lle = _pair_lle(PASSIVE.tag, P, rtag, RP, Y, H, nsteps * H, spp, int(lle_periods), config.solver.divergence_bound)
-        lle[CODES != 0] = np.nan
-    return EnsembleResult(list(updates), CODES, strobe, mx, rms, HalfCar.state_names + HalfCar.output_names,
-                          periods, lle, nonpos)
+    return CODES, Y, strobe, mx, rms, nonpos

@@ -32,7 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import njit
+from ..integrate.lanes import CONTRACT, register_lanes, road_lanes_of
 from ..integrate.plugins import jacobian_of, outputs_of, register_system, rhs_of
+from ..integrate.vecmath import sincos_reduced
 from ..config import STOP_CURVE_MAX_KNOTS, Config, ConfigError
 from ..roads import Road, make_road, road_eval
 
@@ -613,6 +615,106 @@ def tangent(t, y, system, out):
 
 PASSIVE = register_system("halfcar", rhs, outputs, n_outputs=len(OUTPUT_NAMES), jacobian=jacobian,
                           tangent=tangent)
+
+
+# --- the passive car in SIMD lanes (ridechaos.integrate.lanes) -----------------------------------------
+# Lane parameter rows: p's rows, then the reciprocals 1/m_b, 1/J, 1/m_f, 1/m_r (a division costs several
+# multiplications in a vector loop).
+L_IMB, L_IJ, L_IMF, L_IMR = P_SIZE, P_SIZE + 1, P_SIZE + 2, P_SIZE + 3
+
+
+def pack_lanes(P: np.ndarray) -> np.ndarray:
+    """Lane rows of members' packed parameters P (N, P_SIZE): P and the reciprocal masses (N, P_SIZE + 4)."""
+    return np.concatenate([P, 1.0 / P[:, [P_MB, P_J, P_MF, P_MR]]], axis=1)
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def forcing_lanes(L, t, sysl, F):
+    """The road of every lane at its time: F[0:4] = z_f, z_r, dz_f/dt, dz_r/dt [m, m/s]."""
+    road_lanes_of(L, sysl[2], t, F)
+
+
+@njit(inline="always")
+def _stops_in(L, Q):
+    on = False
+    for l in range(L):
+        on = on or Q[P_STOPS, l] != 0.0
+    return on
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def rhs_lanes(L, t, y, F, sysl, k):
+    """dy/dt of the passive car (:func:`rhs`) in every lane: sin and cos of the pitch by the inline
+    :func:`~ridechaos.integrate.vecmath.sincos_reduced`, reciprocal masses.  The stops (the law branches and
+    searches its table: no vector form) are added in a second, per-lane pass, taken only by a block with a
+    member whose stops are enabled; without them the right-hand side is one vector loop."""
+    Q = sysl[1]
+    for l in range(L):
+        sth, cth = sincos_reduced(y[1, l])
+        lf = Q[P_LF, l]
+        lr = Q[P_LR, l]
+        xf = Q[P_XSF, l] + y[0, l] - y[2, l] - lf * sth
+        xr = Q[P_XSR, l] + y[0, l] - y[3, l] + lr * sth
+        vf = y[4, l] - y[6, l] - lf * cth * y[5, l]
+        vr = y[4, l] - y[7, l] + lr * cth * y[5, l]
+        ff = (Q[P_KF2, l] + Q[P_KF2C, l] * xf * xf) * xf + (Q[P_CF2, l] + Q[P_CF2C, l] * vf * vf) * vf
+        fr = (Q[P_KR2, l] + Q[P_KR2C, l] * xr * xr) * xr + (Q[P_CR2, l] + Q[P_CR2C, l] * vr * vr) * vr
+        zetf = Q[P_ZSF, l] + y[2, l] - F[0, l]
+        zetr = Q[P_ZSR, l] + y[3, l] - F[1, l]
+        nf = -((Q[P_KF1, l] + Q[P_KF1C, l] * zetf * zetf) * zetf + Q[P_CF1, l] * (y[6, l] - F[2, l]))
+        nr = -((Q[P_KR1, l] + Q[P_KR1C, l] * zetr * zetr) * zetr + Q[P_CR1, l] * (y[7, l] - F[3, l]))
+        nf = max(nf, Q[P_NMIN, l])
+        nr = max(nr, Q[P_NMIN, l])
+        g = Q[P_G, l]
+        k[0, l] = y[4, l]
+        k[1, l] = y[5, l]
+        k[2, l] = y[6, l]
+        k[3, l] = y[7, l]
+        k[4, l] = -(ff + fr) * Q[L_IMB, l] - g
+        k[5, l] = (ff * lf - fr * lr) * cth * Q[L_IJ, l]
+        k[6, l] = (ff + nf) * Q[L_IMF, l] - g
+        k[7, l] = (fr + nr) * Q[L_IMR, l] - g
+    if _stops_in(L, Q):
+        for l in range(L):
+            if Q[P_STOPS, l] != 0.0:  # the stop forces' share of the accelerations
+                p = Q[:, l]
+                sth, cth = sincos_reduced(y[1, l])
+                sf = stop_value(y[0, l] - y[2, l] - p[P_LF] * sth, y[4, l] - y[6, l] - p[P_LF] * cth * y[5, l], p)
+                sr = stop_value(y[0, l] - y[3, l] + p[P_LR] * sth, y[4, l] - y[7, l] + p[P_LR] * cth * y[5, l], p)
+                k[4, l] -= (sf + sr) * p[L_IMB]
+                k[5, l] += (sf * p[P_LF] - sr * p[P_LR]) * cth * p[L_IJ]
+                k[6, l] += sf * p[L_IMF]
+                k[7, l] += sr * p[L_IMR]
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def outputs_lanes(L, t, y, F, sysl, o):
+    """The derived channels :data:`OUTPUT_NAMES` (:func:`outputs`) in every lane."""
+    Q = sysl[1]
+    for l in range(L):
+        sth, cth = sincos_reduced(y[1, l])
+        zetf = Q[P_ZSF, l] + y[2, l] - F[0, l]
+        zetr = Q[P_ZSR, l] + y[3, l] - F[1, l]
+        nf = -((Q[P_KF1, l] + Q[P_KF1C, l] * zetf * zetf) * zetf + Q[P_CF1, l] * (y[6, l] - F[2, l]))
+        nr = -((Q[P_KR1, l] + Q[P_KR1C, l] * zetr * zetr) * zetr + Q[P_CR1, l] * (y[7, l] - F[3, l]))
+        o[0, l] = F[0, l]
+        o[1, l] = F[1, l]
+        o[2, l] = 0.0
+        o[3, l] = 0.0
+        o[4, l] = max(nf, Q[P_NMIN, l])
+        o[5, l] = max(nr, Q[P_NMIN, l])
+        o[6, l] = y[0, l] - y[2, l] - Q[P_LF, l] * sth
+        o[7, l] = y[0, l] - y[3, l] + Q[P_LR, l] * sth
+        o[8, l] = 0.0
+        o[9, l] = 0.0
+        o[10, l] = 0.0
+        o[11, l] = 0.0
+    if _stops_in(L, Q):
+        for l in range(L):
+            stop_outputs(y[:, l], Q[:, l], o[:, l], 8)
+
+
+LANES = register_lanes(PASSIVE, 8, 4, forcing_lanes, rhs_lanes, outputs_lanes, pack_lanes)
 
 
 @njit

@@ -14,7 +14,9 @@ import math
 import numpy as np
 
 from .._jit import njit
+from ..integrate.lanes import CONTRACT, register_road_lanes
 from ..integrate.plugins import register_road
+from ..integrate.vecmath import SINCOS_MAX_ARG, sincos_reduced
 from . import Road, frequency_from_speed
 
 ROAD = {"name": ["sine", "wavelength"], "order": 0, "periodic": True,
@@ -42,6 +44,31 @@ def evaluate(t, rp):
 
 
 SINE = register_road("sine", evaluate)
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def evaluate_lanes(L, t, rl, F):
+    """:func:`evaluate` in SIMD lanes: F[0:4, l] at the lane times t[l], ``rl = (tag, RQ)`` with the packed data
+    as rows RQ (7, L); the inline sincos (ridechaos.integrate.lanes)."""
+    d = rl[1]
+    for l in range(L):
+        amp = d[0, l]
+        omega = d[1, l]
+        s, c = sincos_reduced(omega * t[l])
+        ca = d[2, l]
+        sa = d[3, l]
+        F[0, l] = amp * s
+        F[1, l] = amp * (s * ca + c * sa)
+        F[2, l] = amp * omega * c
+        F[3, l] = amp * omega * (c * ca - s * sa)
+
+
+def lanes_valid(RP: np.ndarray, t_end: float) -> bool:
+    """The lanes' sincos is within 1 ulp while |omega t| <= SINCOS_MAX_ARG (about 1.6e6 rad)."""
+    return bool(np.all(np.abs(RP[:, 1]) * abs(t_end) <= SINCOS_MAX_ARG))
+
+
+register_road_lanes(SINE, evaluate_lanes, lanes_valid)
 
 
 def make(cfg) -> Road:

@@ -1,0 +1,595 @@
+"""Ensemble members in SIMD lanes: L members of one system stepped in lockstep by RK4, structure of arrays.
+
+The scalar ensemble kernels (:mod:`ridechaos.analysis.ensemble`) run one member per call of
+:func:`ridechaos.integrate.rk.fixed_kernel`; the CPU's vector units stay idle.  Here a *block* of L members
+is one array of shape (n, L) per state vector: every arithmetic line of the right-hand side is a loop over
+the L lanes, which LLVM turns into vector instructions (AVX2: 4 doubles, AVX-512: 8), and the blocks are
+shared among the threads (``prange``).  Each lane has its own step size, parameters, road, start time and step
+count; the block runs until its last lane is done, a finished or stopped lane is *frozen* (its state no
+longer committed) and flagged, without slowing the others.
+
+What vectorises: no call and no loop in a lane loop, only arithmetic and selects.  ``math.sin`` is a libm call
+(numba >= 0.62 links no vector math library), so the lanes use the inline, branch-free
+:func:`ridechaos.integrate.vecmath.sincos_reduced` (within 1 ulp).  FMA contraction is allowed
+(``fastmath={"contract"}`` only: no other fast-math flag, so NaN and inf are still seen); divisions by
+parameters are replaced by precomputed reciprocals (the system's ``pack``).  LLVM vectorised such loops
+only from 16 lanes up on this project's machines (docs/performance.md).
+
+A system in lanes is registered next to its scalar form (:func:`register_lanes`) with
+
+* ``forcing(t, sysl, F)``: the explicit time dependence (the road) at the lane times ``t`` (L,) into
+  ``F`` (n_forcing, L), evaluated once per distinct stage time (RK4: t + h/2 serves stages 2 and 3, t + h
+  serves stage 4 and the next step's stage 1: 2 evaluations a step instead of 4);
+* ``rhs(t, y, F, sysl, k)``: dy/dt of every lane, ``y``, ``k`` (n, L);
+* ``outputs(t, y, F, sysl, o)``: the derived channels (n_outputs, L);
+* ``pack(P) -> Q``: the members' scalar parameter rows (N, k) to lane rows (N, k') (reciprocals appended);
+
+where ``sysl = (system tag, Q (k', L), (road tag, RQ (kr, L)))``.  A road in lanes is registered with
+:func:`register_road_lanes`: ``evaluate(t, rl, F)`` writes (z_f, z_r, dz_f/dt, dz_r/dt) into F[0:4].
+
+The observers are those of the scalar ensembles, per lane: stroboscopic samples every ``every`` steps,
+max |.|, RMS (rectangle rule, as :func:`ridechaos.integrate.observers.record`) and the time <= 0 of the
+outputs over a window, the divergence bound and the finiteness check; and for the exponent twins the
+rescaling of the pair every ``every`` steps (:func:`ridechaos.analysis.lyapunov._renormalise`).
+
+Accuracy: the lanes round differently from the scalar reference (FMA, reciprocals, the inline sincos), by an
+ulp or so per operation; on a regular (non-chaotic) member the difference stays at 1e-12 relative or below
+(tests/test_lanes.py), on a chaotic one it grows as chaos does, and only the regime and the exponent band are
+comparable.  The scalar kernel stays the reference (``solver.ensemble = "exact"``).  A member's numbers do not
+depend on its lane, its block or the thread count: every lane runs the same instructions on its own data.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from numba import prange, types
+from numba.extending import overload
+
+from .._jit import OVERLOAD_OPTIONS, njit
+from .plugins import SystemSpec, RoadSpec
+from .rk import STATUS_DEGENERATE, STATUS_DIVERGED, STATUS_NONFINITE
+
+__all__ = ["LaneSpec", "register_lanes", "register_road_lanes", "lanes_of", "has_road_lanes", "road_lanes_valid", "road_lanes_of", "cpu_info",
+           "lane_width", "run_ensemble", "run_pairs", "CONTRACT", "MAX_LANES"]
+
+#: The fast-math flags of the lane code: FMA contraction only.
+CONTRACT = {"contract"}
+#: Largest lane count accepted.
+MAX_LANES = 64
+#: Relative distance to a window boundary treated as on it (observers._GRID_EPS).
+_GRID_EPS = 1e-9
+
+_LANES: dict[str, "LaneSpec"] = {}
+_ROAD_LANES: dict[str, object] = {}
+_ROAD_VALID: dict[str, object] = {}
+
+
+@dataclass(frozen=True)
+class LaneSpec:
+    """A system's lane form (module docstring)."""
+
+    name: str
+    n_states: int
+    n_forcing: int
+    n_outputs: int
+    forcing: object
+    rhs: object
+    outputs: object
+    pack: object
+
+
+def register_lanes(system: SystemSpec, n_states: int, n_forcing: int, forcing, rhs, outputs, pack) -> LaneSpec:
+    """Register the lane form of ``system`` (module docstring); its lane tuples start with ``system.tag``."""
+    spec = LaneSpec(system.name, n_states, n_forcing, system.n_outputs, forcing, rhs, outputs, pack)
+    _LANES[system.tag.dtype.names[0]] = spec
+    return spec
+
+
+def register_road_lanes(road: RoadSpec, evaluate, valid=None) -> None:
+    """Register the lane form of a road kind: ``evaluate(t, rl, F)`` with ``rl = (road.tag, RQ (kr, L))``;
+    ``valid(RP, t_end) -> bool`` (optional) says whether the lane form is accurate for packed roads RP (N, kr)
+    up to the time t_end [s] (the inline sincos has a largest argument)."""
+    _ROAD_LANES[road.tag.dtype.names[0]] = evaluate
+    _ROAD_VALID[road.tag.dtype.names[0]] = valid
+
+
+def road_lanes_valid(road_tag: np.ndarray, RP: np.ndarray, t_end: float) -> bool:
+    """True if the road kind has a lane form, accurate for these packed roads up to ``t_end`` [s]."""
+    name = road_tag.dtype.names[0]
+    if name not in _ROAD_LANES:
+        return False
+    valid = _ROAD_VALID.get(name)
+    return True if valid is None else bool(valid(np.asarray(RP), float(t_end)))
+
+
+def lanes_of(system_tag: np.ndarray) -> LaneSpec | None:
+    """The lane form of the system with this tag, or None."""
+    return _LANES.get(system_tag.dtype.names[0])
+
+
+def has_road_lanes(road_tag: np.ndarray) -> bool:
+    return road_tag.dtype.names[0] in _ROAD_LANES
+
+
+def _spec(tuple_type, registry, what):
+    if not isinstance(tuple_type, types.BaseTuple) or len(tuple_type) == 0:
+        return None
+    tag = tuple_type[0]
+    if not (isinstance(tag, types.Array) and isinstance(tag.dtype, types.Record)):
+        return None
+    name = next(iter(tag.dtype.fields))
+    spec = registry.get(name)
+    if spec is None:
+        raise TypeError(f"no lane form of the {what} with tag {name!r}")
+    return spec
+
+
+def forcing_lanes_of(L, sysl, t, F):
+    raise NotImplementedError("compiled code only")
+
+
+def rhs_lanes_of(L, sysl, t, y, F, k):
+    raise NotImplementedError("compiled code only")
+
+
+def outputs_lanes_of(L, sysl, t, y, F, o):
+    raise NotImplementedError("compiled code only")
+
+
+def road_lanes_of(L, rl, t, F):
+    """The road ``rl`` at the lane times ``t`` into F[0:4] (compiled code only)."""
+    raise NotImplementedError("compiled code only")
+
+
+@overload(forcing_lanes_of, **OVERLOAD_OPTIONS)
+def _forcing_lanes_of(L, sysl, t, F):
+    fn = _spec(sysl, _LANES, "system").forcing
+
+    def impl(L, sysl, t, F):
+        fn(L, t, sysl, F)
+
+    return impl
+
+
+@overload(rhs_lanes_of, **OVERLOAD_OPTIONS)
+def _rhs_lanes_of(L, sysl, t, y, F, k):
+    fn = _spec(sysl, _LANES, "system").rhs
+
+    def impl(L, sysl, t, y, F, k):
+        fn(L, t, y, F, sysl, k)
+
+    return impl
+
+
+@overload(outputs_lanes_of, **OVERLOAD_OPTIONS)
+def _outputs_lanes_of(L, sysl, t, y, F, o):
+    fn = _spec(sysl, _LANES, "system").outputs
+
+    def impl(L, sysl, t, y, F, o):
+        fn(L, t, y, F, sysl, o)
+
+    return impl
+
+
+@overload(road_lanes_of, **OVERLOAD_OPTIONS)
+def _road_lanes_of(L, rl, t, F):
+    fn = _spec(rl, _ROAD_LANES, "road")
+
+    def impl(L, rl, t, F):
+        fn(L, t, rl, F)
+
+    return impl
+
+
+def lane_count(ltag):
+    """The lane count of a lane tag, a compile-time constant (compiled code only; :func:`lane_tag`)."""
+    raise NotImplementedError("compiled code only")
+
+
+@overload(lane_count, **OVERLOAD_OPTIONS)
+def _lane_count(ltag):
+    if not (isinstance(ltag, types.Array) and isinstance(ltag.dtype, types.Record)):
+        return None
+    L = int(next(iter(ltag.dtype.fields))[len("lanes"):])
+
+    def impl(ltag):
+        return L
+
+    return impl
+
+
+@lru_cache(maxsize=None)
+def lane_tag(L: int) -> np.ndarray:
+    """The tag that makes L a constant of the compiled kernel: its lane loops have a known trip count and
+    vectorise (the kernel is compiled once per lane count)."""
+    return np.zeros(0, dtype=np.dtype([(f"lanes{int(L)}", np.uint8)]))
+
+
+# --- the kernels ---------------------------------------------------------------------------------
+# L is a compile-time constant in every lane loop (lane_count of the kernel's lane tag, the helpers inlined),
+# and the block's working arrays are allocated in the kernel with L columns: LLVM then knows the trip counts
+# and the row strides, and vectorises.
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def _times(L, T0, H, step, t, tm, t1):
+    """Stage times of step ``step`` as the scalar kernel forms them: t0 + i h, t + h/2, t0 + (i + 1) h."""
+    for l in range(L):
+        t[l] = T0[l] + step * H[l]
+        tm[l] = t[l] + 0.5 * H[l]
+        t1[l] = T0[l] + (step + 1) * H[l]
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def _rk4_lanes(L, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1):
+    """One RK4 step of every lane from y (k1 = f(t, y) given); the new state into ``yt``.  The stage sums and
+    the update are those of :func:`ridechaos.integrate.rk.fixed_kernel` (weights h a_ij, h b_j, in its order)."""
+    n = y.shape[0]
+    for m in range(n):
+        for l in range(L):
+            yt[m, l] = y[m, l] + (H[l] * 0.5) * k1[m, l]
+    rhs_lanes_of(L, sysl, tm, yt, fm, k2)
+    for m in range(n):
+        for l in range(L):
+            yt[m, l] = y[m, l] + (H[l] * 0.5) * k2[m, l]
+    rhs_lanes_of(L, sysl, tm, yt, fm, k3)
+    for m in range(n):
+        for l in range(L):
+            yt[m, l] = y[m, l] + H[l] * k3[m, l]
+    rhs_lanes_of(L, sysl, t1, yt, f1, k4)
+    b0, b1, b2, b3 = b[0], b[1], b[2], b[3]
+    for m in range(n):
+        for l in range(L):
+            v = y[m, l] + (H[l] * b0) * k1[m, l]
+            v += (H[l] * b1) * k2[m, l]
+            v += (H[l] * b2) * k3[m, l]
+            yt[m, l] = v + (H[l] * b3) * k4[m, l]
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def _check(L, yt, zt, nz, nbound, bound, act, code, ok, total, big):
+    """Per lane: the finiteness of the new state (the sum of its components, and of the twin's first ``nz``,
+    as the scalar kernel sums its whole state) and the divergence bound on its first ``nbound`` components;
+    a failing active lane gets its stop code.  ``ok``: the lanes that stepped and go on.  ``total``, ``big``:
+    (L,) scratch (component-outer loops, so that the lane loops vectorise)."""
+    n = yt.shape[0]
+    for l in range(L):
+        total[l] = 0.0
+        big[l] = 0.0
+    for m in range(n):
+        for l in range(L):
+            total[l] += yt[m, l]
+    for m in range(nz):
+        for l in range(L):
+            total[l] += zt[m, l]
+    for m in range(nbound):
+        for l in range(L):
+            big[l] = max(big[l], abs(yt[m, l]))
+    for l in range(L):
+        live = act[l] != 0.0
+        fin = math.isfinite(total[l])
+        c = code[l]
+        c = STATUS_NONFINITE if (live and not fin) else c
+        c = STATUS_DIVERGED if (live and fin and big[l] > bound) else c
+        code[l] = c
+        ok[l] = 1.0 if (live and c == 0) else 0.0
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def _commit(L, y, yt, act):
+    """y = yt in the active lanes (a lane that stops on this step keeps its stopping state, as the scalar
+    kernel does; a frozen lane keeps its state)."""
+    for m in range(y.shape[0]):
+        for l in range(L):
+            y[m, l] = yt[m, l] if act[l] != 0.0 else y[m, l]
+
+
+@njit(inline="always")
+def _load(L, src, blk, dst):
+    """dst (rows, L) = the block's slice of src (nblocks, rows, L)."""
+    for j in range(dst.shape[0]):
+        for l in range(L):
+            dst[j, l] = src[blk, j, l]
+
+
+@njit(parallel=True, fastmath=CONTRACT)
+def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strobe, win_lo, W0B, W1B, bound, nbound,
+                    n_forcing, STROBE, SMAX, SSQ, NONPOS, WTIME, CODES):
+    L = lane_count(ltag)
+    nblocks = Y.shape[0]
+    n = Y.shape[1]
+    nm = SMAX.shape[1] - n
+    for blk in prange(nblocks):
+        Q = np.empty((QB.shape[1], L))
+        R = np.empty((RQB.shape[1], L))
+        _load(L, QB, blk, Q)
+        _load(L, RQB, blk, R)
+        sysl = (stag, Q, (rtag, R))
+        y = np.empty((n, L))
+        _load(L, Y, blk, y)
+        k1, k2, k3, k4, yt = (np.empty((n, L)), np.empty((n, L)), np.empty((n, L)), np.empty((n, L)),
+                              np.empty((n, L)))
+        fm, f1 = np.empty((n_forcing, L)), np.empty((n_forcing, L))
+        o = np.empty((nm, L))
+        smax, ssq, nonpos = np.zeros((n + nm, L)), np.zeros((n + nm, L)), np.zeros((nm, L))
+        H, T0, W0, W1 = HB[blk].copy(), T0B[blk].copy(), W0B[blk].copy(), W1B[blk].copy()
+        t, tm, t1, act, ok, w, wtime = (np.empty(L), np.empty(L), np.empty(L), np.empty(L), np.empty(L),
+                                        np.empty(L), np.zeros(L))
+        code = np.zeros(L, dtype=np.int64)
+        ns = NB[blk]
+        last = 0
+        for l in range(L):
+            t[l] = T0[l]
+            act[l] = 1.0 if ns[l] > 0 else 0.0
+            last = max(last, ns[l])
+        forcing_lanes_of(L, sysl, t, f1)
+        rhs_lanes_of(L, sysl, t, y, f1, k1)
+        for step in range(last):
+            _times(L, T0, H, step, t, tm, t1)
+            forcing_lanes_of(L, sysl, tm, fm)
+            forcing_lanes_of(L, sysl, t1, f1)
+            _rk4_lanes(L, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1)
+            _check(L, yt, yt, 0, nbound, bound, act, code, ok, tm, w)
+            if step == 0 and n_strobe > 0:  # the first sample, as the scalar recorder takes it: after a good step
+                for m in range(n):
+                    for l in range(L):
+                        STROBE[blk, 0, m, l] = y[m, l] if ok[l] != 0.0 else STROBE[blk, 0, m, l]
+            _commit(L, y, yt, act)
+            for l in range(L):
+                act[l] = ok[l]
+            rhs_lanes_of(L, sysl, t1, y, f1, k1)
+            if every > 0 and (step + 1) % every == 0 and (step + 1) // every < n_strobe:
+                s = (step + 1) // every
+                for m in range(n):
+                    for l in range(L):
+                        STROBE[blk, s, m, l] = y[m, l] if ok[l] != 0.0 else STROBE[blk, s, m, l]
+            if step + 1 >= win_lo:
+                for l in range(L):
+                    inwin = ok[l] != 0.0 and W0[l] + _GRID_EPS * H[l] < t1[l] and t1[l] <= W1[l] + _GRID_EPS * H[l]
+                    w[l] = H[l] if inwin else 0.0
+                    wtime[l] += w[l]
+                for m in range(n):
+                    for l in range(L):
+                        a = abs(y[m, l])
+                        smax[m, l] = a if (w[l] > 0.0 and a > smax[m, l]) else smax[m, l]
+                        ssq[m, l] += (w[l] * y[m, l]) * y[m, l] if w[l] > 0.0 else 0.0
+                if nm > 0:
+                    outputs_lanes_of(L, sysl, t1, y, f1, o)
+                    for m in range(nm):
+                        for l in range(L):
+                            v = o[m, l]
+                            a = abs(v)
+                            smax[n + m, l] = a if (w[l] > 0.0 and a > smax[n + m, l]) else smax[n + m, l]
+                            ssq[n + m, l] += (w[l] * v) * v if w[l] > 0.0 else 0.0
+                            nonpos[m, l] += w[l] if (w[l] > 0.0 and v <= 0.0) else 0.0
+            for l in range(L):
+                act[l] = act[l] if step + 1 < ns[l] else 0.0
+        for l in range(L):
+            CODES[blk, l] = code[l]
+            WTIME[blk, l] = wtime[l]
+            for m in range(n):
+                Y[blk, m, l] = y[m, l]
+            for m in range(n + nm):
+                SMAX[blk, m, l] = smax[m, l]
+                SSQ[blk, m, l] = ssq[m, l]
+            for m in range(nm):
+                NONPOS[blk, m, l] = nonpos[m, l]
+
+
+@njit(parallel=True, fastmath=CONTRACT)
+def _pairs_lanes(ltag, stag, QB, rtag, RQB, b, Y, Y2, HB, T0B, NB, every, cap, sep, bound, n_forcing, LOGS, COUNT,
+                 CODES):
+    L = lane_count(ltag)
+    nblocks = Y.shape[0]
+    n = Y.shape[1]
+    for blk in prange(nblocks):
+        Q = np.empty((QB.shape[1], L))
+        R = np.empty((RQB.shape[1], L))
+        _load(L, QB, blk, Q)
+        _load(L, RQB, blk, R)
+        sysl = (stag, Q, (rtag, R))
+        y = np.empty((n, L))
+        z = np.empty((n, L))
+        _load(L, Y, blk, y)
+        _load(L, Y2, blk, z)
+        k1, k2, k3, k4, yt = (np.empty((n, L)), np.empty((n, L)), np.empty((n, L)), np.empty((n, L)),
+                              np.empty((n, L)))
+        j1, j2, j3, j4, zt = (np.empty((n, L)), np.empty((n, L)), np.empty((n, L)), np.empty((n, L)),
+                              np.empty((n, L)))
+        fm, f1 = np.empty((n_forcing, L)), np.empty((n_forcing, L))
+        H, T0 = HB[blk].copy(), T0B[blk].copy()
+        t, tm, t1, act, ok = np.empty(L), np.empty(L), np.empty(L), np.empty(L), np.empty(L)
+        code = np.zeros(L, dtype=np.int64)
+        count = np.zeros(L, dtype=np.int64)
+        ns = NB[blk]
+        last = 0
+        for l in range(L):
+            t[l] = T0[l]
+            act[l] = 1.0 if ns[l] > 0 else 0.0
+            last = max(last, ns[l])
+        forcing_lanes_of(L, sysl, t, f1)
+        rhs_lanes_of(L, sysl, t, y, f1, k1)
+        rhs_lanes_of(L, sysl, t, z, f1, j1)
+        for step in range(last):
+            _times(L, T0, H, step, t, tm, t1)
+            forcing_lanes_of(L, sysl, tm, fm)
+            forcing_lanes_of(L, sysl, t1, f1)
+            _rk4_lanes(L, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1)
+            _rk4_lanes(L, sysl, tm, t1, H, b, z, j1, j2, j3, j4, zt, fm, f1)
+            _check(L, yt, zt, n, n, bound, act, code, ok, tm, t)
+            _commit(L, y, yt, act)
+            _commit(L, z, zt, act)
+            for l in range(L):
+                act[l] = ok[l]
+            if (step + 1) % every == 0:
+                for l in range(L):  # the pair's rescaling (lyapunov._renormalise, MODE_PAIR)
+                    if act[l] != 0.0 and count[l] < cap:
+                        d = 0.0
+                        for m in range(n):
+                            d += (z[m, l] - y[m, l]) ** 2
+                        d = math.sqrt(d)
+                        if d == 0.0:
+                            code[l] = STATUS_DEGENERATE
+                            act[l] = 0.0
+                        else:
+                            LOGS[blk, count[l], l] = math.log(d / sep)
+                            s = sep / d
+                            for m in range(n):
+                                z[m, l] = y[m, l] + s * (z[m, l] - y[m, l])
+                            count[l] += 1
+            rhs_lanes_of(L, sysl, t1, y, f1, k1)
+            rhs_lanes_of(L, sysl, t1, z, f1, j1)
+            for l in range(L):
+                act[l] = act[l] if step + 1 < ns[l] else 0.0
+        for l in range(L):
+            CODES[blk, l] = code[l]
+            COUNT[blk, l] = count[l]
+
+
+# --- dispatch and drivers -------------------------------------------------------------------------
+
+
+@lru_cache(maxsize=1)
+def cpu_info() -> dict[str, str]:
+    """The instruction set the kernels are compiled for: numba's target (the host, or ``NUMBA_CPU_NAME`` /
+    ``NUMBA_CPU_FEATURES``), as ``{"cpu": name, "isa": "avx512" | "avx2" | "generic", "fma": "yes" | "no"}``."""
+    import llvmlite.binding as llvm
+    from numba.core import config
+
+    name = config.CPU_NAME or llvm.get_host_cpu_name()
+    if config.CPU_FEATURES is not None:
+        feats = {f[1:] for f in config.CPU_FEATURES.split(",") if f.startswith("+")}
+    elif config.CPU_NAME in ("generic", "x86-64"):
+        feats = set()
+    else:
+        feats = {k for k, v in llvm.get_host_cpu_features().items() if v}
+    isa = "avx512" if "avx512f" in feats else ("avx2" if "avx2" in feats else "generic")
+    return {"cpu": name, "isa": isa, "fma": "yes" if "fma" in feats else "no"}
+
+
+#: Lanes per block by instruction set: four vector registers' worth of doubles (LLVM vectorised the lane
+#: loops from 16 lanes up on AVX2; docs/performance.md).
+LANES_BY_ISA = {"avx512": 32, "avx2": 16, "generic": 8}
+
+
+def lane_width(lanes: int | None = None) -> int:
+    """Lanes per block: ``lanes`` if given (tests force the narrower widths), else the environment's
+    ``RIDECHAOS_LANES``, else :data:`LANES_BY_ISA` of :func:`cpu_info`."""
+    import os
+
+    if lanes is None:
+        env = os.environ.get("RIDECHAOS_LANES", "").strip()
+        lanes = int(env) if env else LANES_BY_ISA[cpu_info()["isa"]]
+    if not 1 <= int(lanes) <= MAX_LANES:
+        raise ValueError(f"lanes: must be in 1..{MAX_LANES}, got {lanes}")
+    return int(lanes)
+
+
+def provenance(lanes: int) -> str:
+    """One line for an output's provenance: the kernel, lanes and instruction set."""
+    c = cpu_info()
+    return f"lanes={lanes} isa={c['isa']} fma={c['fma']} cpu={c['cpu']}"
+
+
+def _to_blocks(x: np.ndarray, L: int, fill=None) -> np.ndarray:
+    """Rows (N, ...) to lane blocks (ceil(N / L), ..., L), C-contiguous; padded with the last row (or
+    ``fill``)."""
+    x = np.asarray(x)
+    N = x.shape[0]
+    nb = -(-N // L)
+    pad = nb * L - N
+    if pad:
+        extra = np.repeat(x[-1:], pad, axis=0) if fill is None else np.full((pad,) + x.shape[1:], fill, x.dtype)
+        x = np.concatenate([x, extra])
+    x = x.reshape((nb, L) + x.shape[1:])
+    return np.ascontiguousarray(np.moveaxis(x, 1, -1))
+
+
+def _from_blocks(xb: np.ndarray, N: int) -> np.ndarray:
+    """Lane blocks (nb, ..., L) back to rows (N, ...)."""
+    x = np.moveaxis(xb, -1, 1)
+    return np.ascontiguousarray(x.reshape((-1,) + x.shape[2:])[:N])
+
+
+def _spec_for(system_tag, road_tag) -> LaneSpec:
+    spec = lanes_of(system_tag)
+    if spec is None or not has_road_lanes(road_tag):
+        raise ValueError("this system or road has no lane form")
+    return spec
+
+
+def run_ensemble(system_tag, P, road_tag, RP, H, nsteps, *, every: int, n_strobe: int, window, bound: float,
+                 y0=None, t0=None, nbound: int | None = None, lanes: int | None = None) -> dict:
+    """Integrate N members in lanes: system parameters P (N, k), packed roads RP (N, kr), steps H (N,) [s],
+    ``nsteps`` (int or (N,)) RK4 steps from ``y0`` (N, n; default rest) at ``t0`` (N,; default 0).
+
+    Observers: ``n_strobe`` stroboscopic samples, the state at t0 and after every ``every`` steps; window
+    statistics over steps ending in ``window = (W0, W1)`` [s] (arrays or floats); divergence at
+    |y_m| > ``bound`` for the first ``nbound`` states.  Returns a dict of arrays per member: ``codes`` (0 or a
+    stop code), ``y`` (the final or stopping state), ``strobe`` (N, n_strobe, n; NaN where not reached),
+    ``max_abs``, ``sumsq`` (N, n + n_outputs), ``nonpositive`` (N, n_outputs) [s], ``time`` (N,) [s], and
+    ``lanes``.
+    """
+    from .tableau import RK4
+
+    spec = _spec_for(system_tag, road_tag)
+    L = lane_width(lanes)
+    P = np.asarray(P, dtype=float)
+    N = P.shape[0]
+    n, nm = spec.n_states, spec.n_outputs
+    QB = _to_blocks(spec.pack(P), L)
+    RQB = _to_blocks(RP, L)
+    nb = QB.shape[0]
+    H = np.broadcast_to(np.asarray(H, dtype=float), (N,))
+    T0 = np.zeros(N) if t0 is None else np.broadcast_to(np.asarray(t0, dtype=float), (N,))
+    NS = np.broadcast_to(np.asarray(nsteps, dtype=np.int64), (N,))
+    W0 = np.broadcast_to(np.asarray(window[0], dtype=float), (N,))
+    W1 = np.broadcast_to(np.asarray(window[1], dtype=float), (N,))
+    Y = _to_blocks(np.zeros((N, n)) if y0 is None else np.asarray(y0, dtype=float), L)
+    first = np.floor(np.min((W0 - T0) / H)) if N else 0.0
+    win_lo = int(max(1.0, first - 1.0)) if math.isfinite(first) else np.iinfo(np.int64).max
+    STROBE = np.full((nb, max(n_strobe, 0), n, L), np.nan)
+    SMAX = np.zeros((nb, n + nm, L))
+    SSQ = np.zeros((nb, n + nm, L))
+    NONPOS = np.zeros((nb, nm, L))
+    WTIME = np.zeros((nb, L))
+    CODES = np.zeros((nb, L), dtype=np.int64)
+    _ensemble_lanes(lane_tag(L), system_tag, QB, road_tag, RQB, RK4.b, Y, _to_blocks(H, L), _to_blocks(T0, L),
+                    _to_blocks(NS, L, fill=0), int(every), int(n_strobe), win_lo, _to_blocks(W0, L),
+                    _to_blocks(W1, L), float(bound), n if nbound is None else int(nbound), spec.n_forcing, STROBE,
+                    SMAX, SSQ, NONPOS, WTIME, CODES)
+    strobe = np.moveaxis(STROBE, -1, 1).reshape(nb * L, max(n_strobe, 0), n)[:N]
+    return {"codes": _from_blocks(CODES, N), "y": _from_blocks(Y, N), "strobe": strobe,
+            "max_abs": _from_blocks(SMAX, N), "sumsq": _from_blocks(SSQ, N),
+            "nonpositive": _from_blocks(NONPOS, N), "time": _from_blocks(WTIME, N), "lanes": L}
+
+
+def run_pairs(system_tag, P, road_tag, RP, Y, Y2, H, T0, nsteps: int, *, every: int, cap: int, separation: float,
+              bound: float, lanes: int | None = None) -> dict:
+    """The exponent twins in lanes: each member's reference state Y (N, n) and twin Y2 (N, n) stepped together
+    from T0 (N,) for ``nsteps``; every ``every`` steps the twin is rescaled to ``separation`` from the
+    reference and log(d / separation) kept (at most ``cap`` of them).  Returns ``codes``, ``logs`` (N, cap)
+    and ``counts`` (N,)."""
+    from .tableau import RK4
+
+    spec = _spec_for(system_tag, road_tag)
+    L = lane_width(lanes)
+    P = np.asarray(P, dtype=float)
+    N = P.shape[0]
+    QB = _to_blocks(spec.pack(P), L)
+    nb = QB.shape[0]
+    LOGS = np.full((nb, cap, L), np.nan)
+    COUNT = np.zeros((nb, L), dtype=np.int64)
+    CODES = np.zeros((nb, L), dtype=np.int64)
+    H = np.broadcast_to(np.asarray(H, dtype=float), (N,))
+    NS = np.broadcast_to(np.asarray(nsteps, dtype=np.int64), (N,))
+    _pairs_lanes(lane_tag(L), system_tag, QB, road_tag, _to_blocks(RP, L), RK4.b, _to_blocks(Y, L),
+                 _to_blocks(Y2, L), _to_blocks(H, L), _to_blocks(np.broadcast_to(np.asarray(T0, dtype=float), (N,)), L),
+                 _to_blocks(NS, L, fill=0), int(every), int(cap), float(separation), float(bound), spec.n_forcing,
+                 LOGS, COUNT, CODES)
+    return {"codes": _from_blocks(CODES, N), "logs": _from_blocks(LOGS, N), "counts": _from_blocks(COUNT, N),
+            "lanes": L}

@@ -1,0 +1,231 @@
+"""The SIMD-lane ensemble kernel (ridechaos.integrate.lanes) against the scalar reference kernel.
+
+The contract (issue 24): on every regular member (a periodic, quasi-periodic or unresolved regime; a member
+outside the model's validity, whose tire lifts off, is labelled non-physical and its contact switching
+amplifies rounding like chaos does) the lanes
+equal the scalar kernel to 1e-12 relative per state over the run; a chaotic or non-physical member gets the
+same regime label and an exponent within the two estimates' bands; results do not depend on the lane count,
+the block a member falls in, or the thread count.
+"""
+
+import numpy as np
+import pytest
+
+import ridechaos as rc
+from ridechaos.analysis.classify import LABELS
+from ridechaos.analysis.ensemble import _pair_lle, ensemble, grid_updates, pack_members
+from ridechaos.integrate import lanes
+from ridechaos.integrate.rk import STATUS_DIVERGED, STATUS_NONFINITE
+from ridechaos.models.halfcar import PASSIVE
+from ridechaos.studies.maps import point_quantities
+
+CFG = rc.default_config()
+LANES = CFG.replace({"solver.ensemble": "lanes"})
+EXACT = CFG.replace({"solver.ensemble": "exact"})
+#: the regimes whose trajectories do not amplify rounding: the 1e-12 contract applies to them
+REGULAR = [i for i, name in enumerate(LABELS) if name.startswith("periodic") or name in ("quasi-periodic",
+                                                                                           "unresolved")]
+#: the W3 grid of benchmarks/bench_ensemble.py
+W3 = {"road.frequency": np.linspace(1, 6, 32), "road.amplitude": np.linspace(0.01, 0.1, 32)}
+
+
+def _relative_error(a, b):
+    """Per member: max over states of max over samples |a - b| / max |b| (the state's scale over the run)."""
+    scale = np.maximum(np.nanmax(np.abs(b), axis=1), 1e-300)
+    return (np.nanmax(np.abs(a - b), axis=1) / scale).max(axis=1)
+
+
+def _contract(axes, periods, lle_periods):
+    ups = grid_updates(axes)
+    a = ensemble(LANES, ups, periods=periods, lle_periods=lle_periods)
+    b = ensemble(EXACT, ups, periods=periods, lle_periods=lle_periods)
+    assert a.kernel.startswith("lanes=") and b.kernel == "exact"
+    assert np.array_equal(a.codes, b.codes)
+    transient = periods // 2
+    qa, qb = point_quantities(CFG, a, transient), point_quantities(CFG, b, transient)
+    for q in ("regime", "dynamics", "validity"):
+        assert np.array_equal(qa[q], qb[q]), f"a member changed its {q} label"
+    regular = np.isin(qb["regime"], REGULAR)  # the physically valid regular members
+    assert regular.sum() > 0.5 * len(ups)
+    err = _relative_error(a.strobe, b.strobe)
+    assert err[regular].max() <= 1e-12, f"lanes vs exact on a regular member: {err[regular].max():.3g}"
+    for q in ("max_abs", "rms"):  # the window statistics of the regular members, states and outputs
+        x, y = getattr(a, q)[regular], getattr(b, q)[regular]
+        scale = np.nanmax(np.abs(y), axis=0)  # per channel
+        assert np.all(np.abs(x - y) <= 1e-11 * np.abs(y) + 1e-12 * scale), q
+    return ups, a, b, regular
+
+
+def test_lanes_match_the_scalar_kernel_on_a_coarse_w3_grid():
+    """An 8 x 8 subgrid of W3 (1-6 Hz, 0.01-0.1 m), 60 periods, exponents over 60 more: the contract."""
+    axes = {k: v[::4] + (v[1] - v[0]) * 0.5 for k, v in W3.items()}
+    ups, a, b, regular = _contract(axes, 60, 60)
+    # regular members' exponents: the twins start 1e-8 apart, so they agree to about 1e-8 / 1e-16 of the
+    # separation's rounding (measured 3e-6 relative at worst)
+    np.testing.assert_allclose(a.lle[regular], b.lle[regular], rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_lanes_match_the_scalar_kernel_on_the_w3_grid():
+    """The whole W3 grid (1024 members, 100 periods, exponents over 100 more), and the exponent bands of the
+    members that amplify rounding: |lle_lanes - lle_exact| <= 4 (se_lanes + se_exact) (standard errors of
+    the per-period log growths)."""
+    ups, a, b, regular = _contract(W3, 100, 100)
+    ps, roads = pack_members(CFG, ups)
+    P, RP = np.stack(ps), np.stack([r.data for r in roads])
+    H = np.array([r.period for r in roads]) / 400
+    la, sa = _pair_lle(PASSIVE.tag, P, roads[0].rp[0], RP, a.strobe[:, -1], H, 100 * 400 * H, 400, 100, 1e3,
+                       lanes=lanes.lane_width(), band=True)
+    lb, sb = _pair_lle(PASSIVE.tag, P, roads[0].rp[0], RP, b.strobe[:, -1], H, 100 * 400 * H, 400, 100, 1e3,
+                       band=True)
+    np.testing.assert_array_equal(la, a.lle)
+    np.testing.assert_array_equal(lb, b.lle)
+    wild = ~regular
+    assert np.all(np.abs(la - lb)[wild] <= 4 * (sa + sb)[wild] + 1e-12)
+
+
+def test_a_member_does_not_depend_on_its_block_or_the_threads():
+    """At a given lane count every lane runs the same vector instructions on its own data: the members
+    reordered (other blocks, other lanes) and one or two threads give the same bits.  Another lane count may
+    compile to other instructions (8 lanes do not vectorise on AVX2): the same numbers to 1e-12."""
+    import numba
+
+    ups = grid_updates({"road.frequency": np.linspace(1.5, 3.5, 7), "road.amplitude": [0.03, 0.05]})
+    ps, roads = pack_members(CFG, ups)
+    P, RP = np.stack(ps), np.stack([r.data for r in roads])
+    H = np.array([r.period for r in roads]) / 400
+    nsteps = 30 * 400
+
+    def run(order, L):
+        out = lanes.run_ensemble(PASSIVE.tag, P[order], roads[0].rp[0], RP[order], H[order], nsteps, every=400,
+                                 n_strobe=31, window=(0.75 * nsteps * H[order], nsteps * H[order]), bound=1e3,
+                                 lanes=L)
+        back = np.argsort(order)
+        return {k: v[back] for k, v in out.items() if k != "lanes"}
+
+    idx = np.arange(len(ups))
+    ref = run(idx, 16)
+    old = numba.get_num_threads()
+    try:
+        for order, threads in ((idx[::-1], 1), (np.roll(idx, 5), old)):
+            numba.set_num_threads(threads)
+            got = run(order, 16)
+            for k in ref:
+                np.testing.assert_array_equal(got[k], ref[k], err_msg=f"{k}, {threads} threads")
+    finally:
+        numba.set_num_threads(old)
+    b = ensemble(EXACT, ups, periods=30)
+    regular = np.isin(point_quantities(CFG, b, 15)["dynamics"], REGULAR)
+    assert regular.sum() >= 10
+    for L in (8, 32):
+        assert _relative_error(run(idx, L)["strobe"], ref["strobe"])[regular].max() <= 1e-12
+
+
+def test_a_diverging_lane_is_frozen_and_flagged_and_its_neighbours_go_on():
+    """A member that leaves the divergence bound stops with the scalar kernel's code, at its step; a member whose
+    parameters are NaN stops as non-finite; the other lanes of their block give exactly what they give alone."""
+    ups = [{"road.frequency": f, "road.amplitude": a} for f in (2.0, 4.2) for a in (0.02, 0.1)]
+    ps, roads = pack_members(CFG, ups)
+    P, RP = np.stack(ps), np.stack([r.data for r in roads])
+    P[2, 0] = np.nan  # m_b
+    H = np.array([r.period for r in roads]) / 400
+    bound = 1.5  # [m or m/s]: the 0.1 m members leave it (their max |v| 2.5-6 m/s), the 0.02 m ones do not (< 0.7)
+    kw = dict(every=400, n_strobe=21, window=(15 * 400 * H, 20 * 400 * H), bound=bound, lanes=16)
+    out = lanes.run_ensemble(PASSIVE.tag, P, roads[0].rp[0], RP, H, 20 * 400, **kw)
+    ex = ensemble(EXACT.replace({"solver.divergence_bound": bound}), ups, periods=20)
+    assert out["codes"][2] == STATUS_NONFINITE
+    for i in (1, 3):
+        assert out["codes"][i] == ex.codes[i] == STATUS_DIVERGED
+        reached = ~np.isnan(ex.strobe[i, :, 0])
+        assert np.array_equal(reached, ~np.isnan(out["strobe"][i, :, 0]))  # stopped in the same period
+    for i in (0,):
+        alone = lanes.run_ensemble(PASSIVE.tag, P[[i]], roads[0].rp[0], RP[[i]], H[[i]], 20 * 400,
+                                   **{**kw, "window": (kw["window"][0][[i]], kw["window"][1][[i]])})
+        for k in ("y", "strobe", "max_abs", "sumsq", "time"):
+            np.testing.assert_array_equal(alone[k][0], out[k][i])
+        assert out["codes"][i] == 0
+
+
+def test_lanes_with_different_step_counts_in_one_block():
+    """Each lane stops after its own number of steps: its result equals a run of that length alone."""
+    ups = [{"road.frequency": f} for f in (1.5, 2.5, 3.5)]
+    ps, roads = pack_members(CFG, ups)
+    P, RP = np.stack(ps), np.stack([r.data for r in roads])
+    H = np.array([r.period for r in roads]) / 400
+    ns = np.array([4000, 8000, 2400])
+    kw = dict(every=400, n_strobe=21, bound=1e3, lanes=8)
+    out = lanes.run_ensemble(PASSIVE.tag, P, roads[0].rp[0], RP, H, ns, window=(0.5 * ns * H, ns * H), **kw)
+    for i in range(3):
+        alone = lanes.run_ensemble(PASSIVE.tag, P[[i]], roads[0].rp[0], RP[[i]], H[[i]], int(ns[i]),
+                                   window=(0.5 * ns[i] * H[i], ns[i] * H[i]), **kw)
+        for k in ("y", "strobe", "max_abs", "sumsq", "nonpositive", "time"):
+            np.testing.assert_array_equal(alone[k][0], out[k][i])
+        assert np.isnan(out["strobe"][i, ns[i] // 400 + 1:]).all()
+        assert out["time"][i] == pytest.approx(0.5 * ns[i] * H[i], rel=1e-9)
+
+
+def test_lanes_with_stops_and_bilateral_tires():
+    """The stops' per-lane pass and the contact law: a block mixing stops on (1 cm clearances: the stop force
+    reaches about 3 kN) and off, unilateral and bilateral tires, against the scalar kernel on physically valid
+    periodic members (1e-12)."""
+    stops = {"stops.enabled": True, "stops.jounce_clearance": 0.01, "stops.rebound_clearance": 0.01}
+    ups = [{"road.frequency": 1.2, "road.amplitude": 0.06, **stops}, {"road.frequency": 1.2, "road.amplitude": 0.06},
+           {"road.frequency": 1.2, "road.amplitude": 0.01, "nonlinear.tire_contact": "bilateral"}]
+    a = ensemble(LANES, ups, periods=40)
+    b = ensemble(EXACT, ups, periods=40)
+    q = point_quantities(CFG, b, 20)
+    assert q["regime"][0] == q["regime"][2] == 0 and q["dynamics"][1] == 0  # periodic-1 (the second beyond
+    # the suspension's travel: non-physical, but its dynamics regular)
+    assert b.max_abs[0, 8 + 8] > 1e3 and b.max_abs[1, 8 + 8] == 0  # the front jounce stop force [N]
+    assert _relative_error(a.strobe, b.strobe).max() <= 1e-12
+    assert np.all(np.abs(a.max_abs - b.max_abs) <= 1e-11 * np.abs(b.max_abs) + 1e-9)
+    np.testing.assert_allclose(a.nonpositive, b.nonpositive, atol=1e-12)
+
+
+def test_the_kernel_choice_and_its_fallbacks():
+    """solver.ensemble selects the kernel; a road whose phase outgrows the lanes' sincos, and a road kind without
+    a lane form, run the scalar kernel; the kernel is recorded."""
+    ups = [{"road.frequency": 3.0}]
+    assert ensemble(EXACT, ups, periods=2).kernel == "exact"
+    k = ensemble(LANES, ups, periods=2).kernel
+    info = lanes.cpu_info()
+    assert k == f"lanes={lanes.lane_width()} isa={info['isa']} fma={info['fma']} cpu={info['cpu']}"
+    long = ensemble(LANES.replace({"solver.steps_per_period": 4}), ups, periods=300_000)
+    assert long.kernel == "exact"  # omega t_end = 2 pi 3e5 = 1.9e6 rad > SINCOS_MAX_ARG (1.6e6 rad)
+    assert ensemble(LANES.replace({"road.kind": "wavelength"}), [{}], periods=2).kernel.startswith("lanes=")
+
+
+def test_cpu_dispatch(monkeypatch):
+    """The lane count follows the instruction set (AVX-512 32, AVX2 16, else 8) unless RIDECHAOS_LANES or the
+    caller names one; a bad count is refused."""
+    assert lanes.LANES_BY_ISA == {"avx512": 32, "avx2": 16, "generic": 8}
+    assert lanes.lane_width() == lanes.LANES_BY_ISA[lanes.cpu_info()["isa"]]
+    monkeypatch.setenv("RIDECHAOS_LANES", "4")
+    assert lanes.lane_width() == 4 and lanes.lane_width(8) == 8
+    with pytest.raises(ValueError, match="lanes"):
+        lanes.lane_width(0)
+
+
+@pytest.mark.slow
+def test_the_generic_instruction_set_gives_the_contract(tmp_path):
+    """The narrower path: a process whose kernels numba compiles for generic x86-64 (SSE2, no FMA) reports
+    isa=generic, 8 lanes, and gives the AVX2 lanes' regular members to 1e-12."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    code = ("import json, numpy as np, ridechaos as rc\n"
+            "from ridechaos.analysis.ensemble import ensemble\n"
+            "cfg = rc.default_config()\n"
+            "r = ensemble(cfg, [{'road.frequency': f} for f in (1.5, 2.5, 3.5)], periods=30)\n"
+            "print(json.dumps({'kernel': r.kernel, 'strobe': r.strobe.tolist()}))\n")
+    env = {**os.environ, "NUMBA_CPU_NAME": "generic", "RIDECHAOS_CACHE_DIR": str(tmp_path / "c"),
+           "NUMBA_CACHE_DIR": str(tmp_path / "n")}
+    env.pop("RIDECHAOS_LANES", None)
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-2000:]
+    got = json.loads(done.stdout.strip().splitlines()[-1])
+    assert got["kernel"].startswith("lanes=8 isa=generic fma=no")
+    ref = ensemble(LANES, [{"road.frequency": f} for f in (1.5, 2.5, 3.5)], periods=30)
+    assert _relative_error(np.array(got["strobe"]), ref.strobe).max() <= 1e-12
