@@ -3,9 +3,12 @@ steps, from rest) on all cores, against its peers in the same run.
 
 Candidates (best of ``--repeats`` after a warm-up, interleaved so that a noisy machine hits all alike):
 
-* ``ridechaos ensemble``: :func:`ridechaos.analysis.ensemble.ensemble`, one numba ``prange`` call over the
-  members running the package's generic stepping kernel with its recorder (stroboscopic samples, window
-  statistics, divergence bound), end to end including the packing of every member's configuration.
+* ``ridechaos ensemble``: :func:`ridechaos.analysis.ensemble.ensemble` on its default kernel, the members in
+  SIMD lanes (:mod:`ridechaos.integrate.lanes`: blocks of 16 members on AVX2 shared among threads, with the
+  observers: stroboscopic samples, window statistics, divergence bound), end to end including the packing of
+  every member's configuration.
+* ``ridechaos exact``: the same with ``solver.ensemble = "exact"``, one numba ``prange`` call over the members
+  running the package's generic scalar stepping kernel with its recorder (the reference).
 * ``C loop, OpenMP``: ``halfcar_rk4.c``'s ``halfcar_rk4_ensemble`` (the hand-written loop of bench_rk4.py,
   members shared among threads by ``#pragma omp parallel for``), ``gcc -O3 -march=native -ffp-contract=off
   -fopenmp``; ``C loop, 1 thread`` the same without ``-fopenmp``.
@@ -17,9 +20,9 @@ Candidates (best of ``--repeats`` after a warm-up, interleaved so that a noisy m
 * ``plain numba prange``: the same equations written as one flat ``@njit(parallel=True)`` function (no plug-in
   dispatch, no observer), the way a numba user would write it.
 
-Correctness: every candidate's final states must equal ridechaos's to 1e-9 relative to each state's max |.|
-(exit 1 otherwise), except the optimised peer's, which rounds otherwise (its chaotic members part; the
-fraction within 1e-7 is printed).  Target on 2 cores: ridechaos >= 16 M RK4 steps/s total.
+Correctness: every candidate's final states must equal ``ridechaos exact``'s to 1e-9 relative to each state's
+max |.| (exit 1 otherwise), except the lanes' and the optimised peers', which round otherwise (FMA, the inline
+sincos: their chaotic members part; the fraction within 1e-7 is printed).  Target on 2 cores: ridechaos >= 16 M RK4 steps/s total.
 
 Run: python benchmarks/bench_ensemble.py [--json FILE] [--side 32] [--repeats 3]
 """
@@ -46,6 +49,9 @@ TOLERANCE = 1e-9  # final states, relative to each state's max |.| over the memb
 OPTIMISED = "optimised C, OpenMP"
 #: The SIMD C loop (members in lanes, inline sincos), the limit a lane kernel aims at; agreement as OPTIMISED.
 SIMD = "SIMD C lanes, OpenMP"
+#: The package's default ensemble (SIMD lanes) and its scalar reference kernel.
+LANES = "ridechaos ensemble"
+EXACT = "ridechaos exact"
 OPT_TOLERANCE = 1e-7
 PERIODS = 100
 
@@ -155,10 +161,12 @@ def main() -> int:
     P = np.ascontiguousarray(np.stack([bench_rk4.pack_c_parameters(cfg.replace(u)) for u in ups]))
     H = np.array([1.0 / u["road.frequency"] / spp for u in ups])
 
-    def ridechaos_run():
-        t0 = time.perf_counter()
-        r = ensemble(cfg, ups, periods=PERIODS)
-        return time.perf_counter() - t0, r.strobe[:, -1, :]
+    def ridechaos_run(c):
+        def f():
+            t0 = time.perf_counter()
+            r = ensemble(c, ups, periods=PERIODS)
+            return time.perf_counter() - t0, r.strobe[:, -1, :]
+        return f
 
     def c_run(dll):
         def f():
@@ -177,7 +185,10 @@ def main() -> int:
         numba_run(P, Y, H, nsteps)
         return time.perf_counter() - t0, Y
 
-    cands = {"ridechaos ensemble": ridechaos_run}
+    lanes_cfg = cfg.replace({"solver.ensemble": "lanes"})
+    exact_cfg = cfg.replace({"solver.ensemble": "exact"})
+    kernel = ensemble(lanes_cfg, ups[:4], periods=2).kernel
+    cands = {LANES: ridechaos_run(lanes_cfg), EXACT: ridechaos_run(exact_cfg)}
     try:
         cands["C loop, OpenMP"] = c_run(compile_c_ensemble(True))
         cands["C loop, 1 thread"] = c_run(compile_c_ensemble(False))
@@ -186,7 +197,7 @@ def main() -> int:
     except (subprocess.CalledProcessError, SystemExit, OSError) as exc:
         print(f"  C peers unavailable: {exc}")
     cands["plain numba prange"] = nb_run
-    ensemble(cfg, ups[:4], periods=2)  # compile / load
+    ensemble(exact_cfg, ups[:4], periods=2)  # compile / load
     numba_run(P[:2], np.zeros((2, 8)), H[:2], 10)
     times = {k: [] for k in cands}
     finals = {}
@@ -196,31 +207,31 @@ def main() -> int:
             dt, y = cands[k]()
             times[k].append(dt)
             finals[k] = y
-    ref = finals["ridechaos ensemble"]
+    ref = finals[EXACT]
     scale = np.maximum(np.nanmax(np.abs(ref), axis=0), 1e-300)
     bad = []
     print(f"ridechaos ensemble benchmark  {time.strftime('%Y-%m-%dT%H:%M:%S%z')}  ({numba.get_num_threads()} "
-          f"threads, {os.cpu_count()} CPUs, {N} members x {PERIODS} periods x {spp} RK4 steps)")
+          f"threads, {os.cpu_count()} CPUs, {N} members x {PERIODS} periods x {spp} RK4 steps; lanes: {kernel})")
     print(f"  {'candidate':<22} {'best s':>8} {'M steps/s':>10} {'vs ridechaos':>13} {'max rel. diff':>14}")
     rows = []
-    best_rc = min(times["ridechaos ensemble"])
+    best_rc = min(times[LANES])
     for k in names:
         b = min(times[k])
         ok = np.isfinite(ref).all(axis=1)
         per = np.max(np.abs(finals[k][ok] - ref[ok]) / scale, axis=1)
         diff = float(per.max())
         within = float(np.mean(per <= OPT_TOLERANCE))
-        if diff > TOLERANCE and k not in (OPTIMISED, SIMD):
+        if diff > TOLERANCE and k not in (OPTIMISED, SIMD, LANES):
             bad.append(k)
         rows.append({"name": k, "best_s": b, "steps_per_s": steps / b, "ridechaos_speed_ratio": b / best_rc,
                      "max_rel_diff": diff, "fraction_within_1e-7": within})
         print(f"  {k:<22} {b:8.3f} {steps / b / 1e6:10.2f} {best_rc / b:12.2f}x {diff:14.1e}"
               + (f"  ({within:.0%} of the members within {OPT_TOLERANCE:g}: FMA rounds otherwise, chaotic "
-                 "members part)" if k in (OPTIMISED, SIMD) else ""))
+                 "members part)" if k in (OPTIMISED, SIMD, LANES) else ""))
     print("  target: ridechaos >= 16 M steps/s on 2 cores")
     if args.json:
         args.json.write_text(json.dumps({"seconds": best_rc, "steps": steps, "threads": numba.get_num_threads(),
-                                         "results": rows}, indent=2))
+                                         "kernel": kernel, "results": rows}, indent=2))
     if bad:
         print(f"bench_ensemble: final states differ beyond {TOLERANCE:g}: {', '.join(bad)}")
         return 1

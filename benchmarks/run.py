@@ -91,7 +91,7 @@ def main() -> int:
         if "SIMD C lanes, OpenMP" in by:
             rows.append(("W3 vs SIMD C lanes (the limit)", ens["seconds"], "SIMD C lanes, OpenMP",
                          by["SIMD C lanes, OpenMP"]["best_s"], "-", None))
-        for name in ("C loop, 1 thread", "plain numba prange"):
+        for name in ("ridechaos exact", "C loop, 1 thread", "plain numba prange"):
             if name in by:
                 rows.append((f"W3 vs {name}", ens["seconds"], name, by[name]["best_s"], "-", None))
     if ctl:

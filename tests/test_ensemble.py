@@ -124,3 +124,24 @@ def test_the_members_are_packed_as_from_config_packs_them():
     assert ps[0] is ps[2] and ps[1] is not ps[0]  # the road-only members share the nominal car
     with pytest.raises(ConfigError, match="road.amplitude"):
         pack_members(cfg, [{"road.amplitude": -1.0}])  # each member's configuration is still checked
+
+
+def test_the_sine_road_members_are_packed_by_arrays_bit_for_bit():
+    """pack_arrays' fast path (road frequency, amplitude and phase only) gives exactly the stacked pack_members
+    output; other keys take the general path; a bad value is still refused, naming its key."""
+    from ridechaos.analysis.ensemble import _pack_sine_members, pack_arrays, pack_members
+
+    cfg = rc.default_config()
+    ups = grid_updates({"road.frequency": np.linspace(1, 6, 7), "road.amplitude": [0.01, 0.08],
+                        "road.phase": [0.0, np.pi / 9, 1.0]})
+    assert _pack_sine_members(cfg, ups) is not None
+    P, RP, tag, T = pack_arrays(cfg, ups)
+    ps, roads = pack_members(cfg, ups)
+    np.testing.assert_array_equal(P, np.stack(ps))
+    np.testing.assert_array_equal(RP, np.stack([r.data for r in roads]))
+    np.testing.assert_array_equal(T, [r.period for r in roads])
+    assert tag.dtype == roads[0].rp[0].dtype
+    assert _pack_sine_members(cfg, [{"vehicle.mb": 700.0}]) is None
+    assert _pack_sine_members(cfg.replace({"road.kind": "wavelength"}), [{"road.amplitude": 0.05}]) is None
+    with pytest.raises(ConfigError, match="road.frequency"):
+        pack_arrays(cfg, [{"road.frequency": 2.0}, {"road.frequency": -1.0}])

@@ -22,6 +22,8 @@ from pathlib import Path
 import pytest
 
 SHORT = ["--set", "road.frequency=4.2"]
+#: the scalar reference kernel of the batched runs (the SIMD lanes are held to it by tests/test_lanes.py)
+EXACT = ["--set", "solver.ensemble=exact"]
 CTL = [*SHORT, "--set", "control.on_periods=20", "--set", "control.periods=20", "--no-lle"]
 
 #: (name, argv, output): the commands of the comparison, each small enough for the default suite.
@@ -39,7 +41,7 @@ COMMANDS = [
       for c in ("passive", "pyragas", "sliding-delayed", "fuzzy-sliding-delayed", "fuzzy-sliding-ni", "skyhook",
                 "lqr", "sliding", "ogy")],
     ("map", ["map", "--x", "road.frequency=3.8:4.4:3", "--y", "road.amplitude=0.06:0.08:2", "--transient", "20",
-             "--periods", "20", "--quantity", "regime,max_abs_x_b,lle"], "map.zarr"),
+             "--periods", "20", "--quantity", "regime,max_abs_x_b,lle", *EXACT], "map.zarr"),
     ("map_control", ["map", "--x", "road.frequency=4.0:4.4:2", "--y", "road.amplitude=0.07:0.08:2",
                      "--transient", "20", "--periods", "20", "--controller", "pyragas",
                      "--quantity", "control_success,regime,force_rms_f"], "mapc.zarr"),

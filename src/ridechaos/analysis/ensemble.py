@@ -185,6 +185,72 @@ def pack_members(config: Config, updates: list[dict]) -> tuple[list[np.ndarray],
     return ps, roads
 
 
+#: The keys of the sine road: members that change only these are packed by array arithmetic (pack_arrays).
+_SINE_KEYS = frozenset({"road.frequency", "road.amplitude", "road.phase"})
+
+
+def pack_arrays(config: Config, updates: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The members of an ensemble as arrays: parameters P (N, k), packed roads RP (N, kr), the road kind's tag
+    and the forcing periods T (N,) [s]; bit for bit what :func:`pack_members` gives, stacked.
+
+    Members that change only the sine road's frequency, amplitude and phase (a map over road keys: the common
+    case) are packed by array arithmetic: each distinct value of each key is checked once by the configuration
+    (no check involves two of these keys), the car is packed once, and the road rows (A, 2 pi f, cos alpha,
+    sin alpha, ...) are formed as :func:`ridechaos.roads.sine.make` forms them (its sin and cos of each
+    distinct phase by libm): about 1 us a member instead of 50 us (docs/performance.md).  Any other member
+    goes through :func:`pack_members`.  A road that is not periodic, or of several kinds, is refused."""
+    fast = _pack_sine_members(config, updates)
+    if fast is not None:
+        return fast
+    ps, roads = pack_members(config, updates)
+    rps = [r.data for r in roads]
+    if any(r.period is None for r in roads) or any(not isinstance(d, np.ndarray) for d in rps) \
+            or len({d.shape for d in rps}) != 1 or len({r.rp[0].dtype for r in roads}) != 1:
+        raise ConfigError("road.kind: ensembles need a periodic road of one kind (sine or wavelength)")
+    T = np.array([r.period for r in roads])
+    return np.ascontiguousarray(np.stack(ps)), np.ascontiguousarray(np.stack(rps)), roads[0].rp[0], T
+
+
+def _pack_sine_members(config: Config, updates: list[dict]):
+    """:func:`pack_arrays`'s fast path, or None where it does not apply."""
+    import math
+
+    from ..models.halfcar import HalfCar
+    from ..roads import make_road
+
+    if config.road.kind != "sine" or not updates:
+        return None
+    keys = set().union(*updates)
+    if not keys <= _SINE_KEYS:
+        return None
+    checked = {}
+    for k in keys:
+        for u in updates:
+            v = u.get(k)
+            if v is None or (k, v) in checked:
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                return None
+            checked[(k, v)] = config.replace({k: v}).as_dict()[k]  # raises the member's ConfigError
+    nominal = HalfCar.from_config(config)
+    base = nominal.road.data
+    N = len(updates)
+    cols = {}
+    for k, default in (("road.frequency", config.road.frequency), ("road.amplitude", config.road.amplitude),
+                       ("road.phase", config.road.phase)):
+        cols[k] = np.array([checked[(k, u[k])] if k in u else default for u in updates], dtype=float)
+    f, A, phase = cols["road.frequency"], cols["road.amplitude"], cols["road.phase"]
+    RP = np.empty((N, base.shape[0]))
+    RP[:] = base
+    RP[:, 0] = A
+    RP[:, 1] = 2 * math.pi * f
+    trig = {a: (math.cos(a), math.sin(a)) for a in set(phase.tolist())}
+    RP[:, 2] = [trig[a][0] for a in phase.tolist()]
+    RP[:, 3] = [trig[a][1] for a in phase.tolist()]
+    P = np.ascontiguousarray(np.broadcast_to(nominal.p, (N, nominal.p.shape[0])))
+    return P, RP, make_road(config).rp[0], 1.0 / f
+
+
 def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_periods: int = 0) -> EnsembleResult:
     """Integrate ``config.replace(u)`` for every u in ``updates`` (``periods`` forcing periods from rest);
     ``lle_periods`` > 0 then continues each member with its twin for that many periods and estimates its
@@ -199,22 +265,14 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
         raise ConfigError("the ensemble is empty")
     _check_ensemble_memory(len(updates), periods + 1, 2 * (8 + 8) + 16)
     _check_steps((periods + lle_periods) * config.solver.steps_per_period)
-    ps, roads = pack_members(config, updates)
-    rps = [r.data for r in roads]
-    if any(r.period is None for r in roads) or any(not isinstance(d, np.ndarray) for d in rps) \
-            or len({d.shape for d in rps}) != 1 or len({r.rp[0].dtype for r in roads}) != 1:
-        raise ConfigError("road.kind: ensembles need a periodic road of one kind (sine or wavelength)")
-    rtag = roads[0].rp[0]
+    P, RP, rtag, T = pack_arrays(config, updates)
     spp = config.solver.steps_per_period
-    T = np.array([r.period for r in roads])
     H = T / spp
     nsteps = periods * spp
     n_mon = len(HalfCar.output_names)
     template = Recorder(n_states=8, n_monitor=n_mon, strobe_t0=0.0, strobe_period=1.0, strobe_count=periods + 1,
                         window=(0.0, 1.0), bound=config.solver.divergence_bound)
     duration = nsteps * H
-    P = np.ascontiguousarray(np.stack(ps))
-    RP = np.ascontiguousarray(np.stack(rps))
     L = ensemble_lanes(config, PASSIVE.tag, rtag, RP, float(np.max((nsteps + lle_periods * spp) * H)))
     if L is None:
         CODES, Y, strobe, mx, rms, nonpos = _ensemble_exact(P, rtag, RP, H, T, nsteps, periods, n_mon, template)

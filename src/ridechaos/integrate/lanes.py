@@ -225,9 +225,13 @@ def _times(L, T0, H, step, t, tm, t1):
 
 
 @njit(inline="always", fastmath=CONTRACT)
-def _rk4_lanes(L, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1):
-    """One RK4 step of every lane from y (k1 = f(t, y) given); the new state into ``yt``.  The stage sums and
-    the update are those of :func:`ridechaos.integrate.rk.fixed_kernel` (weights h a_ij, h b_j, in its order)."""
+def _rk4_lanes(L, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1, act, nbound, total, big):
+    """One RK4 step of every lane from y (k1 = f(t, y) given).  The stage sums and the update are those of
+    :func:`ridechaos.integrate.rk.fixed_kernel` (weights h a_ij, h b_j, in its order).  The new state is
+    committed to y in the active lanes (``act`` != 0; a lane that stops on this step keeps its stopping state,
+    as the scalar kernel does; a frozen lane keeps its state), and per lane its components' sum is added to
+    ``total`` and the largest |.| of its first ``nbound`` components to ``big`` (the caller's checks), in the
+    same pass."""
     n = y.shape[0]
     for m in range(n):
         for l in range(L):
@@ -247,28 +251,23 @@ def _rk4_lanes(L, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1):
             v = y[m, l] + (H[l] * b0) * k1[m, l]
             v += (H[l] * b1) * k2[m, l]
             v += (H[l] * b2) * k3[m, l]
-            yt[m, l] = v + (H[l] * b3) * k4[m, l]
+            v += (H[l] * b3) * k4[m, l]
+            total[l] += v
+            big[l] = max(big[l], abs(v)) if m < nbound else big[l]
+            y[m, l] = v if act[l] != 0.0 else y[m, l]
 
 
 @njit(inline="always", fastmath=CONTRACT)
-def _check(L, yt, zt, nz, nbound, bound, act, code, ok, total, big):
-    """Per lane: the finiteness of the new state (the sum of its components, and of the twin's first ``nz``,
-    as the scalar kernel sums its whole state) and the divergence bound on its first ``nbound`` components;
-    a failing active lane gets its stop code.  ``ok``: the lanes that stepped and go on.  ``total``, ``big``:
-    (L,) scratch (component-outer loops, so that the lane loops vectorise)."""
-    n = yt.shape[0]
+def _zero(L, total, big):
     for l in range(L):
         total[l] = 0.0
         big[l] = 0.0
-    for m in range(n):
-        for l in range(L):
-            total[l] += yt[m, l]
-    for m in range(nz):
-        for l in range(L):
-            total[l] += zt[m, l]
-    for m in range(nbound):
-        for l in range(L):
-            big[l] = max(big[l], abs(yt[m, l]))
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def _verdict(L, total, big, bound, act, code, ok):
+    """Per lane, after a step: a non-finite new state (its sum, as the scalar kernel tests it) or one beyond the
+    divergence bound stops an active lane with its code.  ``ok``: the lanes that stepped and go on."""
     for l in range(L):
         live = act[l] != 0.0
         fin = math.isfinite(total[l])
@@ -277,15 +276,6 @@ def _check(L, yt, zt, nz, nbound, bound, act, code, ok, total, big):
         c = STATUS_DIVERGED if (live and fin and big[l] > bound) else c
         code[l] = c
         ok[l] = 1.0 if (live and c == 0) else 0.0
-
-
-@njit(inline="always", fastmath=CONTRACT)
-def _commit(L, y, yt, act):
-    """y = yt in the active lanes (a lane that stops on this step keeps its stopping state, as the scalar
-    kernel does; a frozen lane keeps its state)."""
-    for m in range(y.shape[0]):
-        for l in range(L):
-            y[m, l] = yt[m, l] if act[l] != 0.0 else y[m, l]
 
 
 @njit(inline="always")
@@ -315,6 +305,7 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
                               np.empty((n, L)))
         fm, f1 = np.empty((n_forcing, L)), np.empty((n_forcing, L))
         o = np.empty((nm, L))
+        y0 = np.empty((n, L))
         smax, ssq, nonpos = np.zeros((n + nm, L)), np.zeros((n + nm, L)), np.zeros((nm, L))
         H, T0, W0, W1 = HB[blk].copy(), T0B[blk].copy(), W0B[blk].copy(), W1B[blk].copy()
         t, tm, t1, act, ok, w, wtime = (np.empty(L), np.empty(L), np.empty(L), np.empty(L), np.empty(L),
@@ -332,13 +323,17 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
             _times(L, T0, H, step, t, tm, t1)
             forcing_lanes_of(L, sysl, tm, fm)
             forcing_lanes_of(L, sysl, t1, f1)
-            _rk4_lanes(L, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1)
-            _check(L, yt, yt, 0, nbound, bound, act, code, ok, tm, w)
+            if step == 0 and n_strobe > 0:  # the initial state, kept below if the first step succeeds
+                for m in range(n):
+                    for l in range(L):
+                        y0[m, l] = y[m, l]
+            _zero(L, tm, w)
+            _rk4_lanes(L, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1, act, nbound, tm, w)
+            _verdict(L, tm, w, bound, act, code, ok)
             if step == 0 and n_strobe > 0:  # the first sample, as the scalar recorder takes it: after a good step
                 for m in range(n):
                     for l in range(L):
-                        STROBE[blk, 0, m, l] = y[m, l] if ok[l] != 0.0 else STROBE[blk, 0, m, l]
-            _commit(L, y, yt, act)
+                        STROBE[blk, 0, m, l] = y0[m, l] if ok[l] != 0.0 else STROBE[blk, 0, m, l]
             for l in range(L):
                 act[l] = ok[l]
             rhs_lanes_of(L, sysl, t1, y, f1, k1)
@@ -418,11 +413,10 @@ def _pairs_lanes(ltag, stag, QB, rtag, RQB, b, Y, Y2, HB, T0B, NB, every, cap, s
             _times(L, T0, H, step, t, tm, t1)
             forcing_lanes_of(L, sysl, tm, fm)
             forcing_lanes_of(L, sysl, t1, f1)
-            _rk4_lanes(L, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1)
-            _rk4_lanes(L, sysl, tm, t1, H, b, z, j1, j2, j3, j4, zt, fm, f1)
-            _check(L, yt, zt, n, n, bound, act, code, ok, tm, t)
-            _commit(L, y, yt, act)
-            _commit(L, z, zt, act)
+            _zero(L, tm, t)
+            _rk4_lanes(L, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1, act, n, tm, t)
+            _rk4_lanes(L, sysl, tm, t1, H, b, z, j1, j2, j3, j4, zt, fm, f1, act, 0, tm, t)  # the bound: y only
+            _verdict(L, tm, t, bound, act, code, ok)
             for l in range(L):
                 act[l] = ok[l]
             if (step + 1) % every == 0:
