@@ -229,3 +229,20 @@ def test_the_generic_instruction_set_gives_the_contract(tmp_path):
     assert got["kernel"].startswith("lanes=8 isa=generic fma=no")
     ref = ensemble(LANES, [{"road.frequency": f} for f in (1.5, 2.5, 3.5)], periods=30)
     assert _relative_error(np.array(got["strobe"]), ref.strobe).max() <= 1e-12
+
+
+def test_a_map_records_its_kernel(tmp_path):
+    """The map store records the ensemble kernel (ridechaos info shows it); exact and controlled maps say
+    so."""
+    from ridechaos.io import read_provenance
+    from ridechaos.studies.maps import parameter_map, parse_axis
+
+    x = parse_axis("road.frequency=3:4:2", "--x")
+    y = parse_axis("road.amplitude=0.05:0.08:2", "--y")
+    ds = parameter_map(LANES, x, y, quantities=("regime", "lle"), store=tmp_path / "m.zarr", periods=16,
+                       transient=1)
+    assert ds.attrs["ensemble_kernel"] == lanes.provenance(lanes.lane_width())
+    assert read_provenance(tmp_path / "m.zarr")["ensemble_kernel"] == ds.attrs["ensemble_kernel"]
+    ex = parameter_map(EXACT, x, y, quantities=("regime",), store=tmp_path / "e.zarr", periods=16, transient=1)
+    assert ex.attrs["ensemble_kernel"] == "exact"
+    assert np.array_equal(ex["regime"].values, ds["regime"].values)

@@ -66,6 +66,9 @@ CODE_DIGEST = code_digest()
 #: The provenance attributes of every output: package version, source digest, command line, configuration
 #: hash and text.
 PROVENANCE_KEYS = ("ridechaos_version", "code_digest", "command_line", "config_digest", "config_toml")
+#: Provenance some outputs add: a map's ensemble kernel (the SIMD lanes, their count and instruction set, or
+#: the scalar reference).
+OPTIONAL_PROVENANCE_KEYS = ("ensemble_kernel",)
 
 
 def provenance(command_line: list[str] | None = None, config=None) -> dict[str, str]:
@@ -110,7 +113,7 @@ def read_provenance(path: str | os.PathLike) -> dict[str, str]:
             from None
     if "ridechaos_version" not in attrs:
         raise ConfigError(f"FILE: {p} was not written by ridechaos (no provenance attributes)")
-    return {k: str(attrs[k]) for k in PROVENANCE_KEYS if k in attrs}
+    return {k: str(attrs[k]) for k in PROVENANCE_KEYS + OPTIONAL_PROVENANCE_KEYS if k in attrs}
 
 
 @contextmanager

@@ -34,6 +34,8 @@ def info_cmd(
         return json_out(prov)
     for k in ("ridechaos_version", "code_digest", "command_line", "config_digest"):
         echo(f"{k + ':':<20}{prov.get(k, '(not recorded)')}")
+    if "ensemble_kernel" in prov:
+        echo(f"{'ensemble_kernel:':<20}{prov['ensemble_kernel']}")
     if show_config:
         echo("configuration:" if "config_toml" in prov else "configuration:      (not recorded)")
         if "config_toml" in prov:

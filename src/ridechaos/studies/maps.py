@@ -260,8 +260,20 @@ def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient, co
                       attrs={"config_digest": config.digest(), "x_key": x.key, "y_key": y.key,
                              "quantities": ",".join(quantities), "periods": periods, "transient_periods": transient,
                              "controller": controller or "none",
+                             "ensemble_kernel": _kernel_description(config, controller),
                              **provenance(command_line, config),
                              "config_toml": config.to_toml()})
+
+
+def _kernel_description(config: Config, controller) -> str:
+    """Which kernel computes the map's ensembles: the scalar reference (``exact``; always for a controlled
+    map) or the SIMD lanes with their count and instruction set (a road whose phase outgrows the lanes'
+    sincos falls back to the reference)."""
+    if controller is not None or config.solver.ensemble != "lanes":
+        return "exact"
+    from ..integrate.lanes import lane_width, provenance as lanes_provenance
+
+    return lanes_provenance(lane_width())
 
 
 def map_store_bytes(x: MapAxis, y: MapAxis, quantities) -> float:
