@@ -96,7 +96,7 @@ def test_lanes_match_the_scalar_kernel_on_the_w3_grid():
 def test_a_member_does_not_depend_on_its_block_or_the_threads():
     """At a given lane count every lane runs the same vector instructions on its own data: the members
     reordered (other blocks, other lanes) and one or two threads give the same bits.  Another lane count may
-    compile to other instructions (8 lanes do not vectorise on AVX2): the same numbers to 1e-12."""
+    compile to other instructions: test_other_lane_counts_give_the_same_numbers."""
     import numba
 
     ups = grid_updates({"road.frequency": np.linspace(1.5, 3.5, 7), "road.amplitude": [0.03, 0.05]})
@@ -123,11 +123,25 @@ def test_a_member_does_not_depend_on_its_block_or_the_threads():
                 np.testing.assert_array_equal(got[k], ref[k], err_msg=f"{k}, {threads} threads")
     finally:
         numba.set_num_threads(old)
-    b = ensemble(EXACT, ups, periods=30)
-    regular = np.isin(point_quantities(CFG, b, 15)["dynamics"], REGULAR)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("L", [8, 32])
+def test_other_lane_counts_give_the_same_numbers(L):
+    """8 lanes (the generic width; they do not vectorise on AVX2) and 32 (the AVX-512 width, compiled here for
+    this machine's vectors) against 16: 1e-12 on the regular members (a kernel each, so slow: their compile
+    time)."""
+    ups = grid_updates({"road.frequency": np.linspace(1.5, 3.5, 7), "road.amplitude": [0.03, 0.05]})
+    ps, roads = pack_members(CFG, ups)
+    P, RP = np.stack(ps), np.stack([r.data for r in roads])
+    H = np.array([r.period for r in roads]) / 400
+    nsteps = 30 * 400
+    kw = dict(every=400, n_strobe=31, window=(0.75 * nsteps * H, nsteps * H), bound=1e3)
+    a = lanes.run_ensemble(PASSIVE.tag, P, roads[0].rp[0], RP, H, nsteps, lanes=L, **kw)
+    b = lanes.run_ensemble(PASSIVE.tag, P, roads[0].rp[0], RP, H, nsteps, lanes=16, **kw)
+    regular = np.isin(point_quantities(CFG, ensemble(EXACT, ups, periods=30), 15)["dynamics"], REGULAR)
     assert regular.sum() >= 10
-    for L in (8, 32):
-        assert _relative_error(run(idx, L)["strobe"], ref["strobe"])[regular].max() <= 1e-12
+    assert _relative_error(a["strobe"], b["strobe"])[regular].max() <= 1e-12
 
 
 def test_a_diverging_lane_is_frozen_and_flagged_and_its_neighbours_go_on():

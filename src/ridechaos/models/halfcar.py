@@ -675,16 +675,23 @@ def rhs_lanes(L, t, y, F, sysl, k):
         k[6, l] = (ff + nf) * Q[L_IMF, l] - g
         k[7, l] = (fr + nr) * Q[L_IMR, l] - g
     if _stops_in(L, Q):
-        for l in range(L):
-            if Q[P_STOPS, l] != 0.0:  # the stop forces' share of the accelerations
-                p = Q[:, l]
-                sth, cth = sincos_reduced(y[1, l])
-                sf = stop_value(y[0, l] - y[2, l] - p[P_LF] * sth, y[4, l] - y[6, l] - p[P_LF] * cth * y[5, l], p)
-                sr = stop_value(y[0, l] - y[3, l] + p[P_LR] * sth, y[4, l] - y[7, l] + p[P_LR] * cth * y[5, l], p)
-                k[4, l] -= (sf + sr) * p[L_IMB]
-                k[5, l] += (sf * p[P_LF] - sr * p[P_LR]) * cth * p[L_IJ]
-                k[6, l] += sf * p[L_IMF]
-                k[7, l] += sr * p[L_IMR]
+        _stop_pass_lanes(L, y, Q, k)
+
+
+@njit(_nrt=False, fastmath=CONTRACT)
+def _stop_pass_lanes(L, y, Q, k):
+    """The stop forces' share of the accelerations, lane by lane (out of line: the stop law branches, so this
+    pass does not vectorise, and keeping it out of the kernels' inlined code keeps their compile time down)."""
+    for l in range(L):
+        if Q[P_STOPS, l] != 0.0:
+            p = Q[:, l]
+            sth, cth = sincos_reduced(y[1, l])
+            sf = stop_value(y[0, l] - y[2, l] - p[P_LF] * sth, y[4, l] - y[6, l] - p[P_LF] * cth * y[5, l], p)
+            sr = stop_value(y[0, l] - y[3, l] + p[P_LR] * sth, y[4, l] - y[7, l] + p[P_LR] * cth * y[5, l], p)
+            k[4, l] -= (sf + sr) * p[L_IMB]
+            k[5, l] += (sf * p[P_LF] - sr * p[P_LR]) * cth * p[L_IJ]
+            k[6, l] += sf * p[L_IMF]
+            k[7, l] += sr * p[L_IMR]
 
 
 @njit(inline="always", fastmath=CONTRACT)
@@ -710,8 +717,14 @@ def outputs_lanes(L, t, y, F, sysl, o):
         o[10, l] = 0.0
         o[11, l] = 0.0
     if _stops_in(L, Q):
-        for l in range(L):
-            stop_outputs(y[:, l], Q[:, l], o[:, l], 8)
+        _stop_outputs_lanes(L, y, Q, o)
+
+
+@njit(_nrt=False)
+def _stop_outputs_lanes(L, y, Q, o):
+    """:func:`stop_outputs` lane by lane (out of line, as :func:`_stop_pass_lanes`)."""
+    for l in range(L):
+        stop_outputs(y[:, l], Q[:, l], o[:, l], 8)
 
 
 LANES = register_lanes(PASSIVE, 8, 4, forcing_lanes, rhs_lanes, outputs_lanes, pack_lanes)
