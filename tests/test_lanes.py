@@ -176,7 +176,7 @@ def test_lanes_with_different_step_counts_in_one_block():
     P, RP = np.stack(ps), np.stack([r.data for r in roads])
     H = np.array([r.period for r in roads]) / 400
     ns = np.array([4000, 8000, 2400])
-    kw = dict(every=400, n_strobe=21, bound=1e3, lanes=8)
+    kw = dict(every=400, n_strobe=21, bound=1e3, lanes=16)
     out = lanes.run_ensemble(PASSIVE.tag, P, roads[0].rp[0], RP, H, ns, window=(0.5 * ns * H, ns * H), **kw)
     for i in range(3):
         alone = lanes.run_ensemble(PASSIVE.tag, P[[i]], roads[0].rp[0], RP[[i]], H[[i]], int(ns[i]),
