@@ -50,7 +50,7 @@ from numba import prange, types
 from numba.extending import overload
 
 from .._jit import OVERLOAD_OPTIONS, njit
-from .plugins import SystemSpec, RoadSpec
+from .plugins import RoadSpec, SystemSpec, _lookup
 from .rk import STATUS_DEGENERATE, STATUS_DIVERGED, STATUS_NONFINITE
 
 __all__ = ["LaneSpec", "register_lanes", "register_road_lanes", "lanes_of", "has_road_lanes", "road_lanes_valid", "road_lanes_of", "cpu_info",
@@ -115,19 +115,6 @@ def has_road_lanes(road_tag: np.ndarray) -> bool:
     return road_tag.dtype.names[0] in _ROAD_LANES
 
 
-def _spec(tuple_type, registry, what):
-    if not isinstance(tuple_type, types.BaseTuple) or len(tuple_type) == 0:
-        return None
-    tag = tuple_type[0]
-    if not (isinstance(tag, types.Array) and isinstance(tag.dtype, types.Record)):
-        return None
-    name = next(iter(tag.dtype.fields))
-    spec = registry.get(name)
-    if spec is None:
-        raise TypeError(f"no lane form of the {what} with tag {name!r}")
-    return spec
-
-
 def forcing_lanes_of(L, sysl, t, F):
     raise NotImplementedError("compiled code only")
 
@@ -147,7 +134,7 @@ def road_lanes_of(L, rl, t, F):
 
 @overload(forcing_lanes_of, **OVERLOAD_OPTIONS)
 def _forcing_lanes_of(L, sysl, t, F):
-    fn = _spec(sysl, _LANES, "system").forcing
+    fn = _lookup(_LANES, sysl, "lane form of a system").forcing
 
     def impl(L, sysl, t, F):
         fn(L, t, sysl, F)
@@ -157,7 +144,7 @@ def _forcing_lanes_of(L, sysl, t, F):
 
 @overload(rhs_lanes_of, **OVERLOAD_OPTIONS)
 def _rhs_lanes_of(L, sysl, t, y, F, k):
-    fn = _spec(sysl, _LANES, "system").rhs
+    fn = _lookup(_LANES, sysl, "lane form of a system").rhs
 
     def impl(L, sysl, t, y, F, k):
         fn(L, t, y, F, sysl, k)
@@ -167,7 +154,7 @@ def _rhs_lanes_of(L, sysl, t, y, F, k):
 
 @overload(outputs_lanes_of, **OVERLOAD_OPTIONS)
 def _outputs_lanes_of(L, sysl, t, y, F, o):
-    fn = _spec(sysl, _LANES, "system").outputs
+    fn = _lookup(_LANES, sysl, "lane form of a system").outputs
 
     def impl(L, sysl, t, y, F, o):
         fn(L, t, y, F, sysl, o)
@@ -177,7 +164,7 @@ def _outputs_lanes_of(L, sysl, t, y, F, o):
 
 @overload(road_lanes_of, **OVERLOAD_OPTIONS)
 def _road_lanes_of(L, rl, t, F):
-    fn = _spec(rl, _ROAD_LANES, "road")
+    fn = _lookup(_ROAD_LANES, rl, "lane form of a road")
 
     def impl(L, rl, t, F):
         fn(L, t, rl, F)
