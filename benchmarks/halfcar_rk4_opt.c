@@ -20,6 +20,7 @@
 
 #define _GNU_SOURCE
 #include <math.h>
+#include <stdlib.h>
 
 #include "halfcar_params.h"
 
@@ -48,8 +49,9 @@ static inline road_t road_at(const car_t *c, double t)
     return r;
 }
 
-static inline void rhs(const car_t *restrict c, const road_t *restrict r, const double *restrict y,
-                       double *restrict out)
+/* dy/dt with the actuator forces uf, ur [N] between body and wheels (rhs: uf = ur = 0). */
+static inline void rhs_u(const car_t *restrict c, const road_t *restrict r, const double *restrict y, double uf,
+                         double ur, double *restrict out)
 {
     double sth, cth;
     sincos(y[1], &sth, &cth);
@@ -69,10 +71,17 @@ static inline void rhs(const car_t *restrict c, const road_t *restrict r, const 
     out[1] = y[5];
     out[2] = y[6];
     out[3] = y[7];
-    out[4] = -(ff + fr) * c->inv_mb - c->g;
-    out[5] = (ff * c->lf - fr * c->lr) * cth * c->inv_j;
-    out[6] = (ff + nf) * c->inv_mf - c->g;
-    out[7] = (fr + nr) * c->inv_mr - c->g;
+    const double af = ff - uf, ar = fr - ur;
+    out[4] = -(af + ar) * c->inv_mb - c->g;
+    out[5] = (af * c->lf - ar * c->lr) * cth * c->inv_j;
+    out[6] = (af + nf) * c->inv_mf - c->g;
+    out[7] = (ar + nr) * c->inv_mr - c->g;
+}
+
+static inline void rhs(const car_t *restrict c, const road_t *restrict r, const double *restrict y,
+                       double *restrict out)
+{
+    rhs_u(c, r, y, 0.0, 0.0, out);
 }
 
 static car_t unpack(const double *p)
@@ -130,4 +139,99 @@ void halfcar_rk4_opt_ensemble(const double *restrict P, double *restrict Y, cons
 #pragma omp parallel for schedule(dynamic, 4)
     for (long i = 0; i < n; i++)
         steps[i] = halfcar_rk4_opt(P + i * P_COUNT, Y + i * N, 0.0, H[i], nsteps, YMAX + i * N);
+}
+
+/* Pyragas forces u = on K [s(t - tau) - s(t)], s = (x_b, theta, v_b, omega), K (2 x 4) row-major. */
+static inline void pyragas_u(const double *restrict K, const double *restrict y, const double *restrict yd,
+                             double on, double *uf, double *ur)
+{
+    const double d0 = yd[0] - y[0], d1 = yd[1] - y[1], d2 = yd[4] - y[4], d3 = yd[5] - y[5];
+    *uf = on * (K[0] * d0 + K[1] * d1 + K[2] * d2 + K[3] * d3);
+    *ur = on * (K[4] * d0 + K[5] * d1 + K[6] * d2 + K[7] * d3);
+}
+
+/*
+ * The optimised scalar peer of the controlled ensemble (bench_controlled_ensemble.py): the Pyragas loop of
+ * halfcar_rk4.c's halfcar_rk4_pyragas (tau = L h: the delayed state read directly at the grid stages, the
+ * cubic Hermite midpoint 0.5 (y_j + y_j+1) + h/8 (f_j - f_j+1) at the mid stages; before t = 0 the history is
+ * the initial state) with this file's techniques (FMA, 6 sincos per step, reciprocals).  The control is off
+ * for the first n_on steps (the history then holds the uncontrolled motion).  From t = 0; ymax and the return
+ * value as halfcar_rk4_opt; ybuf, fbuf: nbuf x 8 (nbuf a power of two >= L + 2).
+ */
+long halfcar_rk4_opt_pyragas(const double *restrict p, const double *restrict K, double *restrict y, double h,
+                             long nsteps, long n_on, long L, double *restrict ybuf, double *restrict fbuf, long nbuf,
+                             double *restrict ymax)
+{
+    const car_t c = unpack(p);
+    double k1[N], k2[N], k3[N], k4[N], yt[N], y0[N], ya[N];
+    const long mask = nbuf - 1;
+    const double h2 = 0.5 * h, h8 = 0.125 * h, h6 = h / 6.0, h3 = h / 3.0;
+    double uf, ur;
+    for (int m = 0; m < N; m++) {
+        y0[m] = y[m];
+        ymax[m] = 0.0;
+    }
+    road_t r0 = road_at(&c, 0.0);
+    for (long n = 0; n < nsteps; n++) {
+        const double t = (double)n * h;
+        const road_t rm = road_at(&c, t + h2);
+        const road_t r1 = road_at(&c, (double)(n + 1) * h);
+        const double on = n >= n_on ? 1.0 : 0.0;
+        const long j = n - L;
+        const double *yj = j >= 0 ? ybuf + (j & mask) * N : y0;
+        const double *yj1 = j + 1 >= 0 ? ybuf + ((j + 1) & mask) * N : y0;
+        pyragas_u(K, y, yj, on, &uf, &ur);
+        rhs_u(&c, &r0, y, uf, ur, k1);
+        for (int m = 0; m < N; m++) {
+            ybuf[(n & mask) * N + m] = y[m];
+            fbuf[(n & mask) * N + m] = k1[m];
+        }
+        if (j >= 0) {
+            const double *fj = fbuf + (j & mask) * N, *fj1 = fbuf + ((j + 1) & mask) * N;
+            for (int m = 0; m < N; m++)
+                ya[m] = 0.5 * (yj[m] + yj1[m]) + h8 * (fj[m] - fj1[m]);
+        } else {
+            for (int m = 0; m < N; m++)
+                ya[m] = y0[m];
+        }
+        for (int m = 0; m < N; m++)
+            yt[m] = y[m] + h2 * k1[m];
+        pyragas_u(K, yt, ya, on, &uf, &ur);
+        rhs_u(&c, &rm, yt, uf, ur, k2);
+        for (int m = 0; m < N; m++)
+            yt[m] = y[m] + h2 * k2[m];
+        pyragas_u(K, yt, ya, on, &uf, &ur);
+        rhs_u(&c, &rm, yt, uf, ur, k3);
+        for (int m = 0; m < N; m++)
+            yt[m] = y[m] + h * k3[m];
+        pyragas_u(K, yt, yj1, on, &uf, &ur);
+        rhs_u(&c, &r1, yt, uf, ur, k4);
+        double total = 0.0;
+        for (int m = 0; m < N; m++) {
+            y[m] += h6 * (k1[m] + k4[m]) + h3 * (k2[m] + k3[m]);
+            total += y[m];
+            const double a = fabs(y[m]);
+            ymax[m] = a > ymax[m] ? a : ymax[m];
+        }
+        if (!isfinite(total))
+            return n + 1;
+        r0 = r1;
+    }
+    return nsteps;
+}
+
+/* The controlled ensemble with this loop: member i has parameters P[i], steps H[i] and delay L[i] steps, the
+ * gains K shared; each member's ring is its own (allocated here). */
+void halfcar_rk4_opt_pyragas_ensemble(const double *restrict P, const double *restrict K, double *restrict Y,
+                                      const double *restrict H, long nsteps, long n_on, const long *restrict L,
+                                      long nbuf, long n, double *restrict YMAX, long *restrict steps)
+{
+#pragma omp parallel for schedule(dynamic, 4)
+    for (long i = 0; i < n; i++) {
+        double *buf = malloc(2 * (size_t)nbuf * N * sizeof(double));
+        steps[i] = buf ? halfcar_rk4_opt_pyragas(P + i * P_COUNT, K, Y + i * N, H[i], nsteps, n_on, L[i], buf,
+                                                 buf + nbuf * N, nbuf, YMAX + i * N)
+                       : -1;
+        free(buf);
+    }
 }

@@ -3,7 +3,8 @@
 Runs, each as a subprocess writing JSON: bench_rk4.py (W1: one trajectory against the hand-written C loop
 and scipy), bench_analysis.py (W2: the up/down sweep against the C loop for the same steps; W5: the largest
 exponent against a plain run), bench_ensemble.py (W3: 1024 members, all cores, against C with OpenMP and a
-plain numba prange loop), bench_control.py (W4: the delay loop against the ODE kernel, a hand-written C
+plain numba prange loop), bench_controlled_ensemble.py (W3c: the same members under Pyragas, the lanes against
+an optimised scalar C loop with delay), bench_control.py (W4: the delay loop against the ODE kernel, a hand-written C
 loop with delay and jitcdde), bench_ride.py (``ridechaos ride``: 13 speeds x 8 realisations x 60 s);
 bench_memory.py (a 1000 x 1000 map's peak memory) only with --memory (minutes).  jitcode is a W1 peer when
 installed (``pip install ".[bench]"``).  Not here: jax/diffrax (not installed on the reference machine).
@@ -45,6 +46,7 @@ def main() -> int:
         rk4 = _run("bench_rk4.py", d / "rk4.json")
         ana = _run("bench_analysis.py", d / "analysis.json")
         ens = _run("bench_ensemble.py", d / "ensemble.json")
+        cen = _run("bench_controlled_ensemble.py", d / "controlled.json")
         ctl = _run("bench_control.py", d / "control.json")
         rd = _run("bench_ride.py", d / "ride.json")
         mem = _run("bench_memory.py", d / "memory.json") if args.memory else None
@@ -94,6 +96,16 @@ def main() -> int:
         for name in ("ridechaos exact", "C loop, 1 thread", "plain numba prange"):
             if name in by:
                 rows.append((f"W3 vs {name}", ens["seconds"], name, by[name]["best_s"], "-", None))
+    if cen:
+        by = {r["name"]: r for r in cen["results"]}
+        lanes = by["ridechaos lanes"]
+        rate = lanes["steps_per_s"] / 1e6
+        if "optimised C, OpenMP" in by:  # issue 24's bar for the controlled lanes: >= 4x this
+            c = by["optimised C, OpenMP"]["best_s"]
+            rows.append((f"W3c Pyragas ensemble ({rate:.1f} M steps/s)", lanes["best_s"], "optimised C, OpenMP", c,
+                         ">= 4x opt. C", c / lanes["best_s"] >= 4))
+        rows.append(("W3c vs ridechaos exact", lanes["best_s"], "ridechaos exact", by["ridechaos exact"]["best_s"],
+                     "-", None))
     if ctl:
         rows.append(("W4 Pyragas delay loop (80k steps)", ctl["pyragas_rk4_s"], "ODE kernel", ctl["passive_rk4_s"],
                      "< 15 ms", ctl["pyragas_rk4_s"] < 0.015))

@@ -17,6 +17,7 @@ def _last_period(run):
     return round(run.T / (run.t[1] - run.t[0]))
 
 
+@pytest.mark.slow  # 50 s cold (the loop's compile); .ci/run runs it among the first slow cases
 def test_the_variant_ends_on_the_upo_and_the_papers_law_does_not():
     """Non-invasive: the variant's controlled orbit is a UPO of the passive car (Newton on the passive
     stroboscopic map from it moves it by < 1e-6) and its force over the last period is below 1 % of the

@@ -39,7 +39,7 @@ def test_ensemble_bad_input():
         ensemble(cfg, [{}], periods=0)
 
 
-@pytest.mark.parametrize("kernel", ["exact", "lanes"])
+@pytest.mark.parametrize("kernel", ["exact", pytest.param("lanes", marks=pytest.mark.slow)])  # lanes: test_lanes
 def test_ensemble_is_independent_of_the_thread_count(kernel):
     import numba
 

@@ -44,7 +44,7 @@ COMMANDS = [
              "--periods", "20", "--quantity", "regime,max_abs_x_b,lle", *EXACT], "map.zarr"),
     ("map_control", ["map", "--x", "road.frequency=4.0:4.4:2", "--y", "road.amplitude=0.07:0.08:2",
                      "--transient", "20", "--periods", "20", "--controller", "pyragas",
-                     "--quantity", "control_success,regime,force_rms_f"], "mapc.zarr"),
+                     "--quantity", "control_success,regime,force_rms_f", *EXACT], "mapc.zarr"),
     ("robustness", ["robustness", "--controller", "pyragas", "-n", "3", "--no-fullcar", *CTL[:-1], "--no-lle"],
      "rob.nc"),
     *[(f"fullcar_{c}", ["robustness", "--controller", c, "-n", "0", "--set", "robustness.fullcar_phases=0.5",

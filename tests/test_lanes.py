@@ -269,3 +269,102 @@ def test_a_map_records_its_kernel(tmp_path):
     ex = parameter_map(EXACT, x, y, quantities=("regime",), store=tmp_path / "e.zarr", periods=16, transient=1)
     assert ex.attrs["ensemble_kernel"] == "exact"
     assert np.array_equal(ex["regime"].values, ds["regime"].values)
+
+
+# --- controlled ensembles in lanes (ridechaos.control.lane_loop) --------------------------------------------
+
+
+def _controlled_pair(ups, on_periods, periods):
+    from ridechaos.control.ensemble import controlled_ensemble
+
+    a = controlled_ensemble(LANES, "pyragas", ups, on_periods=on_periods, periods=periods)
+    b = controlled_ensemble(EXACT, "pyragas", ups, on_periods=on_periods, periods=periods)
+    assert a.kernel.startswith("lanes=") and b.kernel == "exact"
+    assert np.array_equal(a.codes, b.codes) and np.array_equal(a.converged, b.converged)
+    return a, b
+
+
+@pytest.mark.slow
+def test_controlled_lanes_match_the_scalar_loop():
+    """Pyragas on 24 members (3.0-4.4 Hz, 0.04-0.08 m), with members that saturate (control.force_limit), sit on
+    their stops, or feed back the suspension signals, mixed in one block.  The members whose uncontrolled motion
+    is regular (the passive ensemble's regime, 1e-12 on its strobe) give the scalar loop's stroboscopic samples
+    and window statistics to 1e-12 relative over both stretches, delay history and switch-on included; every
+    member gets the same status and convergence verdict; on the chaotic ones, where the switch-on state has
+    parted by the chaos's growth of rounding, the control reaches the same orbit (its last samples agree to
+    the settling tolerance)."""
+    on, per = 40, 60
+    ups = grid_updates({"road.frequency": [3.0, 3.4, 3.8, 4.1, 4.2, 4.4], "road.amplitude": [0.04, 0.06, 0.08]})
+    ups += [{"road.frequency": 3.2, "control.force_limit": 20.0}, {"road.frequency": 4.2, "control.force_limit": 300.0},
+            {"road.frequency": 3.2, "stops.enabled": True, "road.amplitude": 0.1},
+            {"road.frequency": 3.2, "control.pyragas_signals": "suspension"},
+            {"road.frequency": 4.2, "control.pyragas_signals": "suspension"},
+            {"road.frequency": 3.6, "road.amplitude": 0.05, "control.force_limit": 50.0}]
+    a, b = _controlled_pair(ups, on, per)
+    assert b.converged.sum() >= len(ups) // 2  # the control works on most members
+    # which members' uncontrolled motion is regular: the passive car's verdict over 100 periods
+    passive = ensemble(EXACT, ups, periods=100)
+    q = point_quantities(CFG, passive, 50)
+    regular = np.isin(q["regime"], REGULAR)
+    assert 4 <= regular.sum() < len(ups), "the grid should hold regular and chaotic members"
+    err = _relative_error(a.strobe, b.strobe)
+    assert err[regular].max() <= 1e-12, f"lanes vs scalar loop on a regular member: {err[regular].max():.3g}"
+    # the actuator forces K [s(t - tau) - s(t)] vanish on the orbit reached: a difference of nearly equal states,
+    # whose rounding is measured against the feedback's own scale |K| max |y| (N), not against the force
+    from ridechaos.control.pyragas import gain_matrix
+
+    force = np.isin(a.names, ("u_f", "u_r", "u_cmd_f", "u_cmd_r"))
+    f_scale = np.abs(gain_matrix(CFG)).sum() * np.nanmax(np.abs(b.strobe[regular]))
+    for name in ("max_abs", "rms"):
+        x, y = getattr(a, name)[regular], getattr(b, name)[regular]
+        scale = np.where(force, f_scale, np.nanmax(np.abs(y), axis=0))
+        assert np.all(np.abs(x - y) <= 1e-11 * np.abs(y) + 1e-12 * scale), name
+    both = b.converged & ~regular  # chaotic before the switch-on, controlled after: the same orbit reached
+    assert both.sum() >= 2
+    tol = CFG.control.settle_tolerance
+    last_a, last_b = a.strobe[both, -1], b.strobe[both, -1]
+    scale = np.nanmax(np.abs(b.strobe[both]), axis=1)
+    assert np.all(np.abs(last_a - last_b) <= 2 * tol * np.maximum(scale, 1e-3))
+
+
+@pytest.mark.slow
+def test_controlled_lanes_are_independent_of_block_and_threads():
+    """A member of a controlled lane ensemble gives the same bits in another block or lane and on one thread."""
+    import numba
+
+    ups = [{"road.frequency": f, "road.amplitude": a} for f in (3.0, 3.8, 4.2) for a in (0.05, 0.08)]
+    ref = _controlled_pair(ups, 8, 8)[0]
+    old = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        from ridechaos.control.ensemble import controlled_ensemble
+
+        order = np.roll(np.arange(len(ups)), 3)
+        got = controlled_ensemble(LANES, "pyragas", [ups[i] for i in order], on_periods=8, periods=8)
+    finally:
+        numba.set_num_threads(old)
+    back = np.argsort(order)
+    for k in ("codes", "strobe", "max_abs", "rms", "nonpositive", "converged"):
+        np.testing.assert_array_equal(getattr(got, k)[back], getattr(ref, k), err_msg=k)
+
+
+def test_controlled_kernel_choice():
+    """Which controlled loops run in lanes: a controller with a lane law, no actuator lag, the uncontrolled run as
+    history; others fall back to the scalar loop, and a map says which."""
+    from ridechaos.control import plugin
+    from ridechaos.control.ensemble import _loop_lanes
+    from ridechaos.control.closedloop import closed_loop
+    from ridechaos.studies.maps import _kernel_description
+
+    assert plugin.get("pyragas").lanes is not None and plugin.get("sliding-delayed").lanes is None
+    lp = [closed_loop(CFG, "pyragas")]
+    RP, rtag = lp[0].model.road.data[None], lp[0].model.road.rp[0]
+    assert _loop_lanes(LANES, lp, 8, RP, rtag, 10.0) == lanes.lane_width()
+    assert _loop_lanes(EXACT, lp, 8, RP, rtag, 10.0) is None
+    assert _loop_lanes(LANES, lp, 10, RP, rtag, 10.0) is None  # an actuator lag's two states
+    assert _loop_lanes(LANES, lp, 8, RP, rtag, 1e9) is None  # beyond the lanes' sincos
+    lagged = LANES.replace({"control.actuator_bandwidth": 20.0})
+    assert _kernel_description(LANES, "pyragas").startswith("lanes=")
+    for cfg, ctl in ((lagged, "pyragas"), (LANES, "sliding-delayed"), (EXACT, "pyragas"),
+                     (LANES.replace({"control.history": "constant"}), "pyragas")):
+        assert _kernel_description(cfg, ctl) == "exact"

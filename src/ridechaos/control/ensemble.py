@@ -56,6 +56,8 @@ class ControlledEnsembleResult(MemberStatus):
     periods: int
     converged: np.ndarray
     nonpositive: np.ndarray | None = None
+    #: which kernel ran: "exact" (the scalar reference) or the lanes, their width and instruction set
+    kernel: str = "exact"
 
 
 def controlled_ensemble(config: Config, controller: str, updates: list[dict], *, on_periods: int = 100,
@@ -64,7 +66,10 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     uncontrolled, the switch-on, ``periods`` controlled, as :func:`ridechaos.control.closedloop.simulate_controlled`
     runs them (each member's controller designed on its own configuration).  Both stretches are one
     parallel call over the members; only the switch-on (a few vector operations per member) runs in
-    Python.  A member gives the stroboscopic samples simulate_controlled gives (tests/test_ensemble.py)."""
+    Python.  The scalar kernel (``solver.ensemble = "exact"``) gives a member the stroboscopic samples
+    simulate_controlled gives, bit for bit (tests/test_ensemble.py); a controller with a lane law runs in SIMD
+    lanes by default (:func:`_controlled_lanes`: within 1e-12 of those on a member the control stabilises,
+    tests/test_lanes.py)."""
     from . import plugin
     from .closedloop import closed_loop
     from .common import CL_OUTPUT_NAMES, N_CL_OUTPUTS
@@ -96,6 +101,15 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
                     for f in ("p", "cp", "w", "pn")]
     rtag = loops[0].model.road.rp[0]
     RP = np.ascontiguousarray(np.stack([lp.model.road.data for lp in loops]))
+    spp = config.solver.steps_per_period
+    Hstep = np.array([lp.h for lp in loops])
+    T = np.array([lp.T for lp in loops])
+    if any(round(t / h) != spp for t, h in zip(T, Hstep)):
+        raise ConfigError("solver.steps_per_period: every member must take the same steps per period")
+    L = _loop_lanes(config, loops, n, RP, rtag, float(np.max((on_periods + periods) * spp * Hstep)))
+    if L is not None:
+        return _controlled_lanes(config, controller, list(updates), loops, P, CP, RP, rtag, Hstep, spp, on_periods,
+                                 periods, L)
     Hs = [np.ascontiguousarray(np.stack([getattr(lp.H, f) for lp in loops])) for f in History._fields]
     Y = np.zeros((N, n))
     for i, lp in enumerate(loops):  # the loops now read and write the stacked arrays
@@ -103,12 +117,7 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
         lp.cp = CP[i]
         lp.system = LoopSystem(lp.system.tag, P[i], (rtag, RP[i]), CP[i], lp.H, W[i], NP[i])
         history_start(lp.H, 0.0, Y[i], lp.derivative(0.0, Y[i]))
-    spp = config.solver.steps_per_period
-    Hstep = np.array([lp.h for lp in loops])
-    T = np.array([lp.T for lp in loops])
     n_on, n_ctrl = on_periods * spp, periods * spp
-    if any(round(t / h) != spp for t, h in zip(T, Hstep)):
-        raise ConfigError("solver.steps_per_period: every member must take the same steps per period")
     n_mon = len(CL_OUTPUT_NAMES)
     template = Recorder(n_states=n, n_monitor=n_mon, strobe_t0=0.0, strobe_period=1.0,
                         strobe_count=on_periods + periods + 1, window=(0.0, 1.0), bound=config.solver.divergence_bound,
@@ -152,3 +161,56 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
         conv[i] = codes[i] == 0 and strobe_converged(ys[on_periods:, :8], tol)[0]
     return ControlledEnsembleResult(list(updates), controller, codes, strobe, mx, rms, STATE_NAMES + CL_OUTPUT_NAMES,
                                     on_periods, periods, conv, nonpos)
+
+
+def _loop_lanes(config: Config, loops, n: int, RP, rtag, t_end: float) -> int | None:
+    """The lane count for these loops, or None for the scalar kernel: ``solver.ensemble = "lanes"``, the
+    controller has a lane law, the loop has no states beyond the car's (no actuator lag), the history before the
+    switch-on is the uncontrolled run, and the road's lane form is accurate up to ``t_end`` [s]."""
+    from . import plugin
+    from ..integrate.lanes import lane_width, road_lanes_valid
+
+    ctl = plugin.get(loops[0].controller)
+    if config.solver.ensemble != "lanes" or ctl.lanes is None or n != 8:
+        return None
+    if any(lp.history_constant is not None for lp in loops) or not road_lanes_valid(rtag, RP, t_end):
+        return None
+    return lane_width()
+
+
+def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep, spp, on_periods, periods, L):
+    """:func:`controlled_ensemble` in SIMD lanes (:mod:`ridechaos.control.lane_loop`): the two stretches are two
+    lane-kernel calls sharing each member's delay history (:class:`ridechaos.integrate.lanes.LaneHistory`), the
+    switch-on sets the members' ``cp[C_ACTIVE]`` between them."""
+    from .common import C_ACTIVE, CL_OUTPUT_NAMES
+    from ..integrate.lanes import LaneHistory, provenance, run_ensemble
+    from ..metrics import strobe_converged
+    from ..models.halfcar import STATE_NAMES
+
+    N = P.shape[0]
+    nbuf = int(max(lp.H.meta[1] for lp in loops))  # history.M_NBUF
+    hist = LaneHistory.empty(Hstep, 8, nbuf, L, np.stack([lp.H.hconst for lp in loops]))
+    X = np.concatenate([P, CP], axis=1)
+    n_on, n_ctrl = on_periods * spp, periods * spp
+    bound = config.solver.divergence_bound
+    off = np.inf, np.inf
+    tag = loops[0].system.tag
+    one = run_ensemble(tag, X, rtag, RP, Hstep, n_on, every=spp, n_strobe=on_periods + 1, window=off, bound=bound,
+                       nbound=8, lanes=L, history=hist)
+    codes = one["codes"]
+    X[:, P.shape[1] + C_ACTIVE] = 1.0  # the switch-on at t_on = n_on h on each member's grid
+    t_on = n_on * Hstep
+    two = run_ensemble(tag, X, rtag, RP, Hstep, np.where(codes == 0, n_ctrl, 0), every=spp, n_strobe=periods + 1,
+                       window=(t_on + 0.75 * n_ctrl * Hstep, t_on + n_ctrl * Hstep), bound=bound, y0=one["y"],
+                       t0=t_on, nbound=8, lanes=L, history=hist)
+    codes = np.where(codes == 0, two["codes"], codes)
+    strobe = np.concatenate([one["strobe"], two["strobe"][:, 1:]], axis=1)
+    span = two["time"][:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mx = np.where(span > 0, two["max_abs"], np.nan)
+        rms = np.where(span > 0, np.sqrt(two["sumsq"] / span), np.nan)
+        nonpos = np.where(span > 0, two["nonpositive"] / span, np.nan)
+    tol = config.control.settle_tolerance
+    conv = np.array([codes[i] == 0 and strobe_converged(strobe[i, on_periods:], tol)[0] for i in range(N)], dtype=bool)
+    return ControlledEnsembleResult(updates, controller, codes, strobe, mx, rms, STATE_NAMES + CL_OUTPUT_NAMES,
+                                    on_periods, periods, conv, nonpos, provenance(L))

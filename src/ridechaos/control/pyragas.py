@@ -27,10 +27,11 @@ from ..config import ConfigError
 from ..models.halfcar import P_LF, P_LR
 from .common import C_ACTIVE, C_OWN, C_TAU, W_U, W_YD
 from .history import hist_eval
+from .lane_loop import LQ_CP
 
 CONTROLLER = {
     "name": "pyragas", "order": 10, "doc": "delayed feedback u = K [s(t - tau) - s(t)] (Pyragas 1992)",
-    "fullcar": True, "report": ["comparison", "robustness", "stops"], "compile_s": 12,
+    "fullcar": True, "report": ["comparison", "robustness", "stops"], "compile_s": 12, "hooks": ["lane_law"],
     "keys": [
         ('pyragas_signals', 'str', 'body', '',
          'pyragas: body (x_b, theta, v_b, omega) or suspension (deflections and rates)', None,
@@ -83,6 +84,29 @@ def law(t, y, system, dz):
     k = CP_K
     w[W_U] = cp[k] * d0 + cp[k + 1] * d1 + cp[k + 2] * d2 + cp[k + 3] * d3
     w[W_U + 1] = cp[k + 4] * d0 + cp[k + 5] * d1 + cp[k + 6] * d2 + cp[k + 7] * d3
+
+
+@njit(inline="always", fastmath={"contract"})
+def lane_law(l, y, F, Q, sth, cth):
+    """:func:`law` for lane l of a controlled ensemble (:mod:`ridechaos.control.lane_loop`): the delayed state
+    is F[4:12], sin and cos of its pitch F[12:14]; both signal sets are formed and the member's selected."""
+    k = LQ_CP + CP_K
+    lf = Q[P_LF, l]
+    lr = Q[P_LR, l]
+    body = Q[LQ_CP + CP_MODE, l] == 0.0
+    s2 = F[12, l]
+    c2 = F[13, l]
+    a0 = (F[4, l] - F[6, l] - lf * s2) - (y[0, l] - y[2, l] - lf * sth)
+    a1 = (F[4, l] - F[7, l] + lr * s2) - (y[0, l] - y[3, l] + lr * sth)
+    a2 = (F[8, l] - F[10, l] - lf * c2 * F[9, l]) - (y[4, l] - y[6, l] - lf * cth * y[5, l])
+    a3 = (F[8, l] - F[11, l] + lr * c2 * F[9, l]) - (y[4, l] - y[7, l] + lr * cth * y[5, l])
+    d0 = F[4, l] - y[0, l] if body else a0
+    d1 = F[5, l] - y[1, l] if body else a1
+    d2 = F[8, l] - y[4, l] if body else a2
+    d3 = F[9, l] - y[5, l] if body else a3
+    u_f = Q[k, l] * d0 + Q[k + 1, l] * d1 + Q[k + 2, l] * d2 + Q[k + 3, l] * d3
+    u_r = Q[k + 4, l] * d0 + Q[k + 5, l] * d1 + Q[k + 6, l] * d2 + Q[k + 7, l] * d3
+    return u_f, u_r
 
 
 def gain_matrix(config) -> np.ndarray:

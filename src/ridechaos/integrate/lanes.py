@@ -27,6 +27,12 @@ A system in lanes is registered next to its scalar form (:func:`register_lanes`)
 where ``sysl = (system tag, Q (k', L), (road tag, RQ (kr, L)))``.  A road in lanes is registered with
 :func:`register_road_lanes`: ``evaluate(t, rl, F)`` writes (z_f, z_r, dz_f/dt, dz_r/dt) into F[0:4].
 
+A delay system (a closed loop with delayed feedback) keeps a *history per lane*, :class:`LaneHistory`: the ring
+of its accepted points (t_j, y_j, y'(t_j)) as :mod:`ridechaos.control.history` keeps it for one run, in lane
+layout, pushed by the kernel after every step (and the initial point on an empty ring).  It is the fourth
+element of ``sysl``; :func:`hist_eval_lanes` reads the delayed state of every lane by the same cubic Hermite
+interpolation, in its ``forcing`` (the delayed state is, like the road, a function of the stage time only).
+
 The observers are those of the scalar ensembles, per lane: stroboscopic samples every ``every`` steps,
 max |.|, RMS (rectangle rule, as :func:`ridechaos.integrate.observers.record`) and the time <= 0 of the
 outputs over a window, the divergence bound and the finiteness check; and for the exponent twins the
@@ -53,7 +59,7 @@ from .._jit import OVERLOAD_OPTIONS, njit
 from .plugins import RoadSpec, SystemSpec, _lookup
 from .rk import STATUS_DEGENERATE, STATUS_DIVERGED, STATUS_NONFINITE
 
-__all__ = ["LaneSpec", "register_lanes", "register_road_lanes", "lanes_of", "has_road_lanes", "road_lanes_valid", "road_lanes_of", "cpu_info",
+__all__ = ["LaneSpec", "LaneHistory", "hist_eval_lanes", "register_lanes", "register_road_lanes", "lanes_of", "has_road_lanes", "road_lanes_valid", "road_lanes_of", "cpu_info",
            "lane_width", "run_ensemble", "run_pairs", "CONTRACT", "MAX_LANES"]
 
 #: The fast-math flags of the lane code: FMA contraction only.
@@ -80,11 +86,15 @@ class LaneSpec:
     rhs: object
     outputs: object
     pack: object
+    #: reads a delay history (the fourth element of its lane tuple, :class:`LaneHistory`)
+    delay: bool = False
 
 
-def register_lanes(system: SystemSpec, n_states: int, n_forcing: int, forcing, rhs, outputs, pack) -> LaneSpec:
-    """Register the lane form of ``system`` (module docstring); its lane tuples start with ``system.tag``."""
-    spec = LaneSpec(system.name, n_states, n_forcing, system.n_outputs, forcing, rhs, outputs, pack)
+def register_lanes(system: SystemSpec, n_states: int, n_forcing: int, forcing, rhs, outputs, pack, *,
+                   delay: bool = False) -> LaneSpec:
+    """Register the lane form of ``system`` (module docstring); its lane tuples start with ``system.tag``;
+    ``delay``: it reads a :class:`LaneHistory`."""
+    spec = LaneSpec(system.name, n_states, n_forcing, system.n_outputs, forcing, rhs, outputs, pack, delay)
     _LANES[system.tag.dtype.names[0]] = spec
     return spec
 
@@ -181,7 +191,7 @@ def lane_count(ltag):
 def _lane_count(ltag):
     if not (isinstance(ltag, types.Array) and isinstance(ltag.dtype, types.Record)):
         return None
-    L = int(next(iter(ltag.dtype.fields))[len("lanes"):])
+    L = int(next(iter(ltag.dtype.fields))[len("lanes"):].rstrip("d"))
 
     def impl(ltag):
         return L
@@ -189,11 +199,29 @@ def _lane_count(ltag):
     return impl
 
 
+def lane_delay(ltag):
+    """True if the lane tag is a delay system's (compiled code only; :func:`lane_tag`)."""
+    raise NotImplementedError("compiled code only")
+
+
+@overload(lane_delay, **OVERLOAD_OPTIONS)
+def _lane_delay(ltag):
+    if not (isinstance(ltag, types.Array) and isinstance(ltag.dtype, types.Record)):
+        return None
+    delay = next(iter(ltag.dtype.fields)).endswith("d")
+
+    def impl(ltag):
+        return delay
+
+    return impl
+
+
 @lru_cache(maxsize=None)
-def lane_tag(L: int) -> np.ndarray:
+def lane_tag(L: int, delay: bool = False) -> np.ndarray:
     """The tag that makes L a constant of the compiled kernel: its lane loops have a known trip count and
-    vectorise (the kernel is compiled once per lane count)."""
-    return np.zeros(0, dtype=np.dtype([(f"lanes{int(L)}", np.uint8)]))
+    vectorise (the kernel is compiled once per lane count); ``delay``: the kernel keeps a history (a constant
+    too, so that a system without delay compiles none of it)."""
+    return np.zeros(0, dtype=np.dtype([(f"lanes{int(L)}{'d' if delay else ''}", np.uint8)]))
 
 
 # --- the kernels ---------------------------------------------------------------------------------
@@ -273,19 +301,112 @@ def _load(L, src, blk, dst):
             dst[j, l] = src[blk, j, l]
 
 
+@njit(inline="always")
+def _push(L, hist, t, y, d):
+    """Append the point (t, y, d = y'(t)) of every lane to the block's history ring (hist_push's layout)."""
+    HT, HY, HD, cnt = hist[0], hist[1], hist[2], hist[3]
+    c = cnt[0]
+    i = c & (HT.shape[0] - 1)  # the ring's length is a power of two
+    for l in range(L):
+        HT[i, l] = t[l]
+    for m in range(HY.shape[1]):
+        for l in range(L):
+            HY[i, m, l] = y[m, l]
+            HD[i, m, l] = d[m, l]
+    if c == 0:
+        T0h = hist[4]
+        for l in range(L):
+            T0h[l] = t[l]
+    cnt[0] = c + 1
+
+
+@njit(inline="always")
+def _copy_ring(L, t, y, d, t2, y2, d2):
+    """The ring (t, y, d) into (t2, y2, d2)."""
+    for i in range(t.shape[0]):
+        for l in range(L):
+            t2[i, l] = t[i, l]
+        for m in range(y.shape[1]):
+            for l in range(L):
+                y2[i, m, l] = y[i, m, l]
+                d2[i, m, l] = d[i, m, l]
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def _hermite_weights(th, dt):
+    """The cubic Hermite weights of y_j, y'_j, y_j+1, y'_j+1 at theta on a step of dt [s] (history._hermite)."""
+    u = 1.0 - th
+    return (1.0 + 2.0 * th) * u * u, th * u * u * dt, th * th * (3.0 - 2.0 * th), th * th * (th - 1.0) * dt
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def hist_eval_lanes(L, hist, t, tau, F, row0, nd):
+    """The delayed states y_m(t - tau), m < nd, of every lane into F[row0 + m]: the cubic Hermite interpolant on
+    the stored step holding t - tau, the constant history before the first point, the first point while it is
+    the only one (:func:`ridechaos.control.history.hist_eval` lane by lane, steps of uniform length).
+    ``t``, ``tau`` (L,) [s]; ``nd`` a compile-time constant (the states loop is unrolled inside the lane loop,
+    which then vectorises).  The lanes of a block step in lockstep, so with tau a whole number of steps (the
+    usual tau = T) they all read the same stored step: the ring is then read with one index, a vector load per
+    state, and otherwise lane by lane."""
+    HT, HY, HD, cnt, T0h, invh, hc, cf, ix = hist
+    nbuf = HT.shape[0]
+    mask = nbuf - 1
+    c = cnt[0]
+    first = float(max(0, c - nbuf))
+    last = float(max(c - 2, max(0, c - nbuf)))
+    # + 1e-6: a stage on the time grid (t - tau a whole number of steps, up to rounding) reads the step it starts
+    # (theta ~ 0) in every lane, not the one before it (theta ~ 1) in some: the interpolant is C1, so both give
+    # the same value to rounding, and the whole block reads one step
+    j0 = min(max(math.floor((t[0] - tau[0] - T0h[0]) * invh[0] + 1e-6), first), last)
+    odd = 1 if c < 2 else 0
+    for l in range(L):  # the step index in floating point (AVX2 converts no vector to 64-bit integers)
+        s = t[l] - tau[l]
+        j = min(max(math.floor((s - T0h[l]) * invh[l] + 1e-6), first), last)
+        cf[0, l] = j
+        odd |= 1 if (j != j0 or s < T0h[l]) else 0
+    if odd == 0:  # one stored step for the whole block
+        i0 = int(j0) & mask
+        i1 = (int(j0) + 1) & mask
+        for l in range(L):
+            dt = HT[i1, l] - HT[i0, l]
+            a0, a1, a2, a3 = _hermite_weights((t[l] - tau[l] - HT[i0, l]) / dt, dt)
+            for m in range(nd):
+                F[row0 + m, l] = a0 * HY[i0, m, l] + a1 * HD[i0, m, l] + a2 * HY[i1, m, l] + a3 * HD[i1, m, l]
+        return
+    for l in range(L):  # lane by lane: the first points, the constant history, or lanes on different steps
+        s = t[l] - tau[l]
+        j = int(cf[0, l])
+        i0 = j & mask
+        i1 = (j + 1) & mask
+        dt = HT[i1, l] - HT[i0, l]
+        a0, a1, a2, a3 = _hermite_weights((s - HT[i0, l]) / dt if c >= 2 else 0.0, dt)
+        before = c == 0 or s < T0h[l]
+        for m in range(nd):
+            v = a0 * HY[i0, m, l] + a1 * HD[i0, m, l] + a2 * HY[i1, m, l] + a3 * HD[i1, m, l]
+            F[row0 + m, l] = hc[m, l] if before else (HY[0, m, l] if c == 1 else v)
+
+
 @njit(parallel=True, fastmath=CONTRACT)
 def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strobe, win_lo, W0B, W1B, bound, nbound,
-                    n_forcing, STROBE, SMAX, SSQ, NONPOS, WTIME, CODES):
+                    n_forcing, HT, HY, HD, HCNT, HT0, HINV, HC, STROBE, SMAX, SSQ, NONPOS, WTIME, CODES):
     L = lane_count(ltag)
     nblocks = Y.shape[0]
     n = Y.shape[1]
     nm = SMAX.shape[1] - n
+    delay = lane_delay(ltag)
     for blk in prange(nblocks):
         Q = np.empty((QB.shape[1], L))
         R = np.empty((RQB.shape[1], L))
         _load(L, QB, blk, Q)
         _load(L, RQB, blk, R)
-        sysl = (stag, Q, (rtag, R))
+        # the block's history, copied into the kernel's own arrays (which LLVM knows alias nothing, so that the
+        # ring's reads vectorise) and back at the end, and its interpolation scratch
+        nbuf = HT.shape[1]
+        hist = (np.empty((nbuf, L)), np.empty((nbuf, n, L)), np.empty((nbuf, n, L)), HCNT[blk].copy(),
+                HT0[blk].copy(), HINV[blk].copy(), HC[blk].copy(), np.empty((1, L)), np.empty((1, L), dtype=np.int64))
+        if delay:
+            _copy_ring(L, HT[blk], HY[blk], HD[blk], hist[0], hist[1], hist[2])
+        sysl = (stag, Q, (rtag, R), hist)
         y = np.empty((n, L))
         _load(L, Y, blk, y)
         k1, k2, k3, k4, yt = (np.empty((n, L)), np.empty((n, L)), np.empty((n, L)), np.empty((n, L)),
@@ -306,6 +427,8 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
             last = max(last, ns[l])
         forcing_lanes_of(L, sysl, t, f1)
         rhs_lanes_of(L, sysl, t, y, f1, k1)
+        if delay and hist[3][0] == 0:  # the initial point (history_start)
+            _push(L, hist, t, y, k1)
         for step in range(last):
             _times(L, T0, H, step, t, tm, t1)
             forcing_lanes_of(L, sysl, tm, fm)
@@ -324,6 +447,8 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
             for l in range(L):
                 act[l] = ok[l]
             rhs_lanes_of(L, sysl, t1, y, f1, k1)
+            if delay:  # the accepted point and its derivative (the next step's first stage), as DELAY pushes it
+                _push(L, hist, t1, y, k1)
             if every > 0 and (step + 1) % every == 0 and (step + 1) // every < n_strobe:
                 s = (step + 1) // every
                 for m in range(n):
@@ -350,6 +475,11 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
                             nonpos[m, l] += w[l] if (w[l] > 0.0 and v <= 0.0) else 0.0
             for l in range(L):
                 act[l] = act[l] if step + 1 < ns[l] else 0.0
+        if delay:
+            _copy_ring(L, hist[0], hist[1], hist[2], HT[blk], HY[blk], HD[blk])
+            HCNT[blk, 0] = hist[3][0]
+            for l in range(L):
+                HT0[blk, l] = hist[4][l]
         for l in range(L):
             CODES[blk, l] = code[l]
             WTIME[blk, l] = wtime[l]
@@ -496,6 +626,37 @@ def _from_blocks(xb: np.ndarray, N: int) -> np.ndarray:
     return np.ascontiguousarray(x.reshape((-1,) + x.shape[2:])[:N])
 
 
+@dataclass
+class LaneHistory:
+    """The delay histories of N members in lane blocks of L, kept between kernel calls (module docstring):
+    the ring of times ``t`` (nb, nbuf, L) [s], states ``y`` and derivatives ``dy`` (nb, nbuf, n, L), the
+    points stored per block ``count`` (nb, 1), each lane's first time ``t0`` (nb, L) [s] and reciprocal step
+    ``invh`` (nb, L) [1/s], and the constant history before the first point ``hconst`` (nb, n, L)."""
+
+    t: np.ndarray
+    y: np.ndarray
+    dy: np.ndarray
+    count: np.ndarray
+    t0: np.ndarray
+    invh: np.ndarray
+    hconst: np.ndarray
+
+    @classmethod
+    def empty(cls, H: np.ndarray, n: int, nbuf: int, lanes: int, hconst: np.ndarray | None = None) -> "LaneHistory":
+        """An empty history for members with steps H (N,) [s], n states, a ring of ``nbuf`` points (a power of
+        two, :func:`ridechaos.control.history.make_history`) and the constant history ``hconst`` (N, n;
+        default 0); ``nbuf = 0``: none (a system without delay)."""
+        if nbuf and nbuf & (nbuf - 1):
+            raise ValueError(f"the history ring must hold a power of two points, not {nbuf}")
+        H = np.asarray(H, dtype=float)
+        N = H.shape[0]
+        nb = -(-N // lanes)
+        hc = np.zeros((N, n)) if hconst is None else np.asarray(hconst, dtype=float)
+        return cls(np.zeros((nb, nbuf, lanes)), np.zeros((nb, nbuf, n, lanes)), np.zeros((nb, nbuf, n, lanes)),
+                   np.zeros((nb, 1), dtype=np.int64), np.zeros((nb, lanes)), _to_blocks(1.0 / H, lanes),
+                   _to_blocks(hc, lanes))
+
+
 def _spec_for(system_tag, road_tag) -> LaneSpec:
     spec = lanes_of(system_tag)
     if spec is None or not has_road_lanes(road_tag):
@@ -504,13 +665,15 @@ def _spec_for(system_tag, road_tag) -> LaneSpec:
 
 
 def run_ensemble(system_tag, P, road_tag, RP, H, nsteps, *, every: int, n_strobe: int, window, bound: float,
-                 y0=None, t0=None, nbound: int | None = None, lanes: int | None = None) -> dict:
+                 y0=None, t0=None, nbound: int | None = None, lanes: int | None = None,
+                 history: LaneHistory | None = None) -> dict:
     """Integrate N members in lanes: system parameters P (N, k), packed roads RP (N, kr), steps H (N,) [s],
     ``nsteps`` (int or (N,)) RK4 steps from ``y0`` (N, n; default rest) at ``t0`` (N,; default 0).
 
     Observers: ``n_strobe`` stroboscopic samples, the state at t0 and after every ``every`` steps; window
     statistics over steps ending in ``window = (W0, W1)`` [s] (arrays or floats); divergence at
-    |y_m| > ``bound`` for the first ``nbound`` states.  Returns a dict of arrays per member: ``codes`` (0 or a
+    |y_m| > ``bound`` for the first ``nbound`` states.  A delay system needs its ``history``
+    (:class:`LaneHistory`, for this lane count), which the run extends.  Returns a dict of arrays per member: ``codes`` (0 or a
     stop code), ``y`` (the final or stopping state), ``strobe`` (N, n_strobe, n; NaN where not reached),
     ``max_abs``, ``sumsq`` (N, n + n_outputs), ``nonpositive`` (N, n_outputs) [s], ``time`` (N,) [s], and
     ``lanes``.
@@ -522,6 +685,12 @@ def run_ensemble(system_tag, P, road_tag, RP, H, nsteps, *, every: int, n_strobe
     P = np.asarray(P, dtype=float)
     N = P.shape[0]
     n, nm = spec.n_states, spec.n_outputs
+    if spec.delay != (history is not None):
+        raise ValueError(f"{spec.name}: a delay system runs with its history, a system without delay without one")
+    if history is None:
+        history = LaneHistory.empty(np.ones(N), n, 0, L)
+    if history.t.shape[2] != L or history.t.shape[0] != -(-N // L) or history.y.shape[2] != n:
+        raise ValueError("the lane history was made for another lane count, member count or state size")
     QB = _to_blocks(spec.pack(P), L)
     RQB = _to_blocks(RP, L)
     nb = QB.shape[0]
@@ -539,10 +708,11 @@ def run_ensemble(system_tag, P, road_tag, RP, H, nsteps, *, every: int, n_strobe
     NONPOS = np.zeros((nb, nm, L))
     WTIME = np.zeros((nb, L))
     CODES = np.zeros((nb, L), dtype=np.int64)
-    _ensemble_lanes(lane_tag(L), system_tag, QB, road_tag, RQB, RK4.b, Y, _to_blocks(H, L), _to_blocks(T0, L),
+    _ensemble_lanes(lane_tag(L, spec.delay), system_tag, QB, road_tag, RQB, RK4.b, Y, _to_blocks(H, L), _to_blocks(T0, L),
                     _to_blocks(NS, L, fill=0), int(every), int(n_strobe), win_lo, _to_blocks(W0, L),
-                    _to_blocks(W1, L), float(bound), n if nbound is None else int(nbound), spec.n_forcing, STROBE,
-                    SMAX, SSQ, NONPOS, WTIME, CODES)
+                    _to_blocks(W1, L), float(bound), n if nbound is None else int(nbound), spec.n_forcing, history.t,
+                    history.y, history.dy, history.count, history.t0, history.invh, history.hconst, STROBE, SMAX, SSQ,
+                    NONPOS, WTIME, CODES)
     strobe = np.moveaxis(STROBE, -1, 1).reshape(nb * L, max(n_strobe, 0), n)[:N]
     return {"codes": _from_blocks(CODES, N), "y": _from_blocks(Y, N), "strobe": strobe,
             "max_abs": _from_blocks(SMAX, N), "sumsq": _from_blocks(SSQ, N),
@@ -558,6 +728,8 @@ def run_pairs(system_tag, P, road_tag, RP, Y, Y2, H, T0, nsteps: int, *, every: 
     from .tableau import RK4
 
     spec = _spec_for(system_tag, road_tag)
+    if spec.delay:
+        raise ValueError(f"{spec.name}: the exponent twins of a delay system do not run in lanes")
     L = lane_width(lanes)
     P = np.asarray(P, dtype=float)
     N = P.shape[0]

@@ -634,8 +634,46 @@ def forcing_lanes(L, t, sysl, F):
     road_lanes_of(L, sysl[2], t, F)
 
 
+@njit(inline="always", fastmath=CONTRACT)
+def car_forces_lane(l, y, F, Q, sth, cth):
+    """Lane l's suspension forces F_f, F_r (without the stops), contact forces N_f, N_r [N] and deflection rates
+    V_f, V_r [m/s] (:func:`_forces_full`) for the road F[0:4] and sin, cos of the pitch: a per-lane body, inlined
+    into a lane loop."""
+    lf = Q[P_LF, l]
+    lr = Q[P_LR, l]
+    xf = Q[P_XSF, l] + y[0, l] - y[2, l] - lf * sth
+    xr = Q[P_XSR, l] + y[0, l] - y[3, l] + lr * sth
+    vf = y[4, l] - y[6, l] - lf * cth * y[5, l]
+    vr = y[4, l] - y[7, l] + lr * cth * y[5, l]
+    ff = (Q[P_KF2, l] + Q[P_KF2C, l] * xf * xf) * xf + (Q[P_CF2, l] + Q[P_CF2C, l] * vf * vf) * vf
+    fr = (Q[P_KR2, l] + Q[P_KR2C, l] * xr * xr) * xr + (Q[P_CR2, l] + Q[P_CR2C, l] * vr * vr) * vr
+    zetf = Q[P_ZSF, l] + y[2, l] - F[0, l]
+    zetr = Q[P_ZSR, l] + y[3, l] - F[1, l]
+    nf = -((Q[P_KF1, l] + Q[P_KF1C, l] * zetf * zetf) * zetf + Q[P_CF1, l] * (y[6, l] - F[2, l]))
+    nr = -((Q[P_KR1, l] + Q[P_KR1C, l] * zetr * zetr) * zetr + Q[P_CR1, l] * (y[7, l] - F[3, l]))
+    return ff, fr, max(nf, Q[P_NMIN, l]), max(nr, Q[P_NMIN, l]), vf, vr
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def car_lane(l, y, F, Q, sth, cth, uf, ur, k):
+    """dy/dt of lane l (:func:`rhs_actuated`, the stops apart) with actuator forces uf, ur [N] into k[:, l]."""
+    ff, fr, nf, nr, vf, vr = car_forces_lane(l, y, F, Q, sth, cth)
+    af = ff - uf
+    ar = fr - ur
+    g = Q[P_G, l]
+    k[0, l] = y[4, l]
+    k[1, l] = y[5, l]
+    k[2, l] = y[6, l]
+    k[3, l] = y[7, l]
+    k[4, l] = -(af + ar) * Q[L_IMB, l] - g
+    k[5, l] = (af * Q[P_LF, l] - ar * Q[P_LR, l]) * cth * Q[L_IJ, l]
+    k[6, l] = (af + nf) * Q[L_IMF, l] - g
+    k[7, l] = (ar + nr) * Q[L_IMR, l] - g
+
+
 @njit(inline="always")
-def _stops_in(L, Q):
+def stops_in_lanes(L, Q):
+    """True if a lane of the block has its stops enabled."""
     on = False
     for l in range(L):
         on = on or Q[P_STOPS, l] != 0.0
@@ -651,35 +689,13 @@ def rhs_lanes(L, t, y, F, sysl, k):
     Q = sysl[1]
     for l in range(L):
         sth, cth = sincos_reduced(y[1, l])
-        lf = Q[P_LF, l]
-        lr = Q[P_LR, l]
-        xf = Q[P_XSF, l] + y[0, l] - y[2, l] - lf * sth
-        xr = Q[P_XSR, l] + y[0, l] - y[3, l] + lr * sth
-        vf = y[4, l] - y[6, l] - lf * cth * y[5, l]
-        vr = y[4, l] - y[7, l] + lr * cth * y[5, l]
-        ff = (Q[P_KF2, l] + Q[P_KF2C, l] * xf * xf) * xf + (Q[P_CF2, l] + Q[P_CF2C, l] * vf * vf) * vf
-        fr = (Q[P_KR2, l] + Q[P_KR2C, l] * xr * xr) * xr + (Q[P_CR2, l] + Q[P_CR2C, l] * vr * vr) * vr
-        zetf = Q[P_ZSF, l] + y[2, l] - F[0, l]
-        zetr = Q[P_ZSR, l] + y[3, l] - F[1, l]
-        nf = -((Q[P_KF1, l] + Q[P_KF1C, l] * zetf * zetf) * zetf + Q[P_CF1, l] * (y[6, l] - F[2, l]))
-        nr = -((Q[P_KR1, l] + Q[P_KR1C, l] * zetr * zetr) * zetr + Q[P_CR1, l] * (y[7, l] - F[3, l]))
-        nf = max(nf, Q[P_NMIN, l])
-        nr = max(nr, Q[P_NMIN, l])
-        g = Q[P_G, l]
-        k[0, l] = y[4, l]
-        k[1, l] = y[5, l]
-        k[2, l] = y[6, l]
-        k[3, l] = y[7, l]
-        k[4, l] = -(ff + fr) * Q[L_IMB, l] - g
-        k[5, l] = (ff * lf - fr * lr) * cth * Q[L_IJ, l]
-        k[6, l] = (ff + nf) * Q[L_IMF, l] - g
-        k[7, l] = (fr + nr) * Q[L_IMR, l] - g
-    if _stops_in(L, Q):
-        _stop_pass_lanes(L, y, Q, k)
+        car_lane(l, y, F, Q, sth, cth, 0.0, 0.0, k)
+    if stops_in_lanes(L, Q):
+        stop_pass_lanes(L, y, Q, k)
 
 
 @njit(_nrt=False, fastmath=CONTRACT)
-def _stop_pass_lanes(L, y, Q, k):
+def stop_pass_lanes(L, y, Q, k):
     """The stop forces' share of the accelerations, lane by lane (out of line: the stop law branches, so this
     pass does not vectorise, and keeping it out of the kernels' inlined code keeps their compile time down)."""
     for l in range(L):
@@ -716,13 +732,13 @@ def outputs_lanes(L, t, y, F, sysl, o):
         o[9, l] = 0.0
         o[10, l] = 0.0
         o[11, l] = 0.0
-    if _stops_in(L, Q):
+    if stops_in_lanes(L, Q):
         _stop_outputs_lanes(L, y, Q, o)
 
 
 @njit(_nrt=False)
 def _stop_outputs_lanes(L, y, Q, o):
-    """:func:`stop_outputs` lane by lane (out of line, as :func:`_stop_pass_lanes`)."""
+    """:func:`stop_outputs` lane by lane (out of line, as :func:`stop_pass_lanes`)."""
     for l in range(L):
         stop_outputs(y[:, l], Q[:, l], o[:, l], 8)
 

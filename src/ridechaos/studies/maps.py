@@ -266,11 +266,18 @@ def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient, co
 
 
 def _kernel_description(config: Config, controller) -> str:
-    """Which kernel computes the map's ensembles: the scalar reference (``exact``; always for a controlled
-    map) or the SIMD lanes with their count and instruction set (a road whose phase outgrows the lanes'
-    sincos falls back to the reference)."""
-    if controller is not None or config.solver.ensemble != "lanes":
+    """Which kernel computes the map's ensembles: the scalar reference (``exact``) or the SIMD lanes with their
+    count and instruction set.  A controlled map runs in lanes when its controller has a lane law and the loop no
+    actuator lag or constant history (:func:`ridechaos.control.ensemble._loop_lanes`); a road whose phase
+    outgrows the lanes' sincos falls back to the reference."""
+    if config.solver.ensemble != "lanes":
         return "exact"
+    if controller is not None:
+        from ..control import plugin
+
+        c = config.control
+        if plugin.get(controller).lanes is None or c.actuator_bandwidth > 0 or c.history == "constant":
+            return "exact"
     from ..integrate.lanes import lane_width, provenance as lanes_provenance
 
     return lanes_provenance(lane_width())
