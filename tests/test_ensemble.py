@@ -78,11 +78,12 @@ def test_ensemble_largest_exponent_equals_the_serial_two_trajectory_method():
 @pytest.mark.parametrize("controller", ["pyragas", "fuzzy-sliding-delayed"])
 def test_controlled_ensemble_members_equal_simulate_controlled(controller):
     """Each member of a batched closed-loop ensemble has exactly the stroboscopic samples of
-    simulate_controlled for its configuration (the same kernel and history), and the same convergence verdict."""
+    simulate_controlled for its configuration (the same kernel and history), and the same convergence verdict:
+    on the scalar kernel (solver.ensemble = "exact"; Pyragas's lanes are held to it by tests/test_lanes.py)."""
     from ridechaos.control.ensemble import controlled_ensemble
     from ridechaos.control.closedloop import simulate_controlled
 
-    cfg = rc.default_config()
+    cfg = EXACT
     ups = [{"road.frequency": 4.2}, {"road.frequency": 3.0, "road.amplitude": 0.05},
            {"road.frequency": 4.2, "road.amplitude": 0.06}]
     res = controlled_ensemble(cfg, controller, ups, on_periods=20, periods=40)
