@@ -183,12 +183,13 @@ def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep
     lane-kernel calls sharing each member's delay history (:class:`ridechaos.integrate.lanes.LaneHistory`), the
     switch-on sets the members' ``cp[C_ACTIVE]`` between them."""
     from .common import C_ACTIVE, CL_OUTPUT_NAMES
+    from .history import M_NBUF
     from ..integrate.lanes import LaneHistory, provenance, run_ensemble
     from ..metrics import strobe_converged
     from ..models.halfcar import STATE_NAMES
 
     N = P.shape[0]
-    nbuf = int(max(lp.H.meta[1] for lp in loops))  # history.M_NBUF
+    nbuf = int(max(lp.H.meta[M_NBUF] for lp in loops))
     hist = LaneHistory.empty(Hstep, 8, nbuf, L, np.stack([lp.H.hconst for lp in loops]))
     X = np.concatenate([P, CP], axis=1)
     n_on, n_ctrl = on_periods * spp, periods * spp

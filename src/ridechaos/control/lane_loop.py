@@ -84,12 +84,18 @@ def closed_loop_lanes(system, lane_law):
             F[13, l] = c
 
     @njit(inline="always", fastmath=CONTRACT)
+    def control(l, y, F, Q):
+        """Lane l's pitch sine and cosine, commanded forces (u_f, u_r) and applied forces (a_f, a_r) [N]."""
+        sth, cth = sincos_reduced(y[1, l])
+        u_f, u_r = lane_law(l, y, F, Q, sth, cth)
+        u_f, u_r, a_f, a_r = _forces_in(l, Q, u_f, u_r)
+        return sth, cth, u_f, u_r, a_f, a_r
+
+    @njit(inline="always", fastmath=CONTRACT)
     def rhs(L, t, y, F, sysl, k):
         Q = sysl[1]
         for l in range(L):
-            sth, cth = sincos_reduced(y[1, l])
-            u_f, u_r = lane_law(l, y, F, Q, sth, cth)
-            u_f, u_r, a_f, a_r = _forces_in(l, Q, u_f, u_r)
+            sth, cth, u_f, u_r, a_f, a_r = control(l, y, F, Q)
             car_lane(l, y, F, Q, sth, cth, a_f, a_r, k)
         if stops_in_lanes(L, Q):
             stop_pass_lanes(L, y, Q, k)
@@ -98,9 +104,7 @@ def closed_loop_lanes(system, lane_law):
     def outputs(L, t, y, F, sysl, o):
         Q = sysl[1]
         for l in range(L):
-            sth, cth = sincos_reduced(y[1, l])
-            u_f, u_r = lane_law(l, y, F, Q, sth, cth)
-            u_f, u_r, a_f, a_r = _forces_in(l, Q, u_f, u_r)
+            sth, cth, u_f, u_r, a_f, a_r = control(l, y, F, Q)
             ff, fr, nf, nr, vf, vr = car_forces_lane(l, y, F, Q, sth, cth)
             o[0, l] = F[0, l]
             o[1, l] = F[1, l]

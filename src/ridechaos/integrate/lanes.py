@@ -187,11 +187,19 @@ def lane_count(ltag):
     raise NotImplementedError("compiled code only")
 
 
-@overload(lane_count, **OVERLOAD_OPTIONS)
-def _lane_count(ltag):
+def _tag_name(ltag) -> str | None:
+    """The field name of a lane tag's record type (``lanes<L>`` or ``lanes<L>d``), or None for another type."""
     if not (isinstance(ltag, types.Array) and isinstance(ltag.dtype, types.Record)):
         return None
-    L = int(next(iter(ltag.dtype.fields))[len("lanes"):].rstrip("d"))
+    return next(iter(ltag.dtype.fields))
+
+
+@overload(lane_count, **OVERLOAD_OPTIONS)
+def _lane_count(ltag):
+    name = _tag_name(ltag)
+    if name is None:
+        return None
+    L = int(name[len("lanes"):].rstrip("d"))
 
     def impl(ltag):
         return L
@@ -206,9 +214,10 @@ def lane_delay(ltag):
 
 @overload(lane_delay, **OVERLOAD_OPTIONS)
 def _lane_delay(ltag):
-    if not (isinstance(ltag, types.Array) and isinstance(ltag.dtype, types.Record)):
+    name = _tag_name(ltag)
+    if name is None:
         return None
-    delay = next(iter(ltag.dtype.fields)).endswith("d")
+    delay = name.endswith("d")
 
     def impl(ltag):
         return delay
@@ -348,7 +357,7 @@ def hist_eval_lanes(L, hist, t, tau, F, row0, nd):
     which then vectorises).  The lanes of a block step in lockstep, so with tau a whole number of steps (the
     usual tau = T) they all read the same stored step: the ring is then read with one index, a vector load per
     state, and otherwise lane by lane."""
-    HT, HY, HD, cnt, T0h, invh, hc, cf, ix = hist
+    HT, HY, HD, cnt, T0h, invh, hc, jf = hist
     nbuf = HT.shape[0]
     mask = nbuf - 1
     c = cnt[0]
@@ -362,7 +371,7 @@ def hist_eval_lanes(L, hist, t, tau, F, row0, nd):
     for l in range(L):  # the step index in floating point (AVX2 converts no vector to 64-bit integers)
         s = t[l] - tau[l]
         j = min(max(math.floor((s - T0h[l]) * invh[l] + 1e-6), first), last)
-        cf[0, l] = j
+        jf[l] = j
         odd |= 1 if (j != j0 or s < T0h[l]) else 0
     if odd == 0:  # one stored step for the whole block
         i0 = int(j0) & mask
@@ -375,7 +384,7 @@ def hist_eval_lanes(L, hist, t, tau, F, row0, nd):
         return
     for l in range(L):  # lane by lane: the first points, the constant history, or lanes on different steps
         s = t[l] - tau[l]
-        j = int(cf[0, l])
+        j = int(jf[l])
         i0 = j & mask
         i1 = (j + 1) & mask
         dt = HT[i1, l] - HT[i0, l]
@@ -400,10 +409,10 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
         _load(L, QB, blk, Q)
         _load(L, RQB, blk, R)
         # the block's history, copied into the kernel's own arrays (which LLVM knows alias nothing, so that the
-        # ring's reads vectorise) and back at the end, and its interpolation scratch
+        # ring's reads vectorise) and back at the end, and the read's scratch (each lane's step index)
         nbuf = HT.shape[1]
         hist = (np.empty((nbuf, L)), np.empty((nbuf, n, L)), np.empty((nbuf, n, L)), HCNT[blk].copy(),
-                HT0[blk].copy(), HINV[blk].copy(), HC[blk].copy(), np.empty((1, L)), np.empty((1, L), dtype=np.int64))
+                HT0[blk].copy(), HINV[blk].copy(), HC[blk].copy(), np.empty(L))
         if delay:
             _copy_ring(L, HT[blk], HY[blk], HD[blk], hist[0], hist[1], hist[2])
         sysl = (stag, Q, (rtag, R), hist)
