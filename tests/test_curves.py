@@ -213,3 +213,80 @@ def test_duffing_fold_curves_meet_at_the_harmonic_balance_cusp():
             got.append(np.interp(F, c.p[sel, 1][order], c.p[sel, 0][order]))
         assert got[0] == pytest.approx(want[0], rel=3e-3) and got[1] == pytest.approx(want[1], rel=3e-3), F
     assert np.all(np.min(np.abs(c.multipliers - 1), axis=1) < 1e-6)
+
+
+def test_car_period_doubling_curve_passes_through_the_doublings_continue_finds(cfg):
+    """Consistency on the car: the period-doubling curve started at the doubling `continue` finds at A = 0.08 m
+    (~4.10 Hz) meets the doublings that `continue` finds independently at A = 0.07 m and 0.09 m.  The curve is
+    read between its points by linear interpolation (points ~0.003 Hz apart along it): tolerance 2e-5 Hz
+    (measured 6e-7 and 1.2e-6)."""
+    from ridechaos.analysis.continuation import continue_orbits
+    from ridechaos.analysis.curves import curves_study
+
+    br = continue_orbits(cfg, start=3.9, stop=4.3, ds=0.02, ds_max=0.05)
+    st = curves_study(cfg, from_branch=br, kinds=("pd",), max_points=40, y_range=(0.06, 0.1),
+                      x_range=(3.5, 4.6))
+    (c,) = st.curves
+    assert c.success and c.p[:, 1].min() < 0.065 and c.p[:, 1].max() > 0.095
+    assert np.all(np.min(np.abs(c.multipliers + 1), axis=1) < 1e-6)
+    order = np.argsort(c.p[:, 1])
+    for A in (0.07, 0.09):
+        f = np.interp(A, c.p[order, 1], c.p[order, 0])
+        other = continue_orbits(cfg.replace({"road.amplitude": A}), start=3.8, stop=4.4, ds=0.02, ds_max=0.05)
+        pds = [b.p for b in other.bifurcations if b.kind == "period-doubling"]
+        assert min(abs(p - f) for p in pds) < 2e-5, (A, f, pds)
+
+
+def run_cli(*args):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "ridechaos.cli", *args], capture_output=True, text=True,
+                          timeout=600)
+
+
+def test_curves_command_outputs_and_bad_input(tmp_path):
+    """`ridechaos curves`: JSON, NetCDF and figure; --from a continue file gives the same curve; the doublings
+    at ~4.10 and ~4.53 Hz lie on one curve (traced once, its lowest point ~0.046 m inside the box);
+    bad input is one line with exit code 2."""
+    import json
+
+    import xarray as xr
+
+    nc, png, branch = tmp_path / "c.nc", tmp_path / "c.png", tmp_path / "b.nc"
+    common = ["--kind", "pd", "--y-range", "0.04:0.1", "--max-points", "60"]
+    out = run_cli("-q", "curves", "--start", "3.9", "--stop", "4.6", *common, "--out", str(nc), "--plot", str(png),
+                  "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert [s["curve"] for s in data["starts"]] == [0, 0] and len(data["curves"]) == 1
+    assert data["curves"][0]["kind"] == "period-doubling" and data["success"] is True
+    ds = xr.load_dataset(nc)
+    assert ds.attrs["x_key"] == "road.frequency" and ds["x_param"].size == data["curves"][0]["points"]
+    assert png.stat().st_size > 5_000
+    store, over = tmp_path / "m.zarr", tmp_path / "over.png"
+    assert run_cli("-q", "map", "--x", "road.frequency=4.0:4.6:4", "--y", "road.amplitude=0.04:0.1:3", "--periods",
+                   "16", "--transient", "4", "--store", str(store), "--quantity", "regime").returncode == 0
+    out3 = run_cli("-q", "curves", "--start", "3.9", "--stop", "4.6", *common, "--plot", str(over), "--over",
+                   str(store))
+    assert out3.returncode == 0, out3.stderr
+    from matplotlib.image import imread
+
+    def white(path):
+        return float(np.mean(np.all(imread(path)[..., :3] > 0.97, axis=-1)))
+
+    assert white(over) < white(png) - 0.3  # the regime map fills the axes under the curve
+    assert run_cli("-q", "continue", "--start", "3.9", "--stop", "4.3", "--out", str(branch)).returncode == 0
+    out2 = run_cli("-q", "curves", "--from", str(branch), *common, "--json")
+    assert out2.returncode == 0, out2.stderr
+    d2 = json.loads(out2.stdout)
+    assert d2["starts"][0]["road.frequency"] == pytest.approx(data["starts"][0]["road.frequency"], abs=1e-9)
+    for args, what in ((["--x", "road.kind"], "--x"), (["--y-range", "2:1"], "--y-range"),
+                       (["--from", str(tmp_path / "none.nc")], "--from"), (["--kind", "hopf"], "--kind"),
+                       (["--from", str(branch), "--x", "road.amplitude", "--y", "road.frequency"], "--from"),
+                       (["--over", str(tmp_path / "none.zarr"), "--plot", str(png)], "--over"),
+                       (["--over", str(store)], "--over"),
+                       (["--x", "road.phase", "--over", str(store), "--plot", str(png)], "--over")):
+        bad = run_cli("curves", *args)
+        assert bad.returncode == 2, (args, bad.stderr)
+        assert bad.stderr.strip().count("\n") == 0 and what in bad.stderr, bad.stderr

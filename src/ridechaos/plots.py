@@ -220,6 +220,62 @@ def plot_branch(branch, path: str | os.PathLike, *, sweep=None, channel: str = "
     return path
 
 
+def plot_curves(study, path: str | os.PathLike, *, over=None) -> Path:
+    """Two-parameter curves (fold, period doubling, Neimark-Sacker; neutral-saddle parts dotted) with their
+    codimension-2 points marked, alone or over the regime of a map store ``over`` (an xarray Dataset of
+    ``ridechaos map``, with the same two keys)."""
+    import numpy as np
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 5.2), layout="constrained")
+    kx, ky = study.keys
+    if over is not None:
+        from matplotlib.colors import BoundaryNorm, ListedColormap
+        from matplotlib.patches import Patch
+
+        from .analysis.classify import LABELS
+
+        v = over["regime"].values
+        xs, ys = over["x"].values, over["y"].values
+        if over["x"].attrs.get("key") == ky:  # the map's axes the other way round
+            v, xs, ys = v.T, ys, xs
+        colours = plt.cm.tab20(np.linspace(0, 1, len(LABELS)))
+        ax.pcolormesh(xs, ys, np.where(v >= 0, v, np.nan).astype(float), cmap=ListedColormap(colours),
+                      norm=BoundaryNorm(np.arange(-0.5, len(LABELS) + 0.5), len(LABELS)), shading="nearest",
+                      alpha=0.55)
+        present = sorted({int(c) for c in v.ravel() if c >= 0})
+        leg = ax.legend(handles=[Patch(color=colours[c], alpha=0.55, label=LABELS[c]) for c in present],
+                        fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 0.5), title="map regime",
+                        title_fontsize=7)
+        ax.add_artist(leg)
+    colour = {"fold": "C0", "period-doubling": "C3", "neimark-sacker": "C2"}
+    seen = set()
+    for c in study.curves:
+        if not c.p.shape[0]:
+            continue
+        label = f"{c.kind} (period {c.k})"
+        ax.plot(c.p[:, 0], c.p[:, 1], "-", color=colour[c.kind], lw=1.4, label=None if label in seen else label)
+        seen.add(label)
+        if c.neutral_saddle.any():
+            ax.plot(np.where(c.neutral_saddle, c.p[:, 0], np.nan), np.where(c.neutral_saddle, c.p[:, 1], np.nan),
+                    ":", color="w", lw=1.4)
+    marks = {"cusp": "^", "fold-flip": "s", "1:1 resonance": "D", "1:2 resonance": "o", "1:3 resonance": "p",
+             "1:4 resonance": "h", "generalised period doubling": "*"}
+    done = set()
+    for c in study.curves:
+        for q in c.codim2:
+            ax.plot(q.p[0], q.p[1], marks.get(q.kind, "x"), ms=8, mfc="none", mec="k", mew=1.2,
+                    label=None if q.kind in done else q.kind)
+            done.add(q.kind)
+    ax.set_xlabel(kx)
+    ax.set_ylabel(ky)
+    ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(1.01, 0.0))
+    ax.set_title("Codimension-1 curves of periodic orbits (two-parameter continuation)", fontsize=9)
+    path = save_figure(fig, path)
+    plt.close(fig)
+    return path
+
+
 def plot_control(run, path: str | os.PathLike) -> Path:
     """A controlled run: x_b and theta (chaos, then its removal), actuator forces (the paper's Fig. 4),
     suspension working space (Fig. 5), power U * SWS (Fig. 6), sliding surface and gain."""

@@ -177,7 +177,11 @@ class Branch:
              "stable": ("point", self.stable.astype(np.int8)),
              "amplitude": ("point", self.amplitude),
              "bifurcation_p": ("bifurcation", np.array([b.p for b in self.bifurcations])),
-             "bifurcation_kind": ("bifurcation", np.array([b.kind for b in self.bifurcations], dtype=str))},
+             "bifurcation_kind": ("bifurcation", np.array([b.kind for b in self.bifurcations], dtype=str)),
+             "bifurcation_index": ("bifurcation", np.array([b.index for b in self.bifurcations], dtype=np.int32)),
+             "bifurcation_x0": (("bifurcation", "state"),
+                                np.array([b.x if b.x is not None else self.x[b.index] for b in self.bifurcations])
+                                .reshape(len(self.bifurcations), self.x.shape[1]))},
             attrs={"param": self.param, "k": self.k, "success": int(self.success), "message": self.message})
 
 

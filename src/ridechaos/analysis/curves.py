@@ -45,6 +45,10 @@ sec. 9.5 and 9.6; Govaerts et al. 2007, table 1):
   Neimark-Sacker part): *1:1 resonance* at kappa = 1, *1:2* at kappa = -1, *1:3* at kappa = -1/2, *1:4* at
   kappa = 0.
 
+A sign change counts only where it persists (the neighbouring points on each side share its signs): a test
+that flips back and forth between consecutive points is noise, as on an orbit where the map is only piecewise
+smooth (a tire lifting off, a stop engaging), whose second and third derivatives jump.
+
 References
 ----------
 W. Govaerts, Numerical Methods for Bifurcations of Dynamical Equilibria, SIAM (2000), doi:10.1137/1.9780898719543.
@@ -63,8 +67,8 @@ import numpy as np
 from ..config import Config, ConfigError
 from .continuation import FlowMap, _as_map, _eig
 
-__all__ = ["CURVE_KINDS", "Codim2Point", "Curve", "CurvesStudy", "continue_curve", "car_builder2",
-           "curves_study", "second_compound"]
+__all__ = ["CURVE_KINDS", "Codim2Point", "Curve", "CurvesStudy", "branch_from_dataset", "continue_curve",
+           "car_builder2", "curves_study", "second_compound"]
 
 #: The codimension-1 curves and their short names.
 CURVE_KINDS = {"fold": "fold", "pd": "period-doubling", "ns": "neimark-sacker"}
@@ -347,15 +351,24 @@ class _CurveProblem:
         x, p = z[:n], z[n:]
         e = EPS_C * max(1.0, float(np.max(np.abs(x))))
         C = []
-        for h in (e, 2 * e):  # D^3 P[v, v, v] by central differences, then Richardson: O(e^4)
+        big = 0.0
+        for h in (e, 2 * e, 4 * e):  # D^3 P[v, v, v] by central differences at three steps
             pts = []
             for s in (2.0, 1.0, -1.0, -2.0):
                 r = self._it(x + s * h * v, p, False)
                 if r is None:
                     return None
                 pts.append(r[0])
+                big = max(big, float(np.max(np.abs(r[0]))))
             C.append((pts[0] - 2 * pts[1] + 2 * pts[2] - pts[3]) / (2 * h**3))
-        C = (4 * C[0] - C[1]) / 3
+        # a smooth map's quotients are C + K h^2 + O(h^4): their successive differences grow 4-fold with h.
+        # Where they do not (above the rounding floor), the map is not smooth here (a tire lifting off, a stop
+        # engaging: then they shrink like 1/h) and the coefficient is not computed.
+        d1, d2 = np.linalg.norm(C[1] - C[0]), np.linalg.norm(C[2] - C[1])
+        floor = 1e3 * 2.2e-16 * max(1.0, big) / e**3
+        if max(d1, d2) > floor and not (d1 > 0 and 2.0 <= d2 / d1 <= 8.0):
+            return None
+        C = (4 * C[0] - C[1]) / 3  # Richardson: O(e^4)
         M = data["M"]
         try:
             h2 = np.linalg.solve(np.eye(n) - M, Bvv)
@@ -535,10 +548,19 @@ def _codim2(prob, Z, datas, taus, dss, tol, refine):
         tests.append(t)
         orients.append(orient)
     n = Z.shape[1] - 2
+
+    def sign(j, name):
+        v = tests[j].get(name) if 0 <= j < len(tests) else None
+        return 0.0 if v is None else math.copysign(1.0, v)
+
     for i in range(len(tests) - 1):
         for name, a in tests[i].items():
             b = tests[i + 1].get(name)
             if b is None or not (a * b < 0):
+                continue
+            # a persistent change only: the sign before (after) it as at i (i + 1), where those points exist;
+            # a test that flips back and forth is noise (e.g. a map that is only piecewise smooth)
+            if sign(i - 1, name) == -sign(i, name) or sign(i + 2, name) == -sign(i + 1, name):
                 continue
             w = a / (a - b)
             z = Z[i] + w * (Z[i + 1] - Z[i])
@@ -589,14 +611,15 @@ class CurvesStudy:
 
     @property
     def success(self) -> bool:
-        return bool(self.curves) and all(c.success for c in self.curves)
+        """At least one curve was traced (a start that failed is reported in its curve's message)."""
+        return any(c.success for c in self.curves)
 
     def summary(self) -> dict:
         return {"keys": list(self.keys), "curves": [c.summary() for c in self.curves],
                 "codim2": [dict(c2.as_dict(self.keys), curve=i) for i, c in enumerate(self.curves)
                            for c2 in c.codim2],
-                "starts": [{"kind": s["kind"], self.keys[0]: s["p"][0], self.keys[1]: s["p"][1]}
-                           for s in self.starts],
+                "starts": [{"kind": s["kind"], self.keys[0]: s["p"][0], self.keys[1]: s["p"][1],
+                            "curve": s.get("curve")} for s in self.starts],
                 "success": self.success}
 
     def to_dataset(self):
@@ -667,7 +690,44 @@ def curves_study(config: Config, *, x: str = "road.frequency", y: str = "road.am
         if bif.kind not in want:
             continue
         xb = bif.x if bif.x is not None else from_branch.x[bif.index]
-        starts.append({"kind": bif.kind, "p": [float(bif.p), y0]})
-        curves.append(continue_curve(pmap, xb, (bif.p, y0), kind=bif.kind, k=kk, keys=keys, box=(xr_, yr_),
-                                     max_points=max_points, ds=ds, ds_max=ds_max, tol=tol))
+        start = {"kind": bif.kind, "p": [float(bif.p), y0], "curve": None}
+        starts.append(start)
+        # a start on a curve already traced (a curve through two points of the branch) is not traced again
+        z = np.concatenate([xb, [bif.p, y0]])
+        S = np.concatenate([np.ones(xb.size), [xr_[1] - xr_[0], yr_[1] - yr_[0]]])
+        for i, c in enumerate(curves):
+            if c.kind == bif.kind and c.p.shape[0] and np.min(np.linalg.norm(
+                    (np.hstack([c.x, c.p]) - z) / S, axis=1)) < 2 * ds_max:
+                start["curve"] = i
+                break
+        if start["curve"] is None:
+            start["curve"] = len(curves)
+            curves.append(continue_curve(pmap, xb, (bif.p, y0), kind=bif.kind, k=kk, keys=keys, box=(xr_, yr_),
+                                         max_points=max_points, ds=ds, ds_max=ds_max, tol=tol))
     return CurvesStudy(keys, curves, starts)
+
+
+def branch_from_dataset(ds, param: str):
+    """The :class:`~ridechaos.analysis.continuation.Branch` of a ``ridechaos continue --out`` file (its
+    bifurcations with their states; a file without ``bifurcation_x0`` starts each from the branch point
+    nearest in the parameter).  Raises ConfigError if it continued another key than ``param``."""
+    from .continuation import Bifurcation, Branch
+
+    for v in ("param_value", "x0", "bifurcation_p", "bifurcation_kind"):
+        if v not in ds:
+            raise ConfigError(f"--from: not a `ridechaos continue` output (no {v!r})")
+    if ds.attrs.get("param") != param:
+        raise ConfigError(f"--from: the branch continued {ds.attrs.get('param')!r}, not --x {param!r}")
+    p = ds["param_value"].values
+    x = ds["x0"].values
+    bifs = []
+    for j, (bp, kind) in enumerate(zip(ds["bifurcation_p"].values, ds["bifurcation_kind"].values)):
+        if "bifurcation_x0" in ds:
+            xb, idx = ds["bifurcation_x0"].values[j], int(ds["bifurcation_index"].values[j])
+        else:
+            idx = int(np.argmin(np.abs(p - bp)))
+            xb = x[idx]
+        bifs.append(Bifurcation(str(kind), float(bp), idx, np.array(xb, dtype=float), "bifurcation_x0" in ds))
+    n = x.shape[1]
+    return Branch(param, int(ds.attrs.get("k", 1)), p, x, np.zeros((p.size, n), complex), np.zeros(p.size, bool),
+                  np.full(p.size, np.nan), bifs)

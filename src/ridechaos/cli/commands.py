@@ -326,6 +326,116 @@ def continue_cmd(
         raise fail()
 
 
+def _range_opt(text: Optional[str], what: str):
+    """``LO:HI`` as a (lo, hi) pair of floats, or None."""
+    if text is None:
+        return None
+    lo, sep, hi = text.partition(":")
+    try:
+        a, b = float(lo), float(hi)
+    except ValueError:
+        raise ConfigError(f"{what}: expected LO:HI, got {text!r}") from None
+    if not sep or not (math.isfinite(a) and math.isfinite(b) and a < b):
+        raise ConfigError(f"{what}: expected LO:HI with finite LO < HI, got {text!r}")
+    return a, b
+
+
+def _open_input(path: Path, what: str, zarr: bool = False):
+    """An input dataset (NetCDF, or a Zarr map store); a missing or unreadable one is bad input."""
+    import xarray as xr
+
+    if not Path(path).exists():
+        raise ConfigError(f"{what}: {path} does not exist")
+    try:
+        return xr.open_zarr(path) if zarr else xr.load_dataset(path)
+    except Exception as exc:  # any reader error: the file is not what the option needs
+        raise ConfigError(f"{what}: cannot read {path} ({type(exc).__name__})") from None
+
+
+@app.command("curves")
+def curves_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    x: str = typer.Option("road.frequency", "--x", help="First parameter (the key of the 1-parameter branch)."),
+    y: str = typer.Option("road.amplitude", "--y", help="Second parameter."),
+    start: Optional[float] = typer.Option(None, "--start", help="Start of the branch scanned in --x for the "
+                                                               "starting points (default sweep.fmin)."),
+    stop: Optional[float] = typer.Option(None, "--stop", help="End of that scan (default sweep.fmax)."),
+    from_: Optional[Path] = typer.Option(None, "--from", help="Start from the bifurcations of a `ridechaos "
+                                                              "continue --out` file (a branch in --x) instead."),
+    kind: str = typer.Option("fold,pd,ns", "--kind", help="Curves to continue: fold, pd, ns (comma list)."),
+    k: int = typer.Option(1, "--k", help="Period of the orbits of the scanned branch in forcing periods."),
+    x_range: Optional[str] = typer.Option(None, "--x-range", help="LO:HI of --x the curves stay in "
+                                                                  "(default the branch's range)."),
+    y_range: Optional[str] = typer.Option(None, "--y-range", help="LO:HI of --y (default 0.5 to 1.5 times "
+                                                                  "its configured value)."),
+    max_points: int = typer.Option(200, "--max-points", help="Points per curve and direction."),
+    over: Optional[Path] = typer.Option(None, "--over", help="Draw the curves over the regime of this "
+                                                             "`ridechaos map` store (same two keys)."),
+    out: Optional[Path] = OutOpt,
+    plot: Optional[Path] = PlotOpt,
+    json_: bool = JsonOpt,
+) -> None:
+    """Two-parameter curves of fold, period-doubling and Neimark-Sacker points, with cusps, fold-flips, strong
+    resonances and generalised period doublings on them.
+
+    The curves start at the bifurcations of a period-k branch in --x (continued here, or read with --from) at
+    the configured --y, and are followed both ways in (--x, --y).
+
+    Example: ridechaos curves --x road.frequency --y road.amplitude --start 3.9 --stop 4.6 --kind pd
+    --y-range 0.03:0.12 --plot curves.png --json
+    """
+    from ..analysis.curves import branch_from_dataset, curves_study
+    from ..analysis.orbits import RunFailed
+    from ..plots import plot_curves
+
+    cfg = load(config, set_)
+    if max_points < 2:
+        raise ConfigError(f"--max-points: must be >= 2, got {max_points}")
+    if k < 1:
+        raise ConfigError(f"--k: must be >= 1, got {k}")
+    xr_, yr_ = _range_opt(x_range, "--x-range"), _range_opt(y_range, "--y-range")
+    kinds = tuple(s.strip() for s in kind.split(",") if s.strip())
+    if not kinds:
+        raise ConfigError("--kind: give at least one of fold, pd, ns")
+    for key, what in ((x, "--x"), (y, "--y")):
+        if key not in cfg.as_dict() or isinstance(cfg[key], (str, bool)):
+            raise ConfigError(f"{what}: {key!r} is not a numeric configuration key")
+    if plot is None and over is not None:
+        raise ConfigError("--over: draws on the --plot figure; give --plot too")
+    over_ds = None
+    if over is not None:
+        over_ds = _open_input(over, "--over", zarr=True)
+        if "regime" not in over_ds or {over_ds["x"].attrs.get("key"), over_ds["y"].attrs.get("key")} != {x, y}:
+            raise ConfigError(f"--over: {over} is not a regime map over {x} and {y}")
+    branch = None
+    if from_ is not None:
+        branch = branch_from_dataset(_open_input(from_, "--from"), x)
+    files(out, plot, SMALL_BYTES)
+    try:
+        res = curves_study(cfg, x=x, y=y, x_range=xr_, y_range=yr_, start=start, stop=stop, kinds=kinds, k=k,
+                           from_branch=branch, max_points=max_points)
+    except RunFailed as exc:
+        if json_:
+            json_out({"success": False, "message": str(exc)})
+        raise fail(str(exc)) from None
+    if out is not None:
+        save_netcdf(res.to_dataset(), out)
+    if plot is not None:
+        save(plot, lambda p: plot_curves(res, p, over=over_ds))
+    if json_:
+        json_out(res.summary())
+    else:
+        if not res.starts:
+            echo(f"no bifurcation of the kinds {', '.join(kinds)} on the branch to start from")
+        for i, c in enumerate(res.curves):
+            echo(f"curve {i}: {c.kind}, {c.p.shape[0]} points, {c.message}")
+            for q in c.codim2:
+                echo(f"  {q.kind} at {x} = {q.p[0]:.6g}, {y} = {q.p[1]:.6g}")
+    if not res.success:
+        raise fail("no curve was traced" if res.starts else "no starting point")
+
+
 @app.command("upo")
 def upo_cmd(
     config: Optional[Path] = ConfigOpt,

@@ -110,6 +110,7 @@ def warmup_runs() -> dict[str, list[list[str]]]:
         "classify": [["classify", *few]],
         "upo": [["upo", "--max-period", "1", "--transient", "1", "--periods", "20"]],
         "continue": [["continue", "--start", "2.0", "--stop", "2.1"]],
+        "curves": [["curves", "--start", "4.05", "--stop", "4.15", "--kind", "pd", "--max-points", "2"]],
         "control": [["control", "--controller", c, *ctl] for c in registry.controllers()],
         "stability": [["stability", "--controller", "pyragas", *ctl]],
         "robustness": [["robustness", "--controller", "pyragas", "--samples", "2", "--no-fullcar", *ctl]],
