@@ -600,9 +600,10 @@ def _compute_chunk(values, xkey, xvals, ykey, yvals, quantities, store, periods,
                 store, region={"chunk_y": slice(cy, cy + 1), "chunk_x": slice(cx, cx + 1)})
 
 
-def _run_distributed(scheduler: str, args, todo, progress, n_done: int, total: int, lost) -> None:
+def _run_distributed(scheduler: str, args, todo, progress, n_done: int, total: int, lost, task=None) -> None:
     """Submit one task per chunk to a dask.distributed cluster: ``processes`` (a local cluster of worker
-    processes, one per core) or ``tcp://HOST:PORT`` (an existing scheduler).  Workers write their own regions;
+    processes, one per core) or ``tcp://HOST:PORT`` (an existing scheduler).  ``task(*args, sy, sx, cy, cx)``
+    computes and writes one chunk (default the map's :func:`_compute_chunk`).  Workers write their own regions;
     the client waits, resubmits a chunk dask gave up on (its workers died), and stops with
     :class:`ridechaos.outputs.OutputFailed` when the scheduler is lost or a chunk fails to be written."""
     import logging
@@ -640,7 +641,7 @@ def _run_distributed(scheduler: str, args, todo, progress, n_done: int, total: i
 
             def submit(sy, sx, cy, cx):
                 attempts[(cy, cx)] += 1
-                fut = client.submit(_compute_chunk, *args, sy, sx, cy, cx, pure=False)
+                fut = client.submit(task or _compute_chunk, *args, sy, sx, cy, cx, pure=False)
                 pending[fut.key] = (sy, sx, cy, cx)
                 return fut
 
