@@ -276,6 +276,55 @@ def plot_curves(study, path: str | os.PathLike, *, over=None) -> Path:
     return path
 
 
+def plot_basins(sl, path: str | os.PathLike) -> Path:
+    """A basin slice: the attractor labels as a categorical map (failed runs and unresolved points in grey),
+    each attractor's regime and basin fraction in the legend, the entropies in the title; with a disturbance
+    margin, a second panel of the margin against the road phase."""
+    import numpy as np
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.patches import Patch
+
+    plt = _pyplot()
+    panels = 2 if sl.margin is not None else 1
+    fig, axes = plt.subplots(1, panels, figsize=(6.4 * panels + 1.6, 5.0), squeeze=False, layout="constrained")
+    ax = axes[0][0]
+    labs = [a.label for a in sl.attractors]
+    codes = [-2, -1] + labs
+    colours = ["#bbbbbb", "#555555"] + [plt.cm.tab10(i % 10) for i in range(len(labs))]
+    m = np.full(sl.labels.shape, np.nan)
+    for k, c in enumerate(codes):
+        m[sl.labels == c] = k
+    ax.pcolormesh(sl.xaxis.values, sl.yaxis.values, m, cmap=ListedColormap(colours),
+                  norm=BoundaryNorm(np.arange(-0.5, len(codes) + 0.5), len(codes)), shading="nearest")
+    fr = sl.fractions()
+    handles = [Patch(color=colours[2 + i], label=f"{a.label}: {a.regime}, {fr[str(a.label)]['fraction']:.3f}")
+               for i, a in enumerate(sl.attractors)]
+    for name, k in (("unresolved", 0), ("failed", 1)):
+        if name in fr:
+            handles.append(Patch(color=colours[k], label=f"{name}, {fr[name]['fraction']:.3f}"))
+    ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), title="attractor, "
+              "fraction", title_fontsize=7)
+    ax.set_xlabel(sl.xaxis.name)
+    ax.set_ylabel(sl.yaxis.name)
+    e = sl.entropy
+    ax.set_title(f"Basins: S_b = {e['basin_entropy']:.3f}, S_bb = {e['boundary_entropy']:.3f}", fontsize=9)
+    if sl.margin is not None:
+        a2 = axes[0][1]
+        mg = sl.margin
+        ph, v = np.asarray(mg["phase"]), np.asarray(mg["margin"], dtype=float)
+        a2.plot(ph, v, "o-", color="C3", label="leaves the small orbit's basin")
+        a2.plot(ph[~np.isfinite(v)], np.full((~np.isfinite(v)).sum(), mg["h_max"]), "^", color="C2",
+                label=f"stays up to {mg['h_max']:g}")
+        a2.set_xlabel("road phase at the disturbance [rad]")
+        a2.set_ylabel(f"smallest perturbation of {mg['direction']}")
+        a2.set_ylim(bottom=0)
+        a2.legend(fontsize=7)
+        a2.set_title("Disturbance margin", fontsize=9)
+    path = save_figure(fig, path)
+    plt.close(fig)
+    return path
+
+
 def plot_control(run, path: str | os.PathLike) -> Path:
     """A controlled run: x_b and theta (chaos, then its removal), actuator forces (the paper's Fig. 4),
     suspension working space (Fig. 5), power U * SWS (Fig. 6), sliding surface and gain."""

@@ -17,7 +17,8 @@ the same analysis.
 The attractors (in the manner of Datseris & Wagemakers 2022, batched).  State space is tessellated into cells of
 ``cell`` times each component's scale (the spread of the recorded samples).  A member whose recorded samples
 recur with a period p <= ``max_period`` (each sample within ``tol`` scales of the one p periods before: strict,
-so that a slowly converging spiral does not pass for a period-p orbit) is on a period-p orbit; members on the
+so that a slowly converging spiral does not pass for a period-p orbit, and a p-cycle whose points repeat after q | p
+periods to within a cell counted as a q-cycle) is on a period-p orbit; members on the
 same orbit (the same cells of its p points, up to a cyclic shift, or points within 1.5 cells) are one
 attractor.  The others (chaotic, quasi-periodic, or not yet converged) are joined by
 their recurrences: the recorded samples of these members are the nodes of a recurrence graph, each joined to
@@ -78,6 +79,10 @@ UNRESOLVED = -2
 #: Recurrence graph: nearest neighbours per sample, and the most points of an attractor searched.
 NEIGHBOURS = 6
 MAX_TREE_POINTS = 20000
+#: A component's scale is at least this fraction of the largest component's (sample_scale).
+SCALE_FLOOR = 1e-2
+#: Members whose samples an aperiodic attractor keeps as its points.
+MAX_CLOUD_MEMBERS = 64
 #: The disturbance margin's ``reached`` for a phase whose perturbations up to h_max all stay in the basin.
 NOT_LEFT = -3
 
@@ -345,9 +350,10 @@ def integrate_members(problem, Y0, S0, transient: int, record: int):
 
 @dataclass
 class Attractor:
-    """One attractor of the slice: ``label``, its ``period`` (0: aperiodic), ``members`` (grid points in its
-    basin), the representative member's ``index`` and recorded ``samples`` (record, n), its ``regime`` (the
-    classifier's label, or non-physical) and validity ``flags``, and its amplitude ``max_abs`` (n,)."""
+    """One attractor of the slice: ``label``, its ``period`` (0: aperiodic; the classifier's where the
+    recurrence saw none), ``members`` (grid points in its basin), the representative member's ``index`` and
+    recorded ``samples`` (record, n), its ``regime`` (the classifier's label, or non-physical) and validity
+    ``flags``, and its amplitude ``max_abs`` (n,)."""
 
     label: int
     period: int
@@ -357,6 +363,10 @@ class Attractor:
     regime: str = ""
     flags: list = field(default_factory=list)
     max_abs: np.ndarray | None = None
+    #: the period the recurrence found (0: joined by recurrences), and the points that claim new members: the
+    #: orbit's points, or the recorded samples of up to MAX_CLOUD_MEMBERS members
+    recurrence_period: int = 0
+    points: np.ndarray | None = None
 
     def as_dict(self, names) -> dict:
         return {"label": self.label, "period": self.period, "members": self.members, "regime": self.regime,
@@ -377,12 +387,27 @@ def _hash(C):
     return h.view(np.int64)
 
 
+def sample_scale(S, codes) -> np.ndarray:
+    """Each component's scale: the 1-99 % spread of the recorded samples of the runs that completed, at least
+    SCALE_FLOOR of the largest (a component that hardly varies has converged everywhere: its residual
+    differences say nothing of which attractor a member is on)."""
+    n = S.shape[-1]
+    ok = (codes == 0) & np.all(np.isfinite(S), axis=(1, 2))
+    if not ok.any():
+        return np.ones(n)
+    flat = S[ok].reshape(-1, n)
+    lo, hi = np.percentile(flat, [1, 99], axis=0)
+    spread = hi - lo
+    return np.maximum(spread, max(SCALE_FLOOR * float(np.max(spread)), 1e-12))
+
+
 def find_attractors(S, codes, *, scale=None, cell: float = 0.02, tol: float = 1e-5, max_period: int = 8,
-                    min_members: int = 3, levels: int = 4):
+                    min_members: int = 3, levels: int = 4, known=None):
     """Label every member by its attractor (module docstring).  ``S`` (N, K, n) recorded samples, ``codes``
-    (N,) run codes, ``scale`` (n,) each component's scale (default: the samples' 1-99 % spread, at least 1e-6 of
-    the largest).  Returns
-    ``labels`` (N,) and the attractors as (period, member indices) in label order."""
+    (N,) run codes, ``scale`` (n,) each component's scale (default :func:`sample_scale`).  ``known``: attractors
+    found before, as (period, points (m, n)) (their orbit's points, or samples of their cloud), which keep
+    their labels 0, 1, ... and claim the members that reach them.  Returns ``labels`` (N,) and the attractors
+    as (period, member indices, points (m, n)) in label order."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
@@ -390,43 +415,50 @@ def find_attractors(S, codes, *, scale=None, cell: float = 0.02, tol: float = 1e
     N, K, n = S.shape
     ok = (codes == 0) & np.all(np.isfinite(S), axis=(1, 2))
     labels = np.full(N, FAILED, dtype=np.int64)
+    scale = sample_scale(S, codes) if scale is None else np.asarray(scale, dtype=float)
+    U = S / scale
+    # attractors: [period, members (list), normalised points]
+    attractors = [[int(p), [], np.asarray(pts, dtype=float).reshape(-1, n) / scale] for p, pts in (known or [])]
     if not ok.any():
-        return labels, []
-    if scale is None:
-        flat = S[ok].reshape(-1, n)
-        lo, hi = np.percentile(flat, [1, 99], axis=0)
-        spread = hi - lo
-        # a component that hardly varies (it has converged everywhere) is measured against the largest spread
-        scale = np.maximum(spread, max(1e-6 * float(np.max(spread)), 1e-12))
-    U = S / np.asarray(scale, dtype=float)
+        return labels, [(p, np.array(m, dtype=np.int64), pts * scale) for p, m, pts in attractors]
     period = np.zeros(N, dtype=np.int64)
     for p in range(max_period, 0, -1):  # the smallest period wins
         if K <= p:
             continue
         d = np.max(np.abs(U[:, p:] - U[:, :-p]), axis=(1, 2))
         period[ok & (d < tol)] = p
-    attractors = []
-    # periodic members: one attractor per orbit (its p points' cells as a set)
-    per = np.where(ok & (period > 0))[0]
-    keys = {}
-    for i in per:
+    # a p-cycle whose points repeat with a divisor q of p to within a cell is a q-cycle still converging (a
+    # spiral whose rotation nearly closes after p periods)
+    for i in np.where(period > 1)[0]:
         p = period[i]
-        pts = U[i, K - p:]
-        key = (p, tuple(sorted(map(tuple, _cells(pts, cell).tolist()))))
-        keys.setdefault(key, []).append(i)
-    groups = []  # [period, points (p, n), members]
+        for q in range(1, p):
+            if p % q == 0 and np.max(np.abs(U[i, K - p + q:] - U[i, K - p:K - q])) < cell:
+                period[i] = q
+                break
+    # periodic members: one attractor per orbit (the cells of its p points as a set; then by distance)
+    keys = {}
+    for i in np.where(ok & (period > 0))[0]:
+        p = period[i]
+        key = (p, tuple(sorted(map(tuple, _cells(U[i, K - p:], cell).tolist()))))
+        keys.setdefault(key, []).append(int(i))
+    n_known = len(attractors)
     for (p, _), idx in keys.items():
         pts = U[idx[0], K - p:]
-        for g in groups:
-            if g[0] == p and min(np.max(np.abs(np.roll(g[1], s, axis=0) - pts)) for s in range(p)) < 1.5 * cell:
-                g[2].extend(idx)
+        for a in attractors:
+            if a[0] == p and a[2].shape[0] == p and min(
+                    np.max(np.abs(np.roll(a[2], s, axis=0) - pts)) for s in range(p)) < 1.5 * cell:
+                a[1].extend(idx)
                 break
         else:
-            groups.append([p, pts, list(idx)])
-    for g in groups:
-        members = np.array(sorted(g[2]))
-        labels[members] = len(attractors)
-        attractors.append((int(g[0]), members))
+            # a known attractor joined by recurrences (a cloud of samples) claims the orbit it contains
+            near = [lab for lab in range(n_known) if attractors[lab][0] == 0 and attractors[lab][2].shape[0]
+                    and np.all(cKDTree(attractors[lab][2]).query(pts, p=np.inf)[0] < 1.5 * cell)]
+            if len(near) == 1:
+                attractors[near[0]][1].extend(idx)
+            else:
+                attractors.append([int(p), list(idx), pts])
+    for lab, a in enumerate(attractors):
+        labels[a[1]] = lab
     # the others: joined by their recurrences, at the finest resolution that claims them
     left = np.where(ok & (period == 0))[0]
     for lev in range(levels):
@@ -435,9 +467,9 @@ def find_attractors(S, codes, *, scale=None, cell: float = 0.02, tol: float = 1e
         r = cell * 2.0**lev
         R = left.size
         pts = U[left].reshape(R * K, n)
-        claims = np.full((R * K, len(attractors)), False)
-        for lab, (p, members) in enumerate(attractors):
-            apts = (U[members, K - p:] if p > 0 else U[members]).reshape(-1, n)
+        claims = np.zeros((R * K, len(attractors)), dtype=bool)
+        for lab, a in enumerate(attractors):
+            apts = a[2] if a[2].shape[0] else U[a[1]].reshape(-1, n)
             apts = apts[:: max(1, apts.shape[0] // MAX_TREE_POINTS)]
             d, _ = cKDTree(apts).query(pts, k=1, p=np.inf, distance_upper_bound=r)
             claims[:, lab] = np.isfinite(d)
@@ -446,11 +478,11 @@ def find_attractors(S, codes, *, scale=None, cell: float = 0.02, tol: float = 1e
         d, j = cKDTree(pts).query(pts, k=kk, p=np.inf, distance_upper_bound=r)
         src = np.repeat(np.arange(R * K), kk)
         hit = np.isfinite(d.ravel())
-        a, b = src[hit], j.ravel()[hit]
+        a_, b_ = src[hit], j.ravel()[hit]
         chain = np.arange(R * K).reshape(R, K)
-        a = np.concatenate([a, chain[:, :-1].ravel()])
-        b = np.concatenate([b, chain[:, 1:].ravel()])
-        G = coo_matrix((np.ones(a.size, dtype=np.int8), (a, b)), shape=(R * K, R * K))
+        a_ = np.concatenate([a_, chain[:, :-1].ravel()])
+        b_ = np.concatenate([b_, chain[:, 1:].ravel()])
+        G = coo_matrix((np.ones(a_.size, dtype=np.int8), (a_, b_)), shape=(R * K, R * K))
         _, comp = connected_components(G, directed=False)
         mcomp = comp.reshape(R, K)[:, 0]
         keep = np.ones(R, dtype=bool)
@@ -459,45 +491,52 @@ def find_attractors(S, codes, *, scale=None, cell: float = 0.02, tol: float = 1e
             owners = np.where(claims[comp == cidx].any(axis=0))[0]
             if owners.size == 1:  # reaches one attractor: its basin
                 labels[left[sel]] = int(owners[0])
+                attractors[int(owners[0])][1].extend(left[sel].tolist())
                 keep[sel] = False
             elif not owners.size and sel.sum() >= min_members and lev == levels - 1:
                 labels[left[sel]] = len(attractors)
-                attractors.append((0, left[sel]))
+                attractors.append([0, left[sel].tolist(), U[left[sel]].reshape(-1, n)])
                 keep[sel] = False
         left = left[keep]
     labels[left] = UNRESOLVED
-    out = []
-    for lab, (p, _) in enumerate(attractors):
-        out.append((p, np.where(labels == lab)[0]))
-    return labels, out
+    return labels, [(p, np.where(labels == lab)[0], pts * scale) for lab, (p, _, pts) in enumerate(attractors)]
 
 
-def describe_attractors(problem, S, labels, groups, mx, nonpos):
-    """:class:`Attractor` records with regime and flags (a representative member each)."""
+def describe_attractors(problem, S, labels, groups, mx, nonpos, scale=None):
+    """:class:`Attractor` records with regime and flags (a representative member each); the classifier compares
+    samples with the motion's amplitude, at least 1e-3 of the slice's ``scale`` (an equilibrium's components
+    are all but 0: their residual differences are not a motion)."""
     from .classify import classify_samples
 
     res = []
     n = problem.n_states
-    for lab, (p, members) in enumerate(groups):
+    for lab, (p, members, pts) in enumerate(groups):
+        if not members.size:
+            continue
         if p > 0:
             rep = int(members[0])
         else:  # the member that visits the most distinct states
             spread = [np.unique(np.round(S[i] / (np.nanmax(np.abs(S[i]), axis=0) + 1e-300), 3), axis=0).shape[0]
                       for i in members[:64]]
             rep = int(members[int(np.argmax(spread))])
-        scale = mx[rep, :n] if mx is not None else np.nanmax(np.abs(S[rep]), axis=0)
+        amp = mx[rep, :n] if mx is not None else np.nanmax(np.abs(S[rep]), axis=0)
+        if scale is not None:
+            amp = np.maximum(amp, 1e-3 * np.asarray(scale))
         try:
-            regime = classify_samples(S[rep], scale=scale).label
+            regime = classify_samples(S[rep], scale=amp).label
         except ConfigError:
             regime = "unresolved"
+        period = p
         if p == 0 and regime.startswith("periodic-"):  # still converging within tol, periodic to the classifier's
-            p = int(regime.split("-")[1])
+            period = int(regime.split("-")[1])
         flags = []
         if mx is not None and hasattr(problem, "liftoff"):
             flags = problem.validity(mx[rep], problem.liftoff(nonpos[rep:rep + 1])[0])
-        res.append(Attractor(lab, int(p), int(members.size), rep, S[rep].copy(),
+        cloud = pts if p > 0 else S[members[:MAX_CLOUD_MEMBERS]].reshape(-1, n)
+        res.append(Attractor(lab, int(period), int(members.size), rep, S[rep].copy(),
                              "non-physical" if flags else regime, flags,
-                             mx[rep, :n].copy() if mx is not None else np.nanmax(np.abs(S[rep]), axis=0)))
+                             mx[rep, :n].copy() if mx is not None else np.nanmax(np.abs(S[rep]), axis=0),
+                             int(p), np.array(cloud, dtype=float)))
     return res
 
 
@@ -548,6 +587,8 @@ class BasinSlice:
     margin: dict | None = None
     state_names: tuple = ()
     info: dict = field(default_factory=dict)
+    #: the scale (n,) of each state the attractors were found at (:func:`sample_scale`)
+    scale: np.ndarray | None = None
 
     def fractions(self) -> dict:
         N = self.labels.size
@@ -603,14 +644,16 @@ class BasinSlice:
 def analyse(problem, xaxis, yaxis, S, codes, mx, nonpos, *, cell=0.02, tol=1e-5, max_period=8, box=5,
             min_members=3) -> BasinSlice:
     """Attractors, labels, fractions and entropies of a slice whose members' samples S (ny nx, K, n) are given."""
-    labels, groups = find_attractors(S, codes, cell=cell, tol=tol, max_period=max_period, min_members=min_members)
-    atts = describe_attractors(problem, S, labels, groups, mx, nonpos)
+    scale = sample_scale(S, codes)
+    labels, groups = find_attractors(S, codes, scale=scale, cell=cell, tol=tol, max_period=max_period,
+                                     min_members=min_members)
+    atts = describe_attractors(problem, S, labels, groups, mx, nonpos, scale)
     grid = labels.reshape(yaxis.values.size, xaxis.values.size)
     box = min(box, grid.shape[0], grid.shape[1])
     ent = basin_entropy(grid, box) if box >= 2 else {"box": box, "basin_entropy": math.nan,
                                                       "boundary_entropy": math.nan}
     return BasinSlice(xaxis, yaxis, grid, atts, ent, getattr(problem, "kernel", ""),
-                      state_names=tuple(problem.state_names))
+                      state_names=tuple(problem.state_names), scale=scale)
 
 
 def basin_slice(problem, xaxis: SliceAxis, yaxis: SliceAxis, *, base=None, base_orbit=None, transient: int = 200,
@@ -635,15 +678,15 @@ def _check_runs(transient, record):
 
 
 def _label_new(sl: BasinSlice, problem, S_new, codes_new, cell, tol, max_period, min_members):
-    """Labels of new members against the slice's attractors: the new samples are identified together with the
-    attractors' representative samples, and each new group takes the label of the attractor it joins."""
-    reps = np.stack([a.samples for a in sl.attractors]) if sl.attractors else np.empty((0,) + S_new.shape[1:])
-    S = np.concatenate([reps, S_new])
-    codes = np.concatenate([np.zeros(len(sl.attractors), dtype=np.int64), codes_new])
-    labels, _ = find_attractors(S, codes, cell=cell, tol=tol, max_period=max_period, min_members=1)
-    map_ = {int(labels[i]): sl.attractors[i].label for i in range(len(sl.attractors)) if labels[i] >= 0}
-    new = labels[len(sl.attractors):]
-    return np.array([map_.get(int(v), v if v < 0 else UNRESOLVED) for v in new], dtype=np.int64)
+    """Labels of new members against the slice's attractors (at the slice's scale): each attractor's points
+    claim the members that reach them; a member that reaches none of them is UNRESOLVED (not one of the
+    slice's attractors), a failed run FAILED."""
+    known = [(a.recurrence_period, a.points) for a in sl.attractors]
+    labels, _ = find_attractors(S_new, codes_new, scale=sl.scale, cell=cell, tol=tol, max_period=max_period,
+                                min_members=min_members, known=known)
+    ids = np.array([a.label for a in sl.attractors], dtype=np.int64)
+    return np.where(labels < 0, labels, np.where(labels < len(known), ids[np.minimum(labels, len(known) - 1)]
+                                                 if len(known) else UNRESOLVED, UNRESOLVED))
 
 
 def basin_stability(sl: BasinSlice, problem, *, samples: int = 1000, seed: int = 0, base=None, base_orbit=None,
@@ -736,7 +779,9 @@ def disturbance_margin(sl: BasinSlice, problem, *, direction: str, phases: int =
     reached = np.full(phases, NOT_LEFT, dtype=np.int64)
     for i in range(phases):
         j = np.argmax(esc[i]) if esc[i].any() else -1
-        if j >= 0:
+        if j < 0:
+            lo[i] = h_max  # stays in the basin up to h_max
+        else:
             hi[i] = hs[j]
             lo[i] = hs[j - 1] if j > 0 else 0.0
             reached[i] = lab[i, j]

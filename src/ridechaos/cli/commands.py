@@ -9,6 +9,7 @@ import math
 from pathlib import Path
 from typing import List, Optional
 
+import numpy as np
 import typer
 
 from ..config import ConfigError
@@ -523,6 +524,92 @@ def map_cmd(
     echo(f"map {s['shape'][0]} x {s['shape'][1]} in {store}: "
          + ", ".join(f"{k} {v}" for k, v in s.get("regime_counts", {}).items())
          + (f"; control succeeds at {s['control_success_fraction']:.0%}" if "control_success_fraction" in s else ""))
+
+
+@app.command("basins")
+def basins_cmd(
+    x: str = typer.Option("x_b=-0.3:0.3:64", "--x", help="x axis of the slice: STATE=START:STOP:COUNT (x_b, theta, "
+                                                        "x_f, x_r [m, rad], v_b, omega, v_f, v_r [m/s, rad/s]) or "
+                                                        "phase=START:STOP:COUNT (the road phase at the start [rad])."),
+    y: str = typer.Option("v_b=-3:3:64", "--y", help="y axis of the slice, as --x."),
+    store: Path = typer.Option(..., "--store", help="Zarr store of the members' runs (a folder); an existing one "
+                                                    "is resumed."),
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    base: str = typer.Option("rest", "--base", help="The other states: rest (the static equilibrium) or orbit "
+                                                    "(the period-1 orbit from rest, at each member's start phase)."),
+    transient: int = typer.Option(200, "--transient", help="Forcing periods before the recorded ones."),
+    record: int = typer.Option(32, "--record", help="Recorded forcing periods (>= 16)."),
+    chunk: int = typer.Option(32, "--chunk", help="Chunk side (points): one batched task and one store region."),
+    scheduler: str = typer.Option("local", "--scheduler", help="local | processes | tcp://HOST:PORT (as map)."),
+    cell: float = typer.Option(0.02, "--cell", help="Recurrence resolution, in units of each state's spread."),
+    box: int = typer.Option(5, "--box", help="Box side (grid points) of the basin entropy."),
+    stability_samples: int = typer.Option(0, "--stability-samples", help="Also basin stability from this many "
+                                                                         "random starts in the slice."),
+    margin: bool = typer.Option(False, "--margin", help="Also the disturbance margin of the small periodic orbit."),
+    direction: str = typer.Option("x_f", "--direction", help="State the margin's perturbation moves (x_f: a bump "
+                                                             "lifting the front wheel)."),
+    margin_phases: int = typer.Option(8, "--margin-phases", help="Road phases of the margin."),
+    margin_max: float = typer.Option(0.1, "--margin-max", help="Largest perturbation tried [state units]."),
+    out: Optional[Path] = OutOpt,
+    plot: Optional[Path] = PlotOpt,
+    json_: bool = JsonOpt,
+) -> None:
+    """Basins of attraction on a 2-D slice of initial states: the attractors (by recurrence on the stroboscopic
+    map), each one's regime and basin fraction, basin and boundary entropy, and optionally basin stability and
+    the disturbance margin of the small orbit.
+
+    Example: ridechaos basins --set road.frequency=3.9 --x x_b=-0.3:0.3:64 --y v_b=-3:3:64 --store b.zarr
+    --margin --plot basins.png --json
+    """
+    import warnings
+
+    from ..analysis.basins import parse_slice_axis
+    from ..models.halfcar import STATE_NAMES
+    from ..plots import plot_basins
+    from ..studies.basins import basins_study
+
+    cfg = load(config, set_)
+    ax, ay = parse_slice_axis(x, STATE_NAMES, "--x"), parse_slice_axis(y, STATE_NAMES, "--y")
+    if not (cell > 0 and math.isfinite(cell)):
+        raise ConfigError(f"--cell: must be > 0, got {cell!r}")
+    if scheduler not in ("local", "processes") and not scheduler.startswith("tcp://"):
+        raise ConfigError(f"--scheduler: expected local, processes or tcp://HOST:PORT, got {scheduler!r}")
+    if direction not in STATE_NAMES:
+        raise ConfigError(f"--direction: expected one of {', '.join(STATE_NAMES)}, got {direction!r}")
+    if margin and (margin_phases < 1 or not (margin_max > 0 and math.isfinite(margin_max))):
+        raise ConfigError("--margin-phases >= 1 and --margin-max > 0 are needed")
+    n = ax.values.size * ay.values.size
+    box = min(box, ax.values.size, ay.values.size) if box >= 2 else box
+    if box < 2:
+        raise ConfigError(f"--box: must be >= 2 and the slice at least 2 x 2, got {box}")
+    outputs((store, "store", "--store", n * (record * 8 + 40) * 8.0), (out, "netcdf", "--out", SMALL_BYTES + 2.0 * n),
+            (plot, "figure", "--plot", FIGURE_BYTES))
+    mg = dict(direction=direction, phases=margin_phases, h_max=margin_max) if margin else None
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
+        with Progress(f"basins {ay.values.size} x {ax.values.size}") as bar:
+            res = basins_study(cfg, ax, ay, store=store, chunk=chunk, transient=transient, record=record, base=base,
+                               scheduler=scheduler, progress=bar, box=box, cell=cell,
+                               stability_samples=stability_samples, margin=mg, command_line=command_line())
+    info(f"wrote {store}")
+    if out is not None:
+        save_netcdf(res.to_dataset(), out)
+    if plot is not None:
+        save(plot, lambda p: plot_basins(res, p))
+    if json_:
+        return json_out(res.summary())
+    for k, v in res.fractions().items():
+        echo(f"attractor {k} ({v['regime']}): basin fraction {v['fraction']:.4f} +- {v['se']:.4f}")
+    e = res.entropy
+    echo(f"basin entropy {e['basin_entropy']:.4f} +- {e['basin_entropy_se']:.4f}, boundary entropy "
+         f"{e['boundary_entropy']:.4f} +- {e['boundary_entropy_se']:.4f}"
+         + (" (> ln 2: a fractal boundary)" if e.get("fractal_boundary") else ""))
+    if res.margin is not None:
+        m = res.margin["margin"]
+        echo(f"disturbance margin along {direction}: " + ", ".join(
+            f"{ph:.2f} rad: {v:.4g}" if np.isfinite(v) else f"{ph:.2f} rad: > {margin_max:g}"
+            for ph, v in zip(res.margin["phase"], m)))
 
 
 @app.command("ride")

@@ -28,7 +28,7 @@ PlotOpt = typer.Option(None, "--plot", help="Figure to write (png/svg/pdf).")
 #: Compile seconds of a command's kernels in an empty cache on the reference 2-core machine
 #: (benchmarks/bench_compile.py, 2026-12-17; docs/performance.md), for the "compiling ..." notice.
 COMPILE_ESTIMATE_S = {"simulate": 5, "sweep": 5, "lyapunov": 10, "poincare": 8, "bifurcation": 5,
-                      "spectrum": 5, "classify": 15, "upo": 10, "continue": 10, "curves": 10, "control": 15,
+                      "spectrum": 5, "classify": 15, "upo": 10, "continue": 10, "curves": 10, "basins": 30, "control": 15,
                       "stability": 20, "robustness": 40, "map": 10, "reproduce": 110, "ride": 20}
 
 

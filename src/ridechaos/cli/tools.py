@@ -110,6 +110,8 @@ def warmup_runs() -> dict[str, list[list[str]]]:
         "classify": [["classify", *few]],
         "upo": [["upo", "--max-period", "1", "--transient", "1", "--periods", "20"]],
         "continue": [["continue", "--start", "2.0", "--stop", "2.1"]],
+        "basins": [["basins", "--x", "x_b=-0.1:0.1:2", "--y", "v_b=-1:1:2", "--transient", "1", "--record", "16",
+                    "--box", "2", "--store", "OUT/b.zarr"]],
         "curves": [["curves", "--start", "4.05", "--stop", "4.15", "--kind", "pd", "--max-points", "2"]],
         "control": [["control", "--controller", c, *ctl] for c in registry.controllers()],
         "stability": [["stability", "--controller", "pyragas", *ctl]],

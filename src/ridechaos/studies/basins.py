@@ -52,10 +52,10 @@ def _template(config, xaxis, yaxis, transient, record, base, command_line):
          "max_abs": (("y", "x", "channel"), np.full((ny, nx, n + nm), np.nan)),
          "nonpositive": (("y", "x", "output"), np.full((ny, nx, nm), np.nan)),
          "done": (("y", "x"), np.zeros((ny, nx), np.int8))},
-        coords={"x": ("x", xaxis.values, {"name": xaxis.name}), "y": ("y", yaxis.values, {"name": yaxis.name}),
-                "state": ("state", list(STATE_NAMES)), "channel": ("channel", list(STATE_NAMES + OUTPUT_NAMES)),
-                "output": ("output", list(OUTPUT_NAMES))},
+        coords={"x": ("x", xaxis.values, {"name": xaxis.name}), "y": ("y", yaxis.values, {"name": yaxis.name})},
         attrs={"config_digest": config.digest(), "x_name": xaxis.name, "y_name": yaxis.name,
+               "states": ",".join(STATE_NAMES), "channels": ",".join(STATE_NAMES + OUTPUT_NAMES),
+               "outputs": ",".join(OUTPUT_NAMES),
                "transient_periods": transient, "record_periods": record, "base": base,
                "command_line": " ".join(command_line or [])})
     return ds
@@ -126,11 +126,11 @@ def _fill(store: Path, config, xaxis, yaxis, transient, record, base, chunk, sch
         done = np.zeros((ny, nx), dtype=bool)
     blocks = _blocks(*done.shape, chunk)
     todo = [b for b in blocks if not done[b[1]].all()]
+    n_done = len(blocks) - len(todo)
     if max_chunks is not None:
         todo = todo[:max_chunks]
     args = (config.as_dict(), xaxis.name, xaxis.values, yaxis.name, yaxis.values, transient, record, base,
             str(store))
-    n_done = len(blocks) - len(todo)
     if progress is not None:
         progress(n_done, len(blocks))
 
@@ -151,6 +151,7 @@ def _fill(store: Path, config, xaxis, yaxis, transient, record, base, chunk, sch
                 progress(n_done, len(blocks))
     else:
         _run_distributed(scheduler, args, todo, progress, n_done, len(blocks), lost, task=_compute_chunk)
+        n_done += len(todo)
     return len(blocks) - n_done  # chunks still missing (max_chunks)
 
 
@@ -176,7 +177,9 @@ def basins_study(config: Config, xaxis, yaxis, *, store, chunk: int = 32, transi
         raise ConfigError("--x/--y: give two different slice axes")
     problem, fixed, orbit = _problem_and_base(config, base)  # refuses a bad configuration before any file
     store = Path(store)
-    with exclusive(store.parent / f".{store.name}.lock", f"the basin store {store}", "--store"):
+    with exclusive(store.parent / f".{store.name}.lock", f"the basin store {store}", "--store"), \
+            warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
         missing = _fill(store, config, xaxis, yaxis, transient, record, base, chunk, scheduler, progress, max_chunks,
                         command_line)
     if missing:
