@@ -14,11 +14,12 @@ from ridechaos.report.html import fmt_value, lookup
 
 SECTIONS = ("paper-vs-ridechaos", "parameters", "table2", "speed", "simulation", "figure2", "bifurcation",
             "lle-scan", "lyapunov", "sections", "chaos-map", "control", "stability", "robustness", "ride", "bump-stops",
-            "stages")
+            "boundaries", "basins", "stages")
 FIGURES = ("simulation", "figure2_sweep", "figure2_continuation", "bifurcation_up", "bifurcation_down",
            "lle_vs_frequency", "lyapunov", "poincare_chaotic", "spectrum_chaotic", "poincare_periodic",
            "chaos_map", "figures4_6_control", "stops_sweep", "stops_lle_vs_frequency",
-           "stops_map_frequency_amplitude", "stops_map_damping_amplitude", "ride_vs_speed", "ride_carpet")
+           "stops_map_frequency_amplitude", "stops_map_damping_amplitude", "ride_vs_speed", "ride_carpet", "boundaries",
+           "basins")
 TABLES = ("table1_parameters", "table2_natural_frequencies", "speed_frequency", "lle_vs_frequency",
           "control_comparison", "robustness", "paper_vs_ridechaos", "stops_lle_vs_frequency", "ride_vs_speed")
 CLAIMS = ("Natural frequencies", "Jump", "Chaos at A = 0.08 m", "Control removes the chaos", "chattering",
@@ -44,6 +45,7 @@ def test_every_section_figure_and_table_is_written(report):
     for t in TABLES:
         assert (report / "tables" / f"{t}.csv").read_text().count("\n") >= 2, t
     assert (report / "data" / "sweep.nc").exists() and (report / "data" / "chaos_map.zarr").exists()
+    assert (report / "data" / "curves.nc").exists() and (report / "data" / "basins.nc").exists()
     summary = json.loads((report / "summary.json").read_text())
     text = " ".join(c["claim"] for c in summary["claims"])
     for c in CLAIMS:

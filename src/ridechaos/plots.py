@@ -269,7 +269,11 @@ def plot_curves(study, path: str | os.PathLike, *, over=None) -> Path:
             done.add(q.kind)
     ax.set_xlabel(kx)
     ax.set_ylabel(ky)
-    ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(1.01, 0.0))
+    if seen or done:
+        ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(1.01, 0.0))
+    else:
+        ax.text(0.5, 0.5, "no curve: the branch has no fold or doubling to start from", transform=ax.transAxes,
+                ha="center", fontsize=9)
     ax.set_title("Codimension-1 curves of periodic orbits (two-parameter continuation)", fontsize=9)
     path = save_figure(fig, path)
     plt.close(fig)
@@ -285,7 +289,7 @@ def plot_basins(sl, path: str | os.PathLike) -> Path:
     from matplotlib.patches import Patch
 
     plt = _pyplot()
-    panels = 2 if sl.margin is not None else 1
+    panels = 2 if sl.margin is not None and "skipped" not in sl.margin else 1
     fig, axes = plt.subplots(1, panels, figsize=(6.4 * panels + 1.6, 5.0), squeeze=False, layout="constrained")
     ax = axes[0][0]
     labs = [a.label for a in sl.attractors]
@@ -308,7 +312,7 @@ def plot_basins(sl, path: str | os.PathLike) -> Path:
     ax.set_ylabel(sl.yaxis.name)
     e = sl.entropy
     ax.set_title(f"Basins: S_b = {e['basin_entropy']:.3f}, S_bb = {e['boundary_entropy']:.3f}", fontsize=9)
-    if sl.margin is not None:
+    if panels == 2:
         a2 = axes[0][1]
         mg = sl.margin
         ph, v = np.asarray(mg["phase"]), np.asarray(mg["margin"], dtype=float)

@@ -605,7 +605,9 @@ def basins_cmd(
     echo(f"basin entropy {e['basin_entropy']:.4f} +- {e['basin_entropy_se']:.4f}, boundary entropy "
          f"{e['boundary_entropy']:.4f} +- {e['boundary_entropy_se']:.4f}"
          + (" (> ln 2: a fractal boundary)" if e.get("fractal_boundary") else ""))
-    if res.margin is not None:
+    if res.margin is not None and "skipped" in res.margin:
+        echo(f"disturbance margin: {res.margin['skipped']}")
+    elif res.margin is not None:
         m = res.margin["margin"]
         echo(f"disturbance margin along {direction}: " + ", ".join(
             f"{ph:.2f} rad: {v:.4g}" if np.isfinite(v) else f"{ph:.2f} rad: > {margin_max:g}"

@@ -119,6 +119,50 @@ def _stops_section(s: dict, st: dict, out: Path, add, V) -> None:
                     + [html.escape(", ".join(ctl[name].get("validity_flags") or []) or "valid")] for name in ctl]))
 
 
+def _boundaries_section(b: dict, out: Path, add, V) -> None:
+    add('<h2 id="boundaries">Boundaries: where the jump and the doubling route begin</h2>')
+    low = b.get("lowest_doubling")
+    text = (f'<p>Fold and period-doubling curves of the period-1 orbits in (frequency, amplitude), continued in two '
+            f'parameters from the bifurcations of the branch at the configured amplitude '
+            f'(<code>ridechaos curves</code>): {len(b["curves"])} curve(s), '
+            f'{len(b["codim2"])} codimension-2 point(s) on them.')
+    if low is not None:
+        text += (f' The period-1 orbit doubles (the route to the chaos of the map) only above A = '
+                 f'{V("stages.boundaries.lowest_doubling.lowest_amplitude_m", ".4g")} m, reached at '
+                 f'{V("stages.boundaries.lowest_doubling.at_frequency_hz", ".4g")} Hz.')
+    add(text + (" Drawn over the chaos map's regimes." if b.get("over_map") else "") + "</p>")
+    if b["codim2"]:
+        add(_table(["kind", "frequency [Hz]", "amplitude [m]", "curve"],
+                   [[html.escape(c["kind"]), V(f"stages.boundaries.codim2.{i}.frequency_hz", ".5g"),
+                     V(f"stages.boundaries.codim2.{i}.amplitude_m", ".4g"), str(c["curve"])]
+                    for i, c in enumerate(b["codim2"])]))
+    add(_img(out, "figures/boundaries", "Fold and period-doubling curves over the chaos map"))
+
+
+def _basins_section(b: dict, out: Path, add, V) -> None:
+    add('<h2 id="basins">Basins of attraction inside the hysteresis interval</h2>')
+    if "skipped" in b:
+        add(f'<p>Not computed: {html.escape(b["skipped"])}.</p>')
+        return
+    fr = b["fractions"]
+    add(f'<p>At {V("stages.basins.frequency_hz", ".4g")} Hz, the middle of the hysteresis interval '
+        f'[{V("stages.basins.hysteresis_hz.0", ".4g")}, {V("stages.basins.hysteresis_hz.1", ".4g")}] Hz of the car '
+        f'{html.escape(b["model"])}: {V("stages.basins.slice.side")} x {V("stages.basins.slice.side")} initial '
+        f'states (x_b, v_b) about the static equilibrium, each run {V("stages.basins.transient_periods")} + '
+        f'{V("stages.basins.record_periods")} periods (<code>ridechaos basins</code>). Basin fractions: '
+        + "; ".join(f'{html.escape(k)} ({html.escape(v["regime"])}) {V(f"stages.basins.fractions.{k}.fraction", ".3f")}'
+                    f' &plusmn; {V(f"stages.basins.fractions.{k}.se", ".3f")}' for k, v in fr.items())
+        + f'. Basin entropy {V("stages.basins.entropy.basin_entropy", ".3f")} &plusmn; '
+          f'{V("stages.basins.entropy.basin_entropy_se", ".3f")}, boundary entropy '
+          f'{V("stages.basins.entropy.boundary_entropy", ".3f")} &plusmn; '
+          f'{V("stages.basins.entropy.boundary_entropy_se", ".3f")} (Daza et al. 2016; above ln 2 = 0.693 the '
+          f'boundary is fractal). Disturbance margin: the smallest vertical kick of the front wheel '
+          f'(<code>{html.escape(b["margin"]["direction"])}</code>, up to {V("stages.basins.margin.h_max", "g")} m/s) '
+          f'that sends the car from its small orbit to another attractor is '
+          f'{V("stages.basins.margin.smallest", ".3g")} m/s over the road phases tried (empty: none).</p>')
+    add(_img(out, "figures/basins", "Basins in (x_b, v_b), and the disturbance margin against the road phase"))
+
+
 def render(summary: dict, out: Path) -> str:
     """The whole report as one HTML string."""
     s = summary
@@ -141,7 +185,8 @@ def render(summary: dict, out: Path) -> str:
            ("lyapunov", "Largest exponent at the chaotic point"), ("sections", "Poincaré sections and spectra"),
            ("chaos-map", "Chaos map"), ("control", "Chaos control: Figures 4-6"),
            ("stability", "Closed-loop eigenvalues and Floquet multipliers"), ("robustness", "Robustness"),
-           ("ride", "Ride against speed"), ("bump-stops", "With bump stops"), ("stages", "Stages")]
+           ("ride", "Ride against speed"), ("bump-stops", "With bump stops"), ("boundaries", "Boundaries"),
+           ("basins", "Basins of attraction"), ("stages", "Stages")]
     add("<nav><ul>" + "".join(f'<li><a href="#{a}">{html.escape(t)}</a></li>' for a, t in toc) + "</ul></nav>")
 
     # paper vs ridechaos
@@ -315,6 +360,10 @@ def render(summary: dict, out: Path) -> str:
         add(_img(out, "figures/ride_carpet", "Comfort against road holding: passive designs and the controllers"))
     if "stops_sweep" in st:
         _stops_section(s, st, out, add, V)
+    if "boundaries" in st:
+        _boundaries_section(st["boundaries"], out, add, V)
+    if "basins" in st:
+        _basins_section(st["basins"], out, add, V)
     add('<h2 id="stages">Stages</h2>')
     failed = set(s.get("stages", {})) - set(st)
     add(_table(["stage", "computed in [s]", "reused from the cache", "result"],

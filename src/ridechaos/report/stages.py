@@ -59,6 +59,11 @@ class Plan:
     ride_speeds: int = 7  # speeds 20-140 km/h of the ride stage
     ride_realisations: int = 4
     ride_duration: float = 60.0  # s of road per run
+    curve_points: int = 200  # points per two-parameter curve and direction
+    basin_side: int = 64  # the basin slice: side x side initial states
+    basin_transient: int = 150
+    basin_record: int = 32
+    margin_phases: int = 8
 
 
 PLANS = {
@@ -71,7 +76,8 @@ PLANS = {
                   continuation_ds_max=0.2, lle_transient=100, lle_periods=200, lle_scan_transient=100,
                   lle_scan_periods=60, poincare_periods=300, spectrum_periods=100, map_shape=(8, 6), map_periods=40,
                   map_transient=100, control_on=40, control_periods=80, robustness_samples=3,
-                  quasi_check=(200, 100), ride_speeds=3, ride_realisations=1, ride_duration=20.0),
+                  quasi_check=(200, 100), ride_speeds=3, ride_realisations=1, ride_duration=20.0,
+                  curve_points=40, basin_side=16, basin_transient=150, basin_record=32, margin_phases=4),
 }
 
 
@@ -737,6 +743,115 @@ def ride_carpet(ctx: Context) -> dict:
             "amplitude_m": cfg.road.amplitude, "duration_s": ctx.plan.ride_duration}
 
 
+#: The basin slice of the report: body heave and heave velocity [m, m/s] about the static equilibrium.
+BASIN_SLICE = ((-0.3, 0.3), (-3.0, 3.0))
+#: The disturbance of the margin: a vertical kick of the front wheel [m/s] (a bump taken at speed), up to this.
+MARGIN_DIRECTION, MARGIN_MAX = "v_f", 6.0
+
+
+def boundaries(ctx: Context) -> dict:
+    """The chaos and jump boundaries as curves: the fold and period-doubling curves in (frequency, amplitude)
+    of the period-1 orbits, started from the bifurcations of the branch at the configured amplitude over the
+    paper's band, followed over the sweep range, drawn over the chaos map."""
+    import warnings
+
+    from ..analysis.curves import curves_study
+    from ..plots import plot_curves
+
+    cfg = ctx.cfg
+    lo, hi = cfg.sweep.fmin, cfg.sweep.fmax
+    # the branch over the paper's band (as the sweep stage continues it): below it the body resonance's large,
+    # lifting-off motion makes the period map non-smooth, and a branch from fmin stalls there
+    a, b = max(PAPER_BAND_HZ[0], lo), min(PAPER_BAND_HZ[1], hi)
+    st = curves_study(cfg, x="road.frequency", y="road.amplitude", start=a, stop=b, kinds=("fold", "pd"),
+                      x_range=(lo, hi), y_range=(0.01, 0.12), max_points=ctx.plan.curve_points)
+    ctx.netcdf(st.to_dataset(), "data/curves.nc")
+    over = None
+    store = ctx.out / "data" / "chaos_map.zarr"
+    if store.exists():
+        import xarray as xr
+
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
+            over = xr.open_zarr(store).load()
+    ctx.figure(plot_curves, st, "figures/boundaries", over=over)
+    curves = []
+    for c in st.curves:
+        d = c.summary()
+        if c.p.shape[0]:
+            i = int(np.argmin(c.p[:, 1]))
+            d["lowest_amplitude_m"], d["at_frequency_hz"] = float(c.p[i, 1]), float(c.p[i, 0])
+        curves.append(d)
+    pd_low = [c for c in curves if c["kind"] == "period-doubling" and "lowest_amplitude_m" in c]
+    for c in curves:
+        ctx.log(f"      {c['kind']} curve: {c['points']} points" + (
+            f", lowest at A = {c['lowest_amplitude_m']:.4g} m ({c['at_frequency_hz']:.4g} Hz)"
+            if "lowest_amplitude_m" in c else f" ({c['message']})"))
+    codim2 = [{"kind": c["kind"], "frequency_hz": c["road.frequency"], "amplitude_m": c["road.amplitude"],
+               "curve": c["curve"], "refined": c["refined"]} for c in st.summary()["codim2"]]
+    for c in curves:  # keys without dots (the report's value paths are dotted)
+        c["range"] = {"frequency_hz": c["range"].get("road.frequency"), "amplitude_m": c["range"].get("road.amplitude")}
+        c["codim2"] = [{"kind": q["kind"], "frequency_hz": q["road.frequency"], "amplitude_m": q["road.amplitude"]}
+                       for q in c["codim2"]]
+    return {"curves": curves, "codim2": codim2, "starts": [{"kind": q["kind"], "frequency_hz": q["road.frequency"],
+                                                          "amplitude_m": q["road.amplitude"], "curve": q["curve"]}
+                                                         for q in st.summary()["starts"]],
+            "over_map": over is not None, "success": st.success or not st.starts,
+            "lowest_doubling": min(pd_low, key=lambda c: c["lowest_amplitude_m"]) if pd_low else None}
+
+
+def basins(ctx: Context) -> dict:
+    """The basins at a frequency inside the hysteresis interval of the jump: with the bump stops if their sweep
+    has one there, otherwise without (said in the summary), on the body's (x_b, v_b) slice; the fractions,
+    entropies and the disturbance margin of the small orbit."""
+    import shutil
+
+    from ..analysis.basins import SliceAxis
+    from ..plots import plot_basins
+    from ..studies.basins import basins_study
+
+    p = ctx.plan
+    ss = ctx.summary.get("stops_sweep", {})
+    jumps = ss.get("jumps_in_band") or []
+    cfg, model = _with_stops(ctx), "with bump stops"
+    if not jumps:
+        jumps = [j for j in ctx.summary.get("sweep", {}).get("jumps", []) if j["f_high_hz"] >= PAPER_BAND_HZ[0]
+                 and j["f_low_hz"] <= PAPER_BAND_HZ[1]]
+        cfg, model = ctx.cfg, "without stops (their sweep has no hysteresis in the band)"
+    if not jumps:
+        return {"success": True, "skipped": "no hysteresis interval in the band"}
+    j = jumps[0]
+    f = 0.5 * (j["f_low_hz"] + j["f_high_hz"])
+    cfg = cfg.replace({"road.frequency": f})
+    (xlo, xhi), (ylo, yhi) = BASIN_SLICE
+    n = p.basin_side
+    ax, ay = SliceAxis("x_b", np.linspace(xlo, xhi, n)), SliceAxis("v_b", np.linspace(ylo, yhi, n))
+    store = ctx.out / "data" / "basins.zarr"
+    if store.exists():
+        shutil.rmtree(store)
+    ctx.path("data/basins.zarr")
+    sl = basins_study(cfg, ax, ay, store=store, chunk=32, transient=p.basin_transient, record=p.basin_record,
+                      box=min(5, n), margin=dict(direction=MARGIN_DIRECTION, phases=p.margin_phases, h_max=MARGIN_MAX))
+    ctx.netcdf(sl.to_dataset(), "data/basins.nc", cfg)
+    ctx.figure(plot_basins, sl, "figures/basins")
+    s = sl.summary()
+    fr = sl.fractions()
+    ctx.log(f"      basins at {f:.4g} Hz ({model}): " + ", ".join(f"{k} ({v['regime']}) {v['fraction']:.3f}"
+                                                          for k, v in fr.items()))
+    m = sl.margin
+    if "skipped" in m:
+        margin = {"direction": MARGIN_DIRECTION, "h_max": MARGIN_MAX, "skipped": m["skipped"], "smallest": None}
+    else:
+        margin = {"direction": MARGIN_DIRECTION, "h_max": MARGIN_MAX, "phase_rad": [float(x) for x in m["phase"]],
+                  "margin": [_f(x) for x in m["margin"]],
+                  "smallest": _f(np.nanmin(m["margin"])) if np.isfinite(m["margin"]).any() else None}
+    return {"frequency_hz": f, "model": model, "stops": model.startswith("with"), "hysteresis_hz": [j["f_low_hz"], j["f_high_hz"]],
+            "slice": {"x": [xlo, xhi], "y": [ylo, yhi], "side": n}, "attractors": s["attractors"],
+            "fractions": fr, "entropy": s["entropy"],
+            "margin": margin,
+            "transient_periods": p.basin_transient, "record_periods": p.basin_record}
+
+
 #: (name, title, function, needs a periodic road)
 STAGES = (
     ("parameters", "Table 1: parameters", parameters, False),
@@ -755,4 +870,6 @@ STAGES = (
     ("stops_sweep", "with bump stops: up/down sweep and exponent against frequency", stops_sweep, True),
     ("stops_maps", "with bump stops: regime maps (frequency x amplitude, stop damping x amplitude)", stops_maps, True),
     ("stops_control", "with bump stops: the paper's controllers", stops_control, True),
+    ("boundaries", "chaos and jump boundaries: two-parameter curves over the chaos map", boundaries, True),
+    ("basins", "basins of attraction inside the hysteresis interval, and the disturbance margin", basins, True),
 )

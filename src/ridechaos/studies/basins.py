@@ -165,7 +165,7 @@ def basins_study(config: Config, xaxis, yaxis, *, store, chunk: int = 32, transi
     :func:`~ridechaos.analysis.basins.disturbance_margin`) the disturbance margin."""
     import xarray as xr
 
-    from ..analysis.basins import _check_runs, analyse, basin_stability, disturbance_margin
+    from ..analysis.basins import _check_runs, analyse, basin_stability, disturbance_margin, small_orbit
     from ..outputs import exclusive
 
     _check_runs(transient, record)
@@ -202,5 +202,8 @@ def basins_study(config: Config, xaxis, yaxis, *, store, chunk: int = 32, transi
     if margin is not None:
         kw.pop("base")
         kw.pop("base_orbit")
-        sl.margin = disturbance_margin(sl, problem, **margin, **kw)
+        if small_orbit(sl) is None:
+            sl.margin = {"skipped": "the slice has no periodic attractor whose margin could be measured"}
+        else:
+            sl.margin = disturbance_margin(sl, problem, **margin, **kw)
     return sl
