@@ -162,7 +162,16 @@ def test_basins_command_on_the_car(tmp_path):
     small = next(a for a in data["attractors"] if a["regime"] == "periodic-1")
     assert small["members"] / 144 > 0.8 and small["max_abs"]["x_b"] < 0.03
     assert xr.load_dataset(nc)["label"].shape == (12, 12) and png.stat().st_size > 5_000
+    cont = subprocess.run([sys.executable, "-m", "ridechaos.cli", "-q", "basins", "--x", "x_b=-0.2:0.2:4", "--y",
+                           "v_b=-2:2:4", "--transient", "40", "--record", "16", "--box", "2", "--param",
+                           "road.frequency=3.6:3.7:2", "--json"], capture_output=True, text=True, timeout=600)
+    assert cont.returncode == 0, cont.stderr
+    cres = json.loads(cont.stdout)
+    assert cres["values"] == [3.6, 3.7] and cres["points_per_slice"] == 16
+    assert all(abs(sum(t["fraction"][k] for t in cres["attractors"]) + cres["failed"][k] + cres["unresolved"][k] - 1)
+               < 1e-12 for k in range(2))
     for bad, what in ((["--x", "speed=0:1:4"], "--x"), (["--base", "moon"], "--base"),
+                      (["--param", "road.kind=1:2:3"], "--param"),
                       (["--record", "4"], "--record"), (["--direction", "z", "--margin"], "--direction")):
         r = subprocess.run([sys.executable, "-m", "ridechaos.cli", *args, *bad, "--store", str(tmp_path / "x.zarr")],
                            capture_output=True, text=True, timeout=300)
@@ -223,3 +232,26 @@ def test_interrupted_basins_store_resumes(tmp_path):
     with pytest.raises(rc.ConfigError, match="different slice"):
         basins_study(cfg.replace({"road.frequency": 4.0}), ax, ay, store=tmp_path / "a.zarr", **kw)
     assert main(["basins", "--x", "x_b=-0.3:0.3:8", "--y", "v_b=-3:3:8", "--store", str(tmp_path / "a.zarr")]) == 2
+
+
+def test_global_continuation_follows_the_duffing_attractors_through_the_hysteresis():
+    """Datseris et al. 2023's global continuation on the hardening Duffing oscillator (F = 0.15) across its
+    hysteresis: below the lower fold (w = 1.0795 by harmonic balance, tests/test_curves.py) only the resonant
+    large orbit exists, above the upper fold (1.1265) only the small one, in between both.  The matching
+    carries each orbit through: exactly two tracks, the large one at w = 1.02 and 1.1, the small one at 1.1 and
+    1.16, each with the whole slice where it is alone."""
+    from ridechaos.analysis.basins import continue_basins
+
+    from .test_curves import DUFFING2
+
+    def make(w):
+        return FlowProblem((DUFFING2.tag, np.array([w, 0.15])), 2, 2 * math.pi / w, 200)
+
+    res = continue_basins(make, "w", [1.02, 1.1, 1.16], SliceAxis("y0", np.linspace(-4, 4, 12)),
+                          SliceAxis("y1", np.linspace(-4, 4, 12)), transient=200, record=16)
+    assert len(res["attractors"]) == 2
+    large, small = sorted(res["attractors"], key=lambda t: -t["fraction"][0])
+    assert large["fraction"][0] == 1.0 and small["fraction"][2] == 1.0
+    assert large["fraction"][1] > 0 and small["fraction"][1] > 0
+    assert large["fraction"][1] + small["fraction"][1] == pytest.approx(1.0, abs=1e-12)
+    assert large["fraction"][2] == 0 and small["fraction"][0] == 0

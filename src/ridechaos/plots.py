@@ -329,6 +329,34 @@ def plot_basins(sl, path: str | os.PathLike) -> Path:
     return path
 
 
+def plot_basin_continuation(res: dict, path: str | os.PathLike) -> Path:
+    """Global continuation of basins: the basin fraction of each matched attractor against the parameter,
+    stacked (failed and unresolved points on top, in grey)."""
+    import numpy as np
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+    v = np.asarray(res["values"])
+    rows = [np.asarray(t["fraction"]) for t in res["attractors"]]
+    labels = []
+    for t in res["attractors"]:
+        regimes = sorted({r for r in t["regime"] if r})
+        labels.append(f"{t['id']}: {', '.join(regimes)}")
+    rows += [np.asarray(res["unresolved"]), np.asarray(res["failed"])]
+    labels += ["unresolved", "failed"]
+    colours = [plt.cm.tab10(i % 10) for i in range(len(res["attractors"]))] + ["#bbbbbb", "#555555"]
+    ax.stackplot(v, *rows, labels=labels, colors=colours, alpha=0.85)
+    ax.set_xlim(v.min(), v.max())
+    ax.set_ylim(0, 1)
+    ax.set_xlabel(res["param"])
+    ax.set_ylabel("basin fraction of the slice")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.set_title("Basin fractions of the matched attractors (global continuation)", fontsize=9)
+    path = save_figure(fig, path)
+    plt.close(fig)
+    return path
+
+
 def plot_control(run, path: str | os.PathLike) -> Path:
     """A controlled run: x_b and theta (chaos, then its removal), actuator forces (the paper's Fig. 4),
     suspension working space (Fig. 5), power U * SWS (Fig. 6), sliding surface and gain."""

@@ -44,6 +44,8 @@ The figures of merit.
 * Basin stability (Menck, Heitzig, Marwan & Kurths, Nat. Phys. 9 (2013) 89): the fraction of ``samples``
   initial states drawn uniformly from the slice's rectangle that reach each attractor, with a 95 % Wilson
   interval.
+* Global continuation (:func:`continue_basins`): the slice over a parameter's values, each attractor matched
+  to the nearest one of the previous value, and the basin fractions of the matched attractors.
 * The disturbance margin: per road phase, the smallest perturbation of size h along ``direction`` (a bump
   lifting the front wheel: ``x_f``) of the small periodic orbit's state at that phase that leaves its basin,
   bracketed on a grid of heights and then by bisection.
@@ -56,6 +58,8 @@ A. Daza et al., Basin entropy: a new tool to analyze uncertainty in dynamical sy
 31416, doi:10.1038/srep31416.
 P. J. Menck et al., How basin stability complements the linear-stability paradigm, Nat. Phys. 9 (2013) 89,
 doi:10.1038/nphys2516.
+G. Datseris, K. L. Rossi, A. Wagemakers, Framework for global stability analysis of dynamical systems, Chaos 33
+(2023) 073151, doi:10.1063/5.0159675.
 """
 
 from __future__ import annotations
@@ -71,7 +75,8 @@ from ..config import Config, ConfigError
 from ..integrate.rk import fixed_kernel
 
 __all__ = ["Attractor", "BasinSlice", "CarProblem", "FlowProblem", "MapProblem", "SliceAxis", "basin_entropy",
-           "basin_stability", "disturbance_margin", "find_attractors", "parse_slice_axis"]
+           "basin_slice", "basin_stability", "continue_basins", "disturbance_margin", "find_attractors",
+           "parse_slice_axis"]
 
 #: Label of a member whose run failed (diverged, non-finite), and of one no attractor claims.
 FAILED = -1
@@ -79,7 +84,8 @@ UNRESOLVED = -2
 #: Recurrence graph: nearest neighbours per sample, and the most points of an attractor searched.
 NEIGHBOURS = 6
 MAX_TREE_POINTS = 20000
-#: A component's scale is at least this fraction of the largest component's (sample_scale).
+#: A component's scale is at least this fraction of its size and of the largest component's (sample_scale).
+MOTION_FLOOR = 5e-2
 SCALE_FLOOR = 1e-2
 #: Members whose samples an aperiodic attractor keeps as its points.
 MAX_CLOUD_MEMBERS = 64
@@ -389,8 +395,9 @@ def _hash(C):
 
 def sample_scale(S, codes) -> np.ndarray:
     """Each component's scale: the 1-99 % spread of the recorded samples of the runs that completed, at least
-    SCALE_FLOOR of the largest (a component that hardly varies has converged everywhere: its residual
-    differences say nothing of which attractor a member is on)."""
+    MOTION_FLOOR of the component's size (its 99 % quantile of |.|: a slice whose members all end on one orbit
+    has hardly any spread) and SCALE_FLOOR of the largest scale (a component that hardly varies has converged
+    everywhere: its residual differences say nothing of which attractor a member is on)."""
     n = S.shape[-1]
     ok = (codes == 0) & np.all(np.isfinite(S), axis=(1, 2))
     if not ok.any():
@@ -398,6 +405,8 @@ def sample_scale(S, codes) -> np.ndarray:
     flat = S[ok].reshape(-1, n)
     lo, hi = np.percentile(flat, [1, 99], axis=0)
     spread = hi - lo
+    size = np.percentile(np.abs(flat), 99, axis=0)  # the motion's own size: where all members end on one orbit
+    spread = np.maximum(spread, MOTION_FLOOR * size)
     return np.maximum(spread, max(SCALE_FLOOR * float(np.max(spread)), 1e-12))
 
 
@@ -796,3 +805,59 @@ def disturbance_margin(sl: BasinSlice, problem, *, direction: str, phases: int =
         reached[live] = np.where(e, lb, reached[live])
     return {"direction": direction, "phase": 2 * math.pi * steps / spp, "margin": hi, "bracket_low": lo,
             "reached": reached, "small_orbit": small.label, "h_max": h_max}
+
+
+def _attractor_distance(a_pts, b_pts, scale) -> float:
+    """Symmetric distance between two attractors' point sets (normalised by ``scale``, max-norm): the larger of
+    the two medians of nearest-point distances."""
+    from scipy.spatial import cKDTree
+
+    A, B = a_pts / scale, b_pts / scale
+    return max(float(np.median(cKDTree(B).query(A, p=np.inf)[0])), float(np.median(cKDTree(A).query(B, p=np.inf)[0])))
+
+
+def continue_basins(make_problem, key: str, values, xaxis: SliceAxis, yaxis: SliceAxis, *, base=None,
+                    transient: int = 200, record: int = 32, cell: float = 0.02, tol: float = 1e-5,
+                    max_period: int = 8, box: int = 5, match: float = 1.0, progress=None) -> dict:
+    """Global continuation of the basins (Datseris, Rossi & Wagemakers, Chaos 33 (2023) 073151): the slice at each
+    value of the parameter (``make_problem(value)``), each attractor matched to the previous value's nearest one of
+    the same kind, periodic or not (:func:`_attractor_distance` below ``match``, in units of the states' scales:
+    an orbit moves as the parameter does; greedy, nearest pairs first),
+    unmatched ones given new ids.  Returns the values, per matched attractor its basin fraction and regime at
+    each value (0 and "" where it does not exist), and the fractions of failed and unresolved points."""
+    values = [float(v) for v in values]
+    tracks: dict[int, dict] = {}
+    prev = None  # (slice, {label: id})
+    failed, unresolved = [], []
+    for k, v in enumerate(values):
+        problem = make_problem(v)
+        sl = basin_slice(problem, xaxis, yaxis, base=base, transient=transient, record=record, cell=cell, tol=tol,
+                         max_period=max_period, box=box)
+        fr = sl.fractions()
+        ids = {}
+        if prev is not None and sl.attractors and prev[0].attractors:
+            scale = np.maximum(sl.scale, prev[0].scale)
+            pairs = sorted((_attractor_distance(a.points, b.points, scale), a.label, prev[1][b.label])
+                           for a in sl.attractors for b in prev[0].attractors
+                           if (a.period > 0) == (b.period > 0))  # a periodic attractor continues a periodic one
+            used = set()
+            for d, lab, gid in pairs:
+                if d < match and lab not in ids and gid not in used:
+                    ids[lab] = gid
+                    used.add(gid)
+        for a in sl.attractors:
+            if a.label not in ids:
+                ids[a.label] = len(tracks)
+                tracks[ids[a.label]] = {"id": ids[a.label], "fraction": [0.0] * len(values),
+                                        "regime": [""] * len(values)}
+            t = tracks[ids[a.label]]
+            t["fraction"][k] = fr[str(a.label)]["fraction"]
+            t["regime"][k] = a.regime
+        failed.append(fr.get("failed", {}).get("fraction", 0.0))
+        unresolved.append(fr.get("unresolved", {}).get("fraction", 0.0))
+        prev = (sl, ids)
+        if progress is not None:
+            progress(k + 1, len(values))
+    return {"param": key, "values": values, "attractors": list(tracks.values()), "failed": failed,
+            "unresolved": unresolved, "points_per_slice": int(xaxis.values.size * yaxis.values.size),
+            "match": match}

@@ -526,14 +526,44 @@ def map_cmd(
          + (f"; control succeeds at {s['control_success_fraction']:.0%}" if "control_success_fraction" in s else ""))
 
 
+def _basins_continuation(cfg, param, ax, ay, base, transient, record, cell, box, plot, json_) -> None:
+    """`basins --param`: the global continuation of the slice's basins over one key."""
+    import warnings
+
+    from ..analysis.basins import CarProblem, _check_runs, continue_basins
+    from ..analysis.orbits import find_periodic_orbit
+    from ..plots import plot_basin_continuation
+    from ..studies.maps import parse_axis
+
+    pa = parse_axis(param, "--param")
+    _check_runs(transient, record)
+    if base != "rest":
+        raise ConfigError("--base: a continuation starts every slice at rest (--base orbit is for one slice)")
+    outputs((plot, "figure", "--plot", FIGURE_BYTES))
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
+        with Progress(f"basins over {pa.key}") as bar:
+            res = continue_basins(lambda v: CarProblem(cfg.replace({pa.key: float(v)})), pa.key, pa.values, ax, ay,
+                                  transient=transient, record=record, cell=cell, box=box, progress=bar)
+    if plot is not None:
+        save(plot, lambda p: plot_basin_continuation(res, p))
+    if json_:
+        return json_out(res)
+    for t in res["attractors"]:
+        echo(f"attractor {t['id']}: " + ", ".join(f"{v:g}: {f:.3f}" for v, f in zip(res["values"], t["fraction"])))
+
+
 @app.command("basins")
 def basins_cmd(
     x: str = typer.Option("x_b=-0.3:0.3:64", "--x", help="x axis of the slice: STATE=START:STOP:COUNT (x_b, theta, "
                                                         "x_f, x_r [m, rad], v_b, omega, v_f, v_r [m/s, rad/s]) or "
                                                         "phase=START:STOP:COUNT (the road phase at the start [rad])."),
     y: str = typer.Option("v_b=-3:3:64", "--y", help="y axis of the slice, as --x."),
-    store: Path = typer.Option(..., "--store", help="Zarr store of the members' runs (a folder); an existing one "
-                                                    "is resumed."),
+    store: Optional[Path] = typer.Option(None, "--store", help="Zarr store of the members' runs (a folder); an "
+                                                               "existing one is resumed.  Needed unless --param."),
+    param: Optional[str] = typer.Option(None, "--param", help="Global continuation instead: section.key=START:STOP:"
+                                                              "COUNT, the slice at each value (in-process), the "
+                                                              "attractors matched between values, their fractions."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
     base: str = typer.Option("rest", "--base", help="The other states: rest (the static equilibrium) or orbit "
@@ -559,8 +589,9 @@ def basins_cmd(
     map), each one's regime and basin fraction, basin and boundary entropy, and optionally basin stability and
     the disturbance margin of the small orbit.
 
-    Example: ridechaos basins --set road.frequency=3.9 --x x_b=-0.3:0.3:64 --y v_b=-3:3:64 --store b.zarr
-    --margin --plot basins.png --json
+    Examples: ridechaos basins --set road.frequency=3.9 --x x_b=-0.3:0.3:64 --y v_b=-3:3:64 --store b.zarr
+              --margin --plot basins.png --json;
+              ridechaos basins --x x_b=-0.3:0.3:24 --y v_b=-3:3:24 --param road.frequency=3.6:4.2:7 --plot frac.png
     """
     import warnings
 
@@ -581,6 +612,10 @@ def basins_cmd(
         raise ConfigError("--margin-phases >= 1 and --margin-max > 0 are needed")
     n = ax.values.size * ay.values.size
     box = min(box, ax.values.size, ay.values.size) if box >= 2 else box
+    if param is not None:
+        return _basins_continuation(cfg, param, ax, ay, base, transient, record, cell, box, plot, json_)
+    if store is None:
+        raise ConfigError("--store: give the store of the slice's runs (a folder), or --param for a continuation")
     if box < 2:
         raise ConfigError(f"--box: must be >= 2 and the slice at least 2 x 2, got {box}")
     outputs((store, "store", "--store", n * (record * 8 + 40) * 8.0), (out, "netcdf", "--out", SMALL_BYTES + 2.0 * n),
