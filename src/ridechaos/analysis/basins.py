@@ -75,8 +75,7 @@ from ..config import Config, ConfigError
 from ..integrate.rk import fixed_kernel
 
 __all__ = ["Attractor", "BasinSlice", "CarProblem", "FlowProblem", "MapProblem", "SliceAxis", "basin_entropy",
-           "basin_slice", "basin_stability", "continue_basins", "disturbance_margin", "find_attractors",
-           "parse_slice_axis"]
+           "basin_slice", "basin_stability", "continue_basins", "disturbance_margin", "find_attractors"]
 
 #: Label of a member whose run failed (diverged, non-finite), and of one no attractor claims.
 FAILED = -1
@@ -99,19 +98,6 @@ class SliceAxis:
 
     name: str
     values: np.ndarray
-
-
-def parse_slice_axis(text: str, names, what: str) -> SliceAxis:
-    """``NAME=START:STOP:COUNT`` with NAME a state name or ``phase``."""
-    from ..studies.maps import parse_range
-
-    name, sep, rng = text.partition("=")
-    name = name.strip()
-    if not sep or (name not in names and name != "phase"):
-        raise ConfigError(f"{what}: expected NAME=START:STOP:COUNT with NAME one of {', '.join(names)} or phase, "
-                          f"got {text!r}")
-    vals = parse_range(rng, what, max_count=4096)
-    return SliceAxis(name, vals)
 
 
 @njit(parallel=True, cache=True)

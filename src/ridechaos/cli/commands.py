@@ -595,10 +595,9 @@ def basins_cmd(
     """
     import warnings
 
-    from ..analysis.basins import parse_slice_axis
     from ..models.halfcar import STATE_NAMES
     from ..plots import plot_basins
-    from ..studies.basins import basins_study
+    from ..studies.basins import basins_study, parse_slice_axis
 
     cfg = load(config, set_)
     ax, ay = parse_slice_axis(x, STATE_NAMES, "--x"), parse_slice_axis(y, STATE_NAMES, "--y")

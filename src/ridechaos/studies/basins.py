@@ -18,11 +18,23 @@ from pathlib import Path
 import numpy as np
 
 from ..config import Config, ConfigError
-from .maps import _blocks, _chunk_digest, _run_distributed, _verified_done
+from ..analysis.basins import SliceAxis
+from .maps import _blocks, _chunk_digest, _run_distributed, _verified_done, parse_range
 
-__all__ = ["basins_study"]
+__all__ = ["basins_study", "parse_slice_axis"]
 
 _VARS = ("samples", "code", "max_abs", "nonpositive")
+
+
+def parse_slice_axis(text: str, names, what: str) -> SliceAxis:
+    """``NAME=START:STOP:COUNT`` with NAME a state name or ``phase``."""
+    name, sep, rng = text.partition("=")
+    name = name.strip()
+    if not sep or (name not in names and name != "phase"):
+        raise ConfigError(f"{what}: expected NAME=START:STOP:COUNT with NAME one of {', '.join(names)} or phase, "
+                          f"got {text!r}")
+    vals = parse_range(rng, what, max_count=4096)
+    return SliceAxis(name, vals)
 
 
 def _problem_and_base(config: Config, base: str):
