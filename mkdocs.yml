@@ -15,6 +15,8 @@ nav:
       - Sweep the forcing frequency and find jumps: howto/sweep.md
       - Diagnose chaos: howto/chaos.md
       - Periodic orbits and continuation: howto/orbits.md
+      - Two-parameter bifurcation curves: howto/curves.md
+      - Basins of attraction and disturbance margins: howto/basins.md
       - Control the chaos: howto/control.md
       - Stability and robustness of a controller: howto/robustness.md
       - Ride quality, comfort and road holding: howto/ride.md

@@ -255,3 +255,19 @@ def test_global_continuation_follows_the_duffing_attractors_through_the_hysteres
     assert large["fraction"][1] > 0 and small["fraction"][1] > 0
     assert large["fraction"][1] + small["fraction"][1] == pytest.approx(1.0, abs=1e-12)
     assert large["fraction"][2] == 0 and small["fraction"][0] == 0
+
+
+@pytest.mark.slow
+def test_basins_on_a_dask_cluster_equal_in_process(tmp_path):
+    """The slice's chunks as dask.distributed tasks on a LocalCluster of worker processes (each writing its own
+    region) give the store and the attractors of the in-process run."""
+    pytest.importorskip("dask.distributed")
+    import ridechaos as rc
+    from ridechaos.studies.basins import basins_study
+
+    cfg = rc.default_config().replace({"road.frequency": 3.9})
+    ax, ay = SliceAxis("x_b", np.linspace(-0.3, 0.3, 8)), SliceAxis("v_b", np.linspace(-3, 3, 8))
+    kw = dict(chunk=4, transient=60, record=16, box=4)
+    a = basins_study(cfg, ax, ay, store=tmp_path / "a.zarr", **kw)
+    b = basins_study(cfg, ax, ay, store=tmp_path / "b.zarr", scheduler="processes", **kw)
+    assert np.array_equal(a.labels, b.labels) and a.fractions() == b.fractions()

@@ -125,31 +125,51 @@ class _Stepper:
     steps_per_period: int
     output_names: tuple = ()
 
-    def _scalar(self, run, Y, T0, NS, stats, bound):
+    def _scalar(self, run, Y, T0, NS, stats, bound, strobe=0):
+        from ..integrate import observers as ob
         from ..integrate.observers import Recorder
         from ..integrate.tableau import RK4
 
         N, n = Y.shape
         nm = len(self.output_names) if stats else 0
-        rec = Recorder(n_states=n, n_monitor=nm, window=(-math.inf, math.inf) if stats else None, bound=bound)
+        rec = Recorder(n_states=n, n_monitor=nm, window=(-math.inf, math.inf) if stats else None, bound=bound,
+                       strobe_period=self.period if strobe else None, strobe_count=strobe + 1 if strobe else 0)
         IP = np.tile(rec.ip, (N, 1))
         FP = np.tile(rec.fp, (N, 1))
+        T0 = np.ascontiguousarray(T0, dtype=float)
+        if strobe:  # each member's samples from its own start, one period apart
+            FP[:, ob.F_STROBE_T0] = T0
+            FP[:, ob.F_NEXT] = T0
         WORK = np.empty((N, RK4.stages + 5, n))
         CODES = np.zeros(N, dtype=np.int64)
         Y = np.ascontiguousarray(Y, dtype=float).copy()
-        run(IP, FP, RK4, Y, np.ascontiguousarray(T0, dtype=float), np.ascontiguousarray(NS, dtype=np.int64), WORK,
-            CODES, rec.state[0])
-        if not stats:
-            return Y, CODES, None, None
-        mx = np.full((N, n + nm), np.nan)
-        nonpos = np.full((N, nm), np.nan)
-        for i in range(N):
-            rec.ip, rec.fp = IP[i], FP[i]
-            st = rec.window_stats()
-            if st["time"] > 0:
-                mx[i] = st["max_abs"]
-                nonpos[i] = st["nonpositive_time"] / st["time"]
-        return Y, CODES, mx, nonpos
+        run(IP, FP, RK4, Y, T0, np.ascontiguousarray(NS, dtype=np.int64), WORK, CODES, rec.state[0])
+        mx = np.full((N, n + nm), np.nan) if stats else None
+        nonpos = np.full((N, nm), np.nan) if stats else None
+        S = np.full((N, strobe, n), np.nan) if strobe else None
+        if stats or strobe:
+            for i in range(N):
+                rec.ip, rec.fp = IP[i], FP[i]
+                if stats:
+                    st = rec.window_stats()
+                    if st["time"] > 0:
+                        mx[i] = st["max_abs"]
+                        nonpos[i] = st["nonpositive_time"] / st["time"]
+                if strobe:
+                    ys = rec.strobe()[1][1:]
+                    S[i, : ys.shape[0]] = ys
+        return Y, CODES, mx, nonpos, S
+
+    def record(self, Y, T0, K):
+        """K periods from Y at T0 (N,): the states one period apart (N, K, n) (NaN after a failure), the codes,
+        and the stretch's max |.| and output-nonpositive fractions."""
+        Y, codes, mx, nonpos, S = self._run(Y, T0, np.full(Y.shape[0], K * self.steps_per_period, np.int64),
+                                            stats=True, strobe=K)
+        return Y, codes, S, mx, nonpos
+
+    def advance(self, Y, T0, NS, stats=False):
+        """Every member NS steps from T0: (Y, codes, max |.|, output-nonpositive fractions)."""
+        return self._run(Y, T0, NS, stats)[:4]
 
 
 class FlowProblem(_Stepper):
@@ -162,13 +182,13 @@ class FlowProblem(_Stepper):
         self.state_names = tuple(f"y{i}" for i in range(self.n_states))
         self.kernel = "scalar"
 
-    def advance(self, Y, T0, NS, stats=False):
+    def _run(self, Y, T0, NS, stats=False, strobe=0):
         h = self.period / self.steps_per_period
 
         def run(IP, FP, tab, Y, T0, NS, WORK, CODES, otag):
             _system_kernel(self.system, otag, IP, FP, tab.A, tab.b, tab.c, tab.P, Y, T0, h, NS, WORK, CODES)
 
-        return self._scalar(run, Y, T0, NS, stats, self.bound)
+        return self._scalar(run, Y, T0, NS, stats, self.bound, strobe)
 
     def validity(self, max_abs, liftoff):
         return []
@@ -211,7 +231,7 @@ class CarProblem(_Stepper):
         L = self._lanes(1e4 * self.period)
         return "exact" if L is None else provenance(L)
 
-    def advance(self, Y, T0, NS, stats=False):
+    def _run(self, Y, T0, NS, stats=False, strobe=0):
         from ..integrate.lanes import run_ensemble
         from ..models.halfcar import PASSIVE
 
@@ -223,23 +243,25 @@ class CarProblem(_Stepper):
         RP = np.broadcast_to(self.RP[0], (N, self.RP.shape[1]))
         if L is not None:
             end = T0 + NS * h
-            out = run_ensemble(PASSIVE.tag, P, self.rtag, RP, np.full(N, h), NS, every=0, n_strobe=0,
+            out = run_ensemble(PASSIVE.tag, P, self.rtag, RP, np.full(N, h), NS,
+                               every=self.steps_per_period if strobe else 0, n_strobe=strobe + 1 if strobe else 0,
                                window=(T0 - h, end + h) if stats else (math.inf, math.inf), bound=self.bound,
                                y0=Y, t0=T0, lanes=L)
+            S = out["strobe"][:, 1:] if strobe else None
             if not stats:
-                return out["y"], out["codes"], None, None
+                return out["y"], out["codes"], None, None, S
             span = out["time"][:, None]
             with np.errstate(invalid="ignore", divide="ignore"):
                 mx = np.where(span > 0, out["max_abs"], np.nan)
                 nonpos = np.where(span > 0, out["nonpositive"] / span, np.nan)
-            return out["y"], out["codes"], mx, nonpos
+            return out["y"], out["codes"], mx, nonpos, S
         P, RP = np.ascontiguousarray(P), np.ascontiguousarray(RP)
 
         def run(IP, FP, tab, Y, T0, NS, WORK, CODES, otag):
             _car_kernel(PASSIVE.tag, P, self.rtag, RP, otag, IP, FP, tab.A, tab.b, tab.c, tab.P, Y, T0, h, NS, WORK,
                         CODES)
 
-        return self._scalar(run, Y, T0, NS, stats, self.bound)
+        return self._scalar(run, Y, T0, NS, stats, self.bound, strobe)
 
     def validity(self, max_abs, liftoff):
         """The validity flags (names) of a motion with window statistics ``max_abs`` (states then outputs)."""
@@ -277,6 +299,18 @@ class MapProblem:
             codes[bad] = 10
         mx = np.abs(Y) if stats else None
         return Y, codes, mx, (np.zeros((Y.shape[0], 0)) if stats else None)
+
+    def record(self, Y, T0, K):
+        S = np.full((Y.shape[0], K, self.n_states), np.nan)
+        codes = np.zeros(Y.shape[0], dtype=np.int64)
+        mx = np.zeros_like(np.asarray(Y, dtype=float))
+        for k in range(K):
+            Y, c, m, _ = self.advance(Y, T0, np.where(codes == 0, 1, 0).astype(np.int64), stats=True)
+            codes = np.where(codes == 0, c, codes)
+            ok = codes == 0
+            S[ok, k] = Y[ok]
+            mx = np.fmax(mx, m)
+        return Y, codes, S, mx, np.zeros((Y.shape[0], 0))
 
     def validity(self, max_abs, liftoff):
         return []
@@ -316,26 +350,18 @@ def integrate_members(problem, Y0, S0, transient: int, record: int):
     T0 = S0 * h
     first = (transient + (S0 > 0)) * spp - S0
     Y, codes, _, _ = problem.advance(np.asarray(Y0, dtype=float), T0, first.astype(np.int64))
-    codes = codes.copy()
+    codes = np.array(codes, dtype=np.int64)
+    N_ok = codes == 0
     S = np.full((N, record, n), np.nan)
-    mx = None
-    nonpos = None
-    t = T0 + first * h
-    for k in range(record):
-        live = codes == 0
-        Yk, ck, m, q = problem.advance(Y[live], t[live], np.full(int(live.sum()), spp, np.int64), stats=True)
-        Y[live] = Yk
-        codes[live] = ck
-        t = t + spp * h
-        ok = live.copy()
-        ok[live] = ck == 0
-        S[ok, k] = Y[ok]
+    mx = nonpos = None
+    if N_ok.any():  # the recorded stretch: one call, a sample every period (all members at phase 0 now)
+        Yk, ck, Sk, m, q = problem.record(Y[N_ok], (T0 + first * h)[N_ok], record)
+        codes[N_ok] = ck
+        S[N_ok] = Sk
         if m is not None:
-            if mx is None:
-                mx = np.zeros((N, m.shape[1]))
-                nonpos = np.zeros((N, q.shape[1]))
-            mx[live] = np.fmax(mx[live], m)
-            nonpos[live] += q / record
+            mx = np.full((N, m.shape[1]), np.nan)
+            nonpos = np.full((N, q.shape[1]), np.nan)
+            mx[N_ok], nonpos[N_ok] = m, q
     S[codes != 0] = np.nan
     return S, codes, mx, nonpos
 
