@@ -8,7 +8,8 @@ recorded periods one call each, then the attractors by recurrence, fractions and
 same members from the same states for the same periods in one lane-kernel call keeping a stroboscopic sample
 every period (:func:`ridechaos.integrate.lanes.run_ensemble`, what ``map`` runs).  Both warm, in one process.
 
-Run: python benchmarks/bench_basins.py [--side 512] [--transient 20] [--record 16] [--json FILE]
+Run: python benchmarks/bench_basins.py [--side 512] [--transient 200] [--record 32] [--json FILE] (the defaults are
+those of `ridechaos basins`; 512 x 512 takes about an hour on the 2-core reference machine)
 """
 
 from __future__ import annotations
@@ -24,8 +25,8 @@ import numpy as np
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--side", type=int, default=512)
-    ap.add_argument("--transient", type=int, default=20)
-    ap.add_argument("--record", type=int, default=16)
+    ap.add_argument("--transient", type=int, default=200)
+    ap.add_argument("--record", type=int, default=32)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
 

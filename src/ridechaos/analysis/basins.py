@@ -14,24 +14,24 @@ runs in SIMD lanes (:mod:`ridechaos.integrate.lanes`) or, with ``solver.ensemble
 kernel; any other registered system (:class:`FlowProblem`) and any vectorised map (:class:`MapProblem`) run
 the same analysis.
 
-The attractors (in the manner of Datseris & Wagemakers 2022, batched).  State space is tessellated into cells of
-``cell`` times each component's scale (the spread of the recorded samples).  A member whose recorded samples
-recur with a period p <= ``max_period`` (each sample within ``tol`` scales of the one p periods before: strict,
-so that a slowly converging spiral does not pass for a period-p orbit, and a p-cycle whose points repeat after q | p
-periods to within a cell counted as a q-cycle) is on a period-p orbit; members on the
-same orbit (the same cells of its p points, up to a cyclic shift, or points within 1.5 cells) are one
-attractor.  The others (chaotic, quasi-periodic, or not yet converged) are joined by
-their recurrences: the recorded samples of these members are the nodes of a recurrence graph, each joined to
-its nearest samples (``NEIGHBOURS``) within ``cell`` scales (max-norm) and to the next sample of its member; a
-connected component that comes within ``cell`` of exactly one attractor's points belongs to it (as the
-recurrence method labels a trajectory that enters a known attractor's cells), one that reaches none and has at
-least ``min_members`` members is a new attractor.  What no attractor claims is tried again with a radius twice
-as large, ``levels`` times, and new (aperiodic) attractors are made only at the largest of these radii: a chaotic
-attractor's few recorded samples per member are far apart in 8 dimensions, and it would split.  What
-is still unclaimed, or claimed by two attractors, is *unresolved* (label -2); a run that failed (diverged,
-non-finite) is label -1.  Each attractor's regime is the classifier's
-(:func:`ridechaos.analysis.classify.classify_samples`) on a representative member's samples, and for the car
-its validity flags (:mod:`ridechaos.validity`) from that member's window statistics.
+The attractors (in the manner of Datseris & Wagemakers 2022, batched).  Each state is measured in units of its
+scale (the spread of the recorded samples, :func:`sample_scale`).  A member whose recorded samples recur with a
+period p <= ``max_period`` (each sample within ``tol`` scales of the one p periods before: strict, so that a
+slowly converging spiral does not pass for a period-p orbit; a p-cycle whose points repeat after q | p periods to
+within ``cell`` counts as a q-cycle) is on a period-p orbit; members on the same orbit (the same cells of size
+``cell`` of its p points, up to a cyclic shift, or points within 1.5 cells) are one attractor.  The others
+(chaotic, quasi-periodic, or not yet converged) are claimed by their recurrences: a member whose samples come
+within ``cell`` (max-norm) of exactly one attractor's points belongs to it (as the recurrence method labels a
+trajectory that enters a known attractor's cells); the rest are the nodes of a recurrence graph, each sample
+joined to its nearest samples (``NEIGHBOURS``) within that radius and to the next sample of its member, and a
+connected component that reaches exactly one attractor belongs to it, one that reaches none and has at least
+``min_members`` members is a new attractor.  What no attractor claims is tried again with a radius twice as
+large, ``levels`` times, and new (aperiodic) attractors are made only at the largest of these radii: a chaotic
+attractor's few recorded samples per member are far apart in 8 dimensions, and it would split.  What is still
+unclaimed, or claimed by two attractors, is *unresolved* (label -2); a run that failed (diverged, non-finite)
+is label -1.  Each attractor's regime is the classifier's (:func:`ridechaos.analysis.classify.classify_samples`)
+on a representative member's samples, and for the car its validity flags (:mod:`ridechaos.validity`) from that
+member's window statistics.
 
 The figures of merit.
 
@@ -450,18 +450,25 @@ def find_attractors(S, codes, *, scale=None, cell: float = 0.02, tol: float = 1e
         period[ok & (d < tol)] = p
     # a p-cycle whose points repeat with a divisor q of p to within a cell is a q-cycle still converging (a
     # spiral whose rotation nearly closes after p periods)
-    for i in np.where(period > 1)[0]:
-        p = period[i]
+    for p in range(2, max_period + 1):
         for q in range(1, p):
-            if p % q == 0 and np.max(np.abs(U[i, K - p + q:] - U[i, K - p:K - q])) < cell:
-                period[i] = q
-                break
+            sel = np.where(period == p)[0]
+            if p % q == 0 and sel.size:
+                d = np.max(np.abs(U[sel, K - p + q:] - U[sel, K - p:K - q]), axis=(1, 2))
+                period[sel[d < cell]] = q
     # periodic members: one attractor per orbit (the cells of its p points as a set; then by distance)
     keys = {}
-    for i in np.where(ok & (period > 0))[0]:
-        p = period[i]
-        key = (p, tuple(sorted(map(tuple, _cells(U[i, K - p:], cell).tolist()))))
-        keys.setdefault(key, []).append(int(i))
+    for p in range(1, max_period + 1):
+        sel = np.where(ok & (period == p))[0]
+        if not sel.size:
+            continue
+        H = np.sort(_hash(_cells(U[sel, K - p:], cell)), axis=1)  # (M, p): the orbit's cells, any shift
+        _, first, inv = np.unique(H, axis=0, return_index=True, return_inverse=True)
+        inv = inv.ravel()
+        order = np.argsort(inv, kind="stable")
+        bounds = np.searchsorted(inv[order], np.arange(first.size + 1))
+        for g in np.argsort(first, kind="stable"):  # groups in member order
+            keys[(p, int(g))] = sel[order[bounds[g]:bounds[g + 1]]].tolist()
     n_known = len(attractors)
     for (p, _), idx in keys.items():
         pts = U[idx[0], K - p:]
@@ -486,17 +493,31 @@ def find_attractors(S, codes, *, scale=None, cell: float = 0.02, tol: float = 1e
         if not left.size:
             break
         r = cell * 2.0**lev
+        # first each member by itself: its samples come within r of exactly one attractor's points
         R = left.size
         pts = U[left].reshape(R * K, n)
-        claims = np.zeros((R * K, len(attractors)), dtype=bool)
+        claims = np.zeros((R, len(attractors)), dtype=bool)
         for lab, a in enumerate(attractors):
             apts = a[2] if a[2].shape[0] else U[a[1]].reshape(-1, n)
             apts = apts[:: max(1, apts.shape[0] // MAX_TREE_POINTS)]
-            d, _ = cKDTree(apts).query(pts, k=1, p=np.inf, distance_upper_bound=r)
-            claims[:, lab] = np.isfinite(d)
-        # the recurrence graph: each sample to its nearest samples within r, and to the next of its member
+            d, _ = cKDTree(apts).query(pts, k=1, p=np.inf, distance_upper_bound=r, workers=-1)
+            claims[:, lab] = np.isfinite(d).reshape(R, K).any(axis=1)
+        n_own = claims.sum(axis=1)
+        for lab in range(len(attractors)):
+            sel = (n_own == 1) & claims[:, lab]
+            if sel.any():
+                labels[left[sel]] = lab
+                attractors[lab][1].extend(left[sel].tolist())
+        rest = n_own != 1
+        left, claims = left[rest], claims[rest]
+        if not left.size:
+            break
+        # then the others by the recurrence graph: each sample to its nearest samples within r, and to the
+        # next of its member; a component that reaches one attractor belongs to it
+        R = left.size
+        pts = U[left].reshape(R * K, n)
         kk = min(NEIGHBOURS + 1, R * K)
-        d, j = cKDTree(pts).query(pts, k=kk, p=np.inf, distance_upper_bound=r)
+        d, j = cKDTree(pts).query(pts, k=kk, p=np.inf, distance_upper_bound=r, workers=-1)
         src = np.repeat(np.arange(R * K), kk)
         hit = np.isfinite(d.ravel())
         a_, b_ = src[hit], j.ravel()[hit]
@@ -505,19 +526,29 @@ def find_attractors(S, codes, *, scale=None, cell: float = 0.02, tol: float = 1e
         b_ = np.concatenate([b_, chain[:, 1:].ravel()])
         G = coo_matrix((np.ones(a_.size, dtype=np.int8), (a_, b_)), shape=(R * K, R * K))
         _, comp = connected_components(G, directed=False)
-        mcomp = comp.reshape(R, K)[:, 0]
+        _, mcomp = np.unique(comp.reshape(R, K)[:, 0], return_inverse=True)
+        mcomp = mcomp.ravel()
+        ncomp = int(mcomp.max()) + 1
+        reach = np.zeros((ncomp, len(attractors)), dtype=bool)  # component x attractor
+        for lab in range(len(attractors)):
+            reach[mcomp[claims[:, lab]], lab] = True
+        n_reach = reach.sum(axis=1)
+        owner = np.argmax(reach, axis=1) if reach.shape[1] else np.zeros(ncomp, dtype=np.int64)
+        size = np.bincount(mcomp, minlength=ncomp)
         keep = np.ones(R, dtype=bool)
-        for cidx in np.unique(mcomp):
-            sel = mcomp == cidx
-            owners = np.where(claims[comp == cidx].any(axis=0))[0]
-            if owners.size == 1:  # reaches one attractor: its basin
-                labels[left[sel]] = int(owners[0])
-                attractors[int(owners[0])][1].extend(left[sel].tolist())
-                keep[sel] = False
-            elif not owners.size and sel.sum() >= min_members and lev == levels - 1:
+        one = n_reach[mcomp] == 1
+        for lab in np.unique(owner[mcomp[one]]):
+            sel = one & (owner[mcomp] == lab)
+            labels[left[sel]] = int(lab)
+            attractors[int(lab)][1].extend(left[sel].tolist())
+        keep[one] = False
+        if lev == levels - 1:
+            new = (n_reach[mcomp] == 0) & (size[mcomp] >= min_members)
+            for cidx in np.unique(mcomp[new]):
+                sel = mcomp == cidx
                 labels[left[sel]] = len(attractors)
                 attractors.append([0, left[sel].tolist(), U[left[sel]].reshape(-1, n)])
-                keep[sel] = False
+            keep[new] = False
         left = left[keep]
     labels[left] = UNRESOLVED
     return labels, [(p, np.where(labels == lab)[0], pts * scale) for lab, (p, _, pts) in enumerate(attractors)]
