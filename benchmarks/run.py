@@ -6,6 +6,8 @@ exponent against a plain run), bench_ensemble.py (W3: 1024 members, all cores, a
 plain numba prange loop), bench_controlled_ensemble.py (W3c: the same members under Pyragas, the lanes against
 an optimised scalar C loop with delay), bench_control.py (W4: the delay loop against the ODE kernel, a hand-written C
 loop with delay and jitcdde), bench_ride.py (``ridechaos ride``: 13 speeds x 8 realisations x 60 s);
+bench_curves.py (a 200-point period-doubling curve against the branch over the same range), bench_basins.py
+--side 64 (a basin slice against the lane ensemble of the same members; 128 and 512 by hand);
 bench_memory.py (a 1000 x 1000 map's peak memory) only with --memory (minutes).  jitcode is a W1 peer when
 installed (``pip install ".[bench]"``).  Not here: jax/diffrax (not installed on the reference machine).
 
@@ -49,6 +51,8 @@ def main() -> int:
         cen = _run("bench_controlled_ensemble.py", d / "controlled.json")
         ctl = _run("bench_control.py", d / "control.json")
         rd = _run("bench_ride.py", d / "ride.json")
+        cur = _run("bench_curves.py", d / "curves.json")
+        bas = _run("bench_basins.py", d / "basins.json", "--side", "64")
         mem = _run("bench_memory.py", d / "memory.json") if args.memory else None
     if rk4:
         by = {r["name"]: r for r in rk4["results"]}
@@ -117,6 +121,12 @@ def main() -> int:
     if rd:
         rows.append((f"ride {rd['runs']} runs x 60 s (ISO 8608)", rd["wall_s"], "-", None, "<= 30 s warm",
                      rd["wall_s"] <= rd["bar_s"]))
+    if cur:
+        rows.append((f"curve, {cur['curve_points']} points (period doubling)", cur["curve_s"], "branch, same range",
+                     cur["branch_s"], "<= 20x branch", cur["ratio"] <= 20))
+    if bas:
+        rows.append((f"basin slice {bas['side']} x {bas['side']}, {bas['periods']} periods", bas["basins_s"],
+                     "lane ensemble, same", bas["ensemble_s"], "<= 1.2x ensemble", bas["ratio"] <= 1.2))
     if mem:
         rows.append((f"map 1000 x 1000 peak memory ({mem['peak_rss_mib']:.0f} MiB)", mem["seconds"], "-", None,
                      "< 2 GB", mem["peak_rss_mib"] * 2**20 < 2e9))
