@@ -49,7 +49,9 @@ def test_henon_period_doubling_curve_is_analytic_with_its_1_2_resonance():
     assert np.all(np.min(np.abs(mu + 1), axis=1) < 1e-8)
     r = kinds(c)["1:2 resonance"]
     assert r.refined and np.allclose(r.p, [3.0, -1.0], atol=1e-7)
-    assert "generalised period doubling" not in kinds(c)  # c has a pole at 1:2, the test function has not
+    # the cubic coefficient is c = a^2 / ((1 - b)(1 + b)) here (no zero for a > 0, b < 0.95): its test function
+    # has no zero in the box, and its pole at the 1:2 resonance b = -1 is not taken for one
+    assert "generalised period doubling" not in kinds(c)
 
 
 def test_henon_fold_curve_is_analytic_with_its_1_1_resonance():
@@ -117,12 +119,15 @@ def test_logistic_period_doubling_curves():
     xs = (1 + r) / (2 * r)
     assert np.max(np.abs(c.p[:, 1] - (xs - r * xs * (1 - xs)))) < 1e-9 and r.min() < 2.5 and r.max() > 3.5
     r0 = 3.4
-    x2 = ((r0 + 1) + math.sqrt((r0 + 1) * (r0 - 3))) / (2 * r0)  # a period-2 point at r0
-    c2 = continue_curve(lm, [x2], (1 + math.sqrt(6), 0.0), kind="pd", k=2, box=((2, 4), (-0.1, 0.1)))
-    i = np.argmin(np.abs(c2.p[:, 1]))
-    crossing = np.interp(0.0, c2.p[i - 1:i + 2, 1][::1 if c2.p[i + 1, 1] > c2.p[i - 1, 1] else -1],
-                         c2.p[i - 1:i + 2, 0][::1 if c2.p[i + 1, 1] > c2.p[i - 1, 1] else -1])
-    assert crossing == pytest.approx(1 + math.sqrt(6), abs=1e-6)
+    x2 = ((r0 + 1) + math.sqrt((r0 + 1) * (r0 - 3))) / (2 * r0)  # a period-2 point of the plain map at r0
+    # from (r0, e) near the period-2 doubling curve, r held at r0: the curve is found and traced, not given
+    c2 = continue_curve(lm, [x2], (r0, -0.01), kind="pd", k=2, box=((2, 4), (-0.1, 0.1)), fix=0, max_points=400)
+    assert c2.success and c2.p[:, 1].min() < -0.05 and c2.p[:, 1].max() > 0.05
+    assert np.all(np.min(np.abs(c2.multipliers + 1), axis=1) < 1e-8)
+    order = np.argsort(c2.p[:, 1])
+    crossing = np.interp(0.0, c2.p[order, 1], c2.p[order, 0])
+    # linear interpolation between points ~1e-3 apart on a smooth curve: tolerance 1e-5
+    assert crossing == pytest.approx(1 + math.sqrt(6), abs=1e-5)
 
 
 DELTA, ALPHA, BETA = 0.05, 1.0, 0.05  # x'' + delta x' + alpha x + beta x^3 = F cos(w t), p = (w, F)

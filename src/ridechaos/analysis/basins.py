@@ -321,29 +321,34 @@ def start_states(problem, xaxis: SliceAxis, yaxis: SliceAxis, base=None, base_or
     ``base`` (n,) a fixed state (default 0), or ``base_orbit(phase_steps) -> (N, n)`` the states of an orbit
     at those start steps."""
     yy, xx = np.meshgrid(yaxis.values, xaxis.values, indexing="ij")
-    U, V = xx.ravel(), yy.ravel()
+    return states_at(problem, xaxis.name, xx.ravel(), yaxis.name, yy.ravel(), base, base_orbit)
+
+
+def states_at(problem, xname: str, U, yname: str, V, base=None, base_orbit=None):
+    """Initial states and start steps of members at the axis values U, V (N,) of the axes named ``xname``,
+    ``yname`` (a state, or ``phase`` [rad]: the start time phase / 2 pi T rounded to the step grid)."""
     N = U.size
     spp = problem.steps_per_period
     S0 = np.zeros(N, dtype=np.int64)
-    for ax, vals in ((xaxis, U), (yaxis, V)):
-        if ax.name == "phase":
+    for name, vals in ((xname, U), (yname, V)):
+        if name == "phase":
             S0 = np.rint(np.mod(vals, 2 * math.pi) / (2 * math.pi) * spp).astype(np.int64) % spp
     if base_orbit is not None:
         Y = np.array(base_orbit(S0), dtype=float)
     else:
         Y = np.zeros((N, problem.n_states)) if base is None else np.tile(np.asarray(base, dtype=float), (N, 1))
     names = list(problem.state_names)
-    for ax, vals in ((xaxis, U), (yaxis, V)):
-        if ax.name != "phase":
-            Y[:, names.index(ax.name)] += vals
+    for name, vals in ((xname, U), (yname, V)):
+        if name != "phase":
+            Y[:, names.index(name)] += vals
     return Y, S0
 
 
 def integrate_members(problem, Y0, S0, transient: int, record: int):
     """Each member from Y0 at step S0 (of the forcing period): the transient up to the end of period
     ``transient`` (or, for S0 > 0, one period more), then ``record`` periods.  Returns the samples (N, record,
-    n) (NaN after a failure), the run codes (N,), and the recorded stretch's max |.| (N, n + outputs) and
-    output-nonpositive fractions (N, outputs) (None for a map)."""
+    n) (all NaN for a member whose run failed), the run codes (N,), and the recorded stretch's max |.|
+    (N, n + outputs) and output-nonpositive fractions (N, outputs) (NaN where the run failed first)."""
     spp = problem.steps_per_period
     h = problem.period / spp
     N, n = Y0.shape
@@ -353,15 +358,14 @@ def integrate_members(problem, Y0, S0, transient: int, record: int):
     codes = np.array(codes, dtype=np.int64)
     N_ok = codes == 0
     S = np.full((N, record, n), np.nan)
-    mx = nonpos = None
+    nm = len(getattr(problem, "output_names", ()))
+    mx = np.full((N, n + nm), np.nan)
+    nonpos = np.full((N, nm), np.nan)
     if N_ok.any():  # the recorded stretch: one call, a sample every period (all members at phase 0 now)
         Yk, ck, Sk, m, q = problem.record(Y[N_ok], (T0 + first * h)[N_ok], record)
         codes[N_ok] = ck
         S[N_ok] = Sk
-        if m is not None:
-            mx = np.full((N, m.shape[1]), np.nan)
-            nonpos = np.full((N, q.shape[1]), np.nan)
-            mx[N_ok], nonpos[N_ok] = m, q
+        mx[N_ok], nonpos[N_ok] = m, q
     S[codes != 0] = np.nan
     return S, codes, mx, nonpos
 
@@ -478,8 +482,9 @@ def find_attractors(S, codes, *, scale=None, cell: float = 0.02, tol: float = 1e
                 a[1].extend(idx)
                 break
         else:
-            # a known attractor joined by recurrences (a cloud of samples) claims the orbit it contains
-            near = [lab for lab in range(n_known) if attractors[lab][0] == 0 and attractors[lab][2].shape[0]
+            # a known attractor (a cloud of samples, or an orbit seen with another period) claims the orbit it
+            # contains
+            near = [lab for lab in range(n_known) if attractors[lab][2].shape[0]
                     and np.all(cKDTree(attractors[lab][2]).query(pts, p=np.inf)[0] < 1.5 * cell)]
             if len(near) == 1:
                 attractors[near[0]][1].extend(idx)
@@ -509,9 +514,19 @@ def find_attractors(S, codes, *, scale=None, cell: float = 0.02, tol: float = 1e
                 labels[left[sel]] = lab
                 attractors[lab][1].extend(left[sel].tolist())
         rest = n_own != 1
+        claimed_now = [left[(n_own == 1) & claims[:, lab]] for lab in range(len(attractors))]
         left, claims = left[rest], claims[rest]
         if not left.size:
             break
+        # the members just claimed carry their attractor's label: a remaining member that comes within r of
+        # their samples reaches that attractor too
+        for lab, mem in enumerate(claimed_now):
+            if mem.size:
+                mpts = U[mem].reshape(-1, n)
+                mpts = mpts[:: max(1, mpts.shape[0] // MAX_TREE_POINTS)]
+                d, _ = cKDTree(mpts).query(U[left].reshape(-1, n), k=1, p=np.inf, distance_upper_bound=r,
+                                           workers=-1)
+                claims[:, lab] |= np.isfinite(d).reshape(left.size, K).any(axis=1)
         # then the others by the recurrence graph: each sample to its nearest samples within r, and to the
         # next of its member; a component that reaches one attractor belongs to it
         R = left.size
@@ -751,18 +766,7 @@ def basin_stability(sl: BasinSlice, problem, *, samples: int = 1000, seed: int =
     rng = np.random.default_rng(seed)
     u = rng.uniform(sl.xaxis.values.min(), sl.xaxis.values.max(), samples)
     v = rng.uniform(sl.yaxis.values.min(), sl.yaxis.values.max(), samples)
-    Y0 = np.zeros((samples, problem.n_states)) if base is None else np.tile(base, (samples, 1))
-    S0 = np.zeros(samples, dtype=np.int64)
-    names = list(problem.state_names)
-    spp = problem.steps_per_period
-    for ax, vals in ((sl.xaxis, u), (sl.yaxis, v)):
-        if ax.name == "phase":
-            S0 = np.rint(np.mod(vals, 2 * math.pi) / (2 * math.pi) * spp).astype(np.int64) % spp
-    if base_orbit is not None:
-        Y0 = np.array(base_orbit(S0), dtype=float)
-    for ax, vals in ((sl.xaxis, u), (sl.yaxis, v)):
-        if ax.name != "phase":
-            Y0[:, names.index(ax.name)] += vals
+    Y0, S0 = states_at(problem, sl.xaxis.name, u, sl.yaxis.name, v, base, base_orbit)
     S, codes, _, _ = integrate_members(problem, Y0, S0, transient, record)
     lab = _label_new(sl, problem, S, codes, cell, tol, max_period, 1)
     out = {"samples": samples, "seed": seed, "attractors": {}}
@@ -798,7 +802,9 @@ def disturbance_margin(sl: BasinSlice, problem, *, direction: str, phases: int =
     """The smallest perturbation h in (0, h_max] along ``direction`` of the small orbit's state at each of
     ``phases`` road phases that leaves its basin (module docstring): bracketed on ``heights`` equal steps, then
     ``refine`` bisection rounds.  Returns phases [rad], margins (NaN: none up to h_max), their brackets and the
-    label the smallest escaping perturbation reached (NOT_LEFT where none escaped)."""
+    label the smallest escaping perturbation reached (NOT_LEFT where none escaped).  Leaving means a failed run
+    or another attractor of the slice; unresolved members (counted per phase in ``unresolved_heights``, on the
+    first grid of heights) do not count as leaving."""
     names = list(problem.state_names)
     if direction not in names:
         raise ConfigError(f"--direction: expected one of {', '.join(names)}, got {direction!r}")
@@ -819,7 +825,9 @@ def disturbance_margin(sl: BasinSlice, problem, *, direction: str, phases: int =
         Y0[:, m] += H
         S, codes, _, _ = integrate_members(problem, Y0, S0, transient, record)
         lab = _label_new(sl, problem, S, codes, cell, tol, max_period, 1)
-        return lab != small.label, lab
+        # leaving: a failed run or another attractor of the slice; an unresolved member (not converged, or not
+        # one of the slice's attractors) is not counted as leaving, but reported
+        return (lab == FAILED) | ((lab >= 0) & (lab != small.label)), lab
 
     hs = np.linspace(0.0, h_max, heights + 1)[1:]
     P_, H_ = np.meshgrid(np.arange(phases), hs, indexing="ij")
@@ -847,7 +855,8 @@ def disturbance_margin(sl: BasinSlice, problem, *, direction: str, phases: int =
         lo[live] = np.where(e, lo[live], mid)
         reached[live] = np.where(e, lb, reached[live])
     return {"direction": direction, "phase": 2 * math.pi * steps / spp, "margin": hi, "bracket_low": lo,
-            "reached": reached, "small_orbit": small.label, "h_max": h_max}
+            "reached": reached, "small_orbit": small.label, "h_max": h_max,
+            "unresolved_heights": (lab == UNRESOLVED).sum(axis=1)}
 
 
 def _attractor_distance(a_pts, b_pts, scale) -> float:
@@ -898,7 +907,8 @@ def continue_basins(make_problem, key: str, values, xaxis: SliceAxis, yaxis: Sli
             t["regime"][k] = a.regime
         failed.append(fr.get("failed", {}).get("fraction", 0.0))
         unresolved.append(fr.get("unresolved", {}).get("fraction", 0.0))
-        prev = (sl, ids)
+        if sl.attractors:  # a value without attractors does not break the tracks
+            prev = (sl, ids)
         if progress is not None:
             progress(k + 1, len(values))
     return {"param": key, "values": values, "attractors": list(tracks.values()), "failed": failed,

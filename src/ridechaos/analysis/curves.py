@@ -35,6 +35,9 @@ Codimension-2 points are the sign changes of test functions along a curve, refin
 arclength as :mod:`ridechaos.analysis.continuation` refines the codimension-1 points (Kuznetsov 2004,
 sec. 9.5 and 9.6; Govaerts et al. 2007, table 1):
 
+With v and w of unit length (not w^T v = 1), the cusp and doubling tests below are the normal-form coefficients
+times w^T v: the same zeros, without their poles at the 1:1 and 1:2 resonances where w^T v -> 0.
+
 * on a fold curve: *cusp*, the normal-form coefficient a = w^T D^2P[v, v] / 2 (w^T v = 1) vanishes;
   *fold-flip*, det(M + I) changes sign (a second multiplier crosses -1); *1:1 resonance*, w^T v = 0 (a
   Jordan block at +1);
@@ -64,7 +67,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..config import Config, ConfigError
+from ..config import SCHEMA, Config, ConfigError
 from .continuation import FlowMap, _as_map, _eig
 
 __all__ = ["CURVE_KINDS", "Codim2Point", "Curve", "CurvesStudy", "branch_from_dataset", "continue_curve",
@@ -446,10 +449,18 @@ def _one_way(prob, z, tau, data, *, box, ds, ds_min, ds_max, max_points, tol, st
         if not (box[0][0] <= p[0] <= box[0][1] and box[1][0] <= p[1] <= box[1][1]):
             message = "left the parameter box"
             break
-        if len(zs) > 4 and np.linalg.norm((z - start) / S) < 0.5 * ds:
+        if len(zs) > 4 and _segment_distance(start, zs[-2], z, S) < ds:
             message = "the curve closed"
             break
     return zs, datas, taus, dss, message
+
+
+def _segment_distance(q, a, b, S) -> float:
+    """Scaled distance of the point q to the segment [a, b]."""
+    q, a, b = q / S, a / S, b / S
+    d = b - a
+    t = float(np.clip((q - a) @ d / max(d @ d, 1e-300), 0.0, 1.0))
+    return float(np.linalg.norm(q - a - t * d))
 
 
 def continue_curve(build, x0, p0, *, kind: str, k: int = 1, keys=("p1", "p2"), steps_per_period: int | None = None,
@@ -471,10 +482,14 @@ def continue_curve(build, x0, p0, *, kind: str, k: int = 1, keys=("p1", "p2"), s
         raise ConfigError(f"--kind: {kind!r} is not one of fold, pd, ns")
     if k < 1:
         raise ConfigError(f"--k: must be >= 1, got {k!r}")
+    if fix not in (0, 1):
+        raise ConfigError(f"fix: the parameter held at the start is 0 or 1, got {fix!r}")
     pmap = _as_map(build, steps_per_period)
     x0 = np.atleast_1d(np.asarray(x0, dtype=float))
     p0 = np.asarray(p0, dtype=float)
     n = x0.size
+    if kind == "neimark-sacker" and n < 2:
+        raise ConfigError("--kind ns: a Neimark-Sacker point needs at least two states")
     if box is None:
         box = ((-math.inf, math.inf), (-math.inf, math.inf))
     if scale is None:
@@ -494,7 +509,8 @@ def continue_curve(build, x0, p0, *, kind: str, k: int = 1, keys=("p1", "p2"), s
     e = np.zeros(n + 2)
     e[n + fix] = 1.0
     c = prob.correct(z, e, tol)
-    if c is None:  # once more from the borders of the first iterate
+    if c is None:  # once more, with borders from the singular vectors where the first attempt started
+        prob.init_borders(r[1])
         c = prob.correct(z, e, tol * 10)
     if c is None:
         empty.message = "no bifurcation point at the start: the corrector did not converge"
@@ -519,7 +535,7 @@ def continue_curve(build, x0, p0, *, kind: str, k: int = 1, keys=("p1", "p2"), s
     fwd = _one_way(prob, z, tau, data, **kw)
     messages = [f"forward: {fwd[4]}"]
     zs, datas, taus, dss = fwd[0], fwd[1], fwd[2], fwd[3]
-    if both:
+    if both and not fwd[4].startswith("the curve closed"):  # a closed curve is whole already
         prob.b, prob.c = b0, c0
         bwd = _one_way(prob, z, -tau, data, **kw)
         messages.append(f"backward: {bwd[4]}")
@@ -582,11 +598,14 @@ def car_builder2(config: Config, keys) -> callable:
     from ..models.halfcar import HalfCar
     from ..roads import make_road
 
+    kinds = {k.dotted: k.kind for k in SCHEMA}
     for key in keys:
-        if key not in config.as_dict() or isinstance(config[key], (str, bool)):
-            raise ConfigError(f"--x/--y: {key!r} is not a numeric configuration key")
+        if kinds.get(key) is not float:
+            raise ConfigError(f"--x/--y: {key!r} is not a numeric (real) configuration key")
     if keys[0] == keys[1]:
         raise ConfigError("--x/--y: give two different keys")
+    if make_road(config).period is None:
+        raise ConfigError(f"road.kind: curves need a periodic road, got {config.road.kind!r}")
     roads_only = all(k.startswith("road.") for k in keys)
     base = HalfCar.from_config(config) if roads_only else None
 
@@ -676,8 +695,10 @@ def curves_study(config: Config, *, x: str = "road.frequency", y: str = "road.am
         raise ConfigError(f"--kind: {sorted(bad)[0]!r} is not one of fold, pd, ns")
     if from_branch is None:
         from_branch = continue_orbits(config, param=x, start=start, stop=stop, k=k)
-    lo = float(np.min(from_branch.p)) if from_branch.p.size else (start or config.sweep.fmin)
-    hi = float(np.max(from_branch.p)) if from_branch.p.size else (stop or config.sweep.fmax)
+    elif from_branch.k != k:
+        raise ConfigError(f"--k: the branch of --from has period {from_branch.k}, not {k}")
+    lo = float(np.min(from_branch.p)) if from_branch.p.size else (config.sweep.fmin if start is None else start)
+    hi = float(np.max(from_branch.p)) if from_branch.p.size else (config.sweep.fmax if stop is None else stop)
     xr_ = tuple(x_range) if x_range is not None else (lo, hi)
     yr_ = tuple(y_range) if y_range is not None else tuple(sorted((0.5 * y0, 1.5 * y0)))
     for name, (a, b) in (("--x-range", xr_), ("--y-range", yr_)):

@@ -407,7 +407,8 @@ def curves_cmd(
     over_ds = None
     if over is not None:
         over_ds = _open_input(over, "--over", zarr=True)
-        if "regime" not in over_ds or {over_ds["x"].attrs.get("key"), over_ds["y"].attrs.get("key")} != {x, y}:
+        if "regime" not in over_ds or "x" not in over_ds.coords or "y" not in over_ds.coords or \
+                {over_ds["x"].attrs.get("key"), over_ds["y"].attrs.get("key")} != {x, y}:
             raise ConfigError(f"--over: {over} is not a regime map over {x} and {y}")
     branch = None
     if from_ is not None:
@@ -610,13 +611,23 @@ def basins_cmd(
     if margin and (margin_phases < 1 or not (margin_max > 0 and math.isfinite(margin_max))):
         raise ConfigError("--margin-phases >= 1 and --margin-max > 0 are needed")
     n = ax.values.size * ay.values.size
+    if ax.name == ay.name:
+        raise ConfigError("--x/--y: give two different slice axes")
     box = min(box, ax.values.size, ay.values.size) if box >= 2 else box
+    if box < 2:
+        raise ConfigError(f"--box: must be >= 2 and the slice at least 2 x 2, got {box}")
+    if stability_samples < 0:
+        raise ConfigError(f"--stability-samples: must be >= 0, got {stability_samples}")
     if param is not None:
+        unused = [o for o, v in (("--store", store), ("--out", out), ("--margin", margin or None),
+                                 ("--stability-samples", stability_samples or None),
+                                 ("--scheduler", None if scheduler == "local" else scheduler)) if v is not None]
+        if unused:
+            raise ConfigError(f"--param: a continuation runs in-process and writes --plot/--json only; drop "
+                              f"{', '.join(unused)}")
         return _basins_continuation(cfg, param, ax, ay, base, transient, record, cell, box, plot, json_)
     if store is None:
         raise ConfigError("--store: give the store of the slice's runs (a folder), or --param for a continuation")
-    if box < 2:
-        raise ConfigError(f"--box: must be >= 2 and the slice at least 2 x 2, got {box}")
     outputs((store, "store", "--store", n * (record * 8 + 40) * 8.0), (out, "netcdf", "--out", SMALL_BYTES + 2.0 * n),
             (plot, "figure", "--plot", FIGURE_BYTES))
     mg = dict(direction=direction, phases=margin_phases, h_max=margin_max) if margin else None
