@@ -4,7 +4,6 @@ entropies, basin stability, the disturbance margin, the car's slice in its store
 import math
 import subprocess
 import sys
-import time
 
 import numba
 import numpy as np
@@ -14,6 +13,8 @@ from ridechaos.analysis.basins import (FAILED, UNRESOLVED, FlowProblem, MapProbl
                                        basin_slice, basin_stability, disturbance_margin)
 from ridechaos.cli import main
 from ridechaos.integrate.plugins import register_system
+
+from .helpers import kill_once_partly_written
 
 DELTA_TW = 0.25  # x'' + delta x' - x + x^3 = 0: the unforced twin-well Duffing oscillator
 
@@ -203,21 +204,8 @@ def test_killed_basins_resume_to_the_same_store(tmp_path):
                           "--json"], capture_output=True, text=True, timeout=900)
     assert ref.returncode == 0, ref.stderr
     store = tmp_path / "killed.zarr"
-    proc = subprocess.Popen([sys.executable, "-m", "ridechaos.cli", *args, "--store", str(store)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 600
-    killed = False
-    while time.time() < deadline and proc.poll() is None:
-        time.sleep(0.2)
-        try:
-            done = xr.open_zarr(store)["done"].values.mean()
-        except Exception:
-            continue
-        if 0 < done < 1:
-            proc.kill()
-            killed = True
-            break
-    proc.wait()
+    killed = kill_once_partly_written([sys.executable, "-m", "ridechaos.cli", *args, "--store", str(store)], store,
+                                      600)
     again = subprocess.run([sys.executable, "-m", "ridechaos.cli", *args, "--store", str(store), "--json"],
                            capture_output=True, text=True, timeout=900)
     assert again.returncode == 0, again.stderr

@@ -1,8 +1,6 @@
 """Parameter maps: chunks of batched ensembles in a resumable Zarr store."""
 
-import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -12,6 +10,8 @@ from ridechaos.analysis.classify import LABELS
 from ridechaos.analysis.ensemble import ensemble
 from ridechaos.studies.maps import parameter_map, parse_axis
 from ridechaos.cli import main
+
+from .helpers import kill_once_partly_written
 
 pytestmark = pytest.mark.filterwarnings("ignore:Consolidated metadata")
 
@@ -105,21 +105,8 @@ def test_killed_map_resumes_to_the_same_store(tmp_path):
             "regime,max_abs_x_b", "--chunk", "2", "--periods", "300", "--transient", "100", "-q"]
     assert main(["map", *args, "--store", str(tmp_path / "ref.zarr")]) == 0
     store = tmp_path / "killed.zarr"
-    cmd = [sys.executable, "-m", "ridechaos.cli", "map", *args, "--store", str(store)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 300
-    killed = False
-    while time.time() < deadline and proc.poll() is None:
-        time.sleep(0.2)
-        try:
-            done = xr.open_zarr(store)["done"].values.mean()
-        except Exception:
-            continue
-        if 0 < done < 1:
-            proc.kill()
-            killed = True
-            break
-    proc.wait()
+    killed = kill_once_partly_written([sys.executable, "-m", "ridechaos.cli", "map", *args, "--store", str(store)],
+                                      store, 300)
     assert main(["map", *args, "--store", str(store)]) == 0
     ref, got = xr.open_zarr(tmp_path / "ref.zarr"), xr.open_zarr(store)
     for v in ("regime", "max_abs_x_b", "done"):

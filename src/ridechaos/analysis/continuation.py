@@ -361,28 +361,36 @@ def _refine(prob, bif, z0, tau0, ds, tau_ref, tol):
                 return None
         return v, z
 
+    z = secant_zero(phi, ds, REFINE_RTOL)
+    return bif if z is None else Bifurcation(bif.kind, float(z[n]), bif.index, z[:n].copy(), True)
+
+
+def secant_zero(phi, ds: float, rtol: float, max_iter: int = MAX_REFINE):
+    """Secant (Illinois) for a zero of a test function in arclength s in (0, ds): ``phi(s) -> (value, z)`` (or
+    None where the corrector fails) must change sign between 0 and ds; returns the z of the last iterate (to
+    |Delta s| <= rtol ds), or None when phi fails or does not change sign."""
     a, b = 0.0, ds
     ra, rb = phi(a), phi(b)
     if ra is None or rb is None or ra[0] * rb[0] > 0:
-        return bif
+        return None
     fa, fb = ra[0], rb[0]
     zbest = ra[1] if abs(fa) < abs(fb) else rb[1]
-    for _ in range(MAX_REFINE):
+    for _ in range(max_iter):
         s = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
         if not (min(a, b) < s < max(a, b)):
             s = 0.5 * (a + b)
         r = phi(s)
         if r is None:
-            return bif
+            return None
         fs, zbest = r
         if fs * fb < 0:
             a, fa = b, fb
         else:
             fa *= 0.5  # Illinois: halve the retained end's value
         b, fb = s, fs
-        if abs(a - b) <= REFINE_RTOL * ds or fs == 0.0:
+        if abs(a - b) <= rtol * ds or fs == 0.0:
             break
-    return Bifurcation(bif.kind, float(zbest[n]), bif.index, zbest[:n].copy(), True)
+    return zbest
 
 
 def continue_orbits(config: Config, *, param: str = "road.frequency", start: float | None = None,

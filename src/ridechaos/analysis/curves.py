@@ -68,7 +68,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..config import SCHEMA, Config, ConfigError
-from .continuation import FlowMap, _as_map, _eig
+from .continuation import FlowMap, _as_map, _eig, secant_zero
 
 __all__ = ["CURVE_KINDS", "Codim2Point", "Curve", "CurvesStudy", "branch_from_dataset", "continue_curve",
            "car_builder2", "curves_study", "second_compound"]
@@ -393,28 +393,7 @@ def _refine(prob, kind, name, z0, tau0, ds, orient, tol):
         t, _ = prob.tests(z, data, orient)
         return (t.get(name), z) if t.get(name) is not None else None
 
-    a, b = 0.0, ds
-    ra, rb = phi(a), phi(b)
-    if ra is None or rb is None or ra[0] * rb[0] > 0:
-        return None
-    fa, fb = ra[0], rb[0]
-    zbest = ra[1] if abs(fa) < abs(fb) else rb[1]
-    for _ in range(MAX_REFINE):
-        s = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
-        if not (min(a, b) < s < max(a, b)):
-            s = 0.5 * (a + b)
-        r = phi(s)
-        if r is None:
-            return None
-        fs, zbest = r
-        if fs * fb < 0:
-            a, fa = b, fb
-        else:
-            fa *= 0.5
-        b, fb = s, fs
-        if abs(a - b) <= REFINE_RTOL * ds or fs == 0.0:
-            break
-    return zbest
+    return secant_zero(phi, ds, REFINE_RTOL, MAX_REFINE)
 
 
 def _one_way(prob, z, tau, data, *, box, ds, ds_min, ds_max, max_points, tol, start):

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..config import Config, ConfigError
 from ..analysis.basins import SliceAxis
-from .maps import _blocks, _chunk_digest, _run_distributed, _verified_done, parse_range
+from .maps import _blocks, _chunk_digest, _verified_done, parse_range, run_chunks
 
 __all__ = ["basins_study", "parse_slice_axis"]
 
@@ -136,35 +136,10 @@ def _fill(store: Path, config, xaxis, yaxis, transient, record, base, chunk, sch
         except OSError as exc:
             raise OutputFailed(f"could not create the basin store {store} ({exc.strerror or exc})") from None
         done = np.zeros((ny, nx), dtype=bool)
-    blocks = _blocks(*done.shape, chunk)
-    todo = [b for b in blocks if not done[b[1]].all()]
-    n_done = len(blocks) - len(todo)
-    if max_chunks is not None:
-        todo = todo[:max_chunks]
     args = (config.as_dict(), xaxis.name, xaxis.values, yaxis.name, yaxis.values, transient, record, base,
             str(store))
-    if progress is not None:
-        progress(n_done, len(blocks))
-
-    def lost(what: str, exc: BaseException, written: int) -> OutputFailed:
-        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else f"{type(exc).__name__}: {exc}"
-        return OutputFailed(f"{what} ({why}); {written} of {len(blocks)} chunks are saved in {store}; rerun the same "
-                            "command to compute the rest".replace("\n", " "))
-
-    if scheduler in (None, "local"):
-        for (cy, cx), (sy, sx) in todo:
-            try:
-                _compute_chunk(*args, sy, sx, cy, cx)
-            except OSError as exc:
-                raise lost(f"writing the chunk y {sy.start}:{sy.stop}, x {sx.start}:{sx.stop} failed", exc,
-                           n_done) from None
-            n_done += 1
-            if progress is not None:
-                progress(n_done, len(blocks))
-    else:
-        _run_distributed(scheduler, args, todo, progress, n_done, len(blocks), lost, task=_compute_chunk)
-        n_done += len(todo)
-    return len(blocks) - n_done  # chunks still missing (max_chunks)
+    return run_chunks(_compute_chunk, args, _blocks(*done.shape, chunk), done, store, scheduler, progress,
+                      max_chunks)  # chunks still missing (max_chunks)
 
 
 def basins_study(config: Config, xaxis, yaxis, *, store, chunk: int = 32, transient: int = 200, record: int = 32,

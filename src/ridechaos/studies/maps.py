@@ -537,12 +537,25 @@ def _parameter_map(config, x, y, quantities, store, chunk, periods, transient, p
         done = np.zeros((ny, nx), dtype=bool)
     ny, nx = done.shape
     blocks = _blocks(ny, nx, chunk)
-    todo = [b for b in blocks if not done[b[1]].all()]
-    if max_chunks is not None:
-        todo = todo[:max_chunks]
     args = (config.as_dict(), x.key, x.values, y.key, y.values, tuple(quantities), str(store), periods, transient,
             controller)
+    run_chunks(_compute_chunk, args, blocks, done, store, scheduler, progress, max_chunks)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
+        return xr.open_zarr(store)
+
+
+def run_chunks(task, args, blocks, done, store, scheduler, progress, max_chunks=None) -> int:
+    """Compute the blocks of a store not yet ``done`` with ``task(*args, sy, sx, cy, cx)`` (each writes its own
+    region): in-process (``scheduler`` None or ``local``) or on dask.distributed (:func:`_run_distributed`);
+    at most ``max_chunks`` of them (an interruption, for tests).  A failed write or a lost cluster raises
+    :class:`ridechaos.outputs.OutputFailed` saying what is saved.  Returns the chunks still missing."""
+    from ..outputs import OutputFailed
+
+    todo = [b for b in blocks if not done[b[1]].all()]
     n_done = len(blocks) - len(todo)
+    if max_chunks is not None:
+        todo = todo[:max_chunks]
     if progress is not None:
         progress(n_done, len(blocks))
 
@@ -554,7 +567,7 @@ def _parameter_map(config, x, y, quantities, store, chunk, periods, transient, p
     if scheduler in (None, "local"):
         for (cy, cx), (sy, sx) in todo:
             try:
-                _compute_chunk(*args, sy, sx, cy, cx)
+                task(*args, sy, sx, cy, cx)
             except OSError as exc:
                 raise lost(f"writing the chunk y {sy.start}:{sy.stop}, x {sx.start}:{sx.stop} failed", exc,
                            n_done) from None
@@ -562,10 +575,9 @@ def _parameter_map(config, x, y, quantities, store, chunk, periods, transient, p
             if progress is not None:
                 progress(n_done, len(blocks))
     else:
-        _run_distributed(scheduler, args, todo, progress, n_done, len(blocks), lost)
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
-        return xr.open_zarr(store)
+        _run_distributed(scheduler, args, todo, progress, n_done, len(blocks), lost, task=task)
+        n_done += len(todo)
+    return len(blocks) - n_done
 
 
 def _compute_chunk(values, xkey, xvals, ykey, yvals, quantities, store, periods, transient, controller, sy,
