@@ -248,10 +248,26 @@ def plot_curves(study, path: str | os.PathLike, *, over=None) -> Path:
                         fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 0.5), title="map regime",
                         title_fontsize=7)
         ax.add_artist(leg)
-    colour = {"fold": "C0", "period-doubling": "C3", "neimark-sacker": "C2"}
+    colour = {"fold": "C0", "period-doubling": "C3", "neimark-sacker": "C2", "flip": "C3"}
     seen = set()
+    boundary = False
     for c in study.curves:
         if not c.p.shape[0]:
+            continue
+        if c.critical is not None:  # a controlled loop's stability boundary, coloured by how control is lost
+            boundary = True
+            for kind in sorted(set(c.critical.tolist())):
+                on = c.critical == kind
+                # each point's segment to the next in that colour (a corner's segment is left out)
+                seg = on[:-1] & on[1:]
+                label = f"control lost by a {kind} multiplier"
+                for j in np.flatnonzero(seg):
+                    ax.plot(c.p[j:j + 2, 0], c.p[j:j + 2, 1], "-", color=colour[kind], lw=1.6,
+                            label=None if label in seen else label)
+                    seen.add(label)
+                if not seg.any():
+                    ax.plot(c.p[on, 0], c.p[on, 1], ".", color=colour[kind], label=None if label in seen else label)
+                    seen.add(label)
             continue
         label = f"{c.kind} (period {c.k})"
         ax.plot(c.p[:, 0], c.p[:, 1], "-", color=colour[c.kind], lw=1.4, label=None if label in seen else label)
@@ -260,7 +276,8 @@ def plot_curves(study, path: str | os.PathLike, *, over=None) -> Path:
             ax.plot(np.where(c.neutral_saddle, c.p[:, 0], np.nan), np.where(c.neutral_saddle, c.p[:, 1], np.nan),
                     ":", color="w", lw=1.4)
     marks = {"cusp": "^", "fold-flip": "s", "1:1 resonance": "D", "1:2 resonance": "o", "1:3 resonance": "p",
-             "1:4 resonance": "h", "generalised period doubling": "*"}
+             "1:4 resonance": "h", "generalised period doubling": "*", "flip-neimark-sacker": "v",
+             "double neimark-sacker": "<", "fold-neimark-sacker": ">"}
     done = set()
     for c in study.curves:
         for q in c.codim2:
@@ -274,7 +291,8 @@ def plot_curves(study, path: str | os.PathLike, *, over=None) -> Path:
     else:
         ax.text(0.5, 0.5, "no curve: the branch has no fold or doubling to start from", transform=ax.transAxes,
                 ha="center", fontsize=9)
-    ax.set_title("Codimension-1 curves of periodic orbits (two-parameter continuation)", fontsize=9)
+    ax.set_title("Stability boundary of the controlled orbit (its multipliers on the unit circle)" if boundary else
+                 "Codimension-1 curves of periodic orbits (two-parameter continuation)", fontsize=9)
     path = save_figure(fig, path)
     plt.close(fig)
     return path

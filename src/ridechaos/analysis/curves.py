@@ -173,6 +173,10 @@ class Curve:
     success : bool
     message : str
         Why each end stopped.
+    critical, angle : (m,) arrays or None
+        Stability boundaries of a controlled loop (kind ``"stability-boundary"``,
+        :mod:`ridechaos.control.boundary`): the critical multiplier's kind ("flip", "neimark-sacker", "fold")
+        and its argument theta [rad] at each point; None for the curves of this module.
     """
 
     kind: str
@@ -185,9 +189,12 @@ class Curve:
     codim2: list = field(default_factory=list)
     success: bool = True
     message: str = "completed"
+    critical: np.ndarray | None = None
+    angle: np.ndarray | None = None
 
     def summary(self) -> dict:
-        return {"kind": self.kind, "keys": list(self.keys), "k": self.k, "points": int(self.p.shape[0]),
+        extra = {} if self.critical is None else {"critical": sorted(set(self.critical.tolist()))}
+        return {**extra, "kind": self.kind, "keys": list(self.keys), "k": self.k, "points": int(self.p.shape[0]),
                 "range": {key: [float(self.p[:, i].min()), float(self.p[:, i].max())] if self.p.size else []
                           for i, key in enumerate(self.keys)},
                 "codim2": [c.as_dict(self.keys) for c in self.codim2], "success": self.success,
@@ -633,7 +640,7 @@ class CurvesStudy:
         MU = np.concatenate([c.multipliers for c in cs]) if cs else np.empty((0, n), complex)
         NS = np.concatenate([c.neutral_saddle for c in cs]) if cs else np.empty(0, bool)
         c2 = [(i, q) for i, c in enumerate(cs) for q in c.codim2]
-        return xr.Dataset(
+        ds = xr.Dataset(
             {"curve": ("point", idx.astype(np.int32)),
              "x_param": ("point", P[:, 0], {"long_name": self.keys[0]}),
              "y_param": ("point", P[:, 1], {"long_name": self.keys[1]}),
@@ -650,6 +657,13 @@ class CurvesStudy:
              "codim2_y_param": ("codim2", np.array([q.p[1] for _, q in c2], dtype=float)),
              "codim2_refined": ("codim2", np.array([q.refined for _, q in c2], dtype=np.int8))},
             attrs={"x_key": self.keys[0], "y_key": self.keys[1], "success": int(self.success)})
+        if any(c.critical is not None for c in cs):  # stability boundaries of a controlled loop
+            ds["critical_kind"] = ("point", np.concatenate([
+                c.critical if c.critical is not None else np.full(c.p.shape[0], "") for c in cs]).astype(str))
+            ds["critical_angle"] = ("point", np.concatenate([
+                c.angle if c.angle is not None else np.full(c.p.shape[0], np.nan) for c in cs]),
+                {"units": "rad", "long_name": "argument of the critical multiplier"})
+        return ds
 
 
 def curves_study(config: Config, *, x: str = "road.frequency", y: str = "road.amplitude",

@@ -364,7 +364,13 @@ def curves_cmd(
     stop: Optional[float] = typer.Option(None, "--stop", help="End of that scan (default sweep.fmax)."),
     from_: Optional[Path] = typer.Option(None, "--from", help="Start from the bifurcations of a `ridechaos "
                                                               "continue --out` file (a branch in --x) instead."),
-    kind: str = typer.Option("fold,pd,ns", "--kind", help="Curves to continue: fold, pd, ns (comma list)."),
+    kind: Optional[str] = typer.Option(None, "--kind", help="Curves to continue: fold, pd, ns (comma list; "
+                                                            "default all three)."),
+    controller: Optional[str] = typer.Option(None, "--controller", help="Instead: the stability boundaries of "
+                                             "this controller's loop on the passive period-1 orbit (a "
+                                             "non-invasive loop: pyragas with tau = T), from a scan of --x."),
+    scan_points: int = typer.Option(13, "--scan-points", help="--controller: points of the scan along --x "
+                                                              "that finds the boundaries."),
     k: int = typer.Option(1, "--k", help="Period of the orbits of the scanned branch in forcing periods."),
     x_range: Optional[str] = typer.Option(None, "--x-range", help="LO:HI of --x the curves stay in "
                                                                   "(default the branch's range)."),
@@ -383,8 +389,14 @@ def curves_cmd(
     The curves start at the bifurcations of a period-k branch in --x (continued here, or read with --from) at
     the configured --y, and are followed both ways in (--x, --y).
 
-    Example: ridechaos curves --x road.frequency --y road.amplitude --start 3.9 --stop 4.6 --kind pd
+    With --controller the curves are where that loop's orbit loses (or gains) stability, with how: a flip or a
+    Neimark-Sacker multiplier, and the corners and resonances between.
+
+    Examples: ridechaos curves --x road.frequency --y road.amplitude --start 3.9 --stop 4.6 --kind pd
     --y-range 0.03:0.12 --plot curves.png --json
+
+    ridechaos curves --controller pyragas --x control.pyragas_kv_pitch --y road.frequency --start 0
+    --stop 1500 --y-range 3.9:4.7 --plot boundary.png
     """
     from ..analysis.curves import branch_from_dataset, curves_study
     from ..analysis.orbits import RunFailed
@@ -396,7 +408,19 @@ def curves_cmd(
     if k < 1:
         raise ConfigError(f"--k: must be >= 1, got {k}")
     xr_, yr_ = _range_opt(x_range, "--x-range"), _range_opt(y_range, "--y-range")
-    kinds = tuple(s.strip() for s in kind.split(",") if s.strip())
+    if controller is not None:
+        from ..registry import controller as controller_decl
+
+        controller_decl(controller)
+        for given, what in ((kind is not None, "--kind"), (k != 1, "--k"), (from_ is not None, "--from")):
+            if given:
+                raise ConfigError(f"{what}: not with --controller (its curves are the stability boundaries of the "
+                                  f"loop on the period-1 orbit)")
+        if scan_points < 2:
+            raise ConfigError(f"--scan-points: must be >= 2, got {scan_points}")
+        if (start is None or stop is None) and xr_ is None:
+            raise ConfigError("--start/--stop: give the range of --x to scan (or --x-range)")
+    kinds = tuple(s.strip() for s in (kind or "fold,pd,ns").split(",") if s.strip())
     if not kinds:
         raise ConfigError("--kind: give at least one of fold, pd, ns")
     for key, what in ((x, "--x"), (y, "--y")):
@@ -415,8 +439,14 @@ def curves_cmd(
         branch = branch_from_dataset(_open_input(from_, "--from"), x)
     files(out, plot, SMALL_BYTES)
     try:
-        res = curves_study(cfg, x=x, y=y, x_range=xr_, y_range=yr_, start=start, stop=stop, kinds=kinds, k=k,
-                           from_branch=branch, max_points=max_points)
+        if controller is not None:
+            from ..control.boundary import boundary_study
+
+            res = boundary_study(cfg, controller, x=x, y=y, x_range=xr_, y_range=yr_, start=start, stop=stop,
+                                 scan_points=scan_points, max_points=max_points)
+        else:
+            res = curves_study(cfg, x=x, y=y, x_range=xr_, y_range=yr_, start=start, stop=stop, kinds=kinds, k=k,
+                               from_branch=branch, max_points=max_points)
     except RunFailed as exc:
         if json_:
             json_out({"success": False, "message": str(exc)})
@@ -429,9 +459,11 @@ def curves_cmd(
         json_out(res.summary())
     else:
         if not res.starts:
-            echo(f"no bifurcation of the kinds {', '.join(kinds)} on the branch to start from")
+            echo("no stability boundary on the scan of --x" if controller is not None else
+                 f"no bifurcation of the kinds {', '.join(kinds)} on the branch to start from")
         for i, c in enumerate(res.curves):
-            echo(f"curve {i}: {c.kind}, {c.p.shape[0]} points, {c.message}")
+            how = "" if c.critical is None else f" (lost by: {', '.join(sorted(set(c.critical.tolist())))})"
+            echo(f"curve {i}: {c.kind}{how}, {c.p.shape[0]} points, {c.message}")
             for q in c.codim2:
                 echo(f"  {q.kind} at {x} = {q.p[0]:.6g}, {y} = {q.p[1]:.6g}")
     if not res.success:

@@ -173,6 +173,9 @@ def upo_segment_loop(config: Config, x0: np.ndarray, controller: str = "pyragas"
     h, N = loop.h, round(loop.T / loop.h)
     y = np.zeros(loop.n)
     y[:8] = x0
+    # before the segment the history is its first point: where N h falls an ulp short of tau, the first stage
+    # of the controlled period reads just before t = 0, and must read the orbit there, not a constant 0
+    loop.H.hconst[:] = y
     history_start(loop.H, 0.0, y, loop.derivative(0.0, y))
     obs = delay_observer(loop.H, Recorder(n_states=loop.n).state, N_CL_OUTPUTS)
     integrate_fixed(loop.system, obs, RK4, y, 0.0, h, N)  # controller off: the passive flow
