@@ -8,6 +8,7 @@ import numba
 import numpy as np
 import pytest
 
+import ridechaos as rc
 from ridechaos.analysis.continuation import DiscreteMap, continue_periodic
 from ridechaos.analysis.curves import continue_curve, second_compound
 from ridechaos.integrate.plugins import register_system
@@ -295,3 +296,68 @@ def test_curves_command_outputs_and_bad_input(tmp_path):
         bad = run_cli("curves", *args)
         assert bad.returncode == 2, (args, bad.stderr)
         assert bad.stderr.strip().count("\n") == 0 and what in bad.stderr, bad.stderr
+
+
+def test_difference_monodromy_equals_the_variational_one():
+    """A system without a Jacobian (the full car) gets its monodromy by central differences of the period map;
+    on the half car, which has both, the two agree to 1e-8 of max |M| at 4.2 Hz (central differences with
+    eps = 1e-5: truncation ~1e-10, rounding ~1e-11)."""
+    from ridechaos.analysis.orbits import difference_monodromy, flow_map, has_variational
+    from ridechaos.models.fullcar import FullCar
+    from ridechaos.models.halfcar import HalfCar
+
+    cfg = rc.default_config().replace({"road.frequency": 4.2})
+    m = HalfCar.from_config(cfg)
+    assert has_variational(m.system) and not has_variational(FullCar.from_config(cfg).system())
+    h = m.road.period / cfg.solver.steps_per_period
+    x = np.array([0.01, 0.002, 0.003, -0.002, 0.1, 0.02, -0.05, 0.04])
+    xa, Ma, _ = flow_map(m.system, x, t0=0.0, h=h, n_steps=cfg.solver.steps_per_period, monodromy=True)
+    xb, Mb, _ = difference_monodromy(m.system, x, t0=0.0, h=h, n_steps=cfg.solver.steps_per_period)
+    assert np.array_equal(xa, xb)
+    assert np.max(np.abs(Ma - Mb)) < 1e-8 * np.max(np.abs(Ma))
+
+
+def test_fullcar_continue_gives_the_half_cars_doublings(capsys):
+    """`continue --model fullcar` with equal tracks (track_phase 0): the roll stays 0 and heave, pitch and each
+    side obey the half car (tests/test_fullcar.py), so the period-1 branch doubles where the half car's does, to
+    1e-8 Hz (measured 4e-11 with the difference monodromy)."""
+    import json
+
+    from ridechaos.analysis.continuation import continue_orbits
+    from ridechaos.cli import main
+
+    half = continue_orbits(rc.default_config(), start=4.0, stop=4.6)
+    assert main(["continue", "--model", "fullcar", "--start", "4.0", "--stop", "4.6", "--json", "-q"]) == 0
+    full = json.loads(capsys.readouterr().out)
+    got = [b["frequency_hz"] for b in full["bifurcations"] if b["kind"] == "period-doubling"]
+    want = [b.p for b in half.bifurcations if b.kind == "period-doubling"]
+    assert len(want) == 2 and np.allclose(got, want, atol=1e-8, rtol=0)
+    assert main(["continue", "--model", "nope"]) == 2
+    assert main(["continue", "--model", "fullcar", "--with-sweep", "--plot", "x.png"]) == 2
+    assert main(["curves", "--model", "nope"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and "--model" in err[0] and "--with-sweep" in err[1] and "--model" in err[2]
+
+
+@pytest.mark.slow
+def test_fullcar_doubling_curve_in_the_track_phase():
+    """The full car's period-doubling curve in (frequency, left/right track phase): an arch over the half car's
+    two doublings (4.101 and 4.530 Hz at phase 0) whose top is near 1.8 rad (a phase beyond it shares the road
+    between heave and roll enough that the period-1 orbit no longer doubles).  At a point of it, continuing
+    the full car in frequency alone at that phase finds the doubling there, to 1e-6 Hz."""
+    from ridechaos.analysis.continuation import continue_orbits
+    from ridechaos.analysis.curves import curves_study
+
+    cfg = rc.default_config()
+    res = curves_study(cfg, x="road.frequency", y="fullcar.track_phase", start=4.0, stop=4.6, kinds=("pd",),
+                       x_range=(3.9, 4.7), y_range=(0.0, 3.1416), max_points=40, model="fullcar")
+    assert res.curves and all(c.success for c in res.curves)
+    c = res.curves[0]
+    assert c.x.shape[1] == 14
+    assert c.p[:, 1].max() > 0.5
+    j = int(np.argmin(np.abs(c.p[:, 1] - 0.5)))
+    f, phase = c.p[j]
+    br = continue_orbits(cfg.replace({"fullcar.track_phase": float(phase)}), start=f - 0.05, stop=f + 0.05,
+                         model="fullcar")
+    pd = [b.p for b in br.bifurcations if b.kind == "period-doubling"]
+    assert pd and min(abs(p - f) for p in pd) < 1e-6, (f, pd)

@@ -396,8 +396,9 @@ def secant_zero(phi, ds: float, rtol: float, max_iter: int = MAX_REFINE):
 def continue_orbits(config: Config, *, param: str = "road.frequency", start: float | None = None,
                     stop: float | None = None, k: int = 1, ds: float = 0.01, ds_max: float = 0.05,
                     max_points: int = 2000, tol: float = 1e-10, from_run_periods: int = 300,
-                    refine: bool = True, margin: float = 0.05) -> Branch:
-    """The car's branch of period-k orbits in ``param`` from ``start`` (default sweep.fmin) to ``stop``.
+                    refine: bool = True, margin: float = 0.05, model: str = "halfcar") -> Branch:
+    """The car's (``model``'s: "halfcar" or "fullcar") branch of period-k orbits in ``param`` from ``start``
+    (default sweep.fmin) to ``stop``.
 
     The branch starts on the orbit a run of ``from_run_periods`` from rest settles on, and ends when it
     leaves [min, max] of (start, stop) widened by ``margin`` of its width on each side (so folds just
@@ -409,8 +410,9 @@ def continue_orbits(config: Config, *, param: str = "road.frequency", start: flo
     stop = config.sweep.fmax if stop is None else float(stop)
     lo, hi = min(start, stop), max(start, stop)
 
-    pmap = FlowMap(car_builder(config, param), config.solver.steps_per_period)
-    r = pmap.iterate(np.zeros(8), start, from_run_periods)
+    n = check_model(model)
+    pmap = FlowMap(car_builder(config, param, model), config.solver.steps_per_period)
+    r = pmap.iterate(np.zeros(n), start, from_run_periods)
     if r is None:
         raise RunFailed(f"the initial run at {param} = {start:g} failed (non-finite or diverged)")
     pad = margin * (hi - lo)
@@ -445,13 +447,16 @@ class ContinuationStudy:
 
 def continuation_study(config: Config, *, param: str = "road.frequency", start: float | None = None,
                        stop: float | None = None, k: int = 1, switch: bool = False,
-                       with_sweep: bool = False) -> ContinuationStudy:
-    """:func:`continue_orbits` from ``start`` to ``stop`` (default sweep.fmin, sweep.fmax); with ``switch`` the
-    period-2k branch born at the first period doubling (:func:`switch_period_doubling`, over the branch's
-    range); with ``with_sweep`` the up/down sweep over that range.  Raises :class:`RunFailed` when the first
-    run fails, :class:`ConfigError` for a bad request."""
+                       with_sweep: bool = False, model: str = "halfcar") -> ContinuationStudy:
+    """:func:`continue_orbits` of ``model`` from ``start`` to ``stop`` (default sweep.fmin, sweep.fmax); with
+    ``switch`` the period-2k branch born at the first period doubling (:func:`switch_period_doubling`, over the
+    branch's range); with ``with_sweep`` the half car's up/down sweep over that range.  Raises
+    :class:`RunFailed` when the first run fails, :class:`ConfigError` for a bad request."""
     import math
 
+    check_model(model)
+    if with_sweep and model != "halfcar":
+        raise ConfigError("--with-sweep: the sweep runs the half car; not with --model fullcar")
     if k < 1:
         raise ConfigError(f"--k: must be >= 1, got {k!r}")
     for name, v in (("--start", start), ("--stop", stop)):
@@ -461,12 +466,12 @@ def continuation_study(config: Config, *, param: str = "road.frequency", start: 
     hi = config.sweep.fmax if stop is None else stop
     if lo == hi:
         raise ConfigError(f"--start/--stop: the range is empty (both {lo!r}); give two different values")
-    br = continue_orbits(config, param=param, start=start, stop=stop, k=k)
+    br = continue_orbits(config, param=param, start=start, stop=stop, k=k, model=model)
     study = ContinuationStudy(br)
     lo, hi = (sorted((float(br.p.min()), float(br.p.max()))) if br.p.size else (lo, hi))
     pds = [b for b in br.bifurcations if b.kind == "period-doubling"]
     if switch and pds:
-        study.switched = switch_period_doubling(car_builder(config, param), br, pds[0],
+        study.switched = switch_period_doubling(car_builder(config, param, model), br, pds[0],
                                                 steps_per_period=config.solver.steps_per_period, p_min=lo, p_max=hi)
     if with_sweep:
         from .sweep import sweep
@@ -527,25 +532,57 @@ def switch_period_doubling(build, branch: Branch, bifurcation: Bifurcation, *,
                   np.empty(0), [], False, f"no period-{2 * k} orbit found near p = {bifurcation.p:.6g}")
 
 
-def car_builder(config: Config, param: str):
-    """``build(p) -> (system, period)`` for the half car with ``param = p``.
+#: The plants ``continue`` and ``curves`` take (``--model``) and their state counts.
+MODELS = {"halfcar": 8, "fullcar": 14}
 
-    For a road key only the road is rebuilt (the car's packed parameters and static
-    equilibrium do not depend on it): a corrector step builds three cars, which
-    otherwise cost about as much as the variational period map itself.
+
+def check_model(model: str) -> int:
+    """The state count of ``model``; ConfigError for an unknown name."""
+    if model not in MODELS:
+        raise ConfigError(f"--model: {model!r} is not one of {', '.join(MODELS)}")
+    return MODELS[model]
+
+
+def model_builder(config: Config, keys, model: str = "halfcar"):
+    """``build(p) -> (system, period)`` for the half car (or the 7-DOF full car) with ``keys[i] = p[i]``.
+
+    For road keys only the half car's road is rebuilt (its packed parameters and static equilibrium do not
+    depend on it): a corrector step builds three cars, which otherwise cost about as much as the variational
+    period map itself.  The full car is rebuilt every time (its right track's shift is a fraction of the period).
     """
     import dataclasses
 
     from ..models.halfcar import HalfCar
     from ..roads import make_road
 
-    base = HalfCar.from_config(config) if param.startswith("road.") else None
+    check_model(model)
+    keys = tuple(keys)
+    if model == "fullcar":
+        from ..models.fullcar import FullCar
+
+        def make(cfg):
+            m = FullCar.from_config(cfg)
+            return m.system(), m.road.period
+    else:
+        base = HalfCar.from_config(config) if all(k.startswith("road.") for k in keys) else None
+
+        def make(cfg):
+            m = HalfCar.from_config(cfg) if base is None else dataclasses.replace(base, config=cfg,
+                                                                                 road=make_road(cfg))
+            return m.system, m.road.period
 
     def build(p):
-        cfg = config.replace({param: float(p)})
-        model = HalfCar.from_config(cfg) if base is None else dataclasses.replace(base, config=cfg, road=make_road(cfg))
-        if model.road.period is None:
+        p = np.atleast_1d(p)
+        system, T = make(config.replace({k: float(v) for k, v in zip(keys, p)}))
+        if T is None:
             raise ConfigError(f"road.kind: continuation needs a periodic road, got {config.road.kind!r}")
-        return model.system, model.road.period
+        return system, T
 
     return build
+
+
+def car_builder(config: Config, param: str, model: str = "halfcar"):
+    """``build(p) -> (system, period)`` for the half car (or ``model``) with ``param = p``
+    (:func:`model_builder` for one key)."""
+    build2 = model_builder(config, (param,), model)
+    return lambda p: build2(np.array([float(p)]))

@@ -576,13 +576,11 @@ def _codim2(prob, Z, datas, taus, dss, tol, refine):
     return out
 
 
-def car_builder2(config: Config, keys) -> callable:
-    """``build(p) -> (system, period)`` for the half car with ``keys[0] = p[0]``, ``keys[1] = p[1]`` (road keys
-    rebuild only the road, as :func:`ridechaos.analysis.continuation.car_builder`)."""
-    import dataclasses
-
-    from ..models.halfcar import HalfCar
+def car_builder2(config: Config, keys, model: str = "halfcar") -> callable:
+    """``build(p) -> (system, period)`` for the half car (or the full car, ``model = "fullcar"``) with
+    ``keys[0] = p[0]``, ``keys[1] = p[1]`` (:func:`ridechaos.analysis.continuation.model_builder`)."""
     from ..roads import make_road
+    from .continuation import model_builder
 
     kinds = {k.dotted: k.kind for k in SCHEMA}
     for key in keys:
@@ -592,17 +590,7 @@ def car_builder2(config: Config, keys) -> callable:
         raise ConfigError("--x/--y: give two different keys")
     if make_road(config).period is None:
         raise ConfigError(f"road.kind: curves need a periodic road, got {config.road.kind!r}")
-    roads_only = all(k.startswith("road.") for k in keys)
-    base = HalfCar.from_config(config) if roads_only else None
-
-    def build(p):
-        cfg = config.replace({keys[0]: float(p[0]), keys[1]: float(p[1])})
-        model = HalfCar.from_config(cfg) if base is None else dataclasses.replace(base, config=cfg, road=make_road(cfg))
-        if model.road.period is None:
-            raise ConfigError(f"road.kind: curves need a periodic road, got {config.road.kind!r}")
-        return model.system, model.road.period
-
-    return build
+    return model_builder(config, keys, model)
 
 
 @dataclass
@@ -669,27 +657,30 @@ class CurvesStudy:
 def curves_study(config: Config, *, x: str = "road.frequency", y: str = "road.amplitude",
                  x_range=None, y_range=None, start: float | None = None, stop: float | None = None,
                  kinds=("fold", "pd", "ns"), k: int = 1, from_branch=None, max_points: int = 200,
-                 ds: float = 0.01, ds_max: float = 0.05, tol: float = 1e-9) -> CurvesStudy:
-    """The car's codimension-1 curves in (``x``, ``y``).
+                 ds: float = 0.01, ds_max: float = 0.05, tol: float = 1e-9, model: str = "halfcar") -> CurvesStudy:
+    """The car's (``model``'s: "halfcar" or "fullcar") codimension-1 curves in (``x``, ``y``).
 
     Starts: the bifurcations of ``from_branch`` (a :class:`~ridechaos.analysis.continuation.Branch` in ``x``
     at the configuration's ``y``), or of a branch continued here in ``x`` from ``start`` to ``stop`` (default
     the sweep range) at the configuration's ``y``; those of ``kinds`` start a curve each.  The curves stay in
     ``x_range`` x ``y_range`` (default: [start, stop] and [0.5, 1.5] times the configuration's ``y``).
     """
-    from .continuation import continue_orbits
+    from .continuation import check_model, continue_orbits
 
     keys = (x, y)
-    build = car_builder2(config, keys)
+    build = car_builder2(config, keys, model)
     y0 = float(config[y])
     want = {CURVE_KINDS.get(kd.strip(), kd.strip()) for kd in kinds}
     bad = want - set(CURVE_KINDS.values())
     if bad:
         raise ConfigError(f"--kind: {sorted(bad)[0]!r} is not one of fold, pd, ns")
     if from_branch is None:
-        from_branch = continue_orbits(config, param=x, start=start, stop=stop, k=k)
+        from_branch = continue_orbits(config, param=x, start=start, stop=stop, k=k, model=model)
     elif from_branch.k != k:
         raise ConfigError(f"--k: the branch of --from has period {from_branch.k}, not {k}")
+    elif from_branch.x.shape[1] != check_model(model):
+        raise ConfigError(f"--from: the branch has {from_branch.x.shape[1]} states, the {model} "
+                          f"{check_model(model)}: continue it with the same --model")
     lo = float(np.min(from_branch.p)) if from_branch.p.size else (config.sweep.fmin if start is None else start)
     hi = float(np.max(from_branch.p)) if from_branch.p.size else (config.sweep.fmax if stop is None else stop)
     xr_ = tuple(x_range) if x_range is not None else (lo, hi)

@@ -112,9 +112,49 @@ class RunFailed(RuntimeError, ArithmeticError):
     computations) reports it as a failure (exit 1), never as bad input (exit 2) or a traceback."""
 
 
-def flow_map(system: tuple, x: np.ndarray, *, t0: float, h: float, n_steps: int, monodromy: bool):
-    """Integrate ``n_steps`` RK4 steps from ``x`` at ``t0``; returns (x_end, M or None, status)."""
+#: Relative step of the central-difference monodromy (systems without an analytic Jacobian): the truncation
+#: error ~ eps^2 and the rounding error ~ 1e-16 / eps balance near 1e-5 (M to ~1e-10 relative).
+EPS_MONODROMY = 1e-5
+
+
+def has_variational(system: tuple) -> bool:
+    """True when the registered system of ``system`` has an analytic Jacobian (or a tangent form), so that its
+    monodromy comes from the variational equations."""
+    from ..integrate.plugins import _SYSTEMS, _no_jacobian, _no_tangent
+
+    spec = _SYSTEMS.get(system[0].dtype.names[0])
+    return spec is None or spec.jacobian is not _no_jacobian or spec.tangent is not _no_tangent
+
+
+def difference_monodromy(system: tuple, x: np.ndarray, *, t0: float, h: float, n_steps: int):
+    """(x_end, M, status) of ``n_steps`` RK4 steps, M by central differences of the map (2 n runs)."""
     n = x.size
+    xe, _, st = flow_map(system, x, t0=t0, h=h, n_steps=n_steps, monodromy=False)
+    if not st.success:
+        return xe, None, st
+    M = np.empty((n, n))
+    for j in range(n):
+        e = EPS_MONODROMY * max(1.0, abs(float(x[j])))
+        xp, xm = np.array(x, dtype=np.float64), np.array(x, dtype=np.float64)
+        xp[j] += e
+        xm[j] -= e
+        ap, _, sp = flow_map(system, xp, t0=t0, h=h, n_steps=n_steps, monodromy=False)
+        am, _, sm = flow_map(system, xm, t0=t0, h=h, n_steps=n_steps, monodromy=False)
+        if not (sp.success and sm.success):
+            return xe, None, sp if not sp.success else sm
+        M[:, j] = (ap - am) / (2 * e)
+    return xe, M, st
+
+
+def flow_map(system: tuple, x: np.ndarray, *, t0: float, h: float, n_steps: int, monodromy: bool):
+    """Integrate ``n_steps`` RK4 steps from ``x`` at ``t0``; returns (x_end, M or None, status).
+
+    The monodromy M = d x_end / d x comes from the variational equations where the system has a Jacobian,
+    otherwise from central differences of the map (2 n runs, steps ``EPS_MONODROMY`` max(1, |x_j|)): the
+    derivative of the same discrete RK4 map either way."""
+    n = x.size
+    if monodromy and not has_variational(system):
+        return difference_monodromy(system, x, t0=t0, h=h, n_steps=n_steps)
     if monodromy:
         y = np.concatenate([x, np.eye(n).ravel()])  # tangent vectors v_j = e_j (rows of I, stored contiguously)
         st = integrate_fixed(tangent_system(system, n), Recorder(n_states=n * (n + 1)).state, RK4, y, t0, h, n_steps)

@@ -291,6 +291,8 @@ def continue_cmd(
     with_sweep: bool = typer.Option(False, "--with-sweep", help="Draw the up/down sweep under the branch."),
     switch: bool = typer.Option(False, "--switch", help="Also continue the period-2k branch born at the first "
                                                         "period doubling."),
+    model: str = typer.Option("halfcar", "--model", help="The plant: halfcar (4 DOF) or fullcar (7 DOF, "
+                                                         "[fullcar] keys)."),
     out: Optional[Path] = OutOpt,
     plot: Optional[Path] = PlotOpt,
     json_: bool = JsonOpt,
@@ -304,10 +306,13 @@ def continue_cmd(
     from ..plots import plot_branch
 
     cfg = load(config, set_)
+    from ..analysis.continuation import check_model
+
+    check_model(model)
     files(out, plot, SMALL_BYTES)
     try:
         res = continuation_study(cfg, param=param, start=start, stop=stop, k=k, switch=switch,
-                                 with_sweep=with_sweep and plot is not None)
+                                 with_sweep=with_sweep and plot is not None, model=model)
     except RunFailed as exc:  # flagged, exit 1: the run failed, the input was valid
         if json_:
             json_out({"success": False, "message": str(exc)})
@@ -371,6 +376,8 @@ def curves_cmd(
                                              "non-invasive loop: pyragas with tau = T), from a scan of --x."),
     scan_points: int = typer.Option(13, "--scan-points", help="--controller: points of the scan along --x "
                                                               "that finds the boundaries."),
+    model: str = typer.Option("halfcar", "--model", help="The plant: halfcar (4 DOF) or fullcar (7 DOF, "
+                                                         "[fullcar] keys; not with --controller)."),
     k: int = typer.Option(1, "--k", help="Period of the orbits of the scanned branch in forcing periods."),
     x_range: Optional[str] = typer.Option(None, "--x-range", help="LO:HI of --x the curves stay in "
                                                                   "(default the branch's range)."),
@@ -408,11 +415,15 @@ def curves_cmd(
     if k < 1:
         raise ConfigError(f"--k: must be >= 1, got {k}")
     xr_, yr_ = _range_opt(x_range, "--x-range"), _range_opt(y_range, "--y-range")
+    from ..analysis.continuation import check_model
+
+    check_model(model)
     if controller is not None:
         from ..registry import controller as controller_decl
 
         controller_decl(controller)
-        for given, what in ((kind is not None, "--kind"), (k != 1, "--k"), (from_ is not None, "--from")):
+        for given, what in ((kind is not None, "--kind"), (k != 1, "--k"), (from_ is not None, "--from"),
+                            (model != "halfcar", "--model")):
             if given:
                 raise ConfigError(f"{what}: not with --controller (its curves are the stability boundaries of the "
                                   f"loop on the period-1 orbit)")
@@ -446,7 +457,7 @@ def curves_cmd(
                                  scan_points=scan_points, max_points=max_points)
         else:
             res = curves_study(cfg, x=x, y=y, x_range=xr_, y_range=yr_, start=start, stop=stop, kinds=kinds, k=k,
-                               from_branch=branch, max_points=max_points)
+                               from_branch=branch, max_points=max_points, model=model)
     except RunFailed as exc:
         if json_:
             json_out({"success": False, "message": str(exc)})
