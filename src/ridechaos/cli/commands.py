@@ -481,6 +481,49 @@ def curves_cmd(
         raise fail("no curve was traced" if res.starts else "no starting point")
 
 
+@app.command("explore")
+def explore_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    port: int = typer.Option(5006, "--port", help="Port to listen on."),
+    host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on (other than 127.0.0.1: anyone "
+                                                          "who reaches it can run computations)."),
+    no_browser: bool = typer.Option(False, "--no-browser", help="Do not open a browser."),
+    open_: Optional[Path] = typer.Option(None, "--open", help="Overview from a `ridechaos sweep --out` file or a "
+                                                              "`ridechaos map` store instead of a computed one."),
+    start: Optional[float] = typer.Option(None, "--start", help="Overview from this frequency (default sweep.fmin)."),
+    stop: Optional[float] = typer.Option(None, "--stop", help="Overview to this frequency (default sweep.fmax)."),
+    points: int = typer.Option(120, "--points", help="Frequencies of the computed overview."),
+) -> None:
+    """A local web app: an orbit diagram to click, the detail of the selected run (time series, phase portrait,
+    Poincare section, spectrum, regime, validity, exponent), sliders of the main keys, TOML and NetCDF export.
+
+    Example: ridechaos explore --start 3 --stop 5 --no-browser
+    """
+    from ..explore.compute import open_overview, overview
+
+    cfg = load(config, set_)
+    if not 0 < port < 65536:
+        raise ConfigError(f"--port: must be in 1..65535, got {port}")
+    if points < 2:
+        raise ConfigError(f"--points: must be >= 2, got {points}")
+    if cfg.road.kind != "sine":
+        raise ConfigError(f"road.kind: the explorer runs the sine road, got {cfg.road.kind!r}")
+    ov = open_overview(open_) if open_ is not None else None
+    try:
+        import panel  # noqa: F401
+    except ImportError:
+        raise ConfigError("explore: needs panel and bokeh (pip install 'ridechaos[explore]')") from None
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        info(f"warning: listening on {host}: anyone who can reach it can run computations on this machine")
+    if ov is None:
+        info("computing the overview (an orbit diagram over the frequency) ...")
+        ov = overview(cfg, "road.frequency", start, stop, points)
+    from ..explore.app import serve
+
+    serve(cfg, port=port, host=host, show=not no_browser, overview=ov)
+
+
 @app.command("upo")
 def upo_cmd(
     config: Optional[Path] = ConfigOpt,
