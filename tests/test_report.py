@@ -46,6 +46,14 @@ def test_every_section_figure_and_table_is_written(report):
         assert (report / "tables" / f"{t}.csv").read_text().count("\n") >= 2, t
     assert (report / "data" / "sweep.nc").exists() and (report / "data" / "chaos_map.zarr").exists()
     assert (report / "data" / "curves.nc").exists() and (report / "data" / "basins.nc").exists()
+    # the static explorer: linked from the index, one detail per swept frequency, nothing from outside
+    assert 'href="explorer.html"' in page
+    ex = (report / "explorer.html").read_text()
+    assert not re.search(r'(href|src)\s*=\s*["\']?(https?:)?//', ex)
+    data = json.loads(re.search(r'<script type="application/json" id="rc-data">(.*?)</script>', ex, re.S).group(1))
+    assert len(data["details"]) == len(data["sweep"]["f"]) == json.loads(
+        (report / "summary.json").read_text())["stages"]["sweep"]["num"]
+    assert data["map"] is not None and all(d["regime"] for d in data["details"])
     summary = json.loads((report / "summary.json").read_text())
     text = " ".join(c["claim"] for c in summary["claims"])
     for c in CLAIMS:

@@ -48,6 +48,22 @@ GAIN_SLIDERS = (
 )
 
 
+def _value(text: str):
+    """A TOML value (number, boolean, quoted string), or the bare text as a string."""
+    import tomllib
+
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _snap(slider, v: float) -> None:
+    """Set ``slider`` to the value of its step grid nearest v (inside its range)."""
+    k = round((min(max(v, slider.start), slider.end) - slider.start) / slider.step)
+    slider.value = float(round(slider.start + k * slider.step, 12))
+
+
 def _bokeh():
     from bokeh.models import ColumnDataSource, Span
     from bokeh.plotting import figure
@@ -75,19 +91,19 @@ class Explorer:
         self.sliders = {}
         for key, label, lo, hi, step in SLIDERS + STOP_SLIDERS + GAIN_SLIDERS:
             v = float(config[key])
-            self.sliders[key] = pn.widgets.FloatSlider(name=label, start=min(lo, v), end=max(hi, v), step=step,
+            self.sliders[key] = pn.widgets.FloatSlider(label=label, start=min(lo, v), end=max(hi, v), step=step,
                                                        value=v, sizing_mode="stretch_width")
-        self.contact = pn.widgets.Select(name="tire contact", options=["unilateral", "bilateral"],
+        self.contact = pn.widgets.Select(label="tire contact", options=["unilateral", "bilateral"],
                                          value=config.nonlinear.tire_contact)
-        self.stops = pn.widgets.Checkbox(name="bump and rebound stops", value=bool(config.stops.enabled))
+        self.stops = pn.widgets.Checkbox(label="bump and rebound stops", value=bool(config.stops.enabled))
         from ..registry import controllers
 
         names = ["passive"] + [n for n in controllers() if n != "passive"]
         # the passive car first (the configuration's controller is one choice away)
-        self.controller = pn.widgets.Select(name="controller", options=names, value="passive")
-        self.on_periods = pn.widgets.IntSlider(name="switch-on after [periods]", start=0, end=400, step=10,
+        self.controller = pn.widgets.Select(label="controller", options=names, value="passive")
+        self.on_periods = pn.widgets.IntSlider(label="switch-on after [periods]", start=0, end=400, step=10,
                                                value=int(config.control.on_periods))
-        self.extra = pn.widgets.TextAreaInput(name="more settings (key = value, one a line)", height=80,
+        self.extra = pn.widgets.TextAreaInput(label="more settings (key = value, one a line)", height=80,
                                               placeholder="vehicle.mb = 1250", value="")
         self.message = pn.pane.Alert("", alert_type="danger", visible=False, css_classes=["rc-message"])
         for w in list(self.sliders.values()) + [self.contact, self.stops, self.controller, self.on_periods,
@@ -134,14 +150,14 @@ class Explorer:
         self.title = pn.pane.Markdown("", css_classes=["rc-title"])
         self.flags = pn.pane.Markdown("", css_classes=["rc-flags"])
         self.timing = pn.pane.Markdown("", css_classes=["rc-timing"])
-        self.busy = pn.indicators.LoadingSpinner(value=False, size=24, name="computing")
-        self.lle_button = pn.widgets.Button(name="largest Lyapunov exponent (about 5 s)", button_type="primary")
+        self.busy = pn.indicators.LoadingSpinner(value=False, size=24)
+        self.lle_button = pn.widgets.Button(label="largest Lyapunov exponent (about 5 s)", color="primary")
         self.lle_button.on_click(self._lle)
         self.lle_text = pn.pane.Markdown("", css_classes=["rc-lle"])
         self.toml_download = pn.widgets.FileDownload(callback=self._toml_file, filename="explore.toml",
-                                                     label="configuration (TOML)", button_type="default")
+                                                     label="configuration (TOML)", color="default")
         self.nc_download = pn.widgets.FileDownload(callback=self._netcdf_file, filename="explore.nc",
-                                                   label="detail (NetCDF)", button_type="default")
+                                                   label="detail (NetCDF)", color="default")
         self.command = pn.pane.Markdown("", css_classes=["rc-command"])
 
     # -- layout ---------------------------------------------------------------------------------------------
@@ -174,7 +190,7 @@ class Explorer:
             key, sep, value = line.partition("=")
             if not sep:
                 raise ConfigError(f"more settings, line {i}: expected key = value, got {line!r}")
-            updates[key.strip()] = value.strip()
+            updates[key.strip()] = _value(value.strip())
         return self.base.replace(updates)
 
     # -- events ---------------------------------------------------------------------------------------------
@@ -188,11 +204,9 @@ class Explorer:
             return
         key = self.overview.key if self.overview is not None else "road.frequency"
         if key in self.sliders:
-            w = self.sliders[key]
-            w.value = float(min(max(event.x, w.start), w.end))  # reruns through the watcher
+            _snap(self.sliders[key], event.x)  # reruns through the watcher
         if self.overview is not None and self.overview.key2 in self.sliders and event.y is not None:
-            w = self.sliders[self.overview.key2]
-            w.value = float(min(max(event.y, w.start), w.end))
+            _snap(self.sliders[self.overview.key2], event.y)
 
     def submit(self):
         """Start the detail of the current inputs; any computation still queued or running is cancelled."""
@@ -302,13 +316,14 @@ class Explorer:
         import tempfile
         from pathlib import Path
 
-        from ..io import save_netcdf
+        from ..io import write_netcdf
 
         if self.current is None:
             return io.BytesIO(b"")
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "explore.nc"
-            save_netcdf(self.current.to_dataset(), path)
+            write_netcdf(self.current.to_dataset(), path, command_line=["ridechaos", "explore"],
+                         config=self.current.config)
             return io.BytesIO(path.read_bytes())
 
     def _draw_overview(self, fig):

@@ -127,7 +127,7 @@ class Detail:
     @property
     def title(self) -> str:
         f = self.config.road.frequency
-        return f"{self.controller}, f = {f:.4g} Hz, A = {self.config.road.amplitude:.4g} m: {self.regime}"
+        return f"{self.controller}, f = {f:.3f} Hz, A = {self.config.road.amplitude:.3f} m: {self.regime}"
 
     def to_dataset(self):
         """The NetCDF the command line writes for this run (``simulate --stride`` or ``control``)."""
@@ -145,8 +145,8 @@ def stride_of(config: Config) -> int:
     return max(1, config.solver.steps_per_period // SAMPLES_PER_PERIOD)
 
 
-def detail(config: Config, *, periods: int = DETAIL_PERIODS) -> Detail:
-    """The run of ``config`` (passive when ``control.kind`` is ``passive`` or ``explore`` runs uncontrolled,
+def detail(config: Config, *, periods: int = DETAIL_PERIODS, y0: np.ndarray | None = None) -> Detail:
+    """The run of ``config`` (passive when ``control.kind`` is ``passive``, from rest or from ``y0`` at t = 0;
     else its closed loop: ``control.on_periods`` off, then ``control.periods`` on) and its pictures."""
     import time
 
@@ -163,7 +163,7 @@ def detail(config: Config, *, periods: int = DETAIL_PERIODS) -> Detail:
     if name == "passive":
         from ..simulation import simulate
 
-        run = simulate(config, periods=periods, output_stride=stride)
+        run = simulate(config, periods=periods, output_stride=stride, y0=y0)
         t, y, strobe = run.time, run.states, run.strobe_states
         ok, message = run.success, run.message
         flags = run.validity() if ok else []

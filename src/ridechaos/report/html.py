@@ -178,6 +178,10 @@ def render(summary: dict, out: Path) -> str:
         f'{V("provenance.command_line")}</code>. Every number below is read from this run\'s '
         f'<code>summary.json</code>; the data behind each figure is in <code>data/</code>, the tables in '
         f'<code>tables/</code>.</p>')
+    if s.get("stages", {}).get("explorer", {}).get("success"):
+        add('<p class="note">Explore the sweep interactively: <a href="explorer.html">explorer.html</a> (a click on '
+            'a swept frequency shows its run; the page works offline). The live explorer with sliders is '
+            '<code>ridechaos explore</code>.</p>')
     toc = [("paper-vs-ridechaos", "Paper vs ridechaos"), ("parameters", "Table 1: parameters"),
            ("table2", "Table 2: natural frequencies"), ("speed", "Speed and frequency"),
            ("simulation", "Simulation"), ("figure2", "Figure 2: sweeps, jumps and branches"),

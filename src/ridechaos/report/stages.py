@@ -853,6 +853,48 @@ def basins(ctx: Context) -> dict:
 
 
 #: (name, title, function, needs a periodic road)
+def explorer(ctx: Context) -> dict:
+    """``explorer.html``: the sweep (its up-sweep stroboscopic samples) to click, the chaos map, and the detail of
+    every swept frequency continued from the up sweep's state there (so a point on the large branch shows the
+    large motion), in one self-contained page (:mod:`ridechaos.report.explorer`)."""
+    import warnings
+
+    import xarray as xr
+
+    from .explorer import explorer_data, write_explorer
+
+    sweep_nc = ctx.out / "data" / "sweep.nc"
+    if not sweep_nc.exists():
+        return {"success": False, "message": "no data/sweep.nc (the sweep stage did not run)"}
+    sw = xr.load_dataset(sweep_nc)
+    dim = sw["strobe_x_b"].dims[1]
+    f = np.asarray(sw[dim].values, float)
+    up = sw["strobe_x_b"].transpose("direction", dim, "sample").values[0]
+    states = np.stack([sw[f"strobe_{n}"].transpose("direction", dim, "sample").values[0, :, -1]
+                       for n in ("x_b", "theta", "x_f", "x_r", "v_b", "omega", "v_f", "v_r")], axis=1)
+    data = explorer_data(ctx.cfg, f, periods=ctx.plan.simulation_periods, y0s=states)
+    data["sweep"] = {"key": str(sw.attrs.get("param", "road.frequency")), "quantity": "x_b [m] (stroboscopic, up sweep)",
+                     "f": [float(v) for v in f],
+                     "samples": [[float(v) for v in row if np.isfinite(v)] for row in up]}
+    store = ctx.out / "data" / "chaos_map.zarr"
+    data["map"] = None
+    if store.exists():
+        from ..analysis.classify import LABELS
+
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
+            m = xr.open_zarr(store).load()
+        reg = m["regime"].transpose("y", "x").values
+        data["map"] = {"xkey": str(m["x"].attrs.get("key", "x")), "ykey": str(m["y"].attrs.get("key", "y")),
+                       "x": [float(v) for v in m["x"].values], "y": [float(v) for v in m["y"].values],
+                       "regime": [[int(v) if v >= 0 else None for v in row] for row in reg], "labels": list(LABELS)}
+    write_explorer(ctx.path("explorer.html"), data, title="ridechaos: the sweep and its runs")
+    regimes = [d["regime"] for d in data["details"]]
+    ctx.log(f"      explorer.html: {len(regimes)} frequencies")
+    return {"frequencies": len(regimes), "with_map": data["map"] is not None, "success": True,
+            "bytes": int((ctx.out / "explorer.html").stat().st_size)}
+
+
 STAGES = (
     ("parameters", "Table 1: parameters", parameters, False),
     ("modes", "Table 2: natural frequencies", modes, False),
@@ -872,4 +914,5 @@ STAGES = (
     ("stops_control", "with bump stops: the paper's controllers", stops_control, True),
     ("boundaries", "chaos and jump boundaries: two-parameter curves over the chaos map", boundaries, True),
     ("basins", "basins of attraction inside the hysteresis interval, and the disturbance margin", basins, True),
+    ("explorer", "explorer.html: the sweep to click, with every frequency's run", explorer, True),
 )
