@@ -17,6 +17,7 @@ nav:
       - Periodic orbits and continuation: howto/orbits.md
       - Two-parameter bifurcation curves: howto/curves.md
       - Basins of attraction and disturbance margins: howto/basins.md
+      - Explore interactively: howto/explore.md
       - Control the chaos: howto/control.md
       - Stability and robustness of a controller: howto/robustness.md
       - Ride quality, comfort and road holding: howto/ride.md

@@ -106,3 +106,34 @@ def test_static_explorer_page(tmp_path):
     assert [d["regime"] for d in data["details"]][0] == "periodic-1"
     assert not re.search(r"(src|href)\s*=\s*[\"']?(https?:)?//", text)
     assert '"regime":"periodic-1"' in text and "Content-Security-Policy" in text
+
+
+def test_explorer_controller_inputs_and_controlled_detail():
+    """Choosing a controller shows its own gains as inputs; the detail then runs its closed loop (the
+    `ridechaos control` run) and says how to reproduce it."""
+    pytest.importorskip("panel")
+    from ridechaos.explore.app import Explorer
+    from ridechaos.explore.compute import detail
+
+    ex = Explorer(rc.default_config())
+    assert not ex.gains and not ex.gain_box.visible
+    ex.controller.value = "pyragas"
+    assert "control.pyragas_kv_pitch" in ex.gains and ex.gain_box.visible
+    ex.gains["control.pyragas_kv_pitch"].value = 900.0
+    ex.sliders["road.frequency"].value = 4.2
+    cfg = ex.config()
+    assert cfg.control.kind == "pyragas" and cfg.control.pyragas_kv_pitch == 900.0
+    d = detail(cfg.replace({"control.on_periods": 20, "control.periods": 60}))
+    assert d.success and d.controller == "pyragas" and d.regime == "periodic-1"  # the chaos at 4.2 Hz controlled
+    assert "ridechaos control --config explore.toml --controller pyragas" in d.command()
+
+
+def test_open_a_map_store(tmp_path):
+    """A `ridechaos map` store opens as a regime image over its two keys."""
+    from ridechaos.cli import main
+    from ridechaos.explore.compute import open_overview
+
+    assert main(["map", "--x", "road.frequency=3.8:4.3:3", "--y", "road.amplitude=0.06:0.08:2", "--periods", "20",
+                 "--transient", "20", "--store", str(tmp_path / "m.zarr"), "-q"]) == 0
+    ov = open_overview(tmp_path / "m.zarr")
+    assert ov.image.shape == (2, 3) and ov.key == "road.frequency" and ov.key2 == "road.amplitude"

@@ -42,10 +42,6 @@ STOP_SLIDERS = (
     ("stops.rebound_clearance", "rebound-stop clearance [m]", 0.005, 0.3, 0.005),
     ("stops.damping", "stop damping [N s/m]", 0.0, 2e4, 100.0),
 )
-GAIN_SLIDERS = (
-    ("control.pyragas_kv_heave", "pyragas heave gain [N s/m]", 0.0, 20000.0, 50.0),
-    ("control.pyragas_kv_pitch", "pyragas pitch gain [N m s/rad]", 0.0, 10000.0, 25.0),
-)
 
 
 def _value(text: str):
@@ -89,10 +85,12 @@ class Explorer:
 
         # -- inputs --------------------------------------------------------------------------------------
         self.sliders = {}
-        for key, label, lo, hi, step in SLIDERS + STOP_SLIDERS + GAIN_SLIDERS:
+        for key, label, lo, hi, step in SLIDERS + STOP_SLIDERS:
             v = float(config[key])
+            digits = max(0, -math.floor(math.log10(step))) if step < 1 else 0
             self.sliders[key] = pn.widgets.FloatSlider(label=label, start=min(lo, v), end=max(hi, v), step=step,
-                                                       value=v, sizing_mode="stretch_width")
+                                                       value=v, sizing_mode="stretch_width",
+                                                       format="0." + "0" * digits if digits else "0")
         self.contact = pn.widgets.Select(label="tire contact", options=["unilateral", "bilateral"],
                                          value=config.nonlinear.tire_contact)
         self.stops = pn.widgets.Checkbox(label="bump and rebound stops", value=bool(config.stops.enabled))
@@ -110,8 +108,9 @@ class Explorer:
                                                  self.extra]:
             w.param.watch(self._changed, "value")
         self.stop_box = pn.Column(*(self.sliders[k] for k, *_ in STOP_SLIDERS), visible=self.stops.value)
-        self.gain_box = pn.Column(*(self.sliders[k] for k, *_ in GAIN_SLIDERS), self.on_periods,
-                                  visible=self.controller.value != "passive")
+        self.gains = {}  # the selected controller's own real keys, as inputs (rebuilt when it changes)
+        self.gain_box = pn.Column(self.on_periods, visible=False)
+        self._gain_inputs()
 
         # -- overview ------------------------------------------------------------------------------------
         self.overview = overview
@@ -175,6 +174,29 @@ class Explorer:
         return pn.Row(controls, pn.Column(pn.pane.Bokeh(self.ov_fig, sizing_mode="stretch_width"), detail,
                                           sizing_mode="stretch_width"), sizing_mode="stretch_width")
 
+    def _gain_inputs(self):
+        """One input per real ``[control]`` key the selected controller declares (its gains), the switch-on."""
+        from ..registry import controller
+
+        pn = self.pn
+        name = self.controller.value
+        self.gains = {}
+        if name != "passive":
+            for k in controller(name).keys:
+                if k[1] != "float":
+                    continue
+                key = f"control.{k[0]}"
+                prev = self.gains.get(key)
+                w = pn.widgets.FloatInput(label=f"{k[0]} [{k[3]}]" if k[3] else k[0],
+                                          value=float(self.base[key]) if prev is None else prev.value,
+                                          sizing_mode="stretch_width")
+                w.param.watch(self._changed, "value")
+                self.gains[key] = w
+        note = [] if self.gains or name == "passive" else [
+            pn.pane.Markdown(f"{name} declares no gains of its own: set its keys below (`ridechaos config`).")]
+        self.gain_box.objects = [*self.gains.values(), *note, self.on_periods]
+        self.gain_box.visible = name != "passive"
+
     # -- the configuration ----------------------------------------------------------------------------------
     def config(self) -> Config:
         """The configuration the inputs describe; ConfigError names what is wrong."""
@@ -183,6 +205,10 @@ class Explorer:
         updates["stops.enabled"] = bool(self.stops.value)
         updates["control.kind"] = self.controller.value
         updates["control.on_periods"] = int(self.on_periods.value)
+        for key, w in self.gains.items():
+            if w.value is None:
+                raise ConfigError(f"{key}: give a number")
+            updates[key] = float(w.value)
         for i, line in enumerate(self.extra.value.splitlines(), 1):
             line = line.split("#", 1)[0].strip()
             if not line:
@@ -194,9 +220,10 @@ class Explorer:
         return self.base.replace(updates)
 
     # -- events ---------------------------------------------------------------------------------------------
-    def _changed(self, *_):
+    def _changed(self, event=None):
         self.stop_box.visible = bool(self.stops.value)
-        self.gain_box.visible = self.controller.value != "passive"
+        if event is not None and event.obj is self.controller:
+            self._gain_inputs()
         self.submit()
 
     def _tapped(self, event):
