@@ -70,9 +70,10 @@ def test_explore_command_bad_input(capsys):
     assert main(["explore", "--points", "1", "--no-browser"]) == 2
     assert main(["explore", "--open", "/nonexistent.nc", "--no-browser"]) == 2
     assert main(["explore", "--set", "road.kind=bump", "--no-browser"]) == 2
+    assert main(["explore", "--key", "vehicle.mb", "--no-browser"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 4 and "--port" in err[0] and "--points" in err[1] and "--open" in err[2]
-    assert "road.kind" in err[3]
+    assert len(err) == 5 and "--port" in err[0] and "--points" in err[1] and "--open" in err[2]
+    assert "road.kind" in err[3] and "--key" in err[4]
 
 
 def test_explorer_config_from_inputs():

@@ -491,9 +491,14 @@ def explore_cmd(
     no_browser: bool = typer.Option(False, "--no-browser", help="Do not open a browser."),
     open_: Optional[Path] = typer.Option(None, "--open", help="Overview from a `ridechaos sweep --out` file or a "
                                                               "`ridechaos map` store instead of a computed one."),
-    start: Optional[float] = typer.Option(None, "--start", help="Overview from this frequency (default sweep.fmin)."),
-    stop: Optional[float] = typer.Option(None, "--stop", help="Overview to this frequency (default sweep.fmax)."),
-    points: int = typer.Option(120, "--points", help="Frequencies of the computed overview."),
+    key: str = typer.Option("road.frequency", "--key", help="Key of the computed overview (one with a slider: "
+                                                           "road.frequency, road.amplitude, road.phase, the cubic "
+                                                           "stiffnesses and dampings)."),
+    start: Optional[float] = typer.Option(None, "--start", help="Overview from this value (default: the frequency's "
+                                                               "sweep.fmin, else the slider's start)."),
+    stop: Optional[float] = typer.Option(None, "--stop", help="Overview to this value (default sweep.fmax, else the "
+                                                             "slider's end)."),
+    points: int = typer.Option(120, "--points", help="Values of the computed overview."),
 ) -> None:
     """A local web app: an orbit diagram to click, the detail of the selected run (time series, phase portrait,
     Poincare section, spectrum, regime, validity, exponent), sliders of the main keys, TOML and NetCDF export.
@@ -509,6 +514,14 @@ def explore_cmd(
         raise ConfigError(f"--points: must be >= 2, got {points}")
     if cfg.road.kind != "sine":
         raise ConfigError(f"road.kind: the explorer runs the sine road, got {cfg.road.kind!r}")
+    from ..explore.app import SLIDERS
+
+    ranges = {k: (lo, hi) for k, _, lo, hi, _ in SLIDERS}
+    if key not in ranges:
+        raise ConfigError(f"--key: {key!r} has no slider; one of {', '.join(ranges)}")
+    if key != "road.frequency":
+        start = ranges[key][0] if start is None else start
+        stop = ranges[key][1] if stop is None else stop
     ov = open_overview(open_) if open_ is not None else None
     try:
         import panel  # noqa: F401
@@ -517,8 +530,8 @@ def explore_cmd(
     if host not in ("127.0.0.1", "localhost", "::1"):
         info(f"warning: listening on {host}: anyone who can reach it can run computations on this machine")
     if ov is None:
-        info("computing the overview (an orbit diagram over the frequency) ...")
-        ov = overview(cfg, "road.frequency", start, stop, points)
+        info(f"computing the overview (an orbit diagram over {key}) ...")
+        ov = overview(cfg, key, start, stop, points)
     from ..explore.app import serve
 
     serve(cfg, port=port, host=host, show=not no_browser, overview=ov)
