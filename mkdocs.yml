@@ -18,6 +18,7 @@ nav:
       - Two-parameter bifurcation curves: howto/curves.md
       - Basins of attraction and disturbance margins: howto/basins.md
       - Explore interactively: howto/explore.md
+      - The car as an FMU (Simulink, OpenModelica, fmpy): howto/fmu.md
       - Control the chaos: howto/control.md
       - Stability and robustness of a controller: howto/robustness.md
       - Ride quality, comfort and road holding: howto/ride.md

@@ -54,6 +54,7 @@ def test_every_section_figure_and_table_is_written(report):
     assert len(data["details"]) == len(data["sweep"]["f"]) == json.loads(
         (report / "summary.json").read_text())["stages"]["sweep"]["num"]
     assert data["map"] is not None and all(d["regime"] for d in data["details"])
+    assert (report / "data" / "halfcar_passive.fmu").stat().st_size > 1000
     summary = json.loads((report / "summary.json").read_text())
     text = " ".join(c["claim"] for c in summary["claims"])
     for c in CLAIMS:

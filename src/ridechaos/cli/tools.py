@@ -172,3 +172,34 @@ def warmup_cmd(
                     raise ConfigError(f"warmup {n}: `ridechaos {' '.join(argv)}` ended with exit code {rc}")
             info(f"warmup {n}: {time.perf_counter() - t:.1f} s")
     info(f"warmup done in {time.perf_counter() - t0:.1f} s; kernels in {cache_dir()}")
+
+
+fmu_app = typer.Typer(help="FMI: the half car as a co-simulation FMU for Simulink, Modelica, CarSim or fmpy.",
+                      no_args_is_help=True, add_completion=False, rich_markup_mode=None)
+app.add_typer(fmu_app, name="fmu")
+
+
+@fmu_app.command("export")
+def fmu_export_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    controller: str = typer.Option("passive", "--controller", help="passive (the actuator forces are inputs) or "
+                                                                  "skyhook (the law inside, from control.t_on)."),
+    fmi: str = typer.Option("2", "--fmi", help="FMI version: 2 (3 is not written yet)."),
+    out: Path = typer.Option(..., "--out", "-o", help="The .fmu file to write."),
+) -> None:
+    """Write a self-contained FMI 2.0 co-simulation FMU of the half car: compiled C (RK4 inside doStep), every
+    model key a parameter, the C sources and a CMakeLists.txt inside for other platforms.
+
+    Example: ridechaos fmu export --set road.frequency=4.2 --out car.fmu
+    """
+    from ..fmu.export import export_fmu
+    from .shell import load
+
+    cfg = load(config, set_)
+    if fmi != "2":
+        raise ConfigError(f"--fmi: only FMI 2.0 is written for now, got {fmi!r}")
+    if out.suffix != ".fmu":
+        raise ConfigError(f"--out: an FMU file ends in .fmu, got {out.name!r}")
+    path = export_fmu(cfg, out, controller=controller)
+    info(f"wrote {path}")

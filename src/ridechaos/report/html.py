@@ -182,6 +182,9 @@ def render(summary: dict, out: Path) -> str:
         add('<p class="note">Explore the sweep interactively: <a href="explorer.html">explorer.html</a> (a click on '
             'a swept frequency shows its run; the page works offline). The live explorer with sliders is '
             '<code>ridechaos explore</code>.</p>')
+    if s.get("stages", {}).get("fmu", {}).get("success"):
+        add('<p class="note">The passive half car of this configuration as an FMI 2.0 co-simulation FMU (for '
+            'Simulink, OpenModelica, CarSim or fmpy): <code>data/halfcar_passive.fmu</code>.</p>')
     toc = [("paper-vs-ridechaos", "Paper vs ridechaos"), ("parameters", "Table 1: parameters"),
            ("table2", "Table 2: natural frequencies"), ("speed", "Speed and frequency"),
            ("simulation", "Simulation"), ("figure2", "Figure 2: sweeps, jumps and branches"),

@@ -895,6 +895,22 @@ def explorer(ctx: Context) -> dict:
             "bytes": int((ctx.out / "explorer.html").stat().st_size)}
 
 
+def fmu(ctx: Context) -> dict:
+    """``data/halfcar_passive.fmu``: the passive half car of the configuration as an FMI 2.0 co-simulation FMU
+    (:mod:`ridechaos.fmu.export`), checked by fmpy's validation."""
+    from fmpy.validation import validate_fmu
+
+    from ..fmu.export import export_fmu
+
+    cfg = ctx.cfg if ctx.cfg.road.kind == "sine" else ctx.cfg.replace({"road.kind": "sine"})  # its built-in road
+    path = export_fmu(cfg, ctx.path("data/halfcar_passive.fmu"))
+    problems = validate_fmu(str(path))
+    ctx.log(f"      {path.name}: {path.stat().st_size} bytes, fmpy validation: "
+            + ("no problem" if not problems else "; ".join(problems)))
+    return {"bytes": int(path.stat().st_size), "fmi": "2.0", "validation_problems": list(problems),
+            "success": not problems}
+
+
 STAGES = (
     ("parameters", "Table 1: parameters", parameters, False),
     ("modes", "Table 2: natural frequencies", modes, False),
@@ -915,4 +931,5 @@ STAGES = (
     ("boundaries", "chaos and jump boundaries: two-parameter curves over the chaos map", boundaries, True),
     ("basins", "basins of attraction inside the hysteresis interval, and the disturbance margin", basins, True),
     ("explorer", "explorer.html: the sweep to click, with every frequency's run", explorer, True),
+    ("fmu", "the passive half car as an FMI 2.0 co-simulation FMU (data/halfcar_passive.fmu)", fmu, True),
 )

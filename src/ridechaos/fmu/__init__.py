@@ -1,0 +1,1 @@
+"""FMI: the half car (passive, or with a controller) exported as a co-simulation FMU (:mod:`.export`)."""

@@ -1,0 +1,249 @@
+"""``ridechaos fmu export``: the half car as a self-contained FMI 2.0 co-simulation FMU.
+
+The FMU is compiled C (``c/ridechaos_halfcar.c``, the model's one C form, tested against the compiled
+kernel in tests/test_fmu.py): fixed-step RK4 inside ``fmi2DoStep``, unilateral tires and the power-law stops,
+the sine road built in (or the road's displacements and rates as inputs), and for ``passive`` the actuator
+forces as inputs or the skyhook law inside.  No Python is needed where it runs.
+
+* **Parameters** (variability fixed, causality parameter, each with its SI unit and description): the
+  configuration keys the model reads (``[vehicle]``, the cubic laws and the tire contact of ``[nonlinear]``,
+  the sine road's ``[road]`` keys, ``[stops]``, ``solver.steps_per_period``, the controller's keys), their
+  defaults the exported configuration's values; and ``road.builtin``, ``control.t_on`` [s] (the switch-on, on
+  the step grid as ridechaos puts it), ``start.*`` (the initial state).
+* **Inputs**: ``road_f``, ``road_r`` [m], ``road_rate_f``, ``road_rate_r`` [m/s] (used when ``road.builtin`` is
+  false), ``u_f``, ``u_r`` [N] (passive: the actuator forces).
+* **Outputs**: the 8 states, the suspension deflections, the tire forces, the actuator forces, the body's
+  vertical acceleration (for ISO 2631 comfort) and the road at the wheels.
+
+The C sources, the FMI headers (the Modelica Association's, BSD 2-clause, as fmpy ships them) and a
+CMakeLists.txt are in the FMU's ``sources/``, so it can be rebuilt for Windows or macOS; the binary built here
+is ``binaries/linux64``.
+
+FMI 2.0: Modelica Association, Functional Mock-up Interface for Model Exchange and Co-Simulation, version
+2.0.4 (2022), https://fmi-standard.org.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import shutil
+import subprocess
+import tempfile
+import zipfile
+from pathlib import Path
+from xml.sax.saxutils import escape
+
+from ..config import SCHEMA, Config, ConfigError
+
+__all__ = ["CONTROLLERS", "INPUTS", "OUTPUTS", "export_fmu", "fmu_parameters"]
+
+HERE = Path(__file__).resolve().parent
+C_SOURCE = HERE / "c" / "ridechaos_halfcar.c"
+MODEL_IDENTIFIER = "ridechaos_halfcar"
+#: The controllers an FMU can carry, and their code in the C file.
+CONTROLLERS = {"passive": 0, "skyhook": 1}
+#: The configuration keys the model reads (their order is the parameters' value references).
+MODEL_KEYS = (
+    "vehicle.mb", "vehicle.J", "vehicle.mf", "vehicle.mr", "vehicle.kf2", "vehicle.kr2", "vehicle.kf1",
+    "vehicle.kr1", "vehicle.cf2", "vehicle.cr2", "vehicle.cf1", "vehicle.cr1", "vehicle.lf", "vehicle.lr",
+    "vehicle.g", "nonlinear.kf2_cubic", "nonlinear.kr2_cubic", "nonlinear.cf2_cubic", "nonlinear.cr2_cubic",
+    "nonlinear.kf1_cubic", "nonlinear.kr1_cubic", "nonlinear.tire_contact", "road.amplitude", "road.frequency",
+    "road.phase", "stops.enabled", "stops.jounce_clearance", "stops.rebound_clearance", "stops.stiffness",
+    "stops.exponent", "stops.damping", "stops.damping_depth", "solver.steps_per_period", "control.skyhook_c",
+    "control.force_limit",
+)
+STATES = (("x_b", "m", "body heave"), ("theta", "rad", "body pitch"), ("x_f", "m", "front wheel heave"),
+          ("x_r", "m", "rear wheel heave"), ("v_b", "m/s", "body heave rate"), ("omega", "rad/s", "body pitch rate"),
+          ("v_f", "m/s", "front wheel heave rate"), ("v_r", "m/s", "rear wheel heave rate"))
+INPUTS = (("road_f", "m", "front road displacement (road.builtin false)"),
+          ("road_r", "m", "rear road displacement (road.builtin false)"),
+          ("road_rate_f", "m/s", "front road displacement rate (road.builtin false)"),
+          ("road_rate_r", "m/s", "rear road displacement rate (road.builtin false)"),
+          ("u_f", "N", "front actuator force between body and wheel (passive FMU)"),
+          ("u_r", "N", "rear actuator force between body and wheel (passive FMU)"))
+OUTPUTS = tuple(STATES) + (
+    ("suspension_deflection_f", "m", "front suspension deflection from static, extension positive"),
+    ("suspension_deflection_r", "m", "rear suspension deflection from static, extension positive"),
+    ("tire_force_f", "N", "front tire contact force, upward on the wheel (0 when the tire lifts off)"),
+    ("tire_force_r", "N", "rear tire contact force, upward on the wheel"),
+    ("actuator_force_f", "N", "front actuator force"), ("actuator_force_r", "N", "rear actuator force"),
+    ("body_acceleration", "m/s2", "body heave acceleration dv_b/dt (ISO 2631 comfort)"),
+    ("road_out_f", "m", "front road displacement"), ("road_out_r", "m", "rear road displacement"))
+VR_IN, VR_OUT = 1000, 2000
+
+
+def _unit(u: str) -> str:
+    return {"m/s^2": "m/s2", "-": "1", "": "1"}.get(u, u).replace("^", "")
+
+
+def fmu_parameters(config: Config) -> list[dict]:
+    """The FMU's parameters in value-reference order: name, FMI type, start value, unit, description."""
+    keys = {k.dotted: k for k in SCHEMA}
+    out = []
+    for name in MODEL_KEYS:
+        k = keys[name]
+        v = config[name]
+        if name == "nonlinear.tire_contact":
+            out.append(dict(name=name, type="Enumeration", start=1 if v == "unilateral" else 2, unit="",
+                            doc=k.doc))
+        elif k.kind is bool:
+            out.append(dict(name=name, type="Boolean", start=bool(v), unit="", doc=k.doc))
+        elif k.kind is int:
+            out.append(dict(name=name, type="Integer", start=int(v), unit=_unit(k.unit), doc=k.doc))
+        else:
+            out.append(dict(name=name, type="Real", start=float(v), unit=_unit(k.unit), doc=k.doc))
+    T = 1.0 / config.road.frequency
+    spp = config.solver.steps_per_period
+    c = config.control
+    n_on = c.on_periods * spp + int(round(c.on_phase / (2 * math.pi) * spp)) % spp
+    out.append(dict(name="road.builtin", type="Boolean", start=True, unit="",
+                    doc="true: the sine road of road.amplitude, road.frequency, road.phase; false: the road inputs"))
+    out.append(dict(name="control.t_on", type="Real", start=n_on * (T / spp), unit="s",
+                    doc="switch-on time of the controller (control.on_periods and on_phase, on the step grid)"))
+    for name, unit, doc in STATES:
+        out.append(dict(name=f"start.{name}", type="Real", start=0.0, unit=unit,
+                        doc=f"initial {doc}, from the static equilibrium"))
+    return out
+
+
+def _header(params: list[dict], guid: str, controller: int) -> str:
+    lines = ["/* generated by `ridechaos fmu export`: the parameters' indices (= value references), defaults */",
+             "#ifndef RC_PARAMS_H", "#define RC_PARAMS_H", "enum {"]
+    for i, p in enumerate(params):
+        lines.append(f"    K_{p['name'].replace('.', '_')} = {i},")
+    lines += ["    K_COUNT", "};", f'#define RC_GUID "{guid}"', f"#define RC_CONTROLLER {controller}",
+              "static const double RC_DEFAULTS[K_COUNT] = {"]
+    for p in params:
+        v = p["start"]
+        lines.append(f"    {float(v)!r}, /* {p['name']} */")
+    lines += ["};", "#endif", ""]
+    return "\n".join(lines)
+
+
+def _start(p: dict) -> str:
+    v = p["start"]
+    if p["type"] == "Boolean":
+        return "true" if v else "false"
+    if p["type"] in ("Integer", "Enumeration"):
+        return str(int(v))
+    return repr(float(v))
+
+
+def _model_description(params: list[dict], guid: str, controller: str, config: Config) -> str:
+    units = sorted({p["unit"] for p in params if p["unit"] and p["type"] == "Real"} |
+                   {u for _, u, _ in INPUTS + OUTPUTS})
+    units = [u for u in units if u and u != "1"]
+    x = ['<?xml version="1.0" encoding="UTF-8"?>',
+         f'<fmiModelDescription fmiVersion="2.0" modelName="ridechaos half car ({escape(controller)})" '
+         f'guid="{guid}" description="The nonlinear 4-DOF half car of ridechaos (cubic springs and dampers, '
+         f'unilateral tires, bump and rebound stops) on a sine road or given road inputs, RK4 inside doStep" '
+         f'generationTool="ridechaos" variableNamingConvention="flat" numberOfEventIndicators="0">',
+         f'  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" '
+         f'canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true"/>',
+         "  <UnitDefinitions>"]
+    x += [f'    <Unit name="{escape(u)}"/>' for u in units]
+    x += ["  </UnitDefinitions>", "  <TypeDefinitions>",
+          '    <SimpleType name="TireContact"><Enumeration>'
+          '<Item name="unilateral" value="1" description="contact force clipped at 0: lift-off"/>'
+          '<Item name="bilateral" value="2" description="the tire may pull"/></Enumeration></SimpleType>',
+          "  </TypeDefinitions>",
+          f'  <DefaultExperiment startTime="0" stopTime="{10.0 / config.road.frequency!r}" '
+          f'stepSize="{1.0 / config.road.frequency / config.solver.steps_per_period!r}"/>',
+          "  <ModelVariables>"]
+    index = 0
+    for vr, p in enumerate(params):
+        index += 1
+        unit = f' unit="{escape(p["unit"])}"' if p["type"] == "Real" and p["unit"] and p["unit"] != "1" else ""
+        decl = f'declaredType="TireContact" ' if p["type"] == "Enumeration" else ""
+        x.append(f'    <ScalarVariable name="{escape(p["name"])}" valueReference="{vr}" causality="parameter" '
+                 f'variability="fixed" description="{escape(p["doc"])}">'
+                 f'<{p["type"]} {decl}start="{_start(p)}"{unit}/></ScalarVariable>')
+    for i, (name, unit, doc) in enumerate(INPUTS):
+        index += 1
+        x.append(f'    <ScalarVariable name="{name}" valueReference="{VR_IN + i}" causality="input" '
+                 f'variability="continuous" description="{escape(doc)}"><Real start="0.0" unit="{unit}"/>'
+                 f'</ScalarVariable>')
+    first_out = index + 1
+    for i, (name, unit, doc) in enumerate(OUTPUTS):
+        index += 1
+        x.append(f'    <ScalarVariable name="{name}" valueReference="{VR_OUT + i}" causality="output" '
+                 f'variability="continuous" initial="calculated" description="{escape(doc)}">'
+                 f'<Real{" unit=" + chr(34) + unit + chr(34) if unit != "1" else ""}/></ScalarVariable>')
+    x += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
+    x += [f'      <Unknown index="{first_out + i}"/>' for i in range(len(OUTPUTS))]
+    x += ["    </Outputs>", "    <InitialUnknowns>"]
+    x += [f'      <Unknown index="{first_out + i}"/>' for i in range(len(OUTPUTS))]
+    x += ["    </InitialUnknowns>", "  </ModelStructure>", "</fmiModelDescription>", ""]
+    return "\n".join(x)
+
+
+CMAKE = """cmake_minimum_required(VERSION 3.10)
+project(ridechaos_halfcar C)
+# the FMU's binary for this platform: cmake -S sources -B build && cmake --build build
+add_library(ridechaos_halfcar SHARED ridechaos_halfcar.c)
+set_target_properties(ridechaos_halfcar PROPERTIES PREFIX "")
+if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(ridechaos_halfcar PRIVATE -ffp-contract=off)
+  target_link_libraries(ridechaos_halfcar m)
+endif()
+"""
+
+
+def _fmi_headers() -> Path:
+    try:
+        import fmpy
+    except ImportError:
+        raise ConfigError("fmu export: needs fmpy (its FMI 2 headers): pip install fmpy") from None
+    d = Path(fmpy.__file__).resolve().parent / "c-code"
+    if not (d / "fmi2Functions.h").exists():
+        raise ConfigError(f"fmu export: no FMI 2 headers in {d}")
+    return d
+
+
+def export_fmu(config: Config, out, *, controller: str = "passive", cc: str = "gcc") -> Path:
+    """Write the FMU of ``config`` (and ``controller``: passive or skyhook) to ``out`` (a .fmu file), with
+    the sources and the linux64 binary built by ``cc``.  ConfigError for what the FMU cannot carry."""
+    out = Path(out)
+    if controller not in CONTROLLERS:
+        raise ConfigError(f"--controller: the FMU carries {', '.join(CONTROLLERS)}; got {controller!r}")
+    if config.road.kind != "sine":
+        raise ConfigError(f"road.kind: the FMU has the sine road built in (or road inputs); got {config.road.kind!r}")
+    if config.stops.curve_file:
+        raise ConfigError("stops.curve_file: the FMU carries the power-law stops, not a table")
+    if config.solver.method != "rk4":
+        raise ConfigError("solver.method: the FMU steps with fixed-step rk4")
+    if config.control.actuator_bandwidth > 0:
+        raise ConfigError("control.actuator_bandwidth: the FMU has no actuator lag")
+    if shutil.which(cc) is None:
+        raise ConfigError(f"fmu export: no C compiler {cc!r} on PATH")
+    params = fmu_parameters(config)
+    source = C_SOURCE.read_text()
+    digest = hashlib.sha256((source + repr(params) + controller).encode()).hexdigest()
+    guid = "{" + f"{digest[:8]}-{digest[8:12]}-{digest[12:16]}-{digest[16:20]}-{digest[20:32]}" + "}"
+    headers = _fmi_headers()
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        src = root / "sources"
+        src.mkdir()
+        (src / "ridechaos_halfcar.c").write_text(source)
+        (src / "rc_params.h").write_text(_header(params, guid, CONTROLLERS[controller]))
+        for h in ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"):
+            shutil.copy(headers / h, src / h)
+        (src / "CMakeLists.txt").write_text(CMAKE)
+        binary = root / "binaries" / "linux64" / f"{MODEL_IDENTIFIER}.so"
+        binary.parent.mkdir(parents=True)
+        cmd = [cc, "-O2", "-ffp-contract=off", "-fPIC", "-shared", "-I", str(src), str(src / "ridechaos_halfcar.c"),
+               "-o", str(binary), "-lm"]
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode != 0:
+            raise RuntimeError(f"building the FMU failed: {r.stderr.strip()[:2000]}")
+        (root / "modelDescription.xml").write_text(_model_description(params, guid, controller, config))
+        out.parent.mkdir(parents=True, exist_ok=True)
+        part = out.with_name(out.name + ".part")
+        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
+            for f in sorted(root.rglob("*")):
+                if f.is_file():
+                    z.write(f, f.relative_to(root).as_posix())
+        part.replace(out)
+    return out

@@ -1,0 +1,181 @@
+"""The exported FMU (fmu/export.py, fmu/c/ridechaos_halfcar.c) the way FMI users check one: fmpy's validation,
+fmpy's simulation against `ridechaos simulate` and the closed loop, several communication steps, and a loop of
+instantiate/reset/free under a memory check.  The C file is the model's one C form: these runs are the test
+that it does not drift from the compiled kernel."""
+
+import shutil
+import xml.etree.ElementTree as ET
+import zipfile
+
+import numpy as np
+import pytest
+
+import ridechaos as rc
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy.validation import validate_fmu  # noqa: E402
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")
+
+STATES = ["x_b", "theta", "x_f", "x_r", "v_b", "omega", "v_f", "v_r"]
+
+
+def _export(tmp_path, cfg, controller="passive", name="car.fmu"):
+    from ridechaos.fmu.export import export_fmu
+
+    return str(export_fmu(cfg, tmp_path / name, controller=controller))
+
+
+def test_fmu_validates_and_declares_every_model_key(tmp_path):
+    """fmpy.validate_fmu finds no problem; every configuration key the model reads is a parameter with the
+    configuration's value, unit and description; the sources and a CMakeLists.txt are inside."""
+    from ridechaos.config import SCHEMA
+    from ridechaos.fmu.export import MODEL_KEYS
+
+    cfg = rc.default_config().replace({"vehicle.mb": 1250.0})
+    path = _export(tmp_path, cfg)
+    assert validate_fmu(path) == []
+    with zipfile.ZipFile(path) as z:
+        names = set(z.namelist())
+        md = ET.fromstring(z.read("modelDescription.xml"))
+    assert {"sources/ridechaos_halfcar.c", "sources/rc_params.h", "sources/CMakeLists.txt",
+            "binaries/linux64/ridechaos_halfcar.so"} <= names
+    params = {v.get("name"): v for v in md.iter("ScalarVariable") if v.get("causality") == "parameter"}
+    keys = {k.dotted: k for k in SCHEMA}
+    for key in MODEL_KEYS:
+        v = params[key]
+        assert v.get("description") == keys[key].doc
+        typ = v[0]
+        if typ.tag == "Real":
+            assert float(typ.get("start")) == float(cfg[key])
+            assert (typ.get("unit") is not None) == (keys[key].unit not in ("", "-"))
+    assert float(params["vehicle.mb"][0].get("start")) == 1250.0
+
+
+@pytest.mark.parametrize("f, extra", [(2.5, {}), (4.2, {}), (3.9, {"stops.enabled": True, "road.amplitude": 0.1}),
+                                      (4.2, {"nonlinear.tire_contact": "bilateral", "vehicle.mb": 1274.4})])
+def test_passive_fmu_equals_simulate(tmp_path, f, extra):
+    """fmpy's simulation of the passive FMU on its built-in sine road, one communication step per RK4 step, 50
+    periods: the states of `ridechaos simulate` to 1e-12 relative (measured: bit for bit, the chaotic 4.2 Hz
+    run, the stops and the bilateral tire included)."""
+    cfg = rc.default_config().replace({"road.frequency": f, **extra})
+    T, spp = 1 / f, cfg.solver.steps_per_period
+    res = fmpy.simulate_fmu(_export(tmp_path, cfg), stop_time=50 * T, output_interval=T / spp, output=STATES)
+    run = rc.simulate(cfg, periods=50)
+    Y = np.column_stack([res[k] for k in STATES])
+    assert Y.shape == run.states.shape and np.array_equal(res["time"], run.time)
+    scale = np.max(np.abs(run.states), axis=0)
+    assert np.max(np.abs(Y - run.states) / scale) <= 1e-12
+
+
+@pytest.mark.parametrize("extra", [{}, {"control.force_limit": 300.0}, {"control.on_phase": 1.0,
+                                                                        "road.frequency": 3.0}])
+def test_skyhook_fmu_equals_the_closed_loop(tmp_path, extra):
+    """The skyhook FMU (the law inside, switched on at control.t_on) against `simulate_controlled`: 20 periods
+    off, 30 on, saturated or not, switched on mid-period: the states to 1e-12 relative (measured 2e-14: the
+    loop's second stretch counts its times from the switch-on)."""
+    from ridechaos.control.closedloop import simulate_controlled
+
+    cfg = rc.default_config().replace({"road.frequency": 4.2, "control.on_periods": 20, "control.periods": 30,
+                                       **extra})
+    h = 1 / cfg.road.frequency / cfg.solver.steps_per_period
+    run = simulate_controlled(cfg, "skyhook", metrics=False)
+    res = fmpy.simulate_fmu(_export(tmp_path, cfg, "skyhook"), stop_time=run.t[-1], output_interval=h,
+                            output=STATES + ["actuator_force_f"])
+    Y = np.column_stack([res[k] for k in STATES])[np.round(run.t / h).astype(int)]
+    assert np.max(np.abs(Y - run.y[:, :8]) / np.max(np.abs(run.y[:, :8]), axis=0)) <= 1e-12
+    if "control.force_limit" in extra:
+        assert np.max(np.abs(res["actuator_force_f"])) == pytest.approx(300.0, rel=1e-12)
+
+
+def test_road_inputs_converge_with_the_communication_step(tmp_path):
+    """road.builtin = false: the road comes in as inputs, held over each communication step.  Fed with the
+    sine road sampled at 4, 2 and 1 RK4 steps, 10 periods at 2.5 Hz: the distance to the built-in road's run
+    halves with the step (first order: the hold), and at one step it is within 1 % of max |x_b|; and the
+    built-in road gives the same states whatever the communication step (whole multiples of h)."""
+    cfg = rc.default_config()
+    f, spp = cfg.road.frequency, cfg.solver.steps_per_period
+    T, h = 1 / f, 1 / f / spp
+    path = _export(tmp_path, cfg)
+    ref = fmpy.simulate_fmu(path, stop_time=10 * T, output_interval=h, output=STATES)
+    for m in (5, 40):
+        coarse = fmpy.simulate_fmu(path, stop_time=10 * T, output_interval=m * h, output=["x_b"])
+        assert np.array_equal(coarse["x_b"], ref["x_b"][::m])
+    t = np.arange(0, 10 * T + 5 * h, h / 4)
+    w, A, a = 2 * np.pi * f, cfg.road.amplitude, cfg.road.phase
+    sig = np.zeros(t.size, dtype=[("time", float), ("road_f", float), ("road_r", float), ("road_rate_f", float),
+                                  ("road_rate_r", float)])
+    sig["time"], sig["road_f"], sig["road_r"] = t, A * np.sin(w * t), A * np.sin(w * t + a)
+    sig["road_rate_f"], sig["road_rate_r"] = A * w * np.cos(w * t), A * w * np.cos(w * t + a)
+    errs = []
+    for m in (4, 2, 1):
+        r = fmpy.simulate_fmu(path, stop_time=10 * T, output_interval=m * h, input=sig, output=["x_b"],
+                              start_values={"road.builtin": False})
+        errs.append(np.max(np.abs(r["x_b"] - ref["x_b"][::m])))
+    scale = np.max(np.abs(ref["x_b"]))
+    assert errs[0] > errs[1] > errs[2] and errs[2] < 0.01 * scale, errs
+    assert 1.5 < errs[0] / errs[1] < 2.6 and 1.5 < errs[1] / errs[2] < 2.6, errs
+
+
+def test_instantiate_reset_free_leaks_no_memory(tmp_path):
+    """1000 rounds of instantiate, initialise, 10 steps, reset, initialise again, free: the heap in use (glibc's
+    mallinfo2) grows by less than 0.5 MiB (a leak of the ~1.1 kB instance shows as ~1.1 MiB: checked by building
+    the FMU with fmi2FreeInstance not freeing)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    path = _export(tmp_path, rc.default_config())
+    md = read_model_description(path)
+    unzipped = extract(path)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="car")
+
+    import ctypes
+
+    class MallInfo2(ctypes.Structure):
+        _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks",
+                                                    "fsmblks", "uordblks", "fordblks", "keepcost")]
+
+    libc = ctypes.CDLL(None)
+    if not hasattr(libc, "mallinfo2"):
+        pytest.skip("no glibc mallinfo2")
+    libc.mallinfo2.restype = MallInfo2
+
+    def rss():  # the bytes malloc has handed out and not had back (the process's heap in use)
+        return libc.mallinfo2().uordblks + libc.mallinfo2().hblkhd
+
+    def one_round():
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        for i in range(10):
+            fmu.doStep(currentCommunicationPoint=i * 1e-3, communicationStepSize=1e-3)
+        fmu.reset()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmu.terminate()
+        fmu.fmi2FreeInstance(fmu.component)  # fmpy's freeInstance would also unload the library
+
+    for _ in range(50):
+        one_round()
+    before = rss()
+    for _ in range(1000):
+        one_round()
+    assert rss() - before < 2**19
+    fmu.freeLibrary()
+    shutil.rmtree(unzipped, ignore_errors=True)
+
+
+def test_cli_fmu_export(tmp_path, capsys):
+    from ridechaos.cli import main
+
+    assert main(["fmu", "export", "--set", "road.frequency=4.2", "--out", str(tmp_path / "c.fmu"), "-q"]) == 0
+    assert validate_fmu(str(tmp_path / "c.fmu")) == []
+    assert main(["fmu", "export", "--out", str(tmp_path / "c.zip")]) == 2
+    assert main(["fmu", "export", "--controller", "pyragas", "--out", str(tmp_path / "p.fmu")]) == 2
+    assert main(["fmu", "export", "--fmi", "3", "--out", str(tmp_path / "p.fmu")]) == 2
+    assert main(["fmu", "export", "--set", "road.kind=bump", "--out", str(tmp_path / "p.fmu")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 4 and "--out" in err[0] and "--controller" in err[1] and "--fmi" in err[2]
+    assert "road.kind" in err[3]
