@@ -67,24 +67,31 @@ def test_passive_fmu_equals_simulate(tmp_path, f, extra):
     assert np.max(np.abs(Y - run.states) / scale) <= 1e-12
 
 
-@pytest.mark.parametrize("extra", [{}, {"control.force_limit": 300.0}, {"control.on_phase": 1.0,
-                                                                        "road.frequency": 3.0}])
-def test_skyhook_fmu_equals_the_closed_loop(tmp_path, extra):
-    """The skyhook FMU (the law inside, switched on at control.t_on) against `simulate_controlled`: 20 periods
-    off, 30 on, saturated or not, switched on mid-period: the states to 1e-12 relative (measured 2e-14: the
-    loop's second stretch counts its times from the switch-on)."""
+@pytest.mark.parametrize("controller, extra", [
+    ("skyhook", {}), ("skyhook", {"control.force_limit": 300.0}), ("skyhook", {"control.on_phase": 1.0,
+                                                                               "road.frequency": 3.0}),
+    ("groundhook", {"control.groundhook_blend": 0.3}), ("pyragas", {}), ("pyragas", {"control.force_limit": 300.0}),
+    ("pyragas", {"control.pyragas_signals": "suspension"})])
+def test_controlled_fmu_equals_the_closed_loop(tmp_path, controller, extra):
+    """Each controller's FMU (the law inside, switched on at control.t_on; Pyragas with its delay ring and the
+    Hermite read) against `simulate_controlled` at 4.2 Hz, where the uncontrolled car is chaotic: 20 periods off,
+    30 on, saturated or not, switched on mid-period: the states to 1e-12 relative.  Measured: bit for bit but for
+    Pyragas on body signals (2e-15: its gain matrix G^-1 diag(k) is inverted in closed form in C, by LAPACK in
+    Python)."""
     from ridechaos.control.closedloop import simulate_controlled
 
     cfg = rc.default_config().replace({"road.frequency": 4.2, "control.on_periods": 20, "control.periods": 30,
                                        **extra})
     h = 1 / cfg.road.frequency / cfg.solver.steps_per_period
-    run = simulate_controlled(cfg, "skyhook", metrics=False)
-    res = fmpy.simulate_fmu(_export(tmp_path, cfg, "skyhook"), stop_time=run.t[-1], output_interval=h,
+    run = simulate_controlled(cfg, controller, metrics=False)
+    res = fmpy.simulate_fmu(_export(tmp_path, cfg, controller), stop_time=run.t[-1], output_interval=h,
                             output=STATES + ["actuator_force_f"])
     Y = np.column_stack([res[k] for k in STATES])[np.round(run.t / h).astype(int)]
     assert np.max(np.abs(Y - run.y[:, :8]) / np.max(np.abs(run.y[:, :8]), axis=0)) <= 1e-12
-    if "control.force_limit" in extra:
-        assert np.max(np.abs(res["actuator_force_f"])) == pytest.approx(300.0, rel=1e-12)
+    if "control.force_limit" in extra:  # saturated: never beyond the limit (skyhook reaches it at the switch-on)
+        assert np.max(np.abs(res["actuator_force_f"])) <= 300.0 * (1 + 1e-12)
+        if controller == "skyhook":
+            assert np.max(np.abs(res["actuator_force_f"])) == pytest.approx(300.0, rel=1e-12)
 
 
 def test_road_inputs_converge_with_the_communication_step(tmp_path):
@@ -173,9 +180,21 @@ def test_cli_fmu_export(tmp_path, capsys):
     assert main(["fmu", "export", "--set", "road.frequency=4.2", "--out", str(tmp_path / "c.fmu"), "-q"]) == 0
     assert validate_fmu(str(tmp_path / "c.fmu")) == []
     assert main(["fmu", "export", "--out", str(tmp_path / "c.zip")]) == 2
-    assert main(["fmu", "export", "--controller", "pyragas", "--out", str(tmp_path / "p.fmu")]) == 2
+    assert main(["fmu", "export", "--controller", "sliding-delayed", "--out", str(tmp_path / "p.fmu")]) == 2
     assert main(["fmu", "export", "--fmi", "3", "--out", str(tmp_path / "p.fmu")]) == 2
     assert main(["fmu", "export", "--set", "road.kind=bump", "--out", str(tmp_path / "p.fmu")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 4 and "--out" in err[0] and "--controller" in err[1] and "--fmi" in err[2]
     assert "road.kind" in err[3]
+
+
+def test_pyragas_fmu_needs_whole_internal_steps(tmp_path):
+    """The delay ring is on the step grid: a communication step that is not a whole number of internal steps is
+    refused (fmi2Error), with the reason in the log; whole multiples run."""
+    cfg = rc.default_config().replace({"road.frequency": 4.2, "control.on_periods": 1, "control.periods": 2})
+    path = _export(tmp_path, cfg, "pyragas")
+    h = 1 / 4.2 / 400
+    ok = fmpy.simulate_fmu(path, stop_time=2 / 4.2, output_interval=4 * h, output=["x_b"])
+    assert np.all(np.isfinite(ok["x_b"]))
+    with pytest.raises(Exception, match="fmi2DoStep failed"):
+        fmpy.simulate_fmu(path, stop_time=2 / 4.2, output_interval=2.5 * h, output=["x_b"])

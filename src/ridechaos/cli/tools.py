@@ -183,8 +183,8 @@ app.add_typer(fmu_app, name="fmu")
 def fmu_export_cmd(
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
-    controller: str = typer.Option("passive", "--controller", help="passive (the actuator forces are inputs) or "
-                                                                  "skyhook (the law inside, from control.t_on)."),
+    controller: str = typer.Option("passive", "--controller", help="passive (the actuator forces are inputs), "
+                                   "skyhook, groundhook or pyragas (the law inside, on from control.t_on)."),
     fmi: str = typer.Option("2", "--fmi", help="FMI version: 2 (3 is not written yet)."),
     out: Path = typer.Option(..., "--out", "-o", help="The .fmu file to write."),
 ) -> None:

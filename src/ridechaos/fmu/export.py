@@ -3,7 +3,8 @@
 The FMU is compiled C (``c/ridechaos_halfcar.c``, the model's one C form, tested against the compiled
 kernel in tests/test_fmu.py): fixed-step RK4 inside ``fmi2DoStep``, unilateral tires and the power-law stops,
 the sine road built in (or the road's displacements and rates as inputs), and for ``passive`` the actuator
-forces as inputs or the skyhook law inside.  No Python is needed where it runs.
+forces as inputs, or the skyhook, groundhook or Pyragas law inside (Pyragas with its delay ring buffer and the
+cubic Hermite read of control/history.py).  No Python is needed where it runs.
 
 * **Parameters** (variability fixed, causality parameter, each with its SI unit and description): the
   configuration keys the model reads (``[vehicle]``, the cubic laws and the tire contact of ``[nonlinear]``,
@@ -42,7 +43,7 @@ HERE = Path(__file__).resolve().parent
 C_SOURCE = HERE / "c" / "ridechaos_halfcar.c"
 MODEL_IDENTIFIER = "ridechaos_halfcar"
 #: The controllers an FMU can carry, and their code in the C file.
-CONTROLLERS = {"passive": 0, "skyhook": 1}
+CONTROLLERS = {"passive": 0, "skyhook": 1, "pyragas": 2, "groundhook": 3}
 #: The configuration keys the model reads (their order is the parameters' value references).
 MODEL_KEYS = (
     "vehicle.mb", "vehicle.J", "vehicle.mf", "vehicle.mr", "vehicle.kf2", "vehicle.kr2", "vehicle.kf1",
@@ -51,7 +52,9 @@ MODEL_KEYS = (
     "nonlinear.kf1_cubic", "nonlinear.kr1_cubic", "nonlinear.tire_contact", "road.amplitude", "road.frequency",
     "road.phase", "stops.enabled", "stops.jounce_clearance", "stops.rebound_clearance", "stops.stiffness",
     "stops.exponent", "stops.damping", "stops.damping_depth", "solver.steps_per_period", "control.skyhook_c",
-    "control.force_limit",
+    "control.force_limit", "control.groundhook_c", "control.groundhook_blend", "control.pyragas_signals",
+    "control.pyragas_kx_heave", "control.pyragas_kv_heave", "control.pyragas_kx_pitch", "control.pyragas_kv_pitch",
+    "control.pyragas_kx", "control.pyragas_kv", "control.tau",
 )
 STATES = (("x_b", "m", "body heave"), ("theta", "rad", "body pitch"), ("x_f", "m", "front wheel heave"),
           ("x_r", "m", "rear wheel heave"), ("v_b", "m/s", "body heave rate"), ("omega", "rad/s", "body pitch rate"),
@@ -86,7 +89,10 @@ def fmu_parameters(config: Config) -> list[dict]:
         v = config[name]
         if name == "nonlinear.tire_contact":
             out.append(dict(name=name, type="Enumeration", start=1 if v == "unilateral" else 2, unit="",
-                            doc=k.doc))
+                            doc=k.doc, enum="TireContact"))
+        elif name == "control.pyragas_signals":
+            out.append(dict(name=name, type="Enumeration", start=1 if v == "body" else 2, unit="", doc=k.doc,
+                            enum="PyragasSignals"))
         elif k.kind is bool:
             out.append(dict(name=name, type="Boolean", start=bool(v), unit="", doc=k.doc))
         elif k.kind is int:
@@ -147,6 +153,10 @@ def _model_description(params: list[dict], guid: str, controller: str, config: C
           '    <SimpleType name="TireContact"><Enumeration>'
           '<Item name="unilateral" value="1" description="contact force clipped at 0: lift-off"/>'
           '<Item name="bilateral" value="2" description="the tire may pull"/></Enumeration></SimpleType>',
+          '    <SimpleType name="PyragasSignals"><Enumeration>'
+          '<Item name="body" value="1" description="x_b, theta, v_b, omega"/>'
+          '<Item name="suspension" value="2" description="the suspension deflections and rates"/>'
+          '</Enumeration></SimpleType>',
           "  </TypeDefinitions>",
           f'  <DefaultExperiment startTime="0" stopTime="{10.0 / config.road.frequency!r}" '
           f'stepSize="{1.0 / config.road.frequency / config.solver.steps_per_period!r}"/>',
@@ -155,7 +165,7 @@ def _model_description(params: list[dict], guid: str, controller: str, config: C
     for vr, p in enumerate(params):
         index += 1
         unit = f' unit="{escape(p["unit"])}"' if p["type"] == "Real" and p["unit"] and p["unit"] != "1" else ""
-        decl = f'declaredType="TireContact" ' if p["type"] == "Enumeration" else ""
+        decl = f'declaredType="{p["enum"]}" ' if p["type"] == "Enumeration" else ""
         x.append(f'    <ScalarVariable name="{escape(p["name"])}" valueReference="{vr}" causality="parameter" '
                  f'variability="fixed" description="{escape(p["doc"])}">'
                  f'<{p["type"]} {decl}start="{_start(p)}"{unit}/></ScalarVariable>')
@@ -202,7 +212,7 @@ def _fmi_headers() -> Path:
 
 
 def export_fmu(config: Config, out, *, controller: str = "passive", cc: str = "gcc") -> Path:
-    """Write the FMU of ``config`` (and ``controller``: passive or skyhook) to ``out`` (a .fmu file), with
+    """Write the FMU of ``config`` (and ``controller``: passive, skyhook, groundhook or pyragas) to ``out``, with
     the sources and the linux64 binary built by ``cc``.  ConfigError for what the FMU cannot carry."""
     out = Path(out)
     if controller not in CONTROLLERS:
@@ -213,6 +223,10 @@ def export_fmu(config: Config, out, *, controller: str = "passive", cc: str = "g
         raise ConfigError("stops.curve_file: the FMU carries the power-law stops, not a table")
     if config.solver.method != "rk4":
         raise ConfigError("solver.method: the FMU steps with fixed-step rk4")
+    if controller == "pyragas" and config.control.pyragas_matrix.strip():
+        raise ConfigError("control.pyragas_matrix: the FMU builds K from the gains; give them instead of a matrix")
+    if controller == "pyragas" and config.control.history != "uncontrolled":
+        raise ConfigError("control.history: the FMU's delayed state is the run so far (uncontrolled)")
     if config.control.actuator_bandwidth > 0:
         raise ConfigError("control.actuator_bandwidth: the FMU has no actuator lag")
     if shutil.which(cc) is None:

@@ -2,7 +2,8 @@
  * ridechaos: the nonlinear 4-DOF half car as an FMI 2.0 co-simulation FMU.
  *
  * The one C form of the model of src/ridechaos/models/halfcar.py (its equations, static equilibrium and stops)
- * and of the sine road (src/ridechaos/roads/sine.py), with the skyhook law (src/ridechaos/control/skyhook.py).
+ * and of the sine road (src/ridechaos/roads/sine.py), with the skyhook, groundhook and Pyragas laws
+ * (src/ridechaos/control/skyhook.py, groundhook.py, pyragas.py: its delay history as control/history.py keeps it).
  * tests/test_fmu.py runs this file, built into an FMU, against ridechaos's compiled kernel: the same states to
  * 1e-12 on a fixed set of runs (bit for bit where the operations are the same: built with -ffp-contract=off,
  * every operation in the order of the Python source).
@@ -52,6 +53,12 @@ typedef struct {
     double t0, t, h, omega, cosa, sina, amp;
     long k; /* steps taken on the grid t0 + k h */
     int controller, builtin_road, initialised, active;
+    /* pyragas: the gain matrix (2 x 4) on body (mode 0) or suspension (1) signals, the delay, and the delay
+     * history: a ring of the step-end points (t, y, y') as control/history.py keeps it */
+    double K[8], tau, hist_t0, hist_invh, yd[8], yd_s, k1[8];
+    int mode, yd_valid, k1_valid;
+    long nbuf, count;
+    double *ht, *hy, *hd;
     fmi2CallbackFunctions cb;
     char name[64];
 } Car;
@@ -111,7 +118,66 @@ static void road(const Car *c, double t, double *zf, double *zr, double *dzf, do
     }
 }
 
-/* the actuator forces [N] at (t, y): the inputs (passive), or the skyhook law once switched on, saturated */
+/* ---- the delay history (control/history.py: hist_push, _locate, _hermite, hist_eval) ---- */
+
+static void hist_push(Car *c, double t, const double *y, const double *d)
+{
+    const long i = c->count & (c->nbuf - 1);
+    c->ht[i] = t;
+    for (int m = 0; m < 8; m++) {
+        c->hy[8 * i + m] = y[m];
+        c->hd[8 * i + m] = d[m];
+    }
+    c->count++;
+}
+
+/* y(s) into out: the cubic Hermite on the stored step holding s, 0 before the first point */
+static void hist_eval(const Car *c, double s, double *out)
+{
+    const long count = c->count;
+    if (count == 0 || s < c->hist_t0) {
+        for (int m = 0; m < 8; m++)
+            out[m] = 0.0;
+        return;
+    }
+    if (count == 1) {
+        for (int m = 0; m < 8; m++)
+            out[m] = c->hy[m];
+        return;
+    }
+    const long mask = c->nbuf - 1;
+    const long first = count - c->nbuf > 0 ? count - c->nbuf : 0;
+    const long last = count - 1;
+    long j = (long)((s - c->hist_t0) * c->hist_invh);
+    if (j < first)
+        j = first;
+    if (j > last - 1)
+        j = last - 1;
+    const long j0 = j & mask, j1 = (j + 1) & mask;
+    const double dt = c->ht[j1] - c->ht[j0];
+    const double th = (s - c->ht[j0]) / dt;
+    if (th == 0.0) {
+        for (int m = 0; m < 8; m++)
+            out[m] = c->hy[8 * j0 + m];
+        return;
+    }
+    if (th == 1.0) {
+        for (int m = 0; m < 8; m++)
+            out[m] = c->hy[8 * j1 + m];
+        return;
+    }
+    const double u = 1.0 - th;
+    const double h00 = (1.0 + 2.0 * th) * u * u;
+    const double h10 = th * u * u * dt;
+    const double h01 = th * th * (3.0 - 2.0 * th);
+    const double h11 = th * th * (th - 1.0) * dt;
+    for (int m = 0; m < 8; m++)
+        out[m] = h00 * c->hy[8 * j0 + m] + h10 * c->hd[8 * j0 + m] + h01 * c->hy[8 * j1 + m] +
+                 h11 * c->hd[8 * j1 + m];
+}
+
+/* the actuator forces [N] at (t, y): the inputs (passive), or the law once switched on (at the start of the step
+ * at control.t_on, as ridechaos's loop), saturated at control.force_limit */
 static void actuator(const Car *c, double t, const double *y, double *uf, double *ur)
 {
     if (c->controller == 0) {
@@ -119,13 +185,43 @@ static void actuator(const Car *c, double t, const double *y, double *uf, double
         *ur = c->in[IN_U_R];
         return;
     }
-    (void)t;
     double a = 0.0, b = 0.0;
-    if (c->active) { /* switched on at the start of the step at control.t_on (as ridechaos's loop) */
+    if (c->active && c->controller == 1) { /* skyhook (control/skyhook.py) */
         const double cs = c->v[K_control_skyhook_c];
         const double cth = cos(y[1]);
         a = -cs * (y[4] - c->p[P_LF] * cth * y[5]);
         b = -cs * (y[4] + c->p[P_LR] * cth * y[5]);
+    } else if (c->active && c->controller == 3) { /* groundhook (control/groundhook.py) */
+        const double cg = c->v[K_control_groundhook_c], al = c->v[K_control_groundhook_blend];
+        const double cth = cos(y[1]);
+        a = -cg * (al * (y[4] - c->p[P_LF] * cth * y[5]) - (1.0 - al) * y[6]);
+        b = -cg * (al * (y[4] + c->p[P_LR] * cth * y[5]) - (1.0 - al) * y[7]);
+    } else if (c->active && c->controller == 2) { /* pyragas (control/pyragas.py): u = K [s(t - tau) - s(t)] */
+        double d0, d1, d2, d3;
+        Car *cm = (Car *)c; /* the last delayed read is kept: stages at the same delayed time share it (pyragas.py) */
+        const double s_del = t - c->tau;
+        if (!cm->yd_valid || cm->yd_s != s_del) {
+            hist_eval(c, s_del, cm->yd);
+            cm->yd_s = s_del;
+            cm->yd_valid = 1;
+        }
+        const double *yd = cm->yd;
+        if (c->mode == 0) {
+            d0 = yd[0] - y[0];
+            d1 = yd[1] - y[1];
+            d2 = yd[4] - y[4];
+            d3 = yd[5] - y[5];
+        } else {
+            const double lf = c->p[P_LF], lr = c->p[P_LR];
+            const double s1 = sin(y[1]), c1 = cos(y[1]), s2 = sin(yd[1]), c2 = cos(yd[1]);
+            d0 = (yd[0] - yd[2] - lf * s2) - (y[0] - y[2] - lf * s1);
+            d1 = (yd[0] - yd[3] + lr * s2) - (y[0] - y[3] + lr * s1);
+            d2 = (yd[4] - yd[6] - lf * c2 * yd[5]) - (y[4] - y[6] - lf * c1 * y[5]);
+            d3 = (yd[4] - yd[7] + lr * c2 * yd[5]) - (y[4] - y[7] + lr * c1 * y[5]);
+        }
+        const double *k = c->K;
+        a = k[0] * d0 + k[1] * d1 + k[2] * d2 + k[3] * d3;
+        b = k[4] * d0 + k[5] * d1 + k[6] * d2 + k[7] * d3;
     }
     const double fmax = c->v[K_control_force_limit];
     if (fmax > 0.0) {
@@ -182,10 +278,14 @@ static void rhs(const Car *c, double t, const double *y, double *out, double *f)
 /* one RK4 step from (t, y) to t_end = t + h (ridechaos's fixed_kernel: stage times t, t + h/2, t + h/2, t_end) */
 static int rk4(Car *c, double t, double t_end, double h, double *y)
 {
+    const int was = c->active;
     c->active = c->controller != 0 && t >= c->v[K_control_t_on] - 1e-9 * h;
     double k1[8], k2[8], k3[8], k4[8], yt[8];
     const double h2 = h * 0.5, w1 = h * (1.0 / 6.0), w2 = h * (1.0 / 3.0);
-    rhs(c, t, y, k1, NULL);
+    if (c->controller == 2 && c->k1_valid && was == c->active) /* the kernel's f at the last step's end */
+        memcpy(k1, c->k1, sizeof k1);
+    else
+        rhs(c, t, y, k1, NULL);
     for (int m = 0; m < 8; m++)
         yt[m] = y[m] + h2 * k1[m];
     rhs(c, t + 0.5 * h, yt, k2, NULL);
@@ -199,6 +299,13 @@ static int rk4(Car *c, double t, double t_end, double h, double *y)
     for (int m = 0; m < 8; m++) {
         y[m] = y[m] + w1 * k1[m] + w2 * k2[m] + w2 * k3[m] + w1 * k4[m];
         total += y[m];
+    }
+    if (c->controller == 2 && isfinite(total)) {
+        /* as ridechaos's kernel and delay observer: f at the step's end (before the point is stored, the
+         * controller as it was during the step), stored with the point t + h, and the next step's first stage */
+        rhs(c, t_end, y, c->k1, NULL);
+        hist_push(c, t + h, y, c->k1);
+        c->k1_valid = 1;
     }
     return isfinite(total);
 }
@@ -291,6 +398,42 @@ static int pack(Car *c, char *msg, size_t len)
     }
     c->h = 1.0 / v[K_road_frequency] / v[K_solver_steps_per_period];
     c->builtin_road = v[K_road_builtin] != 0.0;
+    if (c->controller == 2) {
+        c->mode = v[K_control_pyragas_signals] == 1.0 ? 0 : 1; /* 1 body, 2 suspension */
+        if (c->mode == 0) { /* [F, M] = diag gains ds; u = G^-1 [F, M], G = [[1, 1], [-l_f, l_r]] */
+            const double lf = v[K_vehicle_lf], lr = v[K_vehicle_lr], det = lr + lf;
+            const double g00 = lr / det, g01 = -1.0 / det, g10 = lf / det, g11 = 1.0 / det;
+            const double F[8] = {v[K_control_pyragas_kx_heave], 0.0, v[K_control_pyragas_kv_heave], 0.0,
+                                 0.0, v[K_control_pyragas_kx_pitch], 0.0, v[K_control_pyragas_kv_pitch]};
+            for (int j = 0; j < 4; j++) {
+                c->K[j] = g00 * F[j] + g01 * F[4 + j];
+                c->K[4 + j] = g10 * F[j] + g11 * F[4 + j];
+            }
+        } else {
+            const double kx = v[K_control_pyragas_kx], kv = v[K_control_pyragas_kv];
+            const double K[8] = {kx, 0.0, kv, 0.0, 0.0, kx, 0.0, kv};
+            memcpy(c->K, K, sizeof K);
+        }
+        c->tau = v[K_control_tau] > 0 ? v[K_control_tau] : 1.0 / v[K_road_frequency];
+        if (c->tau < c->h) {
+            snprintf(msg, len, "control.tau must be at least one step");
+            return 0;
+        }
+        long need = (long)ceil(c->tau / c->h) + 4, nb = 1;
+        while (nb <= need)
+            nb <<= 1;
+        free(c->ht), free(c->hy), free(c->hd);
+        c->nbuf = nb;
+        c->ht = (double *)calloc((size_t)nb, sizeof(double));
+        c->hy = (double *)calloc((size_t)nb * 8, sizeof(double));
+        c->hd = (double *)calloc((size_t)nb * 8, sizeof(double));
+        if (!c->ht || !c->hy || !c->hd) {
+            snprintf(msg, len, "out of memory for the delay history");
+            return 0;
+        }
+        c->count = 0;
+        c->hist_invh = 1.0 / c->h;
+    }
     return 1;
 }
 
@@ -298,8 +441,14 @@ static int pack(Car *c, char *msg, size_t len)
 static void outputs(Car *c)
 {
     double dy[8], f[8];
+    const int was = c->active, valid = c->yd_valid; /* the outputs must not change what the stepping keeps */
+    const double yd_s = c->yd_s;
+    double yd[8];
+    memcpy(yd, c->yd, sizeof yd);
     c->active = c->controller != 0 && c->t >= c->v[K_control_t_on] - 1e-9 * c->h;
     rhs(c, c->t, c->y, dy, f);
+    c->active = was, c->yd_valid = valid, c->yd_s = yd_s;
+    memcpy(c->yd, yd, sizeof yd);
     for (int m = 0; m < 8; m++)
         c->out[O_XB + m] = c->y[m];
     c->out[O_DEFL_F] = c->y[0] - c->y[2] - c->p[P_LF] * sin(c->y[1]);
@@ -334,6 +483,7 @@ static void defaults(Car *c)
     c->t0 = c->t = 0.0;
     c->k = 0;
     c->initialised = 0;
+    c->k1_valid = c->yd_valid = c->active = 0;
 }
 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String location,
@@ -353,7 +503,19 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     return c;
 }
 
-void fmi2FreeInstance(fmi2Component c) { free(c); }
+static void free_history(Car *c)
+{
+    free(c->ht), free(c->hy), free(c->hd);
+    c->ht = c->hy = c->hd = NULL;
+    c->count = 0;
+}
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    if (c)
+        free_history((Car *)c);
+    free(c);
+}
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tol_defined, fmi2Real tol, fmi2Real start,
                                fmi2Boolean stop_defined, fmi2Real stop)
@@ -376,6 +538,13 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp)
     for (int m = 0; m < 8; m++)
         c->y[m] = c->v[K_start_x_b + m];
     c->k = 0;
+    if (c->controller == 2) { /* the history's first point: the state and its (uncontrolled) derivative */
+        double d[8];
+        c->active = 0;
+        rhs(c, c->t0, c->y, d, NULL);
+        c->hist_t0 = c->t0;
+        hist_push(c, c->t0, c->y, d);
+    }
     c->initialised = 1;
     outputs(c);
     return fmi2OK;
@@ -386,6 +555,7 @@ fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
 fmi2Status fmi2Reset(fmi2Component comp)
 {
     Car *c = (Car *)comp;
+    free_history(c);
     defaults(c);
     return fmi2OK;
 }
@@ -481,6 +651,18 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     return n ? fmi2Error : fmi2OK;
 }
 
+/* the time of step k of the grid: t0 + k h, and from the controller's switch-on t_on + (k - n_on) h (ridechaos
+ * runs the controlled stretch as a second kernel call from t_on, so its times count from there) */
+static double grid_time(const Car *c, long k)
+{
+    if (c->controller != 0) {
+        const long n_on = lround((c->v[K_control_t_on] - c->t0) / c->h);
+        if (n_on > 0 && k >= n_on)
+            return c->t0 + (double)n_on * c->h + (double)(k - n_on) * c->h;
+    }
+    return c->t0 + (double)k * c->h;
+}
+
 fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t_comm, fmi2Real step, fmi2Boolean no_prior)
 {
     Car *c = (Car *)comp;
@@ -492,8 +674,11 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t_comm, fmi2Real step, fmi2Bo
     int ok = 1;
     if (whole >= 1 && fabs(ratio - (double)whole) <= 1e-9 * ratio) { /* on ridechaos's grid t0 + k h */
         for (long i = 0; i < whole && ok; i++, c->k++)
-            ok = rk4(c, c->t0 + (double)c->k * c->h, c->t0 + (double)(c->k + 1) * c->h, c->h, c->y);
-        c->t = c->t0 + (double)c->k * c->h;
+            ok = rk4(c, grid_time(c, c->k), grid_time(c, c->k + 1), c->h, c->y);
+        c->t = grid_time(c, c->k);
+    } else if (c->controller == 2) {
+        logf_(c, fmi2Error, "pyragas: the communication step must be a whole number of internal steps h");
+        return fmi2Error;
     } else { /* equal substeps of at most h */
         const long n = (long)ceil(ratio - 1e-9);
         const double hs = step / (double)n;
