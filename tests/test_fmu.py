@@ -19,10 +19,10 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compil
 STATES = ["x_b", "theta", "x_f", "x_r", "v_b", "omega", "v_f", "v_r"]
 
 
-def _export(tmp_path, cfg, controller="passive", name="car.fmu"):
+def _export(tmp_path, cfg, controller="passive", name="car.fmu", fmi="2"):
     from ridechaos.fmu.export import export_fmu
 
-    return str(export_fmu(cfg, tmp_path / name, controller=controller))
+    return str(export_fmu(cfg, tmp_path / name, controller=controller, fmi=fmi))
 
 
 def test_fmu_validates_and_declares_every_model_key(tmp_path):
@@ -181,7 +181,7 @@ def test_cli_fmu_export(tmp_path, capsys):
     assert validate_fmu(str(tmp_path / "c.fmu")) == []
     assert main(["fmu", "export", "--out", str(tmp_path / "c.zip")]) == 2
     assert main(["fmu", "export", "--controller", "sliding-delayed", "--out", str(tmp_path / "p.fmu")]) == 2
-    assert main(["fmu", "export", "--fmi", "3", "--out", str(tmp_path / "p.fmu")]) == 2
+    assert main(["fmu", "export", "--fmi", "4", "--out", str(tmp_path / "p.fmu")]) == 2
     assert main(["fmu", "export", "--set", "road.kind=bump", "--out", str(tmp_path / "p.fmu")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 4 and "--out" in err[0] and "--controller" in err[1] and "--fmi" in err[2]
@@ -198,3 +198,28 @@ def test_pyragas_fmu_needs_whole_internal_steps(tmp_path):
     assert np.all(np.isfinite(ok["x_b"]))
     with pytest.raises(Exception, match="fmi2DoStep failed"):
         fmpy.simulate_fmu(path, stop_time=2 / 4.2, output_interval=2.5 * h, output=["x_b"])
+
+
+@pytest.mark.parametrize("controller", ["passive", "pyragas"])
+def test_fmi3_fmu_validates_and_equals_ridechaos(tmp_path, controller):
+    """The FMI 3.0 FMU (the same C, FMI 3.0's functions; the ones it does not offer generated as stubs that
+    return an error): fmpy's validation finds no problem, and its run at 4.2 Hz equals `ridechaos simulate`
+    (passive) or the closed loop (Pyragas, 20 periods off, 30 on) to 1e-12 relative."""
+    from ridechaos.control.closedloop import simulate_controlled
+
+    cfg = rc.default_config().replace({"road.frequency": 4.2, "control.on_periods": 20, "control.periods": 30})
+    path = _export(tmp_path, cfg, controller, fmi="3")
+    assert validate_fmu(path) == []
+    with zipfile.ZipFile(path) as z:
+        assert "binaries/x86_64-linux/ridechaos_halfcar.so" in z.namelist()
+        assert ET.fromstring(z.read("modelDescription.xml")).get("fmiVersion") == "3.0"
+    h = 1 / 4.2 / cfg.solver.steps_per_period
+    if controller == "passive":
+        run = rc.simulate(cfg, periods=50)
+        t, y = run.time, run.states
+    else:
+        run = simulate_controlled(cfg, controller, metrics=False)
+        t, y = run.t, run.y[:, :8]
+    res = fmpy.simulate_fmu(path, stop_time=t[-1], output_interval=h, output=STATES)
+    Y = np.column_stack([res[k] for k in STATES])[np.round(t / h).astype(int)]
+    assert np.max(np.abs(Y - y) / np.max(np.abs(y), axis=0)) <= 1e-12

@@ -185,10 +185,10 @@ def fmu_export_cmd(
     set_: Optional[List[str]] = SetOpt,
     controller: str = typer.Option("passive", "--controller", help="passive (the actuator forces are inputs), "
                                    "skyhook, groundhook or pyragas (the law inside, on from control.t_on)."),
-    fmi: str = typer.Option("2", "--fmi", help="FMI version: 2 (3 is not written yet)."),
+    fmi: str = typer.Option("2", "--fmi", help="FMI version: 2 (Simulink's FMU Import, OpenModelica) or 3."),
     out: Path = typer.Option(..., "--out", "-o", help="The .fmu file to write."),
 ) -> None:
-    """Write a self-contained FMI 2.0 co-simulation FMU of the half car: compiled C (RK4 inside doStep), every
+    """Write a self-contained FMI 2.0 (or 3.0) co-simulation FMU of the half car: compiled C (RK4 inside doStep), every
     model key a parameter, the C sources and a CMakeLists.txt inside for other platforms.
 
     Example: ridechaos fmu export --set road.frequency=4.2 --out car.fmu
@@ -197,9 +197,9 @@ def fmu_export_cmd(
     from .shell import load
 
     cfg = load(config, set_)
-    if fmi != "2":
-        raise ConfigError(f"--fmi: only FMI 2.0 is written for now, got {fmi!r}")
+    if fmi not in ("2", "3"):
+        raise ConfigError(f"--fmi: 2 or 3, got {fmi!r}")
     if out.suffix != ".fmu":
         raise ConfigError(f"--out: an FMU file ends in .fmu, got {out.name!r}")
-    path = export_fmu(cfg, out, controller=controller)
+    path = export_fmu(cfg, out, controller=controller, fmi=fmi)
     info(f"wrote {path}")

@@ -25,8 +25,12 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "rc_params.h" /* defines RC_FMI3 for an FMI 3.0 FMU */
+#ifdef RC_FMI3
+#include "fmi3Functions.h"
+#else
 #include "fmi2Functions.h"
-#include "rc_params.h"
+#endif
 
 /* the packed parameter vector (halfcar.py's P_* order, the power-law stops) */
 enum {
@@ -39,6 +43,7 @@ enum {
 #define VR_IN 1000
 enum { IN_ROAD_F, IN_ROAD_R, IN_ROAD_RATE_F, IN_ROAD_RATE_R, IN_U_F, IN_U_R, N_IN };
 #define VR_OUT 2000
+#define VR_TIME 999 /* FMI 3.0: the independent variable */
 enum {
     O_XB, O_TH, O_XF, O_XR, O_VB, O_OM, O_VF, O_VR, O_DEFL_F, O_DEFL_R, O_TIRE_F, O_TIRE_R, O_U_F, O_U_R,
     O_ACC_B, O_ROAD_F, O_ROAD_R, N_OUT
@@ -59,7 +64,12 @@ typedef struct {
     int mode, yd_valid, k1_valid;
     long nbuf, count;
     double *ht, *hy, *hd;
+#ifdef RC_FMI3
+    fmi3InstanceEnvironment env;
+    fmi3LogMessageCallback log;
+#else
     fmi2CallbackFunctions cb;
+#endif
     char name[64];
 } Car;
 
@@ -457,6 +467,121 @@ static void outputs(Car *c)
     c->out[O_ACC_B] = dy[4], c->out[O_ROAD_F] = f[6], c->out[O_ROAD_R] = f[7];
 }
 
+/* ---- what both FMI versions share -------------------------------------------------------------------- */
+
+/* the time of step k of the grid: t0 + k h, and from the controller's switch-on t_on + (k - n_on) h (ridechaos
+ * runs the controlled stretch as a second kernel call from t_on, so its times count from there) */
+static double grid_time(const Car *c, long k)
+{
+    if (c->controller != 0) {
+        const long n_on = lround((c->v[K_control_t_on] - c->t0) / c->h);
+        if (n_on > 0 && k >= n_on)
+            return c->t0 + (double)n_on * c->h + (double)(k - n_on) * c->h;
+    }
+    return c->t0 + (double)k * c->h;
+}
+
+static void free_history(Car *c)
+{
+    free(c->ht), free(c->hy), free(c->hd);
+    c->ht = c->hy = c->hd = NULL;
+    c->count = 0;
+}
+
+static void defaults(Car *c)
+{
+    for (int i = 0; i < K_COUNT; i++)
+        c->v[i] = RC_DEFAULTS[i];
+    memset(c->in, 0, sizeof c->in);
+    memset(c->y, 0, sizeof c->y);
+    c->t0 = c->t = 0.0;
+    c->k = 0;
+    c->initialised = 0;
+    c->k1_valid = c->yd_valid = c->active = 0;
+}
+
+/* the end of initialisation: pack, the initial state, the history's first point; 0 with msg on failure */
+static int initialise(Car *c, char *msg, size_t len)
+{
+    if (!pack(c, msg, len))
+        return 0;
+    for (int m = 0; m < 8; m++)
+        c->y[m] = c->v[K_start_x_b + m];
+    c->k = 0;
+    if (c->controller == 2) { /* the history's first point: the state and its (uncontrolled) derivative */
+        double d[8];
+        c->active = 0;
+        rhs(c, c->t0, c->y, d, NULL);
+        c->hist_t0 = c->t0;
+        hist_push(c, c->t0, c->y, d);
+    }
+    c->initialised = 1;
+    outputs(c);
+    return 1;
+}
+
+/* one communication step [t_comm, t_comm + step]; 0 with msg on failure */
+static int advance(Car *c, double t_comm, double step, char *msg, size_t len)
+{
+    if (!c->initialised || !(step > 0)) {
+        snprintf(msg, len, "doStep before initialisation, or a step <= 0");
+        return 0;
+    }
+    const double ratio = step / c->h;
+    const long whole = lround(ratio);
+    int ok = 1;
+    if (whole >= 1 && fabs(ratio - (double)whole) <= 1e-9 * ratio) { /* on ridechaos's grid t0 + k h */
+        for (long i = 0; i < whole && ok; i++, c->k++)
+            ok = rk4(c, grid_time(c, c->k), grid_time(c, c->k + 1), c->h, c->y);
+        c->t = grid_time(c, c->k);
+    } else if (c->controller == 2) {
+        snprintf(msg, len, "pyragas: the communication step must be a whole number of internal steps h");
+        return 0;
+    } else { /* equal substeps of at most h */
+        const long n = (long)ceil(ratio - 1e-9);
+        const double hs = step / (double)n;
+        for (long i = 0; i < n && ok; i++)
+            ok = rk4(c, t_comm + (double)i * hs, t_comm + (double)(i + 1) * hs, hs, c->y);
+        c->t = t_comm + step;
+        c->t0 = c->t, c->k = 0; /* the grid restarts at the end of this step */
+    }
+    if (!ok) {
+        snprintf(msg, len, "the state became non-finite (the car diverged)");
+        return 0;
+    }
+    outputs(c);
+    return 1;
+}
+
+/* a real value by value reference (parameters, inputs, outputs, and -1 for the time); 0 if unknown */
+static int get_real(const Car *c, unsigned r, double *v)
+{
+    if (r < K_COUNT)
+        *v = c->v[r];
+    else if (r >= VR_IN && r < VR_IN + N_IN)
+        *v = c->in[r - VR_IN];
+    else if (r >= VR_OUT && r < VR_OUT + N_OUT)
+        *v = c->out[r - VR_OUT];
+    else if (r == VR_TIME)
+        *v = c->t;
+    else
+        return 0;
+    return 1;
+}
+
+/* set a parameter (before the end of initialisation) or an input; 0 if not allowed */
+static int set_real(Car *c, unsigned r, double v)
+{
+    if (r < K_COUNT && !c->initialised)
+        c->v[r] = v;
+    else if (r >= VR_IN && r < VR_IN + N_IN)
+        c->in[r - VR_IN] = v;
+    else
+        return 0;
+    return 1;
+}
+
+#ifndef RC_FMI3
 /* ---- FMI 2.0 ------------------------------------------------------------------------------------------- */
 
 static void logf_(Car *c, fmi2Status s, const char *msg)
@@ -474,18 +599,6 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const 
     return fmi2OK;
 }
 
-static void defaults(Car *c)
-{
-    for (int i = 0; i < K_COUNT; i++)
-        c->v[i] = RC_DEFAULTS[i];
-    memset(c->in, 0, sizeof c->in);
-    memset(c->y, 0, sizeof c->y);
-    c->t0 = c->t = 0.0;
-    c->k = 0;
-    c->initialised = 0;
-    c->k1_valid = c->yd_valid = c->active = 0;
-}
-
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String location,
                               const fmi2CallbackFunctions *cb, fmi2Boolean visible, fmi2Boolean logging)
 {
@@ -501,13 +614,6 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     c->controller = RC_CONTROLLER;
     defaults(c);
     return c;
-}
-
-static void free_history(Car *c)
-{
-    free(c->ht), free(c->hy), free(c->hd);
-    c->ht = c->hy = c->hd = NULL;
-    c->count = 0;
 }
 
 void fmi2FreeInstance(fmi2Component c)
@@ -531,22 +637,10 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp)
 {
     Car *c = (Car *)comp;
     char msg[200];
-    if (!pack(c, msg, sizeof msg)) {
+    if (!initialise(c, msg, sizeof msg)) {
         logf_(c, fmi2Error, msg);
         return fmi2Error;
     }
-    for (int m = 0; m < 8; m++)
-        c->y[m] = c->v[K_start_x_b + m];
-    c->k = 0;
-    if (c->controller == 2) { /* the history's first point: the state and its (uncontrolled) derivative */
-        double d[8];
-        c->active = 0;
-        rhs(c, c->t0, c->y, d, NULL);
-        c->hist_t0 = c->t0;
-        hist_push(c, c->t0, c->y, d);
-    }
-    c->initialised = 1;
-    outputs(c);
     return fmi2OK;
 }
 
@@ -562,36 +656,17 @@ fmi2Status fmi2Reset(fmi2Component comp)
 
 fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t n, fmi2Real value[])
 {
-    Car *c = (Car *)comp;
-    for (size_t i = 0; i < n; i++) {
-        const unsigned r = vr[i];
-        if (r < K_COUNT)
-            value[i] = c->v[r];
-        else if (r >= VR_IN && r < VR_IN + N_IN)
-            value[i] = c->in[r - VR_IN];
-        else if (r >= VR_OUT && r < VR_OUT + N_OUT)
-            value[i] = c->out[r - VR_OUT];
-        else
+    for (size_t i = 0; i < n; i++)
+        if (!get_real((Car *)comp, vr[i], &value[i]))
             return fmi2Error;
-    }
     return fmi2OK;
 }
 
 fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t n, const fmi2Real value[])
 {
-    Car *c = (Car *)comp;
-    for (size_t i = 0; i < n; i++) {
-        const unsigned r = vr[i];
-        if (r < K_COUNT) {
-            if (c->initialised) /* every parameter is fixed after initialisation */
-                return fmi2Error;
-            c->v[r] = value[i];
-        } else if (r >= VR_IN && r < VR_IN + N_IN) {
-            c->in[r - VR_IN] = value[i];
-        } else {
+    for (size_t i = 0; i < n; i++)
+        if (!set_real((Car *)comp, vr[i], value[i]))
             return fmi2Error;
-        }
-    }
     return fmi2OK;
 }
 
@@ -651,47 +726,15 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     return n ? fmi2Error : fmi2OK;
 }
 
-/* the time of step k of the grid: t0 + k h, and from the controller's switch-on t_on + (k - n_on) h (ridechaos
- * runs the controlled stretch as a second kernel call from t_on, so its times count from there) */
-static double grid_time(const Car *c, long k)
-{
-    if (c->controller != 0) {
-        const long n_on = lround((c->v[K_control_t_on] - c->t0) / c->h);
-        if (n_on > 0 && k >= n_on)
-            return c->t0 + (double)n_on * c->h + (double)(k - n_on) * c->h;
-    }
-    return c->t0 + (double)k * c->h;
-}
-
 fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t_comm, fmi2Real step, fmi2Boolean no_prior)
 {
     Car *c = (Car *)comp;
+    char msg[200];
     (void)no_prior;
-    if (!c->initialised || !(step > 0))
-        return fmi2Error;
-    const double ratio = step / c->h;
-    const long whole = lround(ratio);
-    int ok = 1;
-    if (whole >= 1 && fabs(ratio - (double)whole) <= 1e-9 * ratio) { /* on ridechaos's grid t0 + k h */
-        for (long i = 0; i < whole && ok; i++, c->k++)
-            ok = rk4(c, grid_time(c, c->k), grid_time(c, c->k + 1), c->h, c->y);
-        c->t = grid_time(c, c->k);
-    } else if (c->controller == 2) {
-        logf_(c, fmi2Error, "pyragas: the communication step must be a whole number of internal steps h");
-        return fmi2Error;
-    } else { /* equal substeps of at most h */
-        const long n = (long)ceil(ratio - 1e-9);
-        const double hs = step / (double)n;
-        for (long i = 0; i < n && ok; i++)
-            ok = rk4(c, t_comm + (double)i * hs, t_comm + (double)(i + 1) * hs, hs, c->y);
-        c->t = t_comm + step;
-        c->t0 = c->t, c->k = 0; /* the grid restarts at the end of this step */
-    }
-    if (!ok) {
-        logf_(c, fmi2Error, "the state became non-finite (the car diverged)");
+    if (!advance(c, t_comm, step, msg, sizeof msg)) {
+        logf_(c, fmi2Error, msg);
         return fmi2Error;
     }
-    outputs(c);
     return fmi2OK;
 }
 
@@ -768,3 +811,173 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     (void)c, (void)u, (void)nu, (void)z, (void)nz, (void)du, (void)dz;
     return fmi2Error;
 }
+#endif /* FMI 2.0 */
+
+#ifdef RC_FMI3
+/* ---- FMI 3.0 co-simulation (the functions not written here are the generated stubs of rc_fmi3_stubs.c) ---- */
+
+static void log3(Car *c, fmi3Status s, const char *msg)
+{
+    if (c->log)
+        c->log(c->env, s, s == fmi3Error ? "logStatusError" : "logAll", msg);
+}
+
+const char *fmi3GetVersion(void) { return fmi3Version; }
+
+fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean on, size_t n, const fmi3String cat[])
+{
+    (void)c, (void)on, (void)n, (void)cat;
+    return fmi3OK;
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3String resources, fmi3Boolean visible,
+                                         fmi3Boolean logging, fmi3Boolean event_mode, fmi3Boolean early_return,
+                                         const fmi3ValueReference required[], size_t n_required,
+                                         fmi3InstanceEnvironment env, fmi3LogMessageCallback log,
+                                         fmi3IntermediateUpdateCallback update)
+{
+    (void)resources, (void)visible, (void)logging, (void)early_return, (void)required, (void)n_required;
+    (void)update;
+    if (token == NULL || strcmp(token, RC_GUID) != 0 || event_mode)
+        return NULL;
+    Car *c = (Car *)calloc(1, sizeof(Car));
+    if (!c)
+        return NULL;
+    c->env = env;
+    c->log = log;
+    snprintf(c->name, sizeof c->name, "%s", name ? name : "ridechaos");
+    c->controller = RC_CONTROLLER;
+    defaults(c);
+    return c;
+}
+
+void fmi3FreeInstance(fmi3Instance c)
+{
+    if (c)
+        free_history((Car *)c);
+    free(c);
+}
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance comp, fmi3Boolean tol_defined, fmi3Float64 tol, fmi3Float64 start,
+                                       fmi3Boolean stop_defined, fmi3Float64 stop)
+{
+    (void)tol_defined, (void)tol, (void)stop_defined, (void)stop;
+    ((Car *)comp)->t0 = ((Car *)comp)->t = start;
+    return fmi3OK;
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance comp)
+{
+    Car *c = (Car *)comp;
+    char msg[200];
+    if (!initialise(c, msg, sizeof msg)) {
+        log3(c, fmi3Error, msg);
+        return fmi3Error;
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3EnterStepMode(fmi3Instance c) { (void)c; return fmi3OK; }
+fmi3Status fmi3Terminate(fmi3Instance c) { (void)c; return fmi3OK; }
+
+fmi3Status fmi3Reset(fmi3Instance comp)
+{
+    free_history((Car *)comp);
+    defaults((Car *)comp);
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetFloat64(fmi3Instance comp, const fmi3ValueReference vr[], size_t n, fmi3Float64 v[], size_t nv)
+{
+    if (nv != n)
+        return fmi3Error;
+    for (size_t i = 0; i < n; i++)
+        if (!get_real((Car *)comp, vr[i], &v[i]))
+            return fmi3Error;
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance comp, const fmi3ValueReference vr[], size_t n, const fmi3Float64 v[], size_t nv)
+{
+    if (nv != n)
+        return fmi3Error;
+    for (size_t i = 0; i < n; i++)
+        if (!set_real((Car *)comp, vr[i], v[i]))
+            return fmi3Error;
+    return fmi3OK;
+}
+
+/* Int32 (solver.steps_per_period) and Int64 (the enumerations) parameters */
+fmi3Status fmi3GetInt32(fmi3Instance comp, const fmi3ValueReference vr[], size_t n, fmi3Int32 v[], size_t nv)
+{
+    double x;
+    for (size_t i = 0; i < n && i < nv; i++) {
+        if (vr[i] >= K_COUNT || !get_real((Car *)comp, vr[i], &x))
+            return fmi3Error;
+        v[i] = (fmi3Int32)x;
+    }
+    return nv == n ? fmi3OK : fmi3Error;
+}
+
+fmi3Status fmi3SetInt32(fmi3Instance comp, const fmi3ValueReference vr[], size_t n, const fmi3Int32 v[], size_t nv)
+{
+    for (size_t i = 0; i < n && i < nv; i++)
+        if (vr[i] >= K_COUNT || !set_real((Car *)comp, vr[i], (double)v[i]))
+            return fmi3Error;
+    return nv == n ? fmi3OK : fmi3Error;
+}
+
+fmi3Status fmi3GetInt64(fmi3Instance comp, const fmi3ValueReference vr[], size_t n, fmi3Int64 v[], size_t nv)
+{
+    double x;
+    for (size_t i = 0; i < n && i < nv; i++) {
+        if (vr[i] >= K_COUNT || !get_real((Car *)comp, vr[i], &x))
+            return fmi3Error;
+        v[i] = (fmi3Int64)x;
+    }
+    return nv == n ? fmi3OK : fmi3Error;
+}
+
+fmi3Status fmi3SetInt64(fmi3Instance comp, const fmi3ValueReference vr[], size_t n, const fmi3Int64 v[], size_t nv)
+{
+    for (size_t i = 0; i < n && i < nv; i++)
+        if (vr[i] >= K_COUNT || !set_real((Car *)comp, vr[i], (double)v[i]))
+            return fmi3Error;
+    return nv == n ? fmi3OK : fmi3Error;
+}
+
+fmi3Status fmi3GetBoolean(fmi3Instance comp, const fmi3ValueReference vr[], size_t n, fmi3Boolean v[], size_t nv)
+{
+    double x;
+    for (size_t i = 0; i < n && i < nv; i++) {
+        if (vr[i] >= K_COUNT || !get_real((Car *)comp, vr[i], &x))
+            return fmi3Error;
+        v[i] = x != 0.0;
+    }
+    return nv == n ? fmi3OK : fmi3Error;
+}
+
+fmi3Status fmi3SetBoolean(fmi3Instance comp, const fmi3ValueReference vr[], size_t n, const fmi3Boolean v[], size_t nv)
+{
+    for (size_t i = 0; i < n && i < nv; i++)
+        if (vr[i] >= K_COUNT || !set_real((Car *)comp, vr[i], v[i] ? 1.0 : 0.0))
+            return fmi3Error;
+    return nv == n ? fmi3OK : fmi3Error;
+}
+
+fmi3Status fmi3DoStep(fmi3Instance comp, fmi3Float64 t_comm, fmi3Float64 step, fmi3Boolean no_prior,
+                      fmi3Boolean *event, fmi3Boolean *terminate, fmi3Boolean *early, fmi3Float64 *last)
+{
+    Car *c = (Car *)comp;
+    char msg[200];
+    (void)no_prior;
+    *event = fmi3False, *terminate = fmi3False, *early = fmi3False;
+    if (!advance(c, t_comm, step, msg, sizeof msg)) {
+        log3(c, fmi3Error, msg);
+        *last = c->t;
+        return fmi3Error;
+    }
+    *last = c->t;
+    return fmi3OK;
+}
+#endif /* FMI 3.0 */
