@@ -62,7 +62,7 @@ def test_flip_orbit_boundary_against_the_exact_domain_of_control():
     * its Neimark-Sacker part is K_max(a), to 1e-4 (measured 1e-5);
     * the two meet at the 1:2 resonance (a, K) = (2/T, 1/T), to 1e-3 (measured 2e-5);
     * the strong resonances: 1:4 where phi = pi/2, (pi/2, pi/2) / T, and 1:3 where phi = pi/3,
-      (pi/sqrt 3, 2 pi/(3 sqrt 3)) / T, to 1e-4."""
+      (pi/sqrt 3, 2 pi/(3 sqrt 3)) / T, to 1e-4 (measured 5e-8 and 7e-8: refined by the secant in the angle)."""
     c = continue_boundary(_rotating, (1.0, 0.5), keys=("a", "K"), box=((0.2, 3.0), (0.0, 6.0)))
     assert c.success and c.kind == "stability-boundary"
     assert set(c.critical) == {"flip", "neimark-sacker"}
@@ -130,7 +130,8 @@ def test_car_boundary_meets_the_passive_doublings_and_direct_simulation():
       linearly interpolated to kv_pitch = 0 (points ~0.02 Hz apart), within 1e-3 Hz;
     * the control is lost by a flip all along it, and needs at most ~300 N m s/rad (the curve's nose);
     * on each side of a curve point, a direct simulation of the delay loop from the orbit plus 1e-6 grows or decays
-      per period as the loop's largest multiplier says (to 2e-3), across 1 from the right side."""
+      per period as the loop's largest multiplier says (to 2e-3: the 80-period window still holds a share of
+      the next multiplier), across 1 from the right side."""
     from ridechaos.analysis.continuation import continue_orbits
     from ridechaos.analysis.orbits import shoot
     from ridechaos.control.common import N_CL_OUTPUTS

@@ -81,7 +81,7 @@ def test_explorer_config_from_inputs():
     pytest.importorskip("panel")
     from ridechaos.explore.app import Explorer
 
-    ex = Explorer(rc.default_config())
+    ex = Explorer(rc.default_config(), autorun=False)
     ex.sliders["road.frequency"].value = 4.2
     ex.extra.value = "vehicle.mb = 1250  # +6 %\n\n"
     cfg = ex.config()
@@ -93,7 +93,8 @@ def test_explorer_config_from_inputs():
 
 
 def test_static_explorer_page(tmp_path):
-    """The page embeds every detail and no reference to anything outside it (no src/href to a URL)."""
+    """The page embeds every detail (each frequency's regime, time series and section) and no reference to
+    anything outside it (no src/href to a URL)."""
     import re
 
     from ridechaos.report.explorer import explorer_data, write_explorer
@@ -104,7 +105,9 @@ def test_static_explorer_page(tmp_path):
     data["map"] = None
     write_explorer(tmp_path / "explorer.html", data)
     text = (tmp_path / "explorer.html").read_text()
-    assert [d["regime"] for d in data["details"]][0] == "periodic-1"
+    assert [d["regime"] for d in data["details"]] == ["periodic-1", "periodic-2"]
+    for d in data["details"]:
+        assert f'"f":{d["f"]}' in text and len(d["t"]) > 100 and len(d["sx"]) >= 10
     assert not re.search(r"(src|href)\s*=\s*[\"']?(https?:)?//", text)
     assert '"regime":"periodic-1"' in text and "Content-Security-Policy" in text
 
@@ -116,7 +119,7 @@ def test_explorer_controller_inputs_and_controlled_detail():
     from ridechaos.explore.app import Explorer
     from ridechaos.explore.compute import detail
 
-    ex = Explorer(rc.default_config())
+    ex = Explorer(rc.default_config(), autorun=False)
     assert not ex.gains and not ex.gain_box.visible
     ex.controller.value = "pyragas"
     assert "control.pyragas_kv_pitch" in ex.gains and ex.gain_box.visible

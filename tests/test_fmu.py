@@ -123,14 +123,16 @@ def test_road_inputs_converge_with_the_communication_step(tmp_path):
     assert 1.5 < errs[0] / errs[1] < 2.6 and 1.5 < errs[1] / errs[2] < 2.6, errs
 
 
-def test_instantiate_reset_free_leaks_no_memory(tmp_path):
-    """1000 rounds of instantiate, initialise, 10 steps, reset, initialise again, free: the heap in use (glibc's
+@pytest.mark.parametrize("controller", ["passive", "pyragas"])
+def test_instantiate_reset_free_leaks_no_memory(tmp_path, controller):
+    """1000 rounds of instantiate, initialise, 10 steps, reset, initialise again, free (the Pyragas FMU allocates
+    and frees its delay ring each time): the heap in use (glibc's
     mallinfo2) grows by less than 0.5 MiB (a leak of the ~1.1 kB instance shows as ~1.1 MiB: checked by building
     the FMU with fmi2FreeInstance not freeing)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    path = _export(tmp_path, rc.default_config())
+    path = _export(tmp_path, rc.default_config().replace({"control.on_periods": 0}), controller)  # pyragas: its ring
     md = read_model_description(path)
     unzipped = extract(path)
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
@@ -190,7 +192,7 @@ def test_cli_fmu_export(tmp_path, capsys):
 
 def test_pyragas_fmu_needs_whole_internal_steps(tmp_path):
     """The delay ring is on the step grid: a communication step that is not a whole number of internal steps is
-    refused (fmi2Error), with the reason in the log; whole multiples run."""
+    refused (fmi2Error); whole multiples run."""
     cfg = rc.default_config().replace({"road.frequency": 4.2, "control.on_periods": 1, "control.periods": 2})
     path = _export(tmp_path, cfg, "pyragas")
     h = 1 / 4.2 / 400
@@ -223,3 +225,32 @@ def test_fmi3_fmu_validates_and_equals_ridechaos(tmp_path, controller):
     res = fmpy.simulate_fmu(path, stop_time=t[-1], output_interval=h, output=STATES)
     Y = np.column_stack([res[k] for k in STATES])[np.round(t / h).astype(int)]
     assert np.max(np.abs(Y - y) / np.max(np.abs(y), axis=0)) <= 1e-12
+
+
+def test_pyragas_fmu_with_road_inputs_equals_the_passive_one_before_its_switch_on(tmp_path):
+    """Road inputs change between steps: the Pyragas FMU must not reuse a step-end derivative computed with the
+    old input.  With the controller never switched on, it equals the passive FMU fed the same inputs, bit for
+    bit (it drifted by 4e-5 m before the fix)."""
+    cfg = rc.default_config().replace({"control.on_periods": 10**6})
+    h = 1 / cfg.road.frequency / cfg.solver.steps_per_period
+    t = np.arange(0, 4000 * h + 5 * h, h)
+    sig = np.zeros(t.size, dtype=[("time", float), ("road_f", float), ("road_r", float)])
+    sig["time"], sig["road_f"], sig["road_r"] = t, 0.05 * np.sin(7 * t), 0.05 * np.sin(7 * t + 0.4)
+    runs = [fmpy.simulate_fmu(_export(tmp_path, cfg, ctl, name=f"{ctl}.fmu"), stop_time=4000 * h, output_interval=h,
+                              input=sig, output=["x_b"], start_values={"road.builtin": False})["x_b"]
+            for ctl in ("passive", "pyragas")]
+    assert np.array_equal(runs[0], runs[1]) and np.max(np.abs(runs[0])) > 1e-3
+
+
+def test_a_failed_build_is_one_line_and_exit_1(tmp_path, capsys, monkeypatch):
+    """A compiler that fails: `fmu export` says so in one line and exits 1 (the input was valid)."""
+    from ridechaos.cli import main
+
+    fake = tmp_path / "bin"
+    fake.mkdir()
+    (fake / "gcc").write_text("#!/bin/sh\necho 'gcc: fatal error: no input files' >&2\nexit 1\n")
+    (fake / "gcc").chmod(0o755)
+    monkeypatch.setenv("PATH", f"{fake}:/usr/bin:/bin")
+    assert main(["fmu", "export", "--out", str(tmp_path / "c.fmu")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "building the FMU" in err[0] and not (tmp_path / "c.fmu").exists()

@@ -24,7 +24,7 @@ LAYERS = (
     ("runs", ("ridechaos.validity", "ridechaos.metrics", "ridechaos.simulation")),
     ("analysis", ("ridechaos.analysis",)),
     ("control", ("ridechaos.control",)),
-    ("studies", ("ridechaos.studies", "ridechaos.plots", "ridechaos.explore")),
+    ("studies", ("ridechaos.studies", "ridechaos.plots", "ridechaos.explore", "ridechaos.fmu")),
     ("report", ("ridechaos.report",)),
     ("cli", ("ridechaos.cli", "ridechaos.__main__", "ridechaos")),
 )

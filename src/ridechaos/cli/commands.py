@@ -526,7 +526,7 @@ def explore_cmd(
     try:
         import panel  # noqa: F401
     except ImportError:
-        raise ConfigError("explore: needs panel and bokeh (pip install 'ridechaos[explore]')") from None
+        raise ConfigError("explore: needs panel and bokeh (pip install panel bokeh)") from None
     if host not in ("127.0.0.1", "localhost", "::1"):
         info(f"warning: listening on {host}: anyone who can reach it can run computations on this machine")
     if ov is None:

@@ -201,5 +201,11 @@ def fmu_export_cmd(
         raise ConfigError(f"--fmi: 2 or 3, got {fmi!r}")
     if out.suffix != ".fmu":
         raise ConfigError(f"--out: an FMU file ends in .fmu, got {out.name!r}")
-    path = export_fmu(cfg, out, controller=controller, fmi=fmi)
+    from ..analysis.orbits import RunFailed
+    from .shell import fail
+
+    try:
+        path = export_fmu(cfg, out, controller=controller, fmi=fmi)
+    except RunFailed as exc:  # the compiler failed: flagged, exit 1 (the input was valid)
+        raise fail(str(exc)) from None
     info(f"wrote {path}")

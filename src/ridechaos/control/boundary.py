@@ -224,6 +224,7 @@ def _one_way(prob: BoundaryProblem, start: _Point, g: np.ndarray, tau: np.ndarra
     pts = [start]
     q, grad, t = start, g, tau
     h = ds
+    cornered = False  # the step round a corner is tried once per point
     while len(pts) < max_points:
         pred = q.s + h * t
         n = grad / np.linalg.norm(grad)
@@ -238,7 +239,8 @@ def _one_way(prob: BoundaryProblem, start: _Point, g: np.ndarray, tau: np.ndarra
             if tn @ t < 0:
                 tn = -tn
             ok = tn @ t > 0.9  # no turn sharper than ~25 degrees in one step
-        if not ok and h < CORNER_STEP * ds:  # a corner (the critical multiplier changes): step round it
+        if not ok and h < CORNER_STEP * ds and not cornered:  # a corner: step round it
+            cornered = True
             c = _around(prob, q, t, ds, tol)
             if c is not None:
                 gn = prob.gradient(c)
@@ -258,6 +260,7 @@ def _one_way(prob: BoundaryProblem, start: _Point, g: np.ndarray, tau: np.ndarra
         if len(pts) > 3 and np.linalg.norm(c.s - start.s) < 0.75 * h:
             return pts, "the curve closed"
         q, grad, t = c, gn, tn
+        cornered = False
         h = min(ds_max, h * GROW)
     return pts, f"stopped after {max_points} points"
 
@@ -441,8 +444,8 @@ def _check_keys(keys):
 class LoopBoundary:
     """``evaluate(p, x_guess)`` for a controller's loop on the half car of ``config`` with ``keys = p``: the
     passive period-1 orbit (Newton from ``x_guess``, or the one given at construction), then the loop's ``k``
-    leading multipliers on it.  Raises ConfigError where the loop is invasive there (its period map moves the
-    passive orbit's segment)."""
+    leading multipliers on it.  Returns None where there is no orbit, the run fails, or the loop is invasive
+    there (its period map moves the passive orbit's segment: the largest such move is kept in ``invasive``)."""
 
     def __init__(self, config: Config, controller: str, keys, x0: np.ndarray, *, k: int = 6):
         _check_keys(keys)

@@ -70,13 +70,14 @@ def _bokeh():
 class Explorer:
     """The state and widgets of one browser session."""
 
-    def __init__(self, config: Config, overview=None, *, doc=None):
+    def __init__(self, config: Config, overview=None, *, doc=None, autorun: bool = True):
         import panel as pn
 
         ColumnDataSource, Span, figure = _bokeh()
         self.pn = pn
         self.base = config
         self.doc = doc
+        self.autorun = autorun  # a change reruns the detail (off: only submit() does, as the tests drive it)
         self.generation = 0
         self.lock = threading.Lock()
         self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ridechaos-explore")
@@ -186,9 +187,7 @@ class Explorer:
                 if k[1] != "float":
                     continue
                 key = f"control.{k[0]}"
-                prev = self.gains.get(key)
-                w = pn.widgets.FloatInput(label=f"{k[0]} [{k[3]}]" if k[3] else k[0],
-                                          value=float(self.base[key]) if prev is None else prev.value,
+                w = pn.widgets.FloatInput(label=f"{k[0]} [{k[3]}]" if k[3] else k[0], value=float(self.base[key]),
                                           sizing_mode="stretch_width")
                 w.param.watch(self._changed, "value")
                 self.gains[key] = w
@@ -224,7 +223,8 @@ class Explorer:
         self.stop_box.visible = bool(self.stops.value)
         if event is not None and event.obj is self.controller:
             self._gain_inputs()
-        self.submit()
+        if self.autorun:
+            self.submit()
 
     def _tapped(self, event):
         if event.x is None:
@@ -327,9 +327,9 @@ class Explorer:
         self.pool.submit(run)
 
     def _lle_done(self, text, gen):
-        if gen == self.generation:
+        if gen == self.generation:  # a newer detail would have its own spinner and result
             self.lle_text.object = text
-        self.busy.value = False
+            self.busy.value = False
 
     # -- exports --------------------------------------------------------------------------------------------
     def _toml_file(self):
@@ -386,6 +386,8 @@ def build_app(config: Config, overview=None):
 
     ex = Explorer(config, overview, doc=pn.state.curdoc)
     page = ex.layout()
+    # the session's worker goes with the session (a closed tab leaves no thread behind)
+    pn.state.on_session_destroyed(lambda _ctx: ex.pool.shutdown(wait=False, cancel_futures=True))
     ex.submit()
     page.explorer = ex
     return page
@@ -402,9 +404,11 @@ def serve(config: Config, *, port: int = 5006, host: str = "127.0.0.1", show: bo
     def page():
         return build_app(config, overview)
 
-    server = pn.serve({"/": page}, port=port, address=host, show=False,
-                      start=False, title="ridechaos explore",
-                      websocket_origin=[f"{host}:{port}", f"localhost:{port}", f"127.0.0.1:{port}"])
+    local = host in ("127.0.0.1", "localhost", "::1")
+    # on another address the page is meant for other machines, whose browsers send their own origin
+    origins = [f"{host}:{port}", f"localhost:{port}", f"127.0.0.1:{port}"] if local else ["*"]
+    server = pn.serve({"/": page}, port=port, address=host, show=False, start=False, title="ridechaos explore",
+                      websocket_origin=origins)
     echo(f"ridechaos explore: {url}  (Ctrl-C stops it)", flush=True) if echo is print else echo(url)
     if show:
         import webbrowser

@@ -175,12 +175,21 @@ def detail(config: Config, *, periods: int = DETAIL_PERIODS, y0: np.ndarray | No
         ok, message = run.success, run.status.message
         flags = []
         if ok:
+            from ..control.common import CL_OUTPUT_NAMES
             from ..validity import check
 
+            # the flags of `ridechaos control`'s window (the last quarter), from the loop's own outputs
             w = t >= t[-1] - 0.25 * (t[-1] - t[0])
-            names = ("x_b", "theta", "x_f", "x_r", "v_b", "omega", "v_f", "v_r")
-            max_abs = {nm: float(np.max(np.abs(y[w, i]))) for i, nm in enumerate(names)}
-            flags = [f.message for f in check(config, max_abs, {"front": 0.0, "rear": 0.0})]
+            max_abs = {"theta": float(np.max(np.abs(y[w, 1])))}
+            for nm in ("suspension_deflection_f", "suspension_deflection_r", "tire_force_f", "tire_force_r",
+                       "jounce_stop_force_f", "jounce_stop_force_r", "rebound_stop_force_f", "rebound_stop_force_r"):
+                max_abs[nm] = float(np.max(np.abs(run.outputs[w, CL_OUTPUT_NAMES.index(nm)])))
+            bilateral = config.nonlinear.tire_contact == "bilateral"
+            lift = {}
+            for side, s in (("front", "f"), ("rear", "r")):
+                n = run.outputs[w, CL_OUTPUT_NAMES.index(f"tire_force_{s}")]
+                lift[side] = float(np.mean(n < 0.0 if bilateral else n <= 0.0))
+            flags = [f.message for f in check(config, max_abs, lift)]
     wall = time.perf_counter() - t0
     regime, reasons, spec = ("diverged" if not ok else "unresolved"), (message,), (np.empty(0), np.empty(0))
     if ok and strobe.shape[0] >= 32:

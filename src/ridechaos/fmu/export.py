@@ -296,6 +296,8 @@ def export_fmu(config: Config, out, *, controller: str = "passive", fmi: str = "
         raise ConfigError("solver.method: the FMU steps with fixed-step rk4")
     if controller == "pyragas" and config.control.pyragas_matrix.strip():
         raise ConfigError("control.pyragas_matrix: the FMU builds K from the gains; give them instead of a matrix")
+    if controller == "pyragas" and 0 < config.control.tau < 1.0 / config.road.frequency / config.solver.steps_per_period:
+        raise ConfigError("control.tau: the delay must be at least one internal step")
     if controller == "pyragas" and config.control.history != "uncontrolled":
         raise ConfigError("control.history: the FMU's delayed state is the run so far (uncontrolled)")
     if config.control.actuator_bandwidth > 0:
@@ -329,7 +331,10 @@ def export_fmu(config: Config, out, *, controller: str = "passive", fmi: str = "
                "-o", str(binary), "-lm"]
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
-            raise RuntimeError(f"building the FMU failed: {r.stderr.strip()[:2000]}")
+            from ..analysis.orbits import RunFailed
+
+            first = (r.stderr.strip().splitlines() or [f"{cc} exited {r.returncode}"])[0]
+            raise RunFailed(f"building the FMU with {cc} failed: {first}")
         md = _model_description3 if fmi == "3" else _model_description
         (root / "modelDescription.xml").write_text(md(params, guid, controller, config))
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -39,8 +39,8 @@ def explorer_data(config, frequencies, *, periods: int = 200, y0s=None, progress
                 "reason": d.reasons[0] if d.reasons else ""}
         if d.success and d.t.size > 10:
             n = max(1, round(d.period / (d.t[1] - d.t[0])))
-            last = slice(d.t.size - 5 * n, None, max(1, n // 50))
-            ph = slice(d.t.size - 20 * n, None, max(1, n // 25))
+            last = slice(max(0, d.t.size - 5 * n), None, max(1, n // 50))
+            ph = slice(max(0, d.t.size - 20 * n), None, max(1, n // 25))
             k = d.strobe.shape[0] // 2
             fr, p = d.spectrum
             keep = (fr > 0) & (p > 0) & (fr <= 5 * float(np.max(frequencies))) if fr.size else np.zeros(0, bool)

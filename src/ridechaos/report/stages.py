@@ -852,7 +852,6 @@ def basins(ctx: Context) -> dict:
             "transient_periods": p.basin_transient, "record_periods": p.basin_record}
 
 
-#: (name, title, function, needs a periodic road)
 def explorer(ctx: Context) -> dict:
     """``explorer.html``: the sweep (its up-sweep stroboscopic samples) to click, the chaos map, and the detail of
     every swept frequency continued from the up sweep's state there (so a point on the large branch shows the
@@ -911,6 +910,7 @@ def fmu(ctx: Context) -> dict:
             "success": not problems}
 
 
+#: (name, title, function, needs a periodic road)
 STAGES = (
     ("parameters", "Table 1: parameters", parameters, False),
     ("modes", "Table 2: natural frequencies", modes, False),

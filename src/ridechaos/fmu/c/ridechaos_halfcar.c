@@ -15,7 +15,8 @@
  *
  * Time stepping: classical RK4 with the step h = 1 / (road.frequency * solver.steps_per_period), the step
  * ridechaos uses on the sine road; doStep takes communicationStepSize / h steps when that is a whole number
- * (times t0 + k h, as ridechaos's kernel), else equal substeps of at most h.
+ * (times t0 + k h, as ridechaos's kernel), else equal substeps of at most h (refused by the Pyragas FMU, whose
+ * delay history lives on the step grid).
  *
  * States are deviations from the static equilibrium (x_b, theta, x_f, x_r, v_b, omega, v_f, v_r), SI units.
  */
@@ -292,7 +293,9 @@ static int rk4(Car *c, double t, double t_end, double h, double *y)
     c->active = c->controller != 0 && t >= c->v[K_control_t_on] - 1e-9 * h;
     double k1[8], k2[8], k3[8], k4[8], yt[8];
     const double h2 = h * 0.5, w1 = h * (1.0 / 6.0), w2 = h * (1.0 / 3.0);
-    if (c->controller == 2 && c->k1_valid && was == c->active) /* the kernel's f at the last step's end */
+    /* the kernel's f at the last step's end, valid while nothing it depends on has changed since (the
+     * controller's state; road inputs, which are set between steps, make it stale) */
+    if (c->controller == 2 && c->k1_valid && was == c->active && c->builtin_road)
         memcpy(k1, c->k1, sizeof k1);
     else
         rhs(c, t, y, k1, NULL);
@@ -538,7 +541,7 @@ static int advance(Car *c, double t_comm, double step, char *msg, size_t len)
         snprintf(msg, len, "pyragas: the communication step must be a whole number of internal steps h");
         return 0;
     } else { /* equal substeps of at most h */
-        const long n = (long)ceil(ratio - 1e-9);
+        const long n = ratio > 1e-9 ? (long)ceil(ratio - 1e-9) : 1;
         const double hs = step / (double)n;
         for (long i = 0; i < n && ok; i++)
             ok = rk4(c, t_comm + (double)i * hs, t_comm + (double)(i + 1) * hs, hs, c->y);
@@ -553,7 +556,7 @@ static int advance(Car *c, double t_comm, double step, char *msg, size_t len)
     return 1;
 }
 
-/* a real value by value reference (parameters, inputs, outputs, and -1 for the time); 0 if unknown */
+/* a real value by value reference (parameters, inputs, outputs, and VR_TIME for the time); 0 if unknown */
 static int get_real(const Car *c, unsigned r, double *v)
 {
     if (r < K_COUNT)
@@ -574,9 +577,10 @@ static int set_real(Car *c, unsigned r, double v)
 {
     if (r < K_COUNT && !c->initialised)
         c->v[r] = v;
-    else if (r >= VR_IN && r < VR_IN + N_IN)
+    else if (r >= VR_IN && r < VR_IN + N_IN) {
         c->in[r - VR_IN] = v;
-    else
+        c->k1_valid = 0; /* the last step's end derivative saw the old input */
+    } else
         return 0;
     return 1;
 }
