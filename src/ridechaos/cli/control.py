@@ -39,10 +39,17 @@ def control_cmd(
                              "(two trajectories; about 2x the run's time). chaos_removed needs it < 0."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="NetCDF file (with --compare: a folder)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Figure (PNG/SVG/PDF by suffix)."),
+    plant: Optional[Path] = typer.Option(None, "--plant", help="An external co-simulation FMU as the car (fmpy; "
+                                         "the law sampled at each step, held over it)."),
+    plant_map: Optional[Path] = typer.Option(None, "--plant-map", help="TOML naming the FMU's state and actuator "
+                                             "variables (default: ridechaos's own names)."),
     json_: bool = JsonOpt,
 ) -> None:
     """Chaos control on the active suspension: the uncontrolled (default: chaotic, 4.2 Hz) run, the switch-on
     after control.on_periods, the metrics (settling, forces, power by the paper's eq. 14, chattering, ISO 2631).
+
+    With --plant the car is an external FMU (an exported CarSim, Modelica or ridechaos vehicle) and ridechaos's
+    law runs in the loop at the FMU's communication step: ridechaos control --plant car.fmu --controller pyragas
 
     Examples: ridechaos control --controller fuzzy-sliding-delayed --out ctl.nc --plot ctl.png --json
               ridechaos control --compare passive,pyragas,sliding-delayed,fuzzy-sliding-delayed --no-lle --out cmp/
@@ -52,6 +59,10 @@ def control_cmd(
     from ..studies.sizes import control_bytes
 
     cfg = _control_config(config, set_)
+    if plant is not None:
+        return _plant_run(cfg, controller, plant, plant_map, compare, plot, out, json_)
+    if plant_map is not None:
+        raise ConfigError("--plant-map: goes with --plant")
     names = controller_names(cfg, controller, compare)
     files = {n: (out / f"{n}.nc" if compare else out) if out is not None else None for n in names}
     tables = [out / "metrics.csv", out / "metrics.md"] if compare and out is not None else []
@@ -97,6 +108,37 @@ def control_cmd(
     else:
         echo(run_text(runs[0]))
     if not all(r.success for r in runs) or "force_rms_n" not in runs[0].metrics:
+        raise fail()
+
+
+def _plant_run(cfg, controller, plant, plant_map, compare, plot, out, json_) -> None:
+    """`control --plant`: the law on an external FMU (:func:`ridechaos.control.plant.simulate_plant`)."""
+    from ..control.plant import read_plant_map, simulate_plant
+    from ..studies.sizes import control_bytes
+
+    for given, what in ((compare is not None, "--compare"), (plot is not None, "--plot")):
+        if given:
+            raise ConfigError(f"{what}: not with --plant")
+    mapping = read_plant_map(plant_map) if plant_map is not None else None
+    if not plant.exists():
+        raise ConfigError(f"--plant: {plant} does not exist")
+    outputs((out, "netcdf", "--out", control_bytes(cfg)))
+    name = controller or cfg.control.kind
+    registry.controller(name)
+    info(f"running {name} on the plant {plant} (fmpy, one communication step per {cfg.solver.steps_per_period}-th "
+         f"of a period) ...")
+    run = simulate_plant(cfg, name, plant, mapping)
+    if out is not None:
+        save_netcdf(run.to_dataset(), out)
+    sm = run.summary()
+    if json_:
+        json_out(sm)
+    else:
+        echo(f"{run.controller} on {run.fmu}: {'success' if run.success else 'FAILED'} ({run.message}); "
+             f"{sm['steps']} steps, switch-on at {run.t_on:.4g} s; last period max |x_b| = "
+             f"{sm['last_period_max_abs']['x_b']:.4g} m, forces {sm['last_period_max_force_n'][0]:.4g} / "
+             f"{sm['last_period_max_force_n'][1]:.4g} N; last stroboscopic change {sm['strobe_last_change']:.3g}")
+    if not run.success:
         raise fail()
 
 

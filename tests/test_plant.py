@@ -1,0 +1,87 @@
+"""An external plant FMU with ridechaos's law in the loop (control/plant.py, `control --plant`): ridechaos's own
+exported passive FMU as the plant, Pyragas in the loop, against the internal closed loop."""
+
+import json
+
+import numpy as np
+import pytest
+
+import ridechaos as rc
+from ridechaos.errors import ConfigError
+
+pytest.importorskip("fmpy")
+
+
+def _fmu(tmp_path, cfg, name="plant.fmu"):
+    from ridechaos.fmu.export import export_fmu
+
+    return export_fmu(cfg, tmp_path / name)
+
+
+def test_own_fmu_as_plant_holds_the_internal_loops_orbit(tmp_path):
+    """The passive FMU as the plant, Pyragas sampled at each step (4.2 Hz, 20 periods off, 60 on), against
+    `simulate_controlled`:
+
+    * until the switch-on the loop applies no force: the states equal the internal run's bit for bit;
+    * the law acts on samples held over each step where the internal loop evaluates it at every RK4 stage, so the
+      transients differ at first order in the step: halving it (400 -> 800 steps a period) halves the largest
+      difference (measured 1.2e-3 -> 5.9e-4 of max |state|);
+    * both end on the same orbit (non-invasive: the force vanishes on it): the last stroboscopic samples agree to
+      1e-8 (measured 4e-10 and 3e-11, the orbits' own settling)."""
+    from ridechaos.control.closedloop import simulate_controlled
+    from ridechaos.control.plant import simulate_plant
+
+    diffs = []
+    for spp in (400, 800):
+        cfg = rc.default_config().replace({"road.frequency": 4.2, "control.on_periods": 20, "control.periods": 60,
+                                           "solver.steps_per_period": spp, "control.output_stride": 1})
+        pr = simulate_plant(cfg, "pyragas", _fmu(tmp_path, cfg, f"p{spp}.fmu"))
+        run = simulate_controlled(cfg, "pyragas", metrics=False)
+        assert pr.success and pr.y.shape == run.y[:, :8].shape
+        n_on = 20 * spp
+        assert np.array_equal(pr.y[:n_on + 1], run.y[:n_on + 1, :8])
+        assert np.all(pr.u[:n_on] == 0.0)
+        diffs.append(np.max(np.abs(pr.y - run.y[:, :8]) / np.max(np.abs(run.y[:, :8]), axis=0)))
+        assert np.max(np.abs(pr.strobe_y[-1] - run.strobe_y[-1, :8])) < 1e-8
+    assert 1.7 < diffs[0] / diffs[1] < 2.3, diffs
+
+
+def test_plant_map_and_refusals(tmp_path):
+    from ridechaos.control.plant import PlantMap, read_plant_map, simulate_plant
+
+    m = tmp_path / "map.toml"
+    m.write_text('[states]\nx_b = "x_b"\n[inputs]\nu_f = "u_f"\nu_r = "u_r"\n')
+    with pytest.raises(ConfigError, match="theta"):
+        read_plant_map(m)
+    names = ("x_b", "theta", "x_f", "x_r", "v_b", "omega", "v_f", "v_r")
+    m.write_text("[states]\n" + "".join(f'{n} = "{n}"\n' for n in names) + '[inputs]\nu_f = "u_f"\nu_r = "u_r"\n'
+                 '[parameters]\n"road.frequency" = 4.2\n')
+    pm = read_plant_map(m)
+    assert pm.states == names and pm.parameters == {"road.frequency": 4.2}
+    cfg = rc.default_config()
+    path = _fmu(tmp_path, cfg)
+    with pytest.raises(ConfigError, match="no variable 'nope'"):
+        simulate_plant(cfg, "pyragas", path, PlantMap(inputs=("nope", "u_r")))
+    with pytest.raises(ConfigError, match="sliding-delayed"):
+        simulate_plant(cfg, "sliding-delayed", path)
+    (tmp_path / "bad.fmu").write_text("not a zip")
+    with pytest.raises(ConfigError, match="not an FMU"):
+        simulate_plant(cfg, "pyragas", tmp_path / "bad.fmu")
+
+
+def test_cli_control_plant(tmp_path, capsys):
+    from ridechaos.cli import main
+
+    cfg = rc.default_config().replace({"road.frequency": 4.2})
+    path = _fmu(tmp_path, cfg)
+    sets = ["--set", "road.frequency=4.2", "--set", "control.on_periods=10", "--set", "control.periods=30"]
+    assert main(["control", "--plant", str(path), "--controller", "pyragas", *sets, "--out", str(tmp_path / "r.nc"),
+                 "--json", "-q"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["success"] and out["steps"] == 40 * 400 and out["last_period_max_force_n"][0] < 100
+    assert (tmp_path / "r.nc").exists()
+    assert main(["control", "--plant", str(tmp_path / "nope.fmu")]) == 2
+    assert main(["control", "--plant", str(path), "--compare", "passive,pyragas"]) == 2
+    assert main(["control", "--plant-map", str(tmp_path / "m.toml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and "--plant" in err[0] and "--compare" in err[1] and "--plant-map" in err[2]
