@@ -403,7 +403,7 @@ def curves_cmd(
     --y-range 0.03:0.12 --plot curves.png --json
 
     ridechaos curves --controller pyragas --x control.pyragas_kv_pitch --y road.frequency --start 0
-    --stop 1500 --y-range 3.9:4.7 --plot boundary.png
+    --stop 1500 --set road.frequency=4.2 --set control.pyragas_kv_heave=0 --y-range 3.9:4.7 --plot boundary.png
     """
     from ..analysis.curves import branch_from_dataset, curves_study
     from ..analysis.orbits import RunFailed
