@@ -245,8 +245,8 @@ def test_bad_input_shows_a_message_and_the_page_lives_on(page):
 
 
 def test_static_explorer_click_offline(browser, tmp_path, tmp_path_factory):
-    """report/explorer.html opened from disk with every network request refused: a click on the sweep at 4.13 Hz
-    switches the detail to that frequency and its regime."""
+    """report/explorer.html opened from disk with every network request refused: a mouse click on the sweep at
+    4.13 Hz switches the detail to that frequency and its regime (the swept frequency nearest the click)."""
     import ridechaos as rc
     from ridechaos.report.explorer import explorer_data, write_explorer
 
@@ -264,7 +264,8 @@ def test_static_explorer_click_offline(browser, tmp_path, tmp_path_factory):
     pg = ctx.new_page()
     pg.goto(page_path.as_uri())
     assert "f = 3.900 Hz" in pg.locator("#rc-title").inner_text()
-    pg.locator('#rc-sweep circle[data-i="2"]').last.click()  # the topmost of that frequency's samples
+    box = pg.locator('#rc-sweep circle[data-i="2"]').first.bounding_box()
+    pg.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)  # a real click at 4.13 Hz's samples
     t = pg.locator("#rc-title").inner_text()
     assert "f = 4.130 Hz" in t and "periodic-2" in t, t
     pg.screenshot(path=str(_shots(tmp_path_factory) / "explorer_static.png"), full_page=True)

@@ -77,7 +77,7 @@ function plot(id, series, xl, yl) {
   for (const s of series) {
     if (s.dots) { s.x.forEach((v, i) => { if (v !== null && s.y[i] !== null) {
         const c = el('circle', {cx: sx(v), cy: sy(s.y[i]), r: s.r || 2, fill: s.color}, svg);
-        if (s.onclick) { c.style.cursor = 'pointer'; c.addEventListener('click', () => s.onclick(i)); c.setAttribute('data-i', s.index ? s.index[i] : i); }
+        if (s.index) c.setAttribute('data-i', s.index[i]);
         out.push(c); } }); }
     else { let d = ''; s.x.forEach((v, i) => { if (v !== null && s.y[i] !== null) d += (d ? 'L' : 'M') + sx(v).toFixed(1) + ',' + sy(s.y[i]).toFixed(1); });
       el('path', {d: d, fill: 'none', stroke: s.color, 'stroke-width': 1}, svg); } }
@@ -96,8 +96,22 @@ function show(i) {
 }
 const S = D.sweep, xs = [], ys = [], idx = [];
 S.f.forEach((f, i) => S.samples[i].forEach(v => { xs.push(f); ys.push(v); idx.push(i); }));
-plot('rc-sweep', [{x: xs, y: ys, color: '#000', dots: true, r: 2.2, index: idx, onclick: j => show(idx[j])}],
-     S.key, S.quantity);
+plot('rc-sweep', [{x: xs, y: ys, color: '#000', dots: true, r: 2.2, index: idx}], S.key, S.quantity);
+// a click anywhere on the sweep selects the swept frequency nearest it (its points are closer than a pointer)
+(function () {
+  const svg = document.getElementById('rc-sweep'), W = 460, L = 62, R = 10;
+  const [x0, x1] = range(xs);
+  svg.querySelectorAll('circle').forEach(c => { c.style.pointerEvents = 'none'; });
+  svg.style.cursor = 'crosshair';
+  svg.addEventListener('click', ev => {
+    const p = svg.createSVGPoint(); p.x = ev.clientX; p.y = ev.clientY;
+    const q = p.matrixTransform(svg.getScreenCTM().inverse());
+    const f = x0 + (q.x - L) / (W - L - R) * (x1 - x0);
+    let best = 0;
+    S.f.forEach((v, i) => { if (Math.abs(v - f) < Math.abs(S.f[best] - f)) best = i; });
+    show(best);
+  });
+})();
 if (D.map) {
   const M = D.map, svg = document.getElementById('rc-map'), W = 460, H = 250, L = 62, B = 38, T = 10, R = 10;
   const nx = M.x.length, ny = M.y.length, cw = (W - L - R) / nx, ch = (H - T - B) / ny;
@@ -124,7 +138,7 @@ def explorer_html(data: dict, *, title: str = "ridechaos explorer") -> str:
 svg{{width:460px;height:250px;background:#fafafa}} h1{{font-size:20px}} #rc-title{{font-size:18px;font-weight:bold}}</style>
 </head><body>
 <h1>{html.escape(title)}</h1>
-<p>Click a point of the sweep to see that frequency's run. Everything on this page is in this file: it needs no
+<p>Click the sweep to see the run at the swept frequency nearest the click. Everything on this page is in this file: it needs no
 network. The live version with sliders is <code>ridechaos explore</code>.</p>
 <div class="grid"><div><b>sweep</b><svg id="rc-sweep"></svg></div>
 <div><b>regime map</b><svg id="rc-map"></svg><div id="rc-map-legend" style="font-size:11px"></div></div></div>
