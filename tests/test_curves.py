@@ -251,6 +251,7 @@ def run_cli(*args):
                           timeout=600)
 
 
+@pytest.mark.slow  # ~25-40 s: three curves of the car end to end; the default suite keeps under 10 min cold
 def test_curves_command_outputs_and_bad_input(tmp_path):
     """`ridechaos curves`: JSON, NetCDF and figure; --from a continue file gives the same curve; the doublings
     at ~4.10 and ~4.53 Hz lie on one curve (traced once, its lowest point ~0.046 m inside the box);

@@ -18,6 +18,7 @@ def _fmu(tmp_path, cfg, name="plant.fmu"):
     return export_fmu(cfg, tmp_path / name)
 
 
+@pytest.mark.slow  # two runs through fmpy at 40-50 us a step (about 6 s); .ci/run's slow stage runs it
 def test_own_fmu_as_plant_holds_the_internal_loops_orbit(tmp_path):
     """The passive FMU as the plant, Pyragas sampled at each step (4.2 Hz, 20 periods off, 60 on), against
     `simulate_controlled`:
