@@ -71,7 +71,7 @@ from ..config import SCHEMA, Config, ConfigError
 from .continuation import FlowMap, _as_map, _eig, secant_zero
 
 __all__ = ["CURVE_KINDS", "Codim2Point", "Curve", "CurvesStudy", "branch_from_dataset", "continue_curve",
-           "car_builder2", "curves_study", "second_compound"]
+           "car_builder2", "check_keys2", "curves_study", "second_compound"]
 
 #: The codimension-1 curves and their short names.
 CURVE_KINDS = {"fold": "fold", "pd": "period-doubling", "ns": "neimark-sacker"}
@@ -576,18 +576,23 @@ def _codim2(prob, Z, datas, taus, dss, tol, refine):
     return out
 
 
-def car_builder2(config: Config, keys, model: str = "halfcar") -> callable:
-    """``build(p) -> (system, period)`` for the half car (or the full car, ``model = "fullcar"``) with
-    ``keys[0] = p[0]``, ``keys[1] = p[1]`` (:func:`ridechaos.analysis.continuation.model_builder`)."""
-    from ..roads import make_road
-    from .continuation import model_builder
-
+def check_keys2(keys) -> None:
+    """Two different real configuration keys (--x, --y); ConfigError otherwise."""
     kinds = {k.dotted: k.kind for k in SCHEMA}
     for key in keys:
         if kinds.get(key) is not float:
             raise ConfigError(f"--x/--y: {key!r} is not a numeric (real) configuration key")
     if keys[0] == keys[1]:
         raise ConfigError("--x/--y: give two different keys")
+
+
+def car_builder2(config: Config, keys, model: str = "halfcar") -> callable:
+    """``build(p) -> (system, period)`` for the half car (or the full car, ``model = "fullcar"``) with
+    ``keys[0] = p[0]``, ``keys[1] = p[1]`` (:func:`ridechaos.analysis.continuation.model_builder`)."""
+    from ..roads import make_road
+    from .continuation import model_builder
+
+    check_keys2(keys)
     if make_road(config).period is None:
         raise ConfigError(f"road.kind: curves need a periodic road, got {config.road.kind!r}")
     return model_builder(config, keys, model)

@@ -42,8 +42,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..analysis.continuation import secant_zero
-from ..analysis.curves import Codim2Point, Curve, CurvesStudy
-from ..config import SCHEMA, Config, ConfigError
+from ..analysis.curves import Codim2Point, Curve, CurvesStudy, check_keys2
+from ..config import Config, ConfigError
 
 __all__ = ["BOUNDARY_KIND", "BoundaryProblem", "LoopBoundary", "boundary_study", "continue_boundary",
            "critical_kind"]
@@ -432,15 +432,6 @@ def _secant_theta(prob, a: _Point, b: _Point, theta: float, tol: float):
     return secant_zero(phi, L, 1e-9)
 
 
-def _check_keys(keys):
-    kinds = {key.dotted: key.kind for key in SCHEMA}
-    for key in keys:
-        if kinds.get(key) is not float:
-            raise ConfigError(f"--x/--y: {key!r} is not a numeric (real) configuration key")
-    if keys[0] == keys[1]:
-        raise ConfigError("--x/--y: give two different keys")
-
-
 class LoopBoundary:
     """``evaluate(p, x_guess)`` for a controller's loop on the half car of ``config`` with ``keys = p``: the
     passive period-1 orbit (Newton from ``x_guess``, or the one given at construction), then the loop's ``k``
@@ -448,7 +439,7 @@ class LoopBoundary:
     there (its period map moves the passive orbit's segment: the largest such move is kept in ``invasive``)."""
 
     def __init__(self, config: Config, controller: str, keys, x0: np.ndarray, *, k: int = 6):
-        _check_keys(keys)
+        check_keys2(keys)
         self.config, self.controller, self.keys, self.k = config, controller, tuple(keys), int(k)
         self.moves_orbit = [not key.startswith("control.") for key in keys]
         self.x0 = np.asarray(x0, dtype=float)
@@ -538,7 +529,7 @@ def boundary_study(config: Config, controller: str = "pyragas", *, x: str = "con
 
     if config.solver.method != "rk4":
         raise ConfigError("solver.method: the loop's multipliers need the fixed-step rk4 solver")
-    _check_keys((x, y))
+    check_keys2((x, y))
     y0 = float(config[y])
     lo = start if start is not None else (x_range[0] if x_range is not None else None)
     hi = stop if stop is not None else (x_range[1] if x_range is not None else None)

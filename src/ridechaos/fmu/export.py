@@ -136,10 +136,20 @@ def _start(p: dict) -> str:
     return repr(float(v))
 
 
+def _units(params: list[dict]) -> list[str]:
+    """The units the variables name (each declared once in UnitDefinitions)."""
+    units = {p["unit"] for p in params if p["unit"] and p["type"] == "Real"} | {u for _, u, _ in INPUTS + OUTPUTS}
+    return sorted(u for u in units if u and u != "1")
+
+
+def _default_experiment(config: Config) -> str:
+    """Ten forcing periods, one internal RK4 step a communication step."""
+    return (f'  <DefaultExperiment startTime="0" stopTime="{10.0 / config.road.frequency!r}" '
+            f'stepSize="{1.0 / config.road.frequency / config.solver.steps_per_period!r}"/>')
+
+
 def _model_description(params: list[dict], guid: str, controller: str, config: Config) -> str:
-    units = sorted({p["unit"] for p in params if p["unit"] and p["type"] == "Real"} |
-                   {u for _, u, _ in INPUTS + OUTPUTS})
-    units = [u for u in units if u and u != "1"]
+    units = _units(params)
     x = ['<?xml version="1.0" encoding="UTF-8"?>',
          f'<fmiModelDescription fmiVersion="2.0" modelName="ridechaos half car ({escape(controller)})" '
          f'guid="{guid}" description="The nonlinear 4-DOF half car of ridechaos (cubic springs and dampers, '
@@ -158,8 +168,7 @@ def _model_description(params: list[dict], guid: str, controller: str, config: C
           '<Item name="suspension" value="2" description="the suspension deflections and rates"/>'
           '</Enumeration></SimpleType>',
           "  </TypeDefinitions>",
-          f'  <DefaultExperiment startTime="0" stopTime="{10.0 / config.road.frequency!r}" '
-          f'stepSize="{1.0 / config.road.frequency / config.solver.steps_per_period!r}"/>',
+          _default_experiment(config),
           "  <ModelVariables>"]
     index = 0
     for vr, p in enumerate(params):
@@ -211,9 +220,7 @@ def _fmi3_stubs(headers: Path, source: str) -> str:
 
 def _model_description3(params: list[dict], guid: str, controller: str, config: Config) -> str:
     """modelDescription.xml of the FMI 3.0 FMU (the same variables as FMI 2.0, FMI 3.0's element names)."""
-    units = sorted({p["unit"] for p in params if p["unit"] and p["type"] == "Real"} |
-                   {u for _, u, _ in INPUTS + OUTPUTS})
-    units = [u for u in units if u and u != "1"]
+    units = _units(params)
     x = ['<?xml version="1.0" encoding="UTF-8"?>',
          f'<fmiModelDescription fmiVersion="3.0" modelName="ridechaos half car ({escape(controller)})" '
          f'instantiationToken="{guid}" description="The nonlinear 4-DOF half car of ridechaos, RK4 inside doStep" '
@@ -229,8 +236,7 @@ def _model_description3(params: list[dict], guid: str, controller: str, config: 
           '    <EnumerationType name="PyragasSignals"><Item name="body" value="1"/>'
           '<Item name="suspension" value="2"/></EnumerationType>',
           "  </TypeDefinitions>",
-          f'  <DefaultExperiment startTime="0" stopTime="{10.0 / config.road.frequency!r}" '
-          f'stepSize="{1.0 / config.road.frequency / config.solver.steps_per_period!r}"/>',
+          _default_experiment(config),
           "  <ModelVariables>",
           '    <Float64 name="time" valueReference="999" causality="independent" variability="continuous" '
           'description="time"/>']
