@@ -1,4 +1,4 @@
-"""An external plant FMU with ridechaos's law in the loop (control/plant.py, `control --plant`): ridechaos's own
+"""An external plant FMU with ridechaos's law in the loop (fmu/plant.py, `control --plant`): ridechaos's own
 exported passive FMU as the plant, Pyragas in the loop, against the internal closed loop."""
 
 import json
@@ -30,7 +30,7 @@ def test_own_fmu_as_plant_holds_the_internal_loops_orbit(tmp_path):
     * both end on the same orbit (non-invasive: the force vanishes on it): the last stroboscopic samples agree to
       1e-8 (measured 4e-10 and 3e-11, the orbits' own settling)."""
     from ridechaos.control.closedloop import simulate_controlled
-    from ridechaos.control.plant import simulate_plant
+    from ridechaos.fmu.plant import simulate_plant
 
     diffs = []
     for spp in (400, 800):
@@ -48,7 +48,7 @@ def test_own_fmu_as_plant_holds_the_internal_loops_orbit(tmp_path):
 
 
 def test_plant_map_and_refusals(tmp_path):
-    from ridechaos.control.plant import PlantMap, read_plant_map, simulate_plant
+    from ridechaos.fmu.plant import PlantMap, read_plant_map, simulate_plant
 
     m = tmp_path / "map.toml"
     m.write_text('[states]\nx_b = "x_b"\n[inputs]\nu_f = "u_f"\nu_r = "u_r"\n')
@@ -86,3 +86,79 @@ def test_cli_control_plant(tmp_path, capsys):
     assert main(["control", "--plant-map", str(tmp_path / "m.toml")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and "--plant" in err[0] and "--compare" in err[1] and "--plant-map" in err[2]
+
+
+def test_own_fmu_gets_the_configuration(tmp_path):
+    """ridechaos's FMU without a mapping: its parameters that are configuration keys get the configuration's
+    values.  Exported at the defaults (2.5 Hz), run by `simulate_plant` at 4.2 Hz with a heavier body: until the
+    switch-on it equals `ridechaos simulate` of that configuration bit for bit, and the run carries the loop's
+    metrics and output channels."""
+    from ridechaos.fmu.plant import simulate_plant
+
+    path = _fmu(tmp_path, rc.default_config())
+    cfg = rc.default_config().replace({"road.frequency": 4.2, "vehicle.mb": 1300.0, "control.on_periods": 3,
+                                       "control.periods": 2})
+    pr = simulate_plant(cfg, "pyragas", path)
+    ref = rc.simulate(cfg, periods=3)
+    assert pr.success and np.array_equal(pr.y[:3 * 400 + 1], ref.states)
+    assert pr.start["road.frequency"] == 4.2 and pr.start["vehicle.mb"] == 1300.0
+    ref_defl = ref.outputs[:, ref.output_names.index("suspension_deflection_f")]
+    assert np.allclose(pr.output("suspension_deflection_f")[:1201], ref_defl, rtol=0, atol=1e-15)
+    assert set(pr.metrics) >= {"settling_time_s", "power_paper_eq14_w", "strobe_converged", "undefined"}
+
+
+@pytest.mark.slow  # 8 runs through fmpy (about 30 s); .ci/run's slow stage runs it
+def test_robustness_on_own_fmu_agrees_with_the_internal_study(tmp_path):
+    """`robustness --plant` with ridechaos's passive FMU as the plant against `robustness` (4.2 Hz, Pyragas, 10
+    periods off, 40 on, 2 Monte Carlo plants, the same seed): the same factors, the same verdicts (chaos removed,
+    uncontrolled periodic) in every case; the settling times within 0.02 s (the sampled loop's transient differs
+    at first order in h; measured 2-4 ms) and the eq.-14 powers within 3 % or 5 mW (measured 0.1-1.2 %)."""
+    from ridechaos.fmu.plant import robustness_plant
+    from ridechaos.control.robustness import robustness
+
+    cfg = rc.default_config().replace({"road.frequency": 4.2, "control.on_periods": 10, "control.periods": 40})
+    path = _fmu(tmp_path, rc.default_config())
+    got = robustness_plant(cfg, "pyragas", path, samples=2)
+    ref = robustness(cfg, "pyragas", samples=2, fullcar=False)
+    assert np.array_equal(got.factors, ref.factors) and len(got.perturbed) == got.factors.shape[1]
+    for a, b in zip([got.nominal, got.mass, *got.cases], [ref.nominal, ref.mass, *ref.cases]):
+        assert a["run_completed"] and a["success"] == b["success"]
+        assert a["uncontrolled_periodic"] == b["uncontrolled_periodic"]
+        assert abs(a["settling_time_s"] - b["settling_time_s"]) < 0.02
+        for side in ("front", "rear"):
+            pa, pb = a["power_paper_eq14_w"][side], b["power_paper_eq14_w"][side]
+            assert abs(pa - pb) < max(0.03 * abs(pb), 5e-3), (side, pa, pb)
+    assert got.mass["plant_start_values"]["vehicle.mb"] == pytest.approx(cfg.vehicle.mb * 1.08, rel=1e-15)
+
+
+def test_robustness_plant_mapping_and_cli(tmp_path, capsys):
+    """[perturb] in the mapping: a key the study does not scale, or a name that is not a real parameter, is
+    refused, and an external mapping must name the masses; the command runs on ridechaos's FMU (--samples 0) and
+    refuses --plant-map alone and --lle with --plant, each in one line with exit 2."""
+    from ridechaos.cli import main
+    from ridechaos.fmu.plant import read_plant_map, robustness_plant
+
+    names = ("x_b", "theta", "x_f", "x_r", "v_b", "omega", "v_f", "v_r")
+    body = "[states]\n" + "".join(f'{n} = "{n}"\n' for n in names) + '[inputs]\nu_f = "u_f"\nu_r = "u_r"\n'
+    m = tmp_path / "map.toml"
+    m.write_text(body + '[perturb]\n"road.frequency" = "road.frequency"\n')
+    with pytest.raises(ConfigError, match="road.frequency"):
+        read_plant_map(m)
+    cfg = rc.default_config()
+    path = _fmu(tmp_path, cfg)
+    m.write_text(body + '[perturb]\n"vehicle.mb" = "x_b"\n')
+    with pytest.raises(ConfigError, match="not a real parameter"):
+        robustness_plant(cfg, "pyragas", path, read_plant_map(m), samples=0)
+    m.write_text(body + '[perturb]\n"vehicle.mb" = "vehicle.mb"\n')
+    with pytest.raises(ConfigError, match="vehicle.J"):
+        robustness_plant(cfg, "pyragas", path, read_plant_map(m), samples=0)
+    sets = ["--set", "road.frequency=4.2", "--set", "control.on_periods=5", "--set", "control.periods=10"]
+    assert main(["robustness", "--controller", "pyragas", "--plant", str(path), "-n", "0", *sets,
+                 "--out", str(tmp_path / "r.nc"), "--json", "-q"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["plant_fmu"] == str(path) and out["nominal"]["run_completed"] and out["fullcar"] == []
+    assert "vehicle.mb" in out["perturbed_keys"] and (tmp_path / "r.nc").exists()
+    assert main(["robustness", "--plant-map", str(m)]) == 2
+    assert main(["robustness", "--plant", str(path), "--lle"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "--plant-map" in err[0] and "--lle" in err[1]

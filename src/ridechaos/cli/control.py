@@ -112,8 +112,8 @@ def control_cmd(
 
 
 def _plant_run(cfg, controller, plant, plant_map, compare, plot, out, json_) -> None:
-    """`control --plant`: the law on an external FMU (:func:`ridechaos.control.plant.simulate_plant`)."""
-    from ..control.plant import read_plant_map, simulate_plant
+    """`control --plant`: the law on an external FMU (:func:`ridechaos.fmu.plant.simulate_plant`)."""
+    from ..fmu.plant import read_plant_map, simulate_plant
     from ..studies.sizes import control_bytes
 
     for given, what in ((compare is not None, "--compare"), (plot is not None, "--plot")):
@@ -244,14 +244,22 @@ def robustness_cmd(
     fullcar: bool = typer.Option(True, "--fullcar/--no-fullcar", help="Also drive the 7-DOF full car at the "
                                  "track phases robustness.fullcar_phases (unmodeled dynamics)."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="NetCDF file of the per-case factors and verdicts."),
+    plant: Optional[Path] = typer.Option(None, "--plant", help="An external co-simulation FMU as the plant (fmpy); "
+                                         "its parameters are scaled in the FMU."),
+    plant_map: Optional[Path] = typer.Option(None, "--plant-map", help="TOML naming the FMU's states, inputs and, "
+                                             "under [perturb], the parameter of each key it scales."),
     json_: bool = JsonOpt,
 ) -> None:
     """Robustness to plant uncertainty, the controller designed on the nominal car: the paper's test (body mass
     and pitch inertia +8 %), the 7-DOF full car at several left/right track phases (unmodeled dynamics), then a
     Monte Carlo over every vehicle parameter (+-10 %, seeded).
 
+    With --plant the plant is an external FMU (its parameters scaled in it, the same factors for the same seed);
+    the full car's track phases do not apply.
+
     Examples: ridechaos robustness --controller fuzzy-sliding-delayed --json
               ridechaos robustness --controller pyragas -n 50 --set robustness.spread=0.2 --out mc.nc
+              ridechaos robustness --controller pyragas --plant car.fmu -n 20 --set road.frequency=4.2
     """
     from ..control.robustness import robustness
     from ..studies.sizes import robustness_bytes
@@ -259,9 +267,22 @@ def robustness_cmd(
     cfg = _control_config(config, set_)
     name = controller or cfg.control.kind
     registry.controller(name)
+    if plant_map is not None and plant is None:
+        raise ConfigError("--plant-map: goes with --plant")
+    if plant is not None:
+        from ..fmu.plant import read_plant_map, robustness_plant
+
+        if lle:
+            raise ConfigError("--lle: not with --plant (the exponent needs the model's own loop)")
+        mapping = read_plant_map(plant_map) if plant_map is not None else None
+        if not plant.exists():
+            raise ConfigError(f"--plant: {plant} does not exist")
     files(out, None, robustness_bytes(cfg, samples))  # robustness() refuses a negative --samples
     with Progress(f"{name}: nominal, mass x{cfg.robustness.mass_factor:g}, Monte Carlo") as bar:
-        res = robustness(cfg, name, samples=samples, lle=lle, fullcar=fullcar, progress=bar)
+        if plant is not None:
+            res = robustness_plant(cfg, name, plant, mapping, samples=samples, progress=bar)
+        else:
+            res = robustness(cfg, name, samples=samples, lle=lle, fullcar=fullcar, progress=bar)
     write(res, out, None, None)
     if json_:
         json_out(res.summary())

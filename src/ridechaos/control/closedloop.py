@@ -20,7 +20,7 @@ from .._jit import njit
 from ..config import Config, ConfigError
 from ..integrate import pieces
 from ..integrate.observers import Recorder
-from ..integrate.plugins import rhs_of
+from ..integrate.plugins import outputs_of, rhs_of
 from ..integrate.rk import RunStatus
 from ..integrate.stepsize import make_step_control
 from ..integrate.tableau import DOPRI5, RK4
@@ -35,6 +35,11 @@ __all__ = ["ControlledRun", "closed_loop", "closed_loop_lle", "simulate_controll
 @njit(cache=True)
 def _eval_rhs(system, t, y, out):
     rhs_of(system, t, y, out)
+
+
+@njit(cache=True)
+def _eval_outputs(system, t, y, out):
+    outputs_of(system, t, y, out)
 
 
 @njit(cache=True)
@@ -61,6 +66,13 @@ class ClosedLoop:
     def derivative(self, t: float, y: np.ndarray) -> np.ndarray:
         out = np.empty(self.n)
         _eval_rhs(self.system, float(t), np.ascontiguousarray(y, dtype=np.float64), out)
+        return out
+
+    def outputs(self, t: float, y: np.ndarray) -> np.ndarray:
+        """The loop's output channels (:data:`~ridechaos.control.common.CL_OUTPUT_NAMES`) at (t, y): the law (its
+        delayed terms from the history), the actuator and the car's derived quantities."""
+        out = np.empty(N_CL_OUTPUTS)
+        _eval_outputs(self.system, float(t), np.ascontiguousarray(y, dtype=np.float64), out)
         return out
 
     def delayed(self, s: float) -> np.ndarray:

@@ -85,6 +85,9 @@ class RobustnessResult:
     metrics_nominal: dict = field(default_factory=dict)
     metrics_mass: dict = field(default_factory=dict)
     fullcar: list = field(default_factory=list)
+    #: an external plant FMU (``robustness --plant``), and the configuration keys scaled in it
+    plant: str = ""
+    perturbed: list = field(default_factory=list)
 
     @property
     def success_rate(self) -> float:
@@ -98,7 +101,7 @@ class RobustnessResult:
     def text(self) -> str:
         """The verdicts: nominal, mass-perturbed, each full-car track phase, and the Monte Carlo's success rate."""
         s = self.summary()
-        lines = []
+        lines = [f"  plant: {self.plant} (scaled in it: {', '.join(self.perturbed) or 'nothing'})"] if self.plant else []
         for label, v in (("nominal", s["nominal"]), (f"mass x{self.mass_factor:g}", s["mass_perturbed"])):
             lines.append(f"  {label:<12} chaos removed: {v['success']!s:<5}  settling {v['settling_time_s']:.2f} s")
         for fcase in s["fullcar"]:
@@ -128,7 +131,7 @@ class RobustnessResult:
                 "uncontrolled_periodic_fraction": float(np.mean([c["uncontrolled_periodic"] for c in self.cases]))
                 if self.cases else None,
                 "settling_time_s": q(st), "power_paper_eq14_w_front": q(pf), "fullcar": self.fullcar,
-                "cases": self.cases,
+                "cases": self.cases, "plant_fmu": self.plant or None, "perturbed_keys": self.perturbed or None,
                 "undefined": {k: "no case removed the chaos with a defined value" for k, v in
                               (("settling_time_s", q(st)), ("power_paper_eq14_w_front", q(pf))) if v is None}}
 
@@ -155,6 +158,7 @@ class RobustnessResult:
         return xr.Dataset(data, coords={"case": np.arange(n), "parameter": list(PERTURBED_KEYS)},
                           attrs={"controller": self.controller, "success_rate": self.success_rate,
                                  "spread": self.spread, "seed": self.seed, "mass_factor": self.mass_factor,
+                                 "plant_fmu": self.plant, "perturbed_keys": " ".join(self.perturbed),
                                  "nominal_json": json.dumps(self.nominal, default=float),
                                  "mass_perturbed_json": json.dumps(self.mass, default=float)})
 
