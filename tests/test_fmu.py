@@ -19,10 +19,10 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compil
 STATES = ["x_b", "theta", "x_f", "x_r", "v_b", "omega", "v_f", "v_r"]
 
 
-def _export(tmp_path, cfg, controller="passive", name="car.fmu", fmi="2"):
+def _export(tmp_path, cfg, controller="passive", name="car.fmu", fmi="2", model="halfcar"):
     from ridechaos.fmu.export import export_fmu
 
-    return str(export_fmu(cfg, tmp_path / name, controller=controller, fmi=fmi))
+    return str(export_fmu(cfg, tmp_path / name, controller=controller, fmi=fmi, model=model))
 
 
 def test_fmu_validates_and_declares_every_model_key(tmp_path):
@@ -123,16 +123,18 @@ def test_road_inputs_converge_with_the_communication_step(tmp_path):
     assert 1.5 < errs[0] / errs[1] < 2.6 and 1.5 < errs[1] / errs[2] < 2.6, errs
 
 
-@pytest.mark.parametrize("controller", ["passive", "pyragas"])
-def test_instantiate_reset_free_leaks_no_memory(tmp_path, controller):
+@pytest.mark.parametrize("controller, model", [("passive", "halfcar"), ("pyragas", "halfcar"),
+                                               ("passive", "fullcar")])
+def test_instantiate_reset_free_leaks_no_memory(tmp_path, controller, model):
     """1000 rounds of instantiate, initialise, 10 steps, reset, initialise again, free (the Pyragas FMU allocates
-    and frees its delay ring each time): the heap in use (glibc's
+    and frees its delay ring each time; the full car's FMU too): the heap in use (glibc's
     mallinfo2) grows by less than 0.5 MiB (a leak of the ~1.1 kB instance shows as ~1.1 MiB: checked by building
     the FMU with fmi2FreeInstance not freeing)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    path = _export(tmp_path, rc.default_config().replace({"control.on_periods": 0}), controller)  # pyragas: its ring
+    path = _export(tmp_path, rc.default_config().replace({"control.on_periods": 0}), controller,
+                   model=model)  # pyragas: its ring
     md = read_model_description(path)
     unzipped = extract(path)
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,

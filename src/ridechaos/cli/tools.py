@@ -174,7 +174,8 @@ def warmup_cmd(
     info(f"warmup done in {time.perf_counter() - t0:.1f} s; kernels in {cache_dir()}")
 
 
-fmu_app = typer.Typer(help="FMI: the half car as a co-simulation FMU for Simulink, Modelica, CarSim or fmpy.",
+fmu_app = typer.Typer(help="FMI: the half car (or the full car) as a co-simulation FMU for Simulink, Modelica, "
+                           "CarSim or fmpy.",
                       no_args_is_help=True, add_completion=False, rich_markup_mode=None)
 app.add_typer(fmu_app, name="fmu")
 
@@ -186,12 +187,16 @@ def fmu_export_cmd(
     controller: str = typer.Option("passive", "--controller", help="passive (the actuator forces are inputs), "
                                    "skyhook, groundhook or pyragas (the law inside, on from control.t_on)."),
     fmi: str = typer.Option("2", "--fmi", help="FMI version: 2 (Simulink's FMU Import, OpenModelica) or 3."),
+    model: str = typer.Option("halfcar", "--model", help="halfcar (4 DOF) or fullcar (7 DOF, [fullcar] keys; "
+                                                         "passive: the four corner forces are inputs)."),
     out: Path = typer.Option(..., "--out", "-o", help="The .fmu file to write."),
 ) -> None:
-    """Write a self-contained FMI 2.0 (or 3.0) co-simulation FMU of the half car: compiled C (RK4 inside doStep), every
-    model key a parameter, the C sources and a CMakeLists.txt inside for other platforms.
+    """Write a self-contained FMI 2.0 (or 3.0) co-simulation FMU of the half car (or the full car): compiled C (RK4
+    inside doStep), every model key a parameter, the C sources and a CMakeLists.txt inside for other platforms.
 
-    Example: ridechaos fmu export --set road.frequency=4.2 --out car.fmu
+    Examples: ridechaos fmu export --set road.frequency=4.2 --out car.fmu
+
+    ridechaos fmu export --model fullcar --set fullcar.track_phase=0.5 --out fullcar.fmu
     """
     from ..fmu.export import export_fmu
     from .shell import load
@@ -205,7 +210,7 @@ def fmu_export_cmd(
     from .shell import fail
 
     try:
-        path = export_fmu(cfg, out, controller=controller, fmi=fmi)
+        path = export_fmu(cfg, out, controller=controller, fmi=fmi, model=model)
     except RunFailed as exc:  # the compiler failed: flagged, exit 1 (the input was valid)
         raise fail(str(exc)) from None
     info(f"wrote {path}")

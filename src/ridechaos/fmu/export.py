@@ -1,4 +1,5 @@
-"""``ridechaos fmu export``: the half car as a self-contained FMI 2.0 co-simulation FMU.
+"""``ridechaos fmu export``: the half car (or the 7-DOF full car) as a self-contained FMI 2.0 or 3.0
+co-simulation FMU.
 
 The FMU is compiled C (``c/ridechaos_halfcar.c``, the model's one C form, tested against the compiled
 kernel in tests/test_fmu.py): fixed-step RK4 inside ``fmi2DoStep``, unilateral tires and the power-law stops,
@@ -20,6 +21,11 @@ The C sources, the FMI headers (the Modelica Association's, BSD 2-clause, as fmp
 CMakeLists.txt are in the FMU's ``sources/``, so it can be rebuilt for Windows or macOS; the binary built here
 is ``binaries/linux64``.
 
+The full car (``--model fullcar``, passive: its four corner forces are inputs) is models/fullcar.py in the same C
+file (``RC_FULLCAR``): 14 states, the ``[fullcar]`` keys as parameters, the road at the four corners as inputs (or
+the sine road with the right track shifted by ``fullcar.track_phase``), and per corner the deflection, the tire
+and actuator forces and the road as outputs.
+
 FMI 2.0: Modelica Association, Functional Mock-up Interface for Model Exchange and Co-Simulation, version
 2.0.4 (2022), https://fmi-standard.org.
 """
@@ -37,7 +43,7 @@ from xml.sax.saxutils import escape
 
 from ..config import SCHEMA, Config, ConfigError
 
-__all__ = ["CONTROLLERS", "INPUTS", "OUTPUTS", "export_fmu", "fmu_parameters"]
+__all__ = ["CONTROLLERS", "INPUTS", "OUTPUTS", "FULLCAR_INPUTS", "FULLCAR_OUTPUTS", "export_fmu", "fmu_parameters"]
 
 HERE = Path(__file__).resolve().parent
 C_SOURCE = HERE / "c" / "ridechaos_halfcar.c"
@@ -75,16 +81,47 @@ OUTPUTS = tuple(STATES) + (
     ("road_out_f", "m", "front road displacement"), ("road_out_r", "m", "rear road displacement"))
 VR_IN, VR_OUT = 1000, 2000
 
+#: The full car: the model's keys (no controller's), its states, inputs and outputs (corners fl, fr, rl, rr).
+FULLCAR_KEYS = tuple(k for k in MODEL_KEYS if not k.startswith("control.")) + (
+    "fullcar.track_front", "fullcar.track_rear", "fullcar.roll_inertia", "fullcar.track_phase")
+CORNERS = (("fl", "front left"), ("fr", "front right"), ("rl", "rear left"), ("rr", "rear right"))
+FULLCAR_STATES = (
+    ("x_b", "m", "body heave"), ("theta", "rad", "body pitch"), ("phi", "rad", "body roll, left side up"),
+    *((f"x_{c}", "m", f"{d} wheel heave") for c, d in CORNERS), ("v_b", "m/s", "body heave rate"),
+    ("omega", "rad/s", "body pitch rate"), ("omega_phi", "rad/s", "body roll rate"),
+    *((f"v_{c}", "m/s", f"{d} wheel heave rate") for c, d in CORNERS))
+FULLCAR_INPUTS = (
+    *((f"road_{c}", "m", f"{d} road displacement (road.builtin false)") for c, d in CORNERS),
+    *((f"road_rate_{c}", "m/s", f"{d} road displacement rate (road.builtin false)") for c, d in CORNERS),
+    *((f"u_{c}", "N", f"{d} actuator force between body and wheel") for c, d in CORNERS))
+FULLCAR_OUTPUTS = FULLCAR_STATES + (
+    *((f"suspension_deflection_{c}", "m", f"{d} suspension deflection from static, extension positive")
+      for c, d in CORNERS),
+    *((f"tire_force_{c}", "N", f"{d} tire contact force, upward on the wheel (0 when it lifts off)")
+      for c, d in CORNERS),
+    *((f"actuator_force_{c}", "N", f"{d} actuator force") for c, d in CORNERS),
+    ("body_acceleration", "m/s2", "body heave acceleration dv_b/dt (ISO 2631 comfort)"),
+    *((f"road_out_{c}", "m", f"{d} road displacement") for c, d in CORNERS))
+MODELS = ("halfcar", "fullcar")
+
+
+def _spec(model: str):
+    """(keys, states, inputs, outputs, modelIdentifier) of ``model``."""
+    if model == "fullcar":
+        return FULLCAR_KEYS, FULLCAR_STATES, FULLCAR_INPUTS, FULLCAR_OUTPUTS, "ridechaos_fullcar"
+    return MODEL_KEYS, STATES, INPUTS, OUTPUTS, MODEL_IDENTIFIER
+
 
 def _unit(u: str) -> str:
     return {"m/s^2": "m/s2", "-": "1", "": "1"}.get(u, u).replace("^", "")
 
 
-def fmu_parameters(config: Config) -> list[dict]:
+def fmu_parameters(config: Config, model: str = "halfcar") -> list[dict]:
     """The FMU's parameters in value-reference order: name, FMI type, start value, unit, description."""
     keys = {k.dotted: k for k in SCHEMA}
+    model_keys, states = _spec(model)[:2]
     out = []
-    for name in MODEL_KEYS:
+    for name in model_keys:
         k = keys[name]
         v = config[name]
         if name == "nonlinear.tire_contact":
@@ -105,17 +142,19 @@ def fmu_parameters(config: Config) -> list[dict]:
     n_on = c.on_periods * spp + int(round(c.on_phase / (2 * math.pi) * spp)) % spp
     out.append(dict(name="road.builtin", type="Boolean", start=True, unit="",
                     doc="true: the sine road of road.amplitude, road.frequency, road.phase; false: the road inputs"))
-    out.append(dict(name="control.t_on", type="Real", start=n_on * (T / spp), unit="s",
-                    doc="switch-on time of the controller (control.on_periods and on_phase, on the step grid)"))
-    for name, unit, doc in STATES:
+    if model != "fullcar":
+        out.append(dict(name="control.t_on", type="Real", start=n_on * (T / spp), unit="s",
+                        doc="switch-on time of the controller (control.on_periods and on_phase, on the step grid)"))
+    for name, unit, doc in states:
         out.append(dict(name=f"start.{name}", type="Real", start=0.0, unit=unit,
                         doc=f"initial {doc}, from the static equilibrium"))
     return out
 
 
-def _header(params: list[dict], guid: str, controller: int, fmi: str = "2") -> str:
+def _header(params: list[dict], guid: str, controller: int, fmi: str = "2", model: str = "halfcar") -> str:
     lines = ["/* generated by `ridechaos fmu export`: the parameters' indices (= value references), defaults */",
-             "#ifndef RC_PARAMS_H", "#define RC_PARAMS_H"] + (["#define RC_FMI3 1"] if fmi == "3" else []) + ["enum {"]
+             "#ifndef RC_PARAMS_H", "#define RC_PARAMS_H"] + (["#define RC_FMI3 1"] if fmi == "3" else []) + (
+             ["#define RC_FULLCAR 1"] if model == "fullcar" else []) + ["enum {"]
     for i, p in enumerate(params):
         lines.append(f"    K_{p['name'].replace('.', '_')} = {i},")
     lines += ["    K_COUNT", "};", f'#define RC_GUID "{guid}"', f"#define RC_CONTROLLER {controller}",
@@ -136,9 +175,9 @@ def _start(p: dict) -> str:
     return repr(float(v))
 
 
-def _units(params: list[dict]) -> list[str]:
+def _units(params: list[dict], inputs=INPUTS, outputs=OUTPUTS) -> list[str]:
     """The units the variables name (each declared once in UnitDefinitions)."""
-    units = {p["unit"] for p in params if p["unit"] and p["type"] == "Real"} | {u for _, u, _ in INPUTS + OUTPUTS}
+    units = {p["unit"] for p in params if p["unit"] and p["type"] == "Real"} | {u for _, u, _ in inputs + outputs}
     return sorted(u for u in units if u and u != "1")
 
 
@@ -148,14 +187,26 @@ def _default_experiment(config: Config) -> str:
             f'stepSize="{1.0 / config.road.frequency / config.solver.steps_per_period!r}"/>')
 
 
-def _model_description(params: list[dict], guid: str, controller: str, config: Config) -> str:
-    units = _units(params)
+def _names(model: str) -> tuple[str, str]:
+    """The model's name and its description for modelDescription.xml."""
+    if model == "fullcar":
+        return "full car", ("The nonlinear 7-DOF full car of ridechaos (the half car's laws at four corners, body "
+                            "roll, cubic springs and dampers, unilateral tires, bump and rebound stops) on a sine "
+                            "road with a left/right phase or given road inputs, RK4 inside doStep")
+    return "half car", ("The nonlinear 4-DOF half car of ridechaos (cubic springs and dampers, unilateral tires, "
+                        "bump and rebound stops) on a sine road or given road inputs, RK4 inside doStep")
+
+
+def _model_description(params: list[dict], guid: str, controller: str, config: Config,
+                       model: str = "halfcar") -> str:
+    _, _, inputs, outputs, ident = _spec(model)
+    units = _units(params, inputs, outputs)
+    name, description = _names(model)
     x = ['<?xml version="1.0" encoding="UTF-8"?>',
-         f'<fmiModelDescription fmiVersion="2.0" modelName="ridechaos half car ({escape(controller)})" '
-         f'guid="{guid}" description="The nonlinear 4-DOF half car of ridechaos (cubic springs and dampers, '
-         f'unilateral tires, bump and rebound stops) on a sine road or given road inputs, RK4 inside doStep" '
+         f'<fmiModelDescription fmiVersion="2.0" modelName="ridechaos {name} ({escape(controller)})" '
+         f'guid="{guid}" description="{escape(description)}" '
          f'generationTool="ridechaos" variableNamingConvention="flat" numberOfEventIndicators="0">',
-         f'  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" '
+         f'  <CoSimulation modelIdentifier="{ident}" canHandleVariableCommunicationStepSize="true" '
          f'canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true"/>',
          "  <UnitDefinitions>"]
     x += [f'    <Unit name="{escape(u)}"/>' for u in units]
@@ -178,21 +229,21 @@ def _model_description(params: list[dict], guid: str, controller: str, config: C
         x.append(f'    <ScalarVariable name="{escape(p["name"])}" valueReference="{vr}" causality="parameter" '
                  f'variability="fixed" description="{escape(p["doc"])}">'
                  f'<{p["type"]} {decl}start="{_start(p)}"{unit}/></ScalarVariable>')
-    for i, (name, unit, doc) in enumerate(INPUTS):
+    for i, (name, unit, doc) in enumerate(inputs):
         index += 1
         x.append(f'    <ScalarVariable name="{name}" valueReference="{VR_IN + i}" causality="input" '
                  f'variability="continuous" description="{escape(doc)}"><Real start="0.0" unit="{unit}"/>'
                  f'</ScalarVariable>')
     first_out = index + 1
-    for i, (name, unit, doc) in enumerate(OUTPUTS):
+    for i, (name, unit, doc) in enumerate(outputs):
         index += 1
         x.append(f'    <ScalarVariable name="{name}" valueReference="{VR_OUT + i}" causality="output" '
                  f'variability="continuous" initial="calculated" description="{escape(doc)}">'
                  f'<Real{" unit=" + chr(34) + unit + chr(34) if unit != "1" else ""}/></ScalarVariable>')
     x += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
-    x += [f'      <Unknown index="{first_out + i}"/>' for i in range(len(OUTPUTS))]
+    x += [f'      <Unknown index="{first_out + i}"/>' for i in range(len(outputs))]
     x += ["    </Outputs>", "    <InitialUnknowns>"]
-    x += [f'      <Unknown index="{first_out + i}"/>' for i in range(len(OUTPUTS))]
+    x += [f'      <Unknown index="{first_out + i}"/>' for i in range(len(outputs))]
     x += ["    </InitialUnknowns>", "  </ModelStructure>", "</fmiModelDescription>", ""]
     return "\n".join(x)
 
@@ -218,14 +269,17 @@ def _fmi3_stubs(headers: Path, source: str) -> str:
     return "\n".join(out) + "\n"
 
 
-def _model_description3(params: list[dict], guid: str, controller: str, config: Config) -> str:
+def _model_description3(params: list[dict], guid: str, controller: str, config: Config,
+                        model: str = "halfcar") -> str:
     """modelDescription.xml of the FMI 3.0 FMU (the same variables as FMI 2.0, FMI 3.0's element names)."""
-    units = _units(params)
+    _, _, inputs, outputs, ident = _spec(model)
+    units = _units(params, inputs, outputs)
+    name, description = _names(model)
     x = ['<?xml version="1.0" encoding="UTF-8"?>',
-         f'<fmiModelDescription fmiVersion="3.0" modelName="ridechaos half car ({escape(controller)})" '
-         f'instantiationToken="{guid}" description="The nonlinear 4-DOF half car of ridechaos, RK4 inside doStep" '
+         f'<fmiModelDescription fmiVersion="3.0" modelName="ridechaos {name} ({escape(controller)})" '
+         f'instantiationToken="{guid}" description="{escape(description)}" '
          f'generationTool="ridechaos" variableNamingConvention="flat">',
-         f'  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" '
+         f'  <CoSimulation modelIdentifier="{ident}" canHandleVariableCommunicationStepSize="true" '
          f'canBeInstantiatedOnlyOncePerProcess="false" canReturnEarlyAfterIntermediateUpdate="false" '
          f'hasEventMode="false" providesIntermediateUpdate="false"/>',
          "  <UnitDefinitions>"]
@@ -246,29 +300,29 @@ def _model_description3(params: list[dict], guid: str, controller: str, config: 
         decl = f' declaredType="{p["enum"]}"' if p["type"] == "Enumeration" else ""
         x.append(f'    <{tag[p["type"]]} name="{escape(p["name"])}" valueReference="{vr}" causality="parameter" '
                  f'variability="fixed" start="{_start(p)}"{unit}{decl} description="{escape(p["doc"])}"/>')
-    for i, (name, unit, doc) in enumerate(INPUTS):
+    for i, (name, unit, doc) in enumerate(inputs):
         x.append(f'    <Float64 name="{name}" valueReference="{VR_IN + i}" causality="input" '
                  f'variability="continuous" start="0.0" unit="{unit}" description="{escape(doc)}"/>')
-    for i, (name, unit, doc) in enumerate(OUTPUTS):
+    for i, (name, unit, doc) in enumerate(outputs):
         u = f' unit="{unit}"' if unit != "1" else ""
         x.append(f'    <Float64 name="{name}" valueReference="{VR_OUT + i}" causality="output" '
                  f'variability="continuous"{u} description="{escape(doc)}"/>')
     x += ["  </ModelVariables>", "  <ModelStructure>"]
-    x += [f'    <Output valueReference="{VR_OUT + i}"/>' for i in range(len(OUTPUTS))]
-    x += [f'    <InitialUnknown valueReference="{VR_OUT + i}"/>' for i in range(len(OUTPUTS))]
+    x += [f'    <Output valueReference="{VR_OUT + i}"/>' for i in range(len(outputs))]
+    x += [f'    <InitialUnknown valueReference="{VR_OUT + i}"/>' for i in range(len(outputs))]
     x += ["  </ModelStructure>", "</fmiModelDescription>", ""]
     return "\n".join(x)
 
 
 CMAKE = """cmake_minimum_required(VERSION 3.10)
-project(ridechaos_halfcar C)
+project(@ID@ C)
 # the FMU's binary for this platform: cmake -S sources -B build && cmake --build build
 file(GLOB SOURCES *.c)
-add_library(ridechaos_halfcar SHARED ${SOURCES})
-set_target_properties(ridechaos_halfcar PROPERTIES PREFIX "")
+add_library(@ID@ SHARED ${SOURCES})
+set_target_properties(@ID@ PROPERTIES PREFIX "")
 if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
-  target_compile_options(ridechaos_halfcar PRIVATE -ffp-contract=off)
-  target_link_libraries(ridechaos_halfcar m)
+  target_compile_options(@ID@ PRIVATE -ffp-contract=off)
+  target_link_libraries(@ID@ m)
 endif()
 """
 
@@ -284,16 +338,22 @@ def _fmi_headers() -> Path:
     return d
 
 
-def export_fmu(config: Config, out, *, controller: str = "passive", fmi: str = "2", cc: str = "gcc") -> Path:
-    """Write the FMI ``fmi`` ("2" or "3") FMU of ``config`` (and ``controller``: passive, skyhook, groundhook or
-    pyragas) to ``out``, with the sources and the x86-64 Linux binary built by ``cc``.  ConfigError for what the
-    FMU cannot carry."""
+def export_fmu(config: Config, out, *, controller: str = "passive", fmi: str = "2", cc: str = "gcc",
+               model: str = "halfcar") -> Path:
+    """Write the FMI ``fmi`` ("2" or "3") FMU of ``config``'s ``model`` (halfcar, with ``controller``: passive,
+    skyhook, groundhook or pyragas; fullcar: passive) to ``out``, with the sources and the x86-64 Linux binary
+    built by ``cc``.  ConfigError for what the FMU cannot carry."""
     out = Path(out)
     fmi = str(fmi)
     if fmi not in ("2", "3"):
         raise ConfigError(f"--fmi: 2 or 3, got {fmi!r}")
+    if model not in MODELS:
+        raise ConfigError(f"--model: halfcar or fullcar, got {model!r}")
     if controller not in CONTROLLERS:
         raise ConfigError(f"--controller: the FMU carries {', '.join(CONTROLLERS)}; got {controller!r}")
+    if model == "fullcar" and controller != "passive":
+        raise ConfigError(f"--controller: the full car's FMU is passive (its corner forces are inputs); "
+                          f"got {controller!r}")
     if config.road.kind != "sine":
         raise ConfigError(f"road.kind: the FMU has the sine road built in (or road inputs); got {config.road.kind!r}")
     if config.stops.curve_file:
@@ -310,9 +370,10 @@ def export_fmu(config: Config, out, *, controller: str = "passive", fmi: str = "
         raise ConfigError("control.actuator_bandwidth: the FMU has no actuator lag")
     if shutil.which(cc) is None:
         raise ConfigError(f"fmu export: no C compiler {cc!r} on PATH")
-    params = fmu_parameters(config)
+    params = fmu_parameters(config, model)
+    ident = _spec(model)[4]
     source = C_SOURCE.read_text()
-    digest = hashlib.sha256((source + repr(params) + controller + fmi).encode()).hexdigest()
+    digest = hashlib.sha256((source + repr(params) + controller + fmi + model).encode()).hexdigest()
     guid = "{" + f"{digest[:8]}-{digest[8:12]}-{digest[12:16]}-{digest[16:20]}-{digest[20:32]}" + "}"
     headers = _fmi_headers()
     with tempfile.TemporaryDirectory() as tmp:
@@ -320,7 +381,7 @@ def export_fmu(config: Config, out, *, controller: str = "passive", fmi: str = "
         src = root / "sources"
         src.mkdir()
         (src / "ridechaos_halfcar.c").write_text(source)
-        (src / "rc_params.h").write_text(_header(params, guid, CONTROLLERS[controller], fmi))
+        (src / "rc_params.h").write_text(_header(params, guid, CONTROLLERS[controller], fmi, model))
         names = (("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h") if fmi == "3" else
                  ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"))
         for h in names:
@@ -329,9 +390,9 @@ def export_fmu(config: Config, out, *, controller: str = "passive", fmi: str = "
         if fmi == "3":
             (src / "rc_fmi3_stubs.c").write_text(_fmi3_stubs(headers, source))
             sources.append(src / "rc_fmi3_stubs.c")
-        (src / "CMakeLists.txt").write_text(CMAKE)
+        (src / "CMakeLists.txt").write_text(CMAKE.replace("@ID@", ident))
         platform = "x86_64-linux" if fmi == "3" else "linux64"
-        binary = root / "binaries" / platform / f"{MODEL_IDENTIFIER}.so"
+        binary = root / "binaries" / platform / f"{ident}.so"
         binary.parent.mkdir(parents=True)
         cmd = [cc, "-O2", "-ffp-contract=off", "-fPIC", "-shared", "-I", str(src), *map(str, sources),
                "-o", str(binary), "-lm"]
@@ -342,7 +403,7 @@ def export_fmu(config: Config, out, *, controller: str = "passive", fmi: str = "
             first = (r.stderr.strip().splitlines() or [f"{cc} exited {r.returncode}"])[0]
             raise RunFailed(f"building the FMU with {cc} failed: {first}")
         md = _model_description3 if fmi == "3" else _model_description
-        (root / "modelDescription.xml").write_text(md(params, guid, controller, config))
+        (root / "modelDescription.xml").write_text(md(params, guid, controller, config, model))
         out.parent.mkdir(parents=True, exist_ok=True)
         part = out.with_name(out.name + ".part")
         with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:

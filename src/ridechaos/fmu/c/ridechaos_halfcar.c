@@ -19,6 +19,11 @@
  * delay history lives on the step grid).
  *
  * States are deviations from the static equilibrium (x_b, theta, x_f, x_r, v_b, omega, v_f, v_r), SI units.
+ *
+ * With RC_FULLCAR (rc_params.h of `ridechaos fmu export --model fullcar`) the file is the passive 7-DOF full car
+ * of src/ridechaos/models/fullcar.py instead: 14 states (x_b, theta, phi, x_fl, x_fr, x_rl, x_rr and their
+ * rates), the half car's laws at four corners, each with half an axle; the corner forces and the corner roads
+ * as inputs (or the sine road, the right track at t - fullcar.track_phase / (2 pi) T); no controller inside.
  */
 
 #include <math.h>
@@ -49,19 +54,30 @@ enum {
     O_XB, O_TH, O_XF, O_XR, O_VB, O_OM, O_VF, O_VR, O_DEFL_F, O_DEFL_R, O_TIRE_F, O_TIRE_R, O_U_F, O_U_R,
     O_ACC_B, O_ROAD_F, O_ROAD_R, N_OUT
 };
+#ifdef RC_FULLCAR
+/* the 7-DOF full car (models/fullcar.py): 14 states; corners in the order fl, fr, rl, rr */
+#define NS 14
+enum { FI_ROAD = 0, FI_RATE = 4, FI_U = 8, NIN = 12 };
+enum { FO_DEFL = 14, FO_TIRE = 18, FO_U = 22, FO_ACC_B = 26, FO_ROAD = 27, NOUT = 31 };
+#else
+#define NS 8
+#define NIN N_IN
+#define NOUT N_OUT
+#endif
 
 typedef struct {
     double v[K_COUNT]; /* parameters, by rc_params.h's index */
-    double in[N_IN];
-    double out[N_OUT];
+    double in[NIN];
+    double out[NOUT];
     double p[P_SIZE];
-    double y[8];
+    double y[NS];
+    double qbf, qbr, qix, qshift; /* the full car: half tracks [m], roll inertia [kg m^2], right-track shift [s] */
     double t0, t, h, omega, cosa, sina, amp;
     long k; /* steps taken on the grid t0 + k h */
     int controller, builtin_road, initialised, active;
     /* pyragas: the gain matrix (2 x 4) on body (mode 0) or suspension (1) signals, the delay, and the delay
      * history: a ring of the step-end points (t, y, y') as control/history.py keeps it */
-    double K[8], tau, hist_t0, hist_invh, yd[8], yd_s, k1[8];
+    double K[8], tau, hist_t0, hist_invh, yd[8], yd_s, k1[NS];
     int mode, yd_valid, k1_valid;
     long nbuf, count;
     double *ht, *hy, *hd;
@@ -187,6 +203,88 @@ static void hist_eval(const Car *c, double s, double *out)
                  h11 * c->hd[8 * j1 + m];
 }
 
+#ifdef RC_FULLCAR
+/* the road at the four corners at t (fl, fr, rl, rr): the left track is the sine road, the right the same road
+ * at t - shift (fullcar.track_phase); or the inputs held over the step */
+static void road_full(const Car *c, double t, double *z, double *dz)
+{
+    if (c->builtin_road) {
+        road(c, t, &z[0], &z[2], &dz[0], &dz[2]);
+        road(c, t - c->qshift, &z[1], &z[3], &dz[1], &dz[3]);
+    } else {
+        for (int k = 0; k < 4; k++)
+            z[k] = c->in[FI_ROAD + k], dz[k] = c->in[FI_RATE + k];
+    }
+}
+
+/* one corner (fullcar.py's _corner): suspension force F (tension +), tire force N, arm l, side arm s b */
+static void corner(const Car *c, const double *y, int front, int left, double zr, double dzr, double *F_,
+                   double *N_, double *l_, double *sb_)
+{
+    const double *p = c->p;
+    const double sth = sin(y[1]);
+    const double cth = cos(y[1]);
+    const double sph = sin(y[2]);
+    const double cph = cos(y[2]);
+    const double s = left ? 1.0 : -1.0;
+    double l, b, k, k3, cc, c3, kt, kt3, ct, xs, zs;
+    int iw;
+    if (front) {
+        l = p[P_LF], b = c->qbf;
+        k = p[P_KF2], k3 = p[P_KF2C], cc = p[P_CF2], c3 = p[P_CF2C];
+        kt = p[P_KF1], kt3 = p[P_KF1C], ct = p[P_CF1];
+        xs = p[P_XSF], zs = p[P_ZSF];
+        iw = left ? 3 : 4;
+    } else {
+        l = -p[P_LR], b = c->qbr;
+        k = p[P_KR2], k3 = p[P_KR2C], cc = p[P_CR2], c3 = p[P_CR2C];
+        kt = p[P_KR1], kt3 = p[P_KR1C], ct = p[P_CR1];
+        xs = p[P_XSR], zs = p[P_ZSR];
+        iw = left ? 5 : 6;
+    }
+    const double X = xs + y[0] - y[iw] - l * sth + s * b * sph;
+    const double V = y[7] - y[iw + 7] - l * cth * y[8] + s * b * cph * y[9];
+    double F = 0.5 * ((k + k3 * X * X) * X + (cc + c3 * V * V) * V);
+    if (p[P_STOPS] != 0.0) /* each corner carries half of the axle's stops */
+        F += 0.5 * stop_value(X - xs, V, p);
+    const double zeta = zs + y[iw] - zr;
+    double N = -0.5 * ((kt + kt3 * zeta * zeta) * zeta + ct * (y[iw + 7] - dzr));
+    N = N >= p[P_NMIN] ? N : p[P_NMIN];
+    *F_ = F, *N_ = N, *l_ = l, *sb_ = s * b;
+}
+
+/* dy/dt of the passive full car (fullcar.py's rhs_actuated), the corner forces u the inputs; f (if not NULL):
+ * F[4], N[4], u[4], road[4] */
+static void rhs(const Car *c, double t, const double *y, double *out, double *f)
+{
+    const double *p = c->p;
+    double z[4], dz[4];
+    road_full(c, t, z, dz);
+    const double cth = cos(y[1]);
+    const double cph = cos(y[2]);
+    const double g = p[P_G];
+    double fz = 0.0, my = 0.0, mx = 0.0;
+    for (int m = 0; m < 7; m++)
+        out[m] = y[m + 7];
+    for (int k = 0; k < 4; k++) {
+        const int front = k < 2;
+        double F, N, l, sb;
+        corner(c, y, front, k % 2 == 0, z[k], dz[k], &F, &N, &l, &sb);
+        const double mw = 0.5 * (front ? p[P_MF] : p[P_MR]);
+        const double u = c->in[FI_U + k];
+        const double a = F - u;
+        fz -= a;
+        my += a * l * cth;
+        mx -= a * sb * cph;
+        out[10 + k] = (a + N) / mw - g;
+        if (f)
+            f[k] = F, f[4 + k] = N, f[8 + k] = u, f[12 + k] = z[k];
+    }
+    out[7] = fz / p[P_MB] - g;
+    out[8] = my / p[P_J];
+    out[9] = mx / c->qix;
+}
+#else
 /* the actuator forces [N] at (t, y): the inputs (passive), or the law once switched on (at the start of the step
  * at control.t_on, as ridechaos's loop), saturated at control.force_limit */
 static void actuator(const Car *c, double t, const double *y, double *uf, double *ur)
@@ -286,12 +384,18 @@ static void rhs(const Car *c, double t, const double *y, double *out, double *f)
     }
 }
 
+#endif /* RC_FULLCAR */
+
 /* one RK4 step from (t, y) to t_end = t + h (ridechaos's fixed_kernel: stage times t, t + h/2, t + h/2, t_end) */
 static int rk4(Car *c, double t, double t_end, double h, double *y)
 {
     const int was = c->active;
+#ifdef RC_FULLCAR
+    c->active = 0;
+#else
     c->active = c->controller != 0 && t >= c->v[K_control_t_on] - 1e-9 * h;
-    double k1[8], k2[8], k3[8], k4[8], yt[8];
+#endif
+    double k1[NS], k2[NS], k3[NS], k4[NS], yt[NS];
     const double h2 = h * 0.5, w1 = h * (1.0 / 6.0), w2 = h * (1.0 / 3.0);
     /* the kernel's f at the last step's end, valid while nothing it depends on has changed since (the
      * controller's state; road inputs, which are set between steps, make it stale) */
@@ -299,17 +403,17 @@ static int rk4(Car *c, double t, double t_end, double h, double *y)
         memcpy(k1, c->k1, sizeof k1);
     else
         rhs(c, t, y, k1, NULL);
-    for (int m = 0; m < 8; m++)
+    for (int m = 0; m < NS; m++)
         yt[m] = y[m] + h2 * k1[m];
     rhs(c, t + 0.5 * h, yt, k2, NULL);
-    for (int m = 0; m < 8; m++)
+    for (int m = 0; m < NS; m++)
         yt[m] = y[m] + h2 * k2[m];
     rhs(c, t + 0.5 * h, yt, k3, NULL);
-    for (int m = 0; m < 8; m++)
+    for (int m = 0; m < NS; m++)
         yt[m] = y[m] + h * k3[m];
     rhs(c, t_end, yt, k4, NULL);
     double total = 0.0;
-    for (int m = 0; m < 8; m++) {
+    for (int m = 0; m < NS; m++) {
         y[m] = y[m] + w1 * k1[m] + w2 * k2[m] + w2 * k3[m] + w1 * k4[m];
         total += y[m];
     }
@@ -411,6 +515,12 @@ static int pack(Car *c, char *msg, size_t len)
     }
     c->h = 1.0 / v[K_road_frequency] / v[K_solver_steps_per_period];
     c->builtin_road = v[K_road_builtin] != 0.0;
+#ifdef RC_FULLCAR
+    c->qbf = 0.5 * v[K_fullcar_track_front];
+    c->qbr = 0.5 * v[K_fullcar_track_rear];
+    c->qix = v[K_fullcar_roll_inertia];
+    c->qshift = v[K_fullcar_track_phase] / (2 * M_PI) * (1.0 / v[K_road_frequency]);
+#else
     if (c->controller == 2) {
         c->mode = v[K_control_pyragas_signals] == 1.0 ? 0 : 1; /* 1 body, 2 suspension */
         if (c->mode == 0) { /* [F, M] = diag gains ds; u = G^-1 [F, M], G = [[1, 1], [-l_f, l_r]] */
@@ -447,9 +557,29 @@ static int pack(Car *c, char *msg, size_t len)
         c->count = 0;
         c->hist_invh = 1.0 / c->h;
     }
+#endif
     return 1;
 }
 
+#ifdef RC_FULLCAR
+/* the outputs at (t, y): states, corner deflections (extension +), tire and actuator forces, body heave
+ * acceleration, the road at the corners */
+static void outputs(Car *c)
+{
+    double dy[NS], f[16];
+    rhs(c, c->t, c->y, dy, f);
+    const double *y = c->y;
+    for (int m = 0; m < NS; m++)
+        c->out[m] = y[m];
+    for (int k = 0; k < 4; k++) {
+        const double l = k < 2 ? c->p[P_LF] : -c->p[P_LR], b = k < 2 ? c->qbf : c->qbr;
+        const double s = k % 2 == 0 ? 1.0 : -1.0;
+        c->out[FO_DEFL + k] = y[0] - y[3 + k] - l * sin(y[1]) + s * b * sin(y[2]);
+        c->out[FO_TIRE + k] = f[4 + k], c->out[FO_U + k] = f[8 + k], c->out[FO_ROAD + k] = f[12 + k];
+    }
+    c->out[FO_ACC_B] = dy[7];
+}
+#else
 /* the outputs at (t, y) */
 static void outputs(Car *c)
 {
@@ -469,6 +599,7 @@ static void outputs(Car *c)
     c->out[O_TIRE_F] = f[2], c->out[O_TIRE_R] = f[3], c->out[O_U_F] = f[4], c->out[O_U_R] = f[5];
     c->out[O_ACC_B] = dy[4], c->out[O_ROAD_F] = f[6], c->out[O_ROAD_R] = f[7];
 }
+#endif
 
 /* ---- what both FMI versions share -------------------------------------------------------------------- */
 
@@ -476,11 +607,13 @@ static void outputs(Car *c)
  * runs the controlled stretch as a second kernel call from t_on, so its times count from there) */
 static double grid_time(const Car *c, long k)
 {
+#ifndef RC_FULLCAR
     if (c->controller != 0) {
         const long n_on = lround((c->v[K_control_t_on] - c->t0) / c->h);
         if (n_on > 0 && k >= n_on)
             return c->t0 + (double)n_on * c->h + (double)(k - n_on) * c->h;
     }
+#endif
     return c->t0 + (double)k * c->h;
 }
 
@@ -508,9 +641,10 @@ static int initialise(Car *c, char *msg, size_t len)
 {
     if (!pack(c, msg, len))
         return 0;
-    for (int m = 0; m < 8; m++)
+    for (int m = 0; m < NS; m++)
         c->y[m] = c->v[K_start_x_b + m];
     c->k = 0;
+#ifndef RC_FULLCAR
     if (c->controller == 2) { /* the history's first point: the state and its (uncontrolled) derivative */
         double d[8];
         c->active = 0;
@@ -518,6 +652,7 @@ static int initialise(Car *c, char *msg, size_t len)
         c->hist_t0 = c->t0;
         hist_push(c, c->t0, c->y, d);
     }
+#endif
     c->initialised = 1;
     outputs(c);
     return 1;
@@ -561,9 +696,9 @@ static int get_real(const Car *c, unsigned r, double *v)
 {
     if (r < K_COUNT)
         *v = c->v[r];
-    else if (r >= VR_IN && r < VR_IN + N_IN)
+    else if (r >= VR_IN && r < VR_IN + NIN)
         *v = c->in[r - VR_IN];
-    else if (r >= VR_OUT && r < VR_OUT + N_OUT)
+    else if (r >= VR_OUT && r < VR_OUT + NOUT)
         *v = c->out[r - VR_OUT];
     else if (r == VR_TIME)
         *v = c->t;
@@ -577,7 +712,7 @@ static int set_real(Car *c, unsigned r, double v)
 {
     if (r < K_COUNT && !c->initialised)
         c->v[r] = v;
-    else if (r >= VR_IN && r < VR_IN + N_IN) {
+    else if (r >= VR_IN && r < VR_IN + NIN) {
         c->in[r - VR_IN] = v;
         c->k1_valid = 0; /* the last step's end derivative saw the old input */
     } else
