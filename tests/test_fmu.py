@@ -256,3 +256,41 @@ def test_a_failed_build_is_one_line_and_exit_1(tmp_path, capsys, monkeypatch):
     assert main(["fmu", "export", "--out", str(tmp_path / "c.fmu")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "building the FMU" in err[0] and not (tmp_path / "c.fmu").exists()
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="no cmake")
+@pytest.mark.parametrize("model, fmi", [("halfcar", "2"), ("fullcar", "3")])
+def test_the_fmus_sources_build_with_their_cmake(tmp_path, model, fmi):
+    """What a Windows or macOS user does: build the binary from the FMU's own sources/ with its CMakeLists.txt
+    (cmake's default flags, not the exporter's), put it in the FMU, and run it: the same states as the FMU as
+    exported, to 1e-12 of their range (measured: bit for bit, both built without FMA contraction), for the half
+    car (FMI 2.0, 4.2 Hz, chaotic) and the full car (FMI 3.0, with the generated FMI 3.0 stubs)."""
+    import subprocess
+
+    from fmpy import read_model_description
+
+    cfg = rc.default_config().replace({"road.frequency": 4.2, "fullcar.track_phase": 0.5})
+    path = _export(tmp_path, cfg, fmi=fmi, model=model)
+    md = read_model_description(path)
+    ident = md.coSimulation.modelIdentifier
+    root = tmp_path / "unzipped"
+    with zipfile.ZipFile(path) as z:
+        z.extractall(root)
+    for cmd in (["cmake", "-S", str(root / "sources"), "-B", str(tmp_path / "build")],
+                ["cmake", "--build", str(tmp_path / "build")]):
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    built = next((tmp_path / "build").rglob(f"{ident}.so"))
+    (so,) = list((root / "binaries").rglob(f"{ident}.so"))
+    shutil.copy(built, so)
+    rebuilt = tmp_path / "rebuilt.fmu"
+    with zipfile.ZipFile(rebuilt, "w", zipfile.ZIP_DEFLATED) as z:
+        for f in sorted(root.rglob("*")):
+            if f.is_file():
+                z.write(f, f.relative_to(root).as_posix())
+    names = ["x_b", "theta", "v_b"] + (["phi", "x_fl", "v_rr"] if model == "fullcar" else ["x_f", "v_r"])
+    h = 1.0 / (4.2 * cfg.solver.steps_per_period)
+    a = fmpy.simulate_fmu(path, stop_time=4000 * h, output_interval=h, output=names)
+    b = fmpy.simulate_fmu(str(rebuilt), stop_time=4000 * h, output_interval=h, output=names)
+    for n in names:
+        assert np.all(np.abs(b[n] - a[n]) <= 1e-12 * np.abs(a[n]).max()), n
