@@ -68,6 +68,11 @@ def test_plant_map_and_refusals(tmp_path):
     (tmp_path / "bad.fmu").write_text("not a zip")
     with pytest.raises(ConfigError, match="not an FMU"):
         simulate_plant(cfg, "pyragas", tmp_path / "bad.fmu")
+    from ridechaos.fmu.export import export_fmu
+
+    full = export_fmu(cfg, tmp_path / "full.fmu", model="fullcar")
+    with pytest.raises(ConfigError, match="full car; the plant loop drives a half car"):
+        simulate_plant(cfg, "pyragas", full)
 
 
 def test_cli_control_plant(tmp_path, capsys):

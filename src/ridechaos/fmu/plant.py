@@ -202,10 +202,14 @@ def _read_fmu(fmu_path, mapping: PlantMap):
         raise ConfigError(f"--plant: {path} is not an FMU ({type(exc).__name__}: {exc})") from None
     if md.coSimulation is None:
         raise ConfigError(f"--plant: {path} has no co-simulation interface")
+    if md.coSimulation.modelIdentifier == "ridechaos_fullcar":
+        raise ConfigError(f"--plant: {path} is ridechaos's full car; the plant loop drives a half car (8 states)")
     variables = _variables(md)
+    own = mapping == PlantMap()
     for name in (*mapping.states, *mapping.inputs, *mapping.parameters):
         if name not in variables:
-            raise ConfigError(f"--plant-map: the FMU has no variable {name!r}")
+            raise ConfigError(f"--plant: the FMU has no variable {name!r} (without --plant-map the names are "
+                              f"ridechaos's own)" if own else f"--plant-map: the FMU has no variable {name!r}")
     return path, md, variables
 
 
