@@ -19,7 +19,10 @@ Correctness: the lanes' final states against the exact kernel's, and the C peer'
 within 1e-7 relative to each state's max |.| (the chaotic members the control does not catch part by
 rounding); the lanes must equal the exact kernel's convergence verdicts and status codes (exit 1 otherwise).
 
-Run: python benchmarks/bench_controlled_ensemble.py [--json FILE] [--side 32] [--repeats 3]
+``--controller skyhook`` or ``groundhook`` (lane laws without a delay read) runs the same members under that law,
+the lanes against the exact kernel (the C peer is Pyragas's only).
+
+Run: python benchmarks/bench_controlled_ensemble.py [--json FILE] [--side 32] [--repeats 3] [--controller pyragas]
 """
 
 from __future__ import annotations
@@ -60,7 +63,9 @@ def main() -> int:
     parser.add_argument("--json", type=Path)
     parser.add_argument("--side", type=int, default=32)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--controller", default="pyragas", choices=("pyragas", "skyhook", "groundhook"))
     args = parser.parse_args()
+    ctl = args.controller
     import numba
 
     import bench_rk4
@@ -84,7 +89,7 @@ def main() -> int:
     def rc_run(c):
         def f():
             t0 = time.perf_counter()
-            r = controlled_ensemble(c, "pyragas", ups, on_periods=ON, periods=PERIODS)
+            r = controlled_ensemble(c, ctl, ups, on_periods=ON, periods=PERIODS)
             return time.perf_counter() - t0, r
         return f
 
@@ -101,11 +106,12 @@ def main() -> int:
     exact_cfg = cfg.replace({"solver.ensemble": "exact"})
     cands = {LANES: rc_run(lanes_cfg), EXACT: rc_run(exact_cfg)}
     try:
-        cands[OPTIMISED] = c_run(compile_peer())
+        if ctl == "pyragas":
+            cands[OPTIMISED] = c_run(compile_peer())
     except (subprocess.CalledProcessError, SystemExit, OSError) as exc:
         print(f"  C peer unavailable: {exc}")
-    kernel = controlled_ensemble(lanes_cfg, "pyragas", ups[:2], on_periods=1, periods=4).kernel  # compile / load
-    controlled_ensemble(exact_cfg, "pyragas", ups[:2], on_periods=1, periods=4)
+    kernel = controlled_ensemble(lanes_cfg, ctl, ups[:2], on_periods=1, periods=4).kernel  # compile / load
+    controlled_ensemble(exact_cfg, ctl, ups[:2], on_periods=1, periods=4)
     times = {k: [] for k in cands}
     out = {}
     names = list(cands)
@@ -122,8 +128,9 @@ def main() -> int:
         bad.append(LANES)
     print(f"ridechaos controlled ensemble benchmark  {time.strftime('%Y-%m-%dT%H:%M:%S%z')}  "
           f"({numba.get_num_threads()} threads, {os.cpu_count()} CPUs, {N} members x {ON} + {PERIODS} periods x "
-          f"{spp} RK4 steps, Pyragas; lanes: {kernel}; {int(ref.converged.sum())} members controlled)")
-    print(f"  {'candidate':<22} {'best s':>8} {'M steps/s':>10} {'vs optimised C':>15} {'within 1e-7':>12}")
+          f"{spp} RK4 steps, {ctl}; lanes: {kernel}; {int(ref.converged.sum())} members converged)")
+    print(f"  {'candidate':<22} {'best s':>8} {'M steps/s':>10} {'vs optimised C':>15} {'within 1e-7':>12} "
+          f"{'vs exact':>9}")
     rows = []
     bar = min(times[OPTIMISED]) if OPTIMISED in times else None
     for k in names:
@@ -133,11 +140,14 @@ def main() -> int:
         within = float(np.mean(np.max(np.abs(y[ok] - ref_y[ok]) / scale, axis=1) <= WITHIN))
         rows.append({"name": k, "best_s": b, "steps_per_s": steps / b,
                      "ratio_to_optimised_c": (bar / b) if bar else None, "fraction_within_1e-7": within})
+        rows[-1]["ratio_to_exact"] = min(times[EXACT]) / b
         ratio = f"{bar / b:14.2f}x" if bar else f"{'-':>15}"
-        print(f"  {k:<22} {b:8.3f} {steps / b / 1e6:10.2f} {ratio} {within:12.1%}")
-    print("  target (issue 24): ridechaos lanes >= 4x the optimised scalar C")
+        print(f"  {k:<22} {b:8.3f} {steps / b / 1e6:10.2f} {ratio} {within:12.1%} {min(times[EXACT]) / b:8.2f}x")
+    if ctl == "pyragas":
+        print("  target (issue 24): ridechaos lanes >= 4x the optimised scalar C")
     if args.json:
-        args.json.write_text(json.dumps({"steps": steps, "threads": numba.get_num_threads(), "kernel": kernel,
+        args.json.write_text(json.dumps({"controller": ctl, "steps": steps, "threads": numba.get_num_threads(),
+                                         "kernel": kernel, "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                                          "controlled": int(ref.converged.sum()), "results": rows}, indent=2))
     if bad:
         print("bench_controlled_ensemble: the lanes' codes or verdicts differ from the exact kernel's")

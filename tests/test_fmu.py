@@ -127,9 +127,9 @@ def test_road_inputs_converge_with_the_communication_step(tmp_path):
                                                ("passive", "fullcar")])
 def test_instantiate_reset_free_leaks_no_memory(tmp_path, controller, model):
     """1000 rounds of instantiate, initialise, 10 steps, reset, initialise again, free (the Pyragas FMU allocates
-    and frees its delay ring each time; the full car's FMU too): the heap in use (glibc's
-    mallinfo2) grows by less than 0.5 MiB (a leak of the ~1.1 kB instance shows as ~1.1 MiB: checked by building
-    the FMU with fmi2FreeInstance not freeing)."""
+    and frees its delay ring each time; the full car's FMU, which allocates no ring, the same loop): the heap in
+    use (glibc's mallinfo2) grows by less than 0.5 MiB (a leak of the ~1.1 kB instance shows as ~1.1 MiB: checked
+    by building the FMU with fmi2FreeInstance not freeing)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 

@@ -82,16 +82,24 @@ def test_fullcar_fmu_validates_and_declares_its_variables(tmp_path):
 def test_fullcar_fmu_equals_the_kernel(tmp_path, extra):
     """fmpy's run of the full car's FMU (FMI 2.0 and 3.0, one communication step per RK4 step) against the
     compiled kernel over 20 periods: equal to 1e-12 of each state's range (measured: bit for bit, the C written
-    in fullcar.py's operation order and built without FMA contraction); the roll and the lift-off cases move."""
+    in fullcar.py's operation order and built without FMA contraction).  The cases do what they are for: the
+    phased ones roll, the 4.2 Hz one passes a stop clearance, the 0.12 m one lifts wheels off."""
     cfg = rc.default_config().replace(extra)
     car, h, n, t, y = _kernel(cfg, 20)
     scale = np.abs(y).max(axis=0) + 1e-300
     if cfg.fullcar.track_phase:
         assert scale[2] > 1e-3  # it rolls
+    extra_out = [f"suspension_deflection_{c}" for c in CORNERS] + [f"tire_force_{c}" for c in CORNERS]
     for fmi in ("2", "3"):
-        tf, yf = _fmpy(_export(tmp_path, cfg, fmi, f"c{fmi}.fmu"), h, n, start={})
+        tf, out = _fmpy(_export(tmp_path, cfg, fmi, f"c{fmi}.fmu"), h, n, output=STATES + extra_out)
+        yf = out[:, :14]
         assert tf.shape == t.shape and np.array_equal(tf, t)
         assert np.all(np.abs(yf - y) <= 1e-12 * scale), np.abs(yf - y).max(axis=0)
+    defl, tire = out[:, 14:18], out[:, 18:22]
+    if cfg.stops.enabled:  # beyond the jounce or rebound clearance at some corner
+        assert (defl.min() < -cfg.stops.jounce_clearance) or (defl.max() > cfg.stops.rebound_clearance)
+    if cfg.road.amplitude > 0.1:
+        assert (tire.min(axis=0) == 0.0).sum() >= 2  # wheels leave the ground
 
 
 def test_fullcar_fmu_inputs_and_communication_steps(tmp_path):
@@ -145,7 +153,7 @@ def test_fullcar_fmu_outputs_are_the_models_corner_laws(tmp_path):
             want[f"tire_force_{CORNERS[c]}"][i] = N
             want[f"road_out_{CORNERS[c]}"][i] = rd[fr_idx]
         want["body_acceleration"][i] = car.derivative(y[i], tf[i])[7]
-    assert min(col[f"tire_force_{c}"].min() for c in CORNERS) == 0.0  # a wheel leaves the ground
+    assert sum(col[f"tire_force_{c}"].min() == 0.0 for c in CORNERS) == 3  # three wheels leave the ground
     for nm in want:
         scale = np.abs(want[nm]).max() + 1e-300
         assert np.all(np.abs(col[nm] - want[nm]) <= 1e-12 * scale), (nm, np.abs(col[nm] - want[nm]).max())

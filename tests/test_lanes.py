@@ -328,6 +328,29 @@ def test_controlled_lanes_match_the_scalar_loop():
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("controller, extra", [("skyhook", {}), ("groundhook", {"control.groundhook_blend": 0.5})])
+def test_the_damper_laws_in_lanes_match_the_scalar_loop(controller, extra):
+    """skyhook and groundhook (lane laws that read no delayed state) on 10 members, 2.0-4.2 Hz, 0.04-0.08 m, one
+    saturating (control.force_limit 50 N) and one on its stops: the same status and convergence verdicts as the
+    scalar loop, and every member's stroboscopic samples within 1e-12 relative (measured 5e-15 to 4e-14: the
+    damped loops are regular, so rounding does not grow)."""
+    from ridechaos.control import plugin
+    from ridechaos.control.ensemble import controlled_ensemble
+
+    assert plugin.get(controller).lanes is not None
+    ups = grid_updates({"road.frequency": [2.0, 3.0, 3.5, 4.2], "road.amplitude": [0.04, 0.08]})
+    ups += [{"road.frequency": 3.2, "control.force_limit": 50.0},
+            {"road.frequency": 3.2, "stops.enabled": True, "road.amplitude": 0.1}]
+    ups = [u | extra for u in ups]
+    a = controlled_ensemble(LANES, controller, ups, on_periods=10, periods=20)
+    b = controlled_ensemble(EXACT, controller, ups, on_periods=10, periods=20)
+    assert a.kernel.startswith("lanes=") and b.kernel == "exact"
+    assert np.array_equal(a.codes, b.codes) and np.array_equal(a.converged, b.converged)
+    assert np.all(a.codes == 0)
+    assert _relative_error(a.strobe, b.strobe).max() <= 1e-12
+
+
+@pytest.mark.slow
 def test_controlled_lanes_are_independent_of_block_and_threads():
     """A member of a controlled lane ensemble gives the same bits in another block or lane and on one thread."""
     import numba
@@ -357,6 +380,7 @@ def test_controlled_kernel_choice():
     from ridechaos.studies.maps import _kernel_description
 
     assert plugin.get("pyragas").lanes is not None and plugin.get("sliding-delayed").lanes is None
+    assert plugin.get("skyhook").lanes is not None and plugin.get("fuzzy-sliding-delayed").lanes is None
     lp = [closed_loop(CFG, "pyragas")]
     RP, rtag = lp[0].model.road.data[None], lp[0].model.road.rp[0]
     assert _loop_lanes(LANES, lp, 8, RP, rtag, 10.0) == lanes.lane_width()

@@ -48,6 +48,9 @@ def test_own_fmu_as_plant_holds_the_internal_loops_orbit(tmp_path):
 
 
 def test_plant_map_and_refusals(tmp_path):
+    """The mapping file's checks, and the FMUs refused as plants, each a ConfigError (one line, exit 2 from the
+    CLI): a missing variable, a controller with states, a file that is not an FMU, ridechaos's full car, an FMU
+    of ridechaos's with a controller inside, an FMU without a binary for this platform."""
     from ridechaos.fmu.plant import PlantMap, read_plant_map, simulate_plant
 
     m = tmp_path / "map.toml"
@@ -73,6 +76,17 @@ def test_plant_map_and_refusals(tmp_path):
     full = export_fmu(cfg, tmp_path / "full.fmu", model="fullcar")
     with pytest.raises(ConfigError, match="full car; the plant loop drives a half car"):
         simulate_plant(cfg, "pyragas", full)
+    sky = export_fmu(cfg, tmp_path / "sky.fmu", controller="skyhook")  # its law would override u_f, u_r
+    with pytest.raises(ConfigError, match="carries its own controller"):
+        simulate_plant(cfg, "pyragas", sky)
+    import zipfile
+
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(tmp_path / "nobin.fmu", "w") as dst:
+        for item in src.infolist():  # the FMU without its binary: it cannot be loaded here
+            if not item.filename.startswith("binaries/"):
+                dst.writestr(item, src.read(item))
+    with pytest.raises(ConfigError, match="cannot be loaded here"):
+        simulate_plant(cfg, "pyragas", tmp_path / "nobin.fmu")
 
 
 def test_cli_control_plant(tmp_path, capsys):
@@ -117,7 +131,7 @@ def test_robustness_on_own_fmu_agrees_with_the_internal_study(tmp_path):
     """`robustness --plant` with ridechaos's passive FMU as the plant against `robustness` (4.2 Hz, Pyragas, 10
     periods off, 40 on, 2 Monte Carlo plants, the same seed): the same factors, the same verdicts (chaos removed,
     uncontrolled periodic) in every case; the settling times within 0.02 s (the sampled loop's transient differs
-    at first order in h; measured 2-4 ms) and the eq.-14 powers within 3 % or 5 mW (measured 0.1-1.2 %)."""
+    at first order in h; measured 3-6 ms) and the eq.-14 powers within 3 % or 5 mW (measured 0.1-0.4 %)."""
     from ridechaos.fmu.plant import robustness_plant
     from ridechaos.control.robustness import robustness
 
@@ -138,8 +152,9 @@ def test_robustness_on_own_fmu_agrees_with_the_internal_study(tmp_path):
 
 def test_robustness_plant_mapping_and_cli(tmp_path, capsys):
     """[perturb] in the mapping: a key the study does not scale, or a name that is not a real parameter, is
-    refused, and an external mapping must name the masses; the command runs on ridechaos's FMU (--samples 0) and
-    refuses --plant-map alone and --lle with --plant, each in one line with exit 2."""
+    refused, one FMU parameter may not stand for two keys, and an external mapping must name the masses; the
+    command runs on ridechaos's FMU (--samples 0) and refuses --plant-map alone and --lle with --plant, each in
+    one line with exit 2."""
     from ridechaos.cli import main
     from ridechaos.fmu.plant import read_plant_map, robustness_plant
 
@@ -156,6 +171,9 @@ def test_robustness_plant_mapping_and_cli(tmp_path, capsys):
         robustness_plant(cfg, "pyragas", path, read_plant_map(m), samples=0)
     m.write_text(body + '[perturb]\n"vehicle.mb" = "vehicle.mb"\n')
     with pytest.raises(ConfigError, match="vehicle.J"):
+        robustness_plant(cfg, "pyragas", path, read_plant_map(m), samples=0)
+    m.write_text(body + '[perturb]\n"vehicle.mb" = "vehicle.mb"\n"vehicle.J" = "vehicle.mb"\n')
+    with pytest.raises(ConfigError, match="for two keys"):
         robustness_plant(cfg, "pyragas", path, read_plant_map(m), samples=0)
     sets = ["--set", "road.frequency=4.2", "--set", "control.on_periods=5", "--set", "control.periods=10"]
     assert main(["robustness", "--controller", "pyragas", "--plant", str(path), "-n", "0", *sets,

@@ -26,9 +26,10 @@ import numpy as np
 from .._jit import njit
 from ..models.halfcar import P_LF, P_LR
 from .common import C_ACTIVE, C_OWN, W_U
+from .lane_loop import LQ_CP
 
 CONTROLLER = {
-    "name": "groundhook", "order": 45, "fullcar": True, "compile_s": 8,
+    "name": "groundhook", "order": 45, "fullcar": True, "compile_s": 8, "hooks": ["lane_law"],
     "doc": "ground-hook damping of the wheels, blended with skyhook (Valasek et al. 1997; Ahmadian & Pare 2000)",
     "keys": [
         ("groundhook_c", "float", 3000.0, "N s/m", "groundhook: damping coefficient c of the blended law",
@@ -40,6 +41,8 @@ CONTROLLER = {
 CP_C = C_OWN  # c [N s/m]
 CP_A = C_OWN + 1  # blend a [-]
 CP_SIZE = C_OWN + 2
+#: the lane law reads no delayed state (control/lane_loop.py)
+LANE_READS_DELAY = False
 
 
 @njit(inline="always")
@@ -55,6 +58,17 @@ def law(t, y, system, dz):
     cth = math.cos(y[1])
     w[W_U] = -c * (a * (y[4] - p[P_LF] * cth * y[5]) - (1.0 - a) * y[6])
     w[W_U + 1] = -c * (a * (y[4] + p[P_LR] * cth * y[5]) - (1.0 - a) * y[7])
+
+
+@njit(inline="always", fastmath={"contract"})
+def lane_law(l, y, F, Q, sth, cth):
+    """:func:`law` for lane l of a controlled ensemble (:mod:`ridechaos.control.lane_loop`); reads no delayed
+    state."""
+    c = Q[LQ_CP + CP_C, l]
+    a = Q[LQ_CP + CP_A, l]
+    u_f = -c * (a * (y[4, l] - Q[P_LF, l] * cth * y[5, l]) - (1.0 - a) * y[6, l])
+    u_r = -c * (a * (y[4, l] + Q[P_LR, l] * cth * y[5, l]) - (1.0 - a) * y[7, l])
+    return u_f, u_r
 
 
 def parameters(config, model) -> np.ndarray:

@@ -69,19 +69,22 @@ def _stop_outputs_loop(L, y, Q, o):
         o[_O_ACCEL, l] -= (o[O_STOPS + 2, l] - o[O_STOPS, l] + o[O_STOPS + 3, l] - o[O_STOPS + 1, l]) * p[L_IMB]
 
 
-def closed_loop_lanes(system, lane_law):
+def closed_loop_lanes(system, lane_law, reads_delay: bool = True):
     """Register the lane form of the closed loop ``system`` (:func:`ridechaos.control.common.closed_loop_system`)
-    of a controller whose per-lane law is ``lane_law`` (module docstring)."""
+    of a controller whose per-lane law is ``lane_law`` (module docstring).  ``reads_delay`` False (a law that
+    reads no delayed state: the module's ``LANE_READS_DELAY = False``): F[4:14] is not filled, the history is
+    still kept."""
 
     @njit(inline="always", fastmath=CONTRACT)
     def forcing(L, t, sysl, F):
         road_lanes_of(L, sysl[2], t, F)
-        Q = sysl[1]
-        hist_eval_lanes(L, sysl[3], t, Q[LQ_CP + C_TAU], F, 4, 8)
-        for l in range(L):
-            s, c = sincos_reduced(F[5, l])
-            F[12, l] = s
-            F[13, l] = c
+        if reads_delay:
+            Q = sysl[1]
+            hist_eval_lanes(L, sysl[3], t, Q[LQ_CP + C_TAU], F, 4, 8)
+            for l in range(L):
+                s, c = sincos_reduced(F[5, l])
+                F[12, l] = s
+                F[13, l] = c
 
     @njit(inline="always", fastmath=CONTRACT)
     def control(l, y, F, Q):

@@ -82,6 +82,6 @@ def _load(name: str) -> Controller:
     if hooks["lane_law"] is not None:
         from .lane_loop import closed_loop_lanes
 
-        lanes = closed_loop_lanes(system, hooks["lane_law"])
+        lanes = closed_loop_lanes(system, hooks["lane_law"], getattr(mod, "LANE_READS_DELAY", True))
     return Controller(decl, mod, system, mod.law, mod.parameters, hooks["switch_on"] or _no_switch_on,
                       hooks["per_period"], hooks["design"], lanes)

@@ -21,16 +21,19 @@ import numpy as np
 from .._jit import njit
 from ..models.halfcar import P_LF, P_LR
 from .common import C_ACTIVE, C_OWN, W_U
+from .lane_loop import LQ_CP
 
 CONTROLLER = {
     "name": "skyhook", "order": 40, "doc": "the classical active skyhook damper (Karnopp et al. 1974)",
-    "fullcar": True, "compile_s": 8,
+    "fullcar": True, "compile_s": 8, "hooks": ["lane_law"],
     "keys": [
         ('skyhook_c', 'float', 3000.0, 'N s/m', 'skyhook: damping to the sky per corner', 'nonnegative'),
     ],
 }
 CP_C = C_OWN  # c_sky [N s/m]
 CP_SIZE = CP_C + 1
+#: the lane law reads no delayed state (control/lane_loop.py)
+LANE_READS_DELAY = False
 
 
 @njit(inline="always")
@@ -45,6 +48,16 @@ def law(t, y, system, dz):
     cth = math.cos(y[1])
     w[W_U] = -c * (y[4] - p[P_LF] * cth * y[5])
     w[W_U + 1] = -c * (y[4] + p[P_LR] * cth * y[5])
+
+
+@njit(inline="always", fastmath={"contract"})
+def lane_law(l, y, F, Q, sth, cth):
+    """:func:`law` for lane l of a controlled ensemble (:mod:`ridechaos.control.lane_loop`); reads no delayed
+    state."""
+    c = Q[LQ_CP + CP_C, l]
+    u_f = -c * (y[4, l] - Q[P_LF, l] * cth * y[5, l])
+    u_r = -c * (y[4, l] + Q[P_LR, l] * cth * y[5, l])
+    return u_f, u_r
 
 
 def parameters(config, model) -> np.ndarray:

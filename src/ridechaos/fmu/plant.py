@@ -35,7 +35,8 @@ ridechaos's FMU and a model estimate for any other.  They feed the same metrics 
 (:func:`ridechaos.metrics.control_metrics`): settling time, power, stroboscopic convergence.
 
 :func:`robustness_plant` is the robustness study (``ridechaos robustness --plant``) on the FMU: the controller
-designed on the nominal configuration, the plant's parameters scaled in the FMU.
+designed on the nominal configuration, the plant's parameters scaled in the FMU, and the outputs from ridechaos's
+model of the same perturbed car (the configuration's keys scaled by the same factors).
 """
 
 from __future__ import annotations
@@ -204,6 +205,9 @@ def _read_fmu(fmu_path, mapping: PlantMap):
         raise ConfigError(f"--plant: {path} has no co-simulation interface")
     if md.coSimulation.modelIdentifier == "ridechaos_fullcar":
         raise ConfigError(f"--plant: {path} is ridechaos's full car; the plant loop drives a half car (8 states)")
+    if _is_own(md) and not (md.modelName or "").endswith("(passive)"):
+        raise ConfigError(f"--plant: {path} carries its own controller ({md.modelName}), which overrides u_f and "
+                          f"u_r; export the passive FMU as the plant")
     variables = _variables(md)
     own = mapping == PlantMap()
     for name in (*mapping.states, *mapping.inputs, *mapping.parameters):
@@ -215,9 +219,11 @@ def _read_fmu(fmu_path, mapping: PlantMap):
 
 def simulate_plant(config: Config, controller: str, fmu_path, mapping: PlantMap | None = None, *,
                    on_periods: int | None = None, periods: int | None = None, start: dict | None = None,
-                   metrics: bool = True) -> PlantRun:
-    """Run ``controller``'s law on the FMU ``fmu_path`` (module docstring): ``control.on_periods`` uncontrolled,
-    then ``control.periods`` controlled.  ``start``: more FMU start values (name -> value) over the mapping's.
+                   metrics: bool = True, plant: Config | None = None) -> PlantRun:
+    """Run ``controller``'s law, designed on ``config``, on the FMU ``fmu_path`` (module docstring):
+    ``control.on_periods`` uncontrolled, then ``control.periods`` controlled.  ``start``: more FMU start values
+    (name -> value) over the mapping's; ``plant``: ridechaos's model of the FMU's car for the output channels and
+    the history's slopes (default ``config``; :func:`robustness_plant` gives each case's perturbed car).
     ConfigError for an FMU or mapping that does not fit, a controller with states of its own or a per-period
     input, or a non-periodic road."""
     from fmpy import extract, instantiate_fmu
@@ -234,7 +240,7 @@ def simulate_plant(config: Config, controller: str, fmu_path, mapping: PlantMap 
     for name in start or {}:
         if name not in variables:
             raise ConfigError(f"--plant: the FMU has no parameter {name!r}")
-    loop = closed_loop(config, controller)
+    loop = closed_loop(config, controller, plant=plant)
     decl = plugin.get(loop.controller).decl
     if loop.n != 8 or "per_period" in decl.hooks:
         raise ConfigError(f"--controller {loop.controller}: an external plant takes laws without states of their "
@@ -253,8 +259,14 @@ def simulate_plant(config: Config, controller: str, fmu_path, mapping: PlantMap 
     values = (_own_start_values(config, variables) if own_names and _is_own(md) else {}) | mapping.parameters
     values |= start or {}
     fmi3 = md.fmiVersion.startswith("3")
-    unzipped = extract(str(path))
-    fmu = instantiate_fmu(unzipped, md, fmi_type="CoSimulation")
+    unzipped = None
+    try:
+        unzipped = extract(str(path))
+        fmu = instantiate_fmu(unzipped, md, fmi_type="CoSimulation")
+    except Exception as exc:  # no binary for this platform, a library that does not load: one line
+        if unzipped is not None:
+            shutil.rmtree(unzipped, ignore_errors=True)
+        raise ConfigError(f"--plant: {path} cannot be loaded here ({type(exc).__name__}: {exc})") from None
     get = fmu.getFloat64 if fmi3 else fmu.getReal
     set_ = fmu.setFloat64 if fmi3 else fmu.setReal
     t_arr = np.arange(total + 1) * h
@@ -330,7 +342,7 @@ def robustness_plant(config: Config, controller: str, fmu_path, mapping: PlantMa
     are those of :func:`ridechaos.control.robustness.robustness` (the same seed draws the same factors) applied to
     the FMU parameters the mapping's ``[perturb]`` names (ridechaos's FMU: its own).  A :class:`RobustnessResult`
     whose ``perturbed`` lists the keys scaled; the full car's track phases do not apply (the FMU is the plant)."""
-    from ..control.robustness import PERTURBED_KEYS, RobustnessResult, _verdict
+    from ..control.robustness import PERTURBED_KEYS, RobustnessResult, _verdict, mass_perturbed
 
     r = config.robustness
     samples = r.samples if samples is None else int(samples)
@@ -352,22 +364,26 @@ def robustness_plant(config: Config, controller: str, fmu_path, mapping: PlantMa
         v = variables.get(name)
         if v is None or v.causality != "parameter" or v.type not in ("Real", "Float64"):
             raise ConfigError(f"--plant-map: [perturb] {key} = {name!r} is not a real parameter of the FMU")
+    twice = sorted({n for n in perturb.values() if list(perturb.values()).count(n) > 1})
+    if twice:
+        raise ConfigError(f"--plant-map: [perturb] names the FMU parameter {twice[0]!r} for two keys")
     for key in ("vehicle.mb", "vehicle.J"):
         if key not in perturb:
             raise ConfigError(f"--plant-map: [perturb] names no FMU parameter for {key} (the mass test scales it)")
-    if samples > 0 and not perturb:
-        raise ConfigError("--plant-map: [perturb] names no FMU parameter for the Monte Carlo to scale")
     base = (_own_start_values(config, variables) if own_names and _is_own(md) else {}) | mapping.parameters
     nominal = {name: _fmu_value(variables[name], base) for name in perturb.values()}
     rng = np.random.default_rng(seed)
     factors = rng.uniform(1.0 - spread, 1.0 + spread, size=(samples, len(PERTURBED_KEYS)))
     factors[:, [j for j, k in enumerate(PERTURBED_KEYS) if k not in perturb]] = 1.0  # what is applied: not scaled
-    cases = [{}, {perturb[k]: nominal[perturb[k]] * mass_factor for k in ("vehicle.mb", "vehicle.J")}]
+    # each case: the FMU's start values, and ridechaos's model of that car (its outputs, the history's slopes)
+    cases = [({}, config), ({perturb[k]: nominal[perturb[k]] * mass_factor for k in ("vehicle.mb", "vehicle.J")},
+                            mass_perturbed(config, mass_factor))]
     for row in factors:
-        cases.append({perturb[k]: nominal[perturb[k]] * f for k, f in zip(PERTURBED_KEYS, row) if k in perturb})
+        cases.append(({perturb[k]: nominal[perturb[k]] * f for k, f in zip(PERTURBED_KEYS, row) if k in perturb},
+                      config.replace({k: config[k] * f for k, f in zip(PERTURBED_KEYS, row) if k in perturb})))
     out, metrics = [], []
-    for i, start in enumerate(cases):
-        run = simulate_plant(config, controller, path, None if own_names else mapping, start=start)
+    for i, (start, model) in enumerate(cases):
+        run = simulate_plant(config, controller, path, None if own_names else mapping, start=start, plant=model)
         out.append(_verdict(run, None) | {"plant_start_values": start})
         metrics.append(run.metrics)
         if progress is not None:

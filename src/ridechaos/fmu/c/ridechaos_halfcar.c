@@ -30,6 +30,9 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#ifndef M_PI /* not in strict C99 nor in MSVC without _USE_MATH_DEFINES; the double nearest pi, as math.pi */
+#define M_PI 3.14159265358979323846
+#endif
 
 #include "rc_params.h" /* defines RC_FMI3 for an FMI 3.0 FMU */
 #ifdef RC_FMI3
@@ -158,6 +161,7 @@ static void hist_push(Car *c, double t, const double *y, const double *d)
     c->count++;
 }
 
+#ifndef RC_FULLCAR /* the full car has no delay law */
 /* y(s) into out: the cubic Hermite on the stored step holding s, 0 before the first point */
 static void hist_eval(const Car *c, double s, double *out)
 {
@@ -202,6 +206,7 @@ static void hist_eval(const Car *c, double s, double *out)
         out[m] = h00 * c->hy[8 * j0 + m] + h10 * c->hd[8 * j0 + m] + h01 * c->hy[8 * j1 + m] +
                  h11 * c->hd[8 * j1 + m];
 }
+#endif
 
 #ifdef RC_FULLCAR
 /* the road at the four corners at t (fl, fr, rl, rr): the left track is the sine road, the right the same road
