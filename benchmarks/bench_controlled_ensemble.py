@@ -19,7 +19,7 @@ Correctness: the lanes' final states against the exact kernel's, and the C peer'
 within 1e-7 relative to each state's max |.| (the chaotic members the control does not catch part by
 rounding); the lanes must equal the exact kernel's convergence verdicts and status codes (exit 1 otherwise).
 
-``--controller skyhook`` or ``groundhook`` (lane laws without a delay read) runs the same members under that law,
+``--controller skyhook``, ``groundhook`` or ``lqr`` (lane laws without a delay read) runs the same members under that law,
 the lanes against the exact kernel (the C peer is Pyragas's only).
 
 Run: python benchmarks/bench_controlled_ensemble.py [--json FILE] [--side 32] [--repeats 3] [--controller pyragas]
@@ -63,7 +63,7 @@ def main() -> int:
     parser.add_argument("--json", type=Path)
     parser.add_argument("--side", type=int, default=32)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--controller", default="pyragas", choices=("pyragas", "skyhook", "groundhook"))
+    parser.add_argument("--controller", default="pyragas", choices=("pyragas", "skyhook", "groundhook", "lqr"))
     args = parser.parse_args()
     ctl = args.controller
     import numba

@@ -328,12 +328,14 @@ def test_controlled_lanes_match_the_scalar_loop():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("controller, extra", [("skyhook", {}), ("groundhook", {"control.groundhook_blend": 0.5})])
-def test_the_damper_laws_in_lanes_match_the_scalar_loop(controller, extra):
-    """skyhook and groundhook (lane laws that read no delayed state) on 10 members, 2.0-4.2 Hz, 0.04-0.08 m, one
-    saturating (control.force_limit 50 N) and one on its stops: the same status and convergence verdicts as the
-    scalar loop, and every member's stroboscopic samples within 1e-12 relative (measured 5e-15 to 4e-14: the
-    damped loops are regular, so rounding does not grow)."""
+@pytest.mark.parametrize("controller, extra", [("skyhook", {}), ("groundhook", {"control.groundhook_blend": 0.5}),
+                                               ("lqr", {})])
+def test_the_state_feedback_laws_in_lanes_match_the_scalar_loop(controller, extra):
+    """skyhook, groundhook and LQR (lane laws that read no delayed state; LQR's K designed per member) on 10
+    members, 2.0-4.2 Hz, 0.04-0.08 m, one saturating (control.force_limit 50 N) and one on its stops: the same
+    status and convergence verdicts as the scalar loop, and every member's stroboscopic samples within 1e-12
+    relative (measured 5e-15 to 4e-14: the controlled loops are regular, so rounding does not
+    grow)."""
     from ridechaos.control import plugin
     from ridechaos.control.ensemble import controlled_ensemble
 
@@ -381,6 +383,7 @@ def test_controlled_kernel_choice():
 
     assert plugin.get("pyragas").lanes is not None and plugin.get("sliding-delayed").lanes is None
     assert plugin.get("skyhook").lanes is not None and plugin.get("fuzzy-sliding-delayed").lanes is None
+    assert plugin.get("passive").lanes is not None and plugin.get("sliding").lanes is None
     lp = [closed_loop(CFG, "pyragas")]
     RP, rtag = lp[0].model.road.data[None], lp[0].model.road.rp[0]
     assert _loop_lanes(LANES, lp, 8, RP, rtag, 10.0) == lanes.lane_width()

@@ -13,18 +13,21 @@ The road is a disturbance it does not know; it targets the equilibrium, not an o
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .._jit import njit
 from ..config import ConfigError
 from ..models.halfcar import rhs_actuated
 from .common import C_ACTIVE, C_OWN, W_U
+from .lane_loop import LQ_CP
 
 __all__ = ["linearise", "lqr_gain", "gain_matrix"]
 
 CONTROLLER = {
     "name": "lqr", "order": 50, "doc": "state feedback u = -K x from the linearised car (python-control's lqr)",
-    "fullcar": True, "compile_s": 11,
+    "fullcar": True, "compile_s": 11, "hooks": ["lane_law"],
     "keys": [
         ('lqr_q', 'str', '1e4 1e4 0 0 100 100 0 0', '',
          'lqr: state weights diag(Q) on x_b theta x_f x_r v_b omega v_f v_r [1/unit^2]'),
@@ -33,6 +36,8 @@ CONTROLLER = {
 }
 CP_K = C_OWN  # K (2, 8) row-major
 CP_SIZE = CP_K + 16
+#: the lane law reads no delayed state (control/lane_loop.py)
+LANE_READS_DELAY = False
 
 
 @njit(inline="always")
@@ -51,6 +56,19 @@ def law(t, y, system, dz):
     w[W_U] = a
     w[W_U + 1] = b
 
+
+
+@njit(inline="always", fastmath={"contract"})
+def lane_law(l, y, F, Q, sth, cth):
+    """:func:`law` for lane l of a controlled ensemble (:mod:`ridechaos.control.lane_loop`), written out (no
+    loop, so that the lane loop vectorises); each member's K is its own design."""
+    k = LQ_CP + CP_K
+    u_f = -(Q[k, l] * y[0, l] + Q[k + 1, l] * y[1, l] + Q[k + 2, l] * y[2, l] + Q[k + 3, l] * y[3, l]
+            + Q[k + 4, l] * y[4, l] + Q[k + 5, l] * y[5, l] + Q[k + 6, l] * y[6, l] + Q[k + 7, l] * y[7, l])
+    k += 8
+    u_r = -(Q[k, l] * y[0, l] + Q[k + 1, l] * y[1, l] + Q[k + 2, l] * y[2, l] + Q[k + 3, l] * y[3, l]
+            + Q[k + 4, l] * y[4, l] + Q[k + 5, l] * y[5, l] + Q[k + 6, l] * y[6, l] + Q[k + 7, l] * y[7, l])
+    return u_f, u_r
 
 @njit(cache=True)
 def _actuated(p, rp, t, y, uf, ur, out):
@@ -98,6 +116,15 @@ def gain_matrix(config) -> np.ndarray:
     if np.any(np.diag(R) <= 0):
         raise ConfigError("control.lqr_r: the input weights must be > 0")
     A, B = linearise(config)
+    return _cached_gain(A.tobytes(), B.tobytes(), Q.tobytes(), R.tobytes()).copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _cached_gain(a: bytes, b: bytes, q: bytes, r: bytes) -> np.ndarray:
+    """K for these exact matrices: a map over road keys designs one K, not one a member (the linearisation is
+    at rest on a flat road, so the road does not enter it); the same K the solve gives, bit for bit."""
+    A, B = np.frombuffer(a).reshape(8, 8), np.frombuffer(b).reshape(8, 2)
+    Q, R = np.frombuffer(q).reshape(8, 8), np.frombuffer(r).reshape(2, 2)
     return lqr_gain(A, B, Q, R)[0]
 
 

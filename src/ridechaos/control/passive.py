@@ -9,9 +9,11 @@ from .common import C_OWN, W_U
 
 CONTROLLER = {
     "name": "passive", "order": 0, "doc": "u = 0: the uncontrolled car through the closed-loop machinery",
-    "fullcar": True, "report": ["comparison", "stops"], "compile_s": 8,
+    "fullcar": True, "report": ["comparison", "stops"], "compile_s": 8, "hooks": ["lane_law"],
 }
 CP_SIZE = C_OWN
+#: the lane law reads no delayed state (control/lane_loop.py)
+LANE_READS_DELAY = False
 
 
 @njit(inline="always")
@@ -20,6 +22,12 @@ def law(t, y, system, dz):
     w = system.w
     w[W_U] = 0.0
     w[W_U + 1] = 0.0
+
+
+@njit(inline="always")
+def lane_law(l, y, F, Q, sth, cth):
+    """:func:`law` for lane l of a controlled ensemble (:mod:`ridechaos.control.lane_loop`)."""
+    return 0.0, 0.0
 
 
 def parameters(config, model) -> np.ndarray:
