@@ -125,13 +125,14 @@ class RobustnessResult:
             return {k: float(v) for k, v in zip(("p5", "median", "p95"), np.percentile(a, [5, 50, 95]))} if a.size \
                 else None
 
+        plant = {"plant_fmu": self.plant, "perturbed_keys": self.perturbed} if self.plant else {}
         return {"controller": self.controller, "success_rate": self.success_rate, "samples": len(self.cases),
                 "spread": self.spread, "seed": self.seed, "nominal": self.nominal,
                 "mass_factor": self.mass_factor, "mass_perturbed": self.mass,
                 "uncontrolled_periodic_fraction": float(np.mean([c["uncontrolled_periodic"] for c in self.cases]))
                 if self.cases else None,
                 "settling_time_s": q(st), "power_paper_eq14_w_front": q(pf), "fullcar": self.fullcar,
-                "cases": self.cases, "plant_fmu": self.plant or None, "perturbed_keys": self.perturbed or None,
+                "cases": self.cases, **plant,
                 "undefined": {k: "no case removed the chaos with a defined value" for k, v in
                               (("settling_time_s", q(st)), ("power_paper_eq14_w_front", q(pf))) if v is None}}
 
