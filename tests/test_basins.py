@@ -154,6 +154,7 @@ def test_basin_stability_and_margin_on_the_duffing_hysteresis():
         assert np.all((lab == small.label) == stays), (h, lab)
 
 
+@pytest.mark.slow  # about 60 s cold (the slice's lane runs); .ci/run's first slow batch runs it
 def test_basins_command_on_the_car(tmp_path):
     """`ridechaos basins` on a small slice of the car at 3.9 Hz (inside the jump's hysteresis, 3.725-4.1 Hz,
     docs/paper-notes.md): the small period-1 orbit holds most of the slice, the large motion (non-physical:
