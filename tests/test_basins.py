@@ -217,6 +217,7 @@ def test_killed_basins_resume_to_the_same_store(tmp_path):
     assert killed, "the slice finished before it could be killed: enlarge it"
 
 
+@pytest.mark.slow  # about 35 s cold; .ci/run's first slow batch runs it
 def test_interrupted_basins_store_resumes(tmp_path):
     """A slice stopped after one chunk (max_chunks) and resumed equals the uninterrupted slice."""
     import ridechaos as rc
