@@ -275,8 +275,6 @@ def robustness_cmd(
         if lle:
             raise ConfigError("--lle: not with --plant (the exponent needs the model's own loop)")
         mapping = read_plant_map(plant_map) if plant_map is not None else None
-        if not plant.exists():
-            raise ConfigError(f"--plant: {plant} does not exist")
     files(out, None, robustness_bytes(cfg, samples))  # robustness() refuses a negative --samples
     with Progress(f"{name}: nominal, mass x{cfg.robustness.mass_factor:g}, Monte Carlo") as bar:
         if plant is not None:

@@ -39,12 +39,27 @@ def mass_perturbed(config: Config, factor: float | None = None) -> Config:
     return config.replace({"vehicle.mb": config.vehicle.mb * f, "vehicle.J": config.vehicle.J * f})
 
 
-def random_plants(config: Config, n: int, spread: float, seed: int) -> tuple[np.ndarray, list[Config]]:
-    """(factors (n, len(PERTURBED_KEYS)), the n perturbed plant configurations)."""
+def random_plants(config: Config, n: int, spread: float, seed: int,
+                  keys=None) -> tuple[np.ndarray, list[Config]]:
+    """(factors (n, len(PERTURBED_KEYS)), the n perturbed plant configurations).  ``keys``: only these of
+    PERTURBED_KEYS are scaled, the others' factors set to 1 (the same seed draws the same factors for them)."""
     rng = np.random.default_rng(seed)
     factors = rng.uniform(1.0 - spread, 1.0 + spread, size=(n, len(PERTURBED_KEYS)))
+    if keys is not None:
+        factors[:, [j for j, k in enumerate(PERTURBED_KEYS) if k not in keys]] = 1.0
     plants = [config.replace({k: config[k] * f for k, f in zip(PERTURBED_KEYS, row)}) for row in factors]
     return factors, plants
+
+
+def study_settings(config: Config, samples=None, spread=None, seed=None, mass_factor=None):
+    """(samples, spread, seed, mass_factor): the arguments given, else ``[robustness]``'s; ConfigError for
+    samples < 0."""
+    r = config.robustness
+    samples = r.samples if samples is None else int(samples)
+    if samples < 0:
+        raise ConfigError(f"--samples: must be >= 0, got {samples}")
+    return (samples, r.spread if spread is None else float(spread), r.seed if seed is None else int(seed),
+            r.mass_factor if mass_factor is None else float(mass_factor))
 
 
 def _verdict(run, lle: float | None) -> dict:
@@ -172,12 +187,7 @@ def robustness(config: Config, controller: str | None = None, *, samples: int | 
     from .closedloop import closed_loop_lle, simulate_controlled
 
     r = config.robustness
-    samples = r.samples if samples is None else int(samples)
-    if samples < 0:
-        raise ConfigError(f"--samples: must be >= 0, got {samples}")
-    spread = r.spread if spread is None else float(spread)
-    seed = r.seed if seed is None else int(seed)
-    mass_factor = r.mass_factor if mass_factor is None else float(mass_factor)
+    samples, spread, seed, mass_factor = study_settings(config, samples, spread, seed, mass_factor)
     name = config.control.kind if controller is None else controller
     factors, plants = random_plants(config, samples, spread, seed)
     from . import plugin

@@ -190,6 +190,12 @@ def _own_start_values(config: Config, variables: dict) -> dict:
             if p["name"] in MODEL_KEYS and p["name"] in variables}
 
 
+def _base_values(config: Config, md, variables: dict, mapping: PlantMap, own_names: bool) -> dict:
+    """The FMU's start values before a case's own: the configuration's for ridechaos's FMU named as its own, then
+    the mapping's [parameters]."""
+    return (_own_start_values(config, variables) if own_names and _is_own(md) else {}) | mapping.parameters
+
+
 def _read_fmu(fmu_path, mapping: PlantMap):
     """(path, model description, its variables by name); ConfigError for a file that is not a fitting FMU."""
     from fmpy import read_model_description
@@ -256,8 +262,7 @@ def simulate_plant(config: Config, controller: str, fmu_path, mapping: PlantMap 
     total = n_on + periods * spp
     vr_states = [variables[n].valueReference for n in mapping.states]
     vr_inputs = [variables[n].valueReference for n in mapping.inputs]
-    values = (_own_start_values(config, variables) if own_names and _is_own(md) else {}) | mapping.parameters
-    values |= start or {}
+    values = _base_values(config, md, variables, mapping, own_names) | (start or {})
     fmi3 = md.fmiVersion.startswith("3")
     unzipped = None
     try:
@@ -342,15 +347,10 @@ def robustness_plant(config: Config, controller: str, fmu_path, mapping: PlantMa
     are those of :func:`ridechaos.control.robustness.robustness` (the same seed draws the same factors) applied to
     the FMU parameters the mapping's ``[perturb]`` names (ridechaos's FMU: its own).  A :class:`RobustnessResult`
     whose ``perturbed`` lists the keys scaled; the full car's track phases do not apply (the FMU is the plant)."""
-    from ..control.robustness import PERTURBED_KEYS, RobustnessResult, _verdict, mass_perturbed
+    from ..control.robustness import (PERTURBED_KEYS, RobustnessResult, _verdict, mass_perturbed, random_plants,
+                                      study_settings)
 
-    r = config.robustness
-    samples = r.samples if samples is None else int(samples)
-    if samples < 0:
-        raise ConfigError(f"--samples: must be >= 0, got {samples}")
-    spread = r.spread if spread is None else float(spread)
-    seed = r.seed if seed is None else int(seed)
-    mass_factor = r.mass_factor if mass_factor is None else float(mass_factor)
+    samples, spread, seed, mass_factor = study_settings(config, samples, spread, seed, mass_factor)
     own_names = mapping is None
     mapping = mapping or PlantMap()
     path, md, variables = _read_fmu(fmu_path, mapping)
@@ -370,17 +370,15 @@ def robustness_plant(config: Config, controller: str, fmu_path, mapping: PlantMa
     for key in ("vehicle.mb", "vehicle.J"):
         if key not in perturb:
             raise ConfigError(f"--plant-map: [perturb] names no FMU parameter for {key} (the mass test scales it)")
-    base = (_own_start_values(config, variables) if own_names and _is_own(md) else {}) | mapping.parameters
+    base = _base_values(config, md, variables, mapping, own_names)
     nominal = {name: _fmu_value(variables[name], base) for name in perturb.values()}
-    rng = np.random.default_rng(seed)
-    factors = rng.uniform(1.0 - spread, 1.0 + spread, size=(samples, len(PERTURBED_KEYS)))
-    factors[:, [j for j, k in enumerate(PERTURBED_KEYS) if k not in perturb]] = 1.0  # what is applied: not scaled
+    factors, models = random_plants(config, samples, spread, seed, keys=perturb)  # unscaled keys: factor 1
     # each case: the FMU's start values, and ridechaos's model of that car (its outputs, the history's slopes)
     cases = [({}, config), ({perturb[k]: nominal[perturb[k]] * mass_factor for k in ("vehicle.mb", "vehicle.J")},
                             mass_perturbed(config, mass_factor))]
-    for row in factors:
+    for row, model in zip(factors, models):
         cases.append(({perturb[k]: nominal[perturb[k]] * f for k, f in zip(PERTURBED_KEYS, row) if k in perturb},
-                      config.replace({k: config[k] * f for k, f in zip(PERTURBED_KEYS, row) if k in perturb})))
+                      model))
     out, metrics = [], []
     for i, (start, model) in enumerate(cases):
         run = simulate_plant(config, controller, path, None if own_names else mapping, start=start, plant=model)
