@@ -20,6 +20,10 @@ What is compared:
   states over the last quarter; ``simulate()`` is :func:`ridechaos.simulate`
   end to end (``keep_trajectory=False``; it also monitors the 8 model outputs
   in the window), and ``simulate() kernel`` its own ``wall_time``.
+* ``ridechaos fast kernel (registers)`` and ``simulate() fast``: the same with
+  ``solver.trajectory = "fast"`` (:mod:`ridechaos.integrate.registers`: the
+  state in registers, FMA, the inline sincos); checked against the C loop to
+  1e-7 relative (it rounds otherwise), as the optimised C loop is.
 * ``C loop``: ``halfcar_rk4.c`` next to this file, the same equations written
   the way a C programmer would (fused stage loops, stack buffers, the same
   sin/cos calls per stage: 8 sincos per step), built with ``gcc -O3
@@ -84,6 +88,8 @@ SIMD_SOURCE = HERE / "halfcar_rk4_simd.c"
 SIMD_CFLAGS = [*OPT_CFLAGS, "-fno-trapping-math"]
 #: Row of the optimised scalar peer.
 C_OPTIMISED = "C loop, optimised (FMA, 6 sincos)"
+FAST_KERNEL = "ridechaos fast kernel (registers)"
+FAST_SIMULATE = "ridechaos simulate() fast"
 #: Its final state agrees with the reference loop to this (relative to each state's max |.|): FMA and the
 #: shared sincos change the rounding, not the trajectory of this periodic case.
 OPT_TOLERANCE = 1e-7
@@ -175,6 +181,7 @@ def compile_c(variant: str = "", defines: tuple[str, ...] = (), source: Path = C
 def make_candidates(cfg):
     import ridechaos
     from ridechaos.integrate.observers import Recorder
+    from ridechaos.integrate.registers import integrate_registers
     from ridechaos.integrate.rk import integrate_fixed
     from ridechaos.integrate.tableau import RK4
     from ridechaos.models.halfcar import HalfCar
@@ -186,13 +193,13 @@ def make_candidates(cfg):
     window = (0.75 * PERIODS * T, PERIODS * T)
     info = {"period_s": T, "step_s": h, "t_end_s": NSTEPS * h}
 
-    def kernel(win):
+    def kernel(win, integrate=integrate_fixed):
         def run():
             rec = Recorder(n_states=8, n_monitor=0, strobe_t0=0.0, strobe_period=T, strobe_count=PERIODS + 1,
                            window=win)  # fresh every repeat: its counters are stateful
             y = np.zeros(8)
             start = time.perf_counter()
-            status = integrate_fixed(model.system, rec.state, RK4, y, 0.0, h, NSTEPS)
+            status = integrate(model.system, rec.state, RK4, y, 0.0, h, NSTEPS)
             wall = time.perf_counter() - start
             if not status.success or status.steps != NSTEPS:
                 sys.exit(f"bench_rk4: ridechaos kernel failed: {status}")
@@ -203,14 +210,17 @@ def make_candidates(cfg):
 
     sim_kernel_times = []
 
-    def simulate():
+    def simulate(c=cfg, kernel_times=sim_kernel_times):
         start = time.perf_counter()
-        res = ridechaos.simulate(cfg, periods=PERIODS, keep_trajectory=False)
+        res = ridechaos.simulate(c, periods=PERIODS, keep_trajectory=False)
         wall = time.perf_counter() - start
         if not res.success or res.status.steps != NSTEPS:
             sys.exit(f"bench_rk4: simulate failed: {res.message}")
-        sim_kernel_times.append(res.wall_time)
+        kernel_times.append(res.wall_time)
         return wall, res.strobe_states[-1].copy()  # the last strobe sample is the final step end
+
+    fast_cfg = cfg.replace({"solver.trajectory": "fast"})
+    fast_kernel_times = []
 
     p_c = pack_c_parameters(cfg)
     ymax_c = np.zeros(8)  # max |y_m| over the run, written by the C loop
@@ -246,11 +256,15 @@ def make_candidates(cfg):
         "ridechaos kernel": kernel(None),
         "ridechaos kernel + window stats": kernel(window),
         "ridechaos simulate()": simulate,
+        FAST_KERNEL: kernel(None, integrate_registers),
+        FAST_KERNEL + " + window stats": kernel(window, integrate_registers),
+        FAST_SIMULATE: lambda: simulate(fast_cfg, fast_kernel_times),
         "scipy DOP853 (compiled rhs)": scipy_dop853,
     }
     if jit is not None:
         candidates["jitcode dop853 (C rhs)"] = jit
-    extras = {"sim_kernel_times": sim_kernel_times, "scipy_nfev": scipy_nfev, "ymax_c": ymax_c}
+    extras = {"sim_kernel_times": sim_kernel_times, "fast_kernel_times": fast_kernel_times, "scipy_nfev": scipy_nfev,
+              "ymax_c": ymax_c}
     return candidates, extras, info
 
 
@@ -351,6 +365,7 @@ def main(argv=None) -> int:
     # Warm-up: numba compilation (or cache load), the C build, scipy's first import paths.
     finals = {name: fn()[1] for name, fn in candidates.items()}
     extras["sim_kernel_times"].clear()
+    extras["fast_kernel_times"].clear()
 
     times = {name: [] for name in names}
     for r in range(opts.repeats):
@@ -360,6 +375,7 @@ def main(argv=None) -> int:
             times[name].append(wall)
             finals[name] = y
     times["ridechaos simulate() kernel"] = list(extras["sim_kernel_times"])  # same runs as simulate()
+    times[FAST_SIMULATE + " kernel"] = list(extras["fast_kernel_times"])
 
     # Cross-check of the final states against the C loop.
     c_name = C_REFERENCE
@@ -373,7 +389,8 @@ def main(argv=None) -> int:
         diff = np.abs(y - y_c)
         rel = float(np.max(diff / scale))
         adaptive = name.startswith(("scipy", "jitcode"))
-        tol = SCIPY_TOLERANCE if adaptive else (OPT_TOLERANCE if name == C_OPTIMISED else C_TOLERANCE)
+        fast = name == C_OPTIMISED or name.startswith((FAST_KERNEL, FAST_SIMULATE))
+        tol = SCIPY_TOLERANCE if adaptive else (OPT_TOLERANCE if fast else C_TOLERANCE)
         ok = rel <= tol
         failed |= not ok and not adaptive
         check[name] = {"max_abs_diff": float(diff.max()), "max_rel_diff": rel, "tolerance": tol, "ok": ok}
@@ -382,7 +399,10 @@ def main(argv=None) -> int:
     best_c = min(times[c_name])
     best_opt = min(times[C_OPTIMISED])
     rows = []
-    for name in names[:-1] + ["ridechaos simulate() kernel", names[-1]]:
+    order = [n for n in names if not n.startswith(("scipy", "jitcode"))]
+    order.insert(order.index("ridechaos simulate()") + 1, "ridechaos simulate() kernel")
+    order.insert(order.index(FAST_SIMULATE) + 1, FAST_SIMULATE + " kernel")
+    for name in order + [n for n in names if n.startswith(("scipy", "jitcode"))]:
         ts = times[name]
         best = min(ts)
         rows.append({"name": name, "best_s": best, "median_s": statistics.median(ts),
@@ -418,6 +438,9 @@ def main(argv=None) -> int:
     target = next(r for r in rows if r["name"] == "ridechaos kernel")["speed_vs_c"]
     print(f"\n  target: ridechaos kernel >= 0.80x the C loop: {target:.2f}x "
           f"{'met' if target >= 0.8 else 'NOT met'}")
+    fast = {r["name"]: r["speed_vs_optimised_c"] for r in rows}
+    print(f"  target (issue 24): one trajectory >= 0.90x the optimised scalar C: fast kernel {fast[FAST_KERNEL]:.2f}x, "
+          f"simulate() fast end to end {fast[FAST_SIMULATE]:.2f}x (its kernel {fast[FAST_SIMULATE + ' kernel']:.2f}x)")
 
     if opts.json:
         payload = {"machine": mach, "problem": {"periods": PERIODS, "steps_per_period": STEPS_PER_PERIOD,

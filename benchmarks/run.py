@@ -66,6 +66,12 @@ def main() -> int:
             if opt:  # issue 24's bar: >= 0.9x the optimised scalar C loop
                 rows.append(("W1 vs optimised scalar C", k["best_s"], "C loop, optimised", opt["best_s"],
                              ">= 0.90x opt. C", opt["best_s"] / k["best_s"] >= 0.9))
+                for name, label in (("ridechaos fast kernel (registers)", "W1 fast kernel (registers)"),
+                                    ("ridechaos simulate() fast", "W1 simulate() fast, end to end")):
+                    f = by.get(name)
+                    if f:  # solver.trajectory = "fast"
+                        rows.append((label, f["best_s"], "C loop, optimised", opt["best_s"], ">= 0.90x opt. C",
+                                     opt["best_s"] / f["best_s"] >= 0.9))
             for n, r in by.items():
                 if n.startswith("C loop") and r is not c and r is not opt:
                     rows.append(("W1 vs " + n, k["best_s"], n[:20], r["best_s"], "-", None))

@@ -12,6 +12,7 @@ from ._version import __version__
 from .config import Config, ConfigError
 from .integrate import pieces
 from .integrate.observers import Recorder
+from .integrate.registers import integrate_registers
 from .integrate.rk import RunStatus, integrate_adaptive, integrate_fixed
 from .integrate.stepsize import make_step_control
 from .integrate.tableau import get_tableau
@@ -422,7 +423,8 @@ def simulate(
                                      integrate=integrate_adaptive, max_piece_steps=PIECE_MAX_STEPS, control=ctrl,
                                      **sizes)
     else:  # in pieces continued by step index (bit-identical to one call)
-        status = pieces.run_fixed(seg, tableau, t0, h, nsteps, run, integrate=integrate_fixed,
+        integrate = integrate_registers if config.solver.trajectory == "fast" else integrate_fixed
+        status = pieces.run_fixed(seg, tableau, t0, h, nsteps, run, integrate=integrate,
                                   max_steps=PIECE_MAX_STEPS, **sizes)
     run.finish()
     wall = _time.perf_counter() - start

@@ -83,7 +83,8 @@ def bifurcation(config: Config, *, param: str | None = None, values: np.ndarray 
         model = HalfCar.from_config(cfg)
         if model.road.period is None:
             raise ConfigError(f"road.kind: a bifurcation diagram needs a periodic road, got {cfg.road.kind!r}")
-        return SweepPoint(model.system, model.road.period, cfg.solver.steps_per_period, 0, cfg.solver.divergence_bound)
+        return SweepPoint(model.system, model.road.period, cfg.solver.steps_per_period, 0, cfg.solver.divergence_bound,
+                          cfg.solver.trajectory == "fast")
 
     raw = sweep_core(build, values, n_states=8, transient_periods=sw.transient_periods if transient_periods is None
                      else transient_periods, record_periods=sw.record_periods if record_periods is None

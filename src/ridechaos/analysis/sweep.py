@@ -27,6 +27,7 @@ import numpy as np
 
 from ..config import Config, ConfigError
 from ..integrate.observers import Recorder
+from ..integrate.registers import integrate_registers
 from ..integrate.rk import integrate_fixed
 from ..integrate.tableau import RK4
 from .. import validity
@@ -191,6 +192,8 @@ class SweepPoint:
     steps_per_period: int
     n_outputs: int
     bound: float
+    #: the register kernel (``solver.trajectory = "fast"``, :mod:`ridechaos.integrate.registers`)
+    fast: bool = False
 
 
 @dataclass(frozen=True)
@@ -256,8 +259,9 @@ def sweep_core(build: Callable[[float], SweepPoint], values: np.ndarray, *, n_st
             t_rec = n_t * T
             rec = Recorder(n_states=n_states, n_monitor=pt.n_outputs, strobe_t0=t_rec + T, strobe_period=T,
                            strobe_count=n_r, window=(t_rec, (n_t + n_r) * T), bound=pt.bound)
-            status = integrate_fixed(pt.system, rec.state, RK4, y, 0.0, T / pt.steps_per_period,
-                                     (n_t + n_r) * pt.steps_per_period)
+            integrate = integrate_registers if pt.fast else integrate_fixed
+            status = integrate(pt.system, rec.state, RK4, y, 0.0, T / pt.steps_per_period,
+                               (n_t + n_r) * pt.steps_per_period)
             if not status.success:
                 failed[d, i] = True
                 reason[d, i] = f"{status.message} at t = {status.t_end:.4g} s"
@@ -367,7 +371,7 @@ def sweep(config: Config, *, param: str | None = None, values: np.ndarray | None
             raise ConfigError(f"road.kind: sweeps need a periodic road, got {cfg.road.kind!r}")
         configs[value] = cfg
         return SweepPoint(model.system, model.road.period, cfg.solver.steps_per_period, len(model.output_names),
-                          cfg.solver.divergence_bound)
+                          cfg.solver.divergence_bound, cfg.solver.trajectory == "fast")
 
     key = f"{config.digest()}|{param}|{np.asarray(values).tobytes().hex()}|{n_t}|{n_r}"
     raw = sweep_core(build, values, n_states=8, transient_periods=n_t, record_periods=n_r, progress=progress,

@@ -24,6 +24,7 @@ import numpy as np
 
 from .._jit import njit
 from .plugins import outputs_of, register_observer
+from .registers import register_dense_steps
 from .rk import STATUS_BUFFER_FULL, STATUS_DIVERGED, dense_eval
 
 __all__ = ["RECORD", "STOP_DIVERGED", "STOP_BUFFER_FULL", "Recorder", "record"]
@@ -146,6 +147,15 @@ def record(ostate, system, t0, h, y0, y1, K, P):
 
 
 RECORD = register_observer("record", record)
+
+
+@njit(inline="always")
+def record_dense(ostate, t0, h):
+    """True if :func:`record`'s step from t0 by h [s] samples (by dense output, reading the stages)."""
+    return ostate[2][F_NEXT] <= t0 + h + _GRID_EPS * h
+
+
+register_dense_steps(RECORD, record_dense)
 
 
 @dataclass

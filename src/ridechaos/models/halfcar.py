@@ -34,7 +34,8 @@ import numpy as np
 from .._jit import njit
 from ..integrate.lanes import CONTRACT, register_lanes, road_lanes_of
 from ..integrate.plugins import jacobian_of, outputs_of, register_system, rhs_of
-from ..integrate.vecmath import sincos_reduced
+from ..integrate.registers import register_registers, road_registers_of
+from ..integrate.vecmath import sincos, sincos_reduced
 from ..config import STOP_CURVE_MAX_KNOTS, Config, ConfigError
 from ..roads import Road, make_road, road_eval
 
@@ -744,6 +745,60 @@ def _stop_outputs_lanes(L, y, Q, o):
 
 
 LANES = register_lanes(PASSIVE, 8, 4, forcing_lanes, rhs_lanes, outputs_lanes, pack_lanes)
+
+
+# --- the passive car in registers (ridechaos.integrate.registers: one trajectory, state as a tuple) -----------
+
+@njit(inline="always", fastmath=CONTRACT)
+def prepare_registers(system):
+    """The packed car ``system = (tag, p, rp)`` as values: ``(c, p, rp)`` with ``c`` the right-hand side's
+    parameters and the reciprocal masses in a tuple (values LLVM keeps in registers: no store can alias them)."""
+    p = system[1]
+    c = (p[P_LF], p[P_LR], p[P_XSF], p[P_XSR], p[P_KF2], p[P_KF2C], p[P_CF2], p[P_CF2C], p[P_KR2], p[P_KR2C],
+         p[P_CR2], p[P_CR2C], p[P_ZSF], p[P_ZSR], p[P_KF1], p[P_KF1C], p[P_CF1], p[P_KR1], p[P_KR1C], p[P_CR1],
+         p[P_NMIN], p[P_G], 1.0 / p[P_MB], 1.0 / p[P_J], 1.0 / p[P_MF], 1.0 / p[P_MR])
+    return c, p, system[2]
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def forcing_registers(q, t):
+    """The road at t: (z_f, z_r, dz_f/dt, dz_r/dt) [m, m/s]."""
+    return road_registers_of(t, q[2])
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def rhs_registers(q, y, F, variant):
+    """dy/dt of the passive car (:func:`rhs`) as a tuple, for the state tuple ``y`` and the road ``F``: the
+    pitch's sine and cosine by the inline :func:`~ridechaos.integrate.vecmath.sincos`, reciprocal masses;
+    ``variant`` (a compile-time constant, :func:`variant_registers`) 1: with the stops."""
+    (lf, lr, xsf, xsr, kf2, kf2c, cf2, cf2c, kr2, kr2c, cr2, cr2c, zsf, zsr, kf1, kf1c, cf1, kr1, kr1c, cr1,
+     nmin, g, imb, ij, imf, imr) = q[0]
+    sth, cth = sincos(y[1])
+    xf = xsf + y[0] - y[2] - lf * sth
+    xr = xsr + y[0] - y[3] + lr * sth
+    vf = y[4] - y[6] - lf * cth * y[5]
+    vr = y[4] - y[7] + lr * cth * y[5]
+    ff = (kf2 + kf2c * xf * xf) * xf + (cf2 + cf2c * vf * vf) * vf
+    fr = (kr2 + kr2c * xr * xr) * xr + (cr2 + cr2c * vr * vr) * vr
+    if variant == 1:
+        ff += stop_value(xf - xsf, vf, q[1])
+        fr += stop_value(xr - xsr, vr, q[1])
+    zetf = zsf + y[2] - F[0]
+    zetr = zsr + y[3] - F[1]
+    nf = max(-((kf1 + kf1c * zetf * zetf) * zetf + cf1 * (y[6] - F[2])), nmin)
+    nr = max(-((kr1 + kr1c * zetr * zetr) * zetr + cr1 * (y[7] - F[3])), nmin)
+    return (y[4], y[5], y[6], y[7], -(ff + fr) * imb - g, (ff * lf - fr * lr) * cth * ij,
+            (ff + nf) * imf - g, (fr + nr) * imr - g)
+
+
+def variant_registers(system) -> int:
+    """The compiled variant of the register form for a packed car: 1 with the stops enabled, else 0 (a branch
+    in every stage costs about 5 %; a constant folds away)."""
+    return int(system[1][P_STOPS] != 0.0)
+
+
+REGISTERS = register_registers(PASSIVE, 8, prepare_registers, forcing_registers, rhs_registers,
+                               variant=variant_registers)
 
 
 @njit

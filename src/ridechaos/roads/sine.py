@@ -16,7 +16,8 @@ import numpy as np
 from .._jit import njit
 from ..integrate.lanes import CONTRACT, register_road_lanes
 from ..integrate.plugins import register_road
-from ..integrate.vecmath import SINCOS_MAX_ARG, sincos_reduced
+from ..integrate.registers import register_road_registers
+from ..integrate.vecmath import SINCOS_MAX_ARG, sincos, sincos_reduced
 from . import Road, frequency_from_speed
 
 ROAD = {"name": ["sine", "wavelength"], "order": 0, "periodic": True,
@@ -69,6 +70,22 @@ def lanes_valid(RP: np.ndarray, t_end: float) -> bool:
 
 
 register_road_lanes(SINE, evaluate_lanes, lanes_valid)
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def evaluate_registers(t, rp):
+    """:func:`evaluate` for the register kernel (ridechaos.integrate.registers): the inline sincos (within 1 ulp,
+    libm's beyond its range), no cache (the kernel evaluates each distinct stage time once)."""
+    d = rp[1]
+    amp = d[0]
+    omega = d[1]
+    s, c = sincos(omega * t)
+    ca = d[2]
+    sa = d[3]
+    return amp * s, amp * (s * ca + c * sa), amp * omega * c, amp * omega * (c * ca - s * sa)
+
+
+register_road_registers(SINE, evaluate_registers)
 
 
 def make(cfg) -> Road:

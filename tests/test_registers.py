@@ -1,0 +1,165 @@
+"""The register kernel (``solver.trajectory = "fast"``, ridechaos.integrate.registers) against the scalar
+reference kernel.
+
+The contract (issue 24, item 5; the lanes' contract, tests/test_lanes.py): a regular (non-chaotic) run agrees
+with the reference to 1e-12 relative per state over the run (the two round differently: FMA, the inline
+sincos, the RK4 sum's order, reciprocal masses); failures are reported with the same codes; a run in pieces
+equals one call bit for bit; without a register form or with another tableau the reference runs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ridechaos
+from ridechaos.config import Config, ConfigError
+from ridechaos.integrate import pieces
+from ridechaos.integrate.observers import Recorder
+from ridechaos.integrate.registers import integrate_registers, registers_of
+from ridechaos.integrate.rk import STATUS_NONFINITE, integrate_fixed
+from ridechaos.integrate.tableau import get_tableau
+from ridechaos.models.halfcar import HalfCar
+
+#: the accuracy contract of the fast kernels on regular runs (issue 24), relative to each state's max |.|
+TOL = 1e-12
+
+
+def _pair(overrides: dict, **kw):
+    base = Config().replace(overrides)
+    exact = ridechaos.simulate(base.replace({"solver.trajectory": "exact"}), **kw)
+    fast = ridechaos.simulate(base.replace({"solver.trajectory": "fast"}), **kw)
+    return exact, fast
+
+
+def _rel(a: np.ndarray, b: np.ndarray, scale: np.ndarray) -> float:
+    return float(np.max(np.abs(a - b) / np.maximum(scale, 1e-300)))
+
+
+@pytest.mark.parametrize("overrides", [
+    {"road.frequency": 1.5},                                                       # below the jump, period 1
+    {"road.frequency": 8.0, "road.amplitude": 0.02},                               # above the wheel hop
+    {"road.frequency": 8.0, "road.amplitude": 0.05, "stops.enabled": True},        # on the bump stops (variant 1)
+], ids=["1.5Hz", "8Hz", "stops"])
+def test_a_regular_run_agrees_with_the_reference_to_1e_12(overrides):
+    exact, fast = _pair(overrides, periods=60, output_stride=5)
+    assert exact.success and fast.success
+    if overrides.get("stops.enabled"):
+        assert exact.max_abs["jounce_stop_force_f"] > 1e3  # the case is on its stops
+    scale = np.max(np.abs(exact.states), axis=0)
+    assert _rel(fast.states, exact.states, scale) <= TOL
+    assert _rel(fast.strobe_states, exact.strobe_states, scale) <= TOL
+    assert np.array_equal(fast.time, exact.time) and np.array_equal(fast.strobe_time, exact.strobe_time)
+    # window statistics: relative to the largest channel of the same unit (a stop force grazing its stop, a few N
+    # against kN, is a difference of nearly equal lengths and carries their rounding, amplified)
+    force = max(v for k, v in exact.max_abs.items() if "force" in k)
+    for name in exact.max_abs:
+        unit = force if "force" in name else exact.max_abs[name]
+        assert fast.max_abs[name] == pytest.approx(exact.max_abs[name], rel=TOL, abs=TOL * unit)
+        assert fast.rms[name] == pytest.approx(exact.rms[name], rel=TOL, abs=TOL * unit)
+    assert fast.liftoff_fraction == exact.liftoff_fraction
+    # it is a different rounding, not the same code: the two are not bit for bit
+    assert not np.array_equal(fast.states, exact.states)
+
+
+def test_the_stops_are_in_the_fast_right_hand_side():
+    """Variant 1 (stops on) is a compiled constant: a run on the stops differs from the same run without them."""
+    base = Config().replace({"road.frequency": 8.0, "road.amplitude": 0.05, "solver.trajectory": "fast"})
+    on = ridechaos.simulate(base.replace({"stops.enabled": True}), periods=30, keep_trajectory=False)
+    off = ridechaos.simulate(base, periods=30, keep_trajectory=False)
+    assert on.max_abs["jounce_stop_force_f"] > 1e3
+    assert on.max_abs["suspension_deflection_f"] < 0.98 * off.max_abs["suspension_deflection_f"]
+
+
+@pytest.mark.slow  # a kernel of its own (about 10 s of compile)
+def test_a_road_without_a_register_form_uses_its_scalar_form():
+    """The bump road has no register form: the kernel evaluates its scalar ``evaluate`` (same values)."""
+    exact, fast = _pair({"road.kind": "bump"}, duration=3.0, output_stride=10)
+    assert exact.success and fast.success
+    scale = np.max(np.abs(exact.states), axis=0)
+    assert _rel(fast.states, exact.states, scale) <= TOL
+
+
+def test_a_run_in_pieces_equals_one_call_bit_for_bit():
+    model = HalfCar.from_config(Config().replace({"road.frequency": 4.2}))
+    T = model.road.period
+    h, n = T / 400, 400 * 30
+    rk4 = get_tableau("rk4")
+
+    def recorder():
+        return Recorder(n_states=8, n_monitor=len(model.output_names), strobe_t0=0.0, strobe_period=T,
+                        strobe_count=31, window=(10 * T, 30 * T), bound=1e3)
+
+    r1, y1 = recorder(), np.zeros(8)
+    assert integrate_registers(model.system, r1.state, rk4, y1, 0.0, h, n).success
+    r2, y2 = recorder(), np.zeros(8)
+    run = pieces.Resumable(None, "", 2.0)
+    seg = run.segment("t", model.system, r2.state, y2)
+    st = pieces.run_fixed(seg, rk4, 0.0, h, n, run, integrate=integrate_registers, first_steps=777, min_steps=311,
+                          max_steps=1234)
+    assert st.success and st.steps == n
+    assert np.array_equal(y1, y2)
+    assert np.array_equal(r1.strobe()[1], r2.strobe()[1])
+    for k, v in r1.window_stats().items():
+        assert np.array_equal(v, r2.window_stats()[k])
+
+
+def test_another_tableau_runs_the_reference_kernel():
+    """The register kernel is classical RK4: a tableau it is not (here a 3/8-rule RK4 built for the test) runs
+    the reference kernel, bit for bit; the classical one runs the register kernel (close, not equal)."""
+    from ridechaos.integrate.tableau import RK4, ButcherTableau, _hermite_P
+
+    model = HalfCar.from_config(Config().replace({"road.frequency": 4.2}))
+    h = model.road.period / 400
+    assert registers_of(model.system[0]) is not None
+    A = np.array([[0, 0, 0, 0], [1 / 3, 0, 0, 0], [-1 / 3, 1, 0, 0], [1, -1, 1, 0]], dtype=float)
+    b = np.array([1 / 8, 3 / 8, 3 / 8, 1 / 8])
+    c = np.array([0, 1 / 3, 2 / 3, 1])
+    rule38 = ButcherTableau("rk4_38", order=4, c=c, A=A, b=b, P=_hermite_P(b))
+    for tab, same in ((rule38, True), (RK4, False)):
+        ya, yb = np.zeros(8), np.zeros(8)
+        integrate_fixed(model.system, Recorder(n_states=8).state, tab, ya, 0.0, h, 2000)
+        integrate_registers(model.system, Recorder(n_states=8).state, tab, yb, 0.0, h, 2000)
+        assert np.array_equal(ya, yb) == same
+        assert np.allclose(ya, yb, rtol=0, atol=1e-12)
+
+
+def test_a_non_finite_state_is_reported_not_returned():
+    model = HalfCar.from_config(Config().replace({"road.frequency": 4.2}))
+    y = np.zeros(8)
+    y[1] = np.nan
+    st = integrate_registers(model.system, Recorder(n_states=8).state, get_tableau("rk4"), y, 0.0, 1e-3, 100)
+    assert st.code == STATUS_NONFINITE and st.steps == 1 and not st.success
+
+
+def test_a_diverging_run_stops_with_the_reference_code():
+    """The divergence bound is the observer's: the fast run stops where the reference does, flagged."""
+    cfg = Config().replace({"road.frequency": 4.2, "solver.divergence_bound": 0.05})
+    exact, fast = (ridechaos.simulate(cfg.replace({"solver.trajectory": k}), periods=20, keep_trajectory=False)
+                   for k in ("exact", "fast"))
+    assert not exact.success and not fast.success
+    assert fast.status.code == exact.status.code and fast.status.steps == exact.status.steps
+
+
+def test_a_sweep_in_registers_finds_the_reference_jump():
+    """The up/down sweep with the fast kernel, 2-6 Hz: the same stroboscopic period on every value, the same
+    jumps, and on the period-1 values the same response to 1e-9 (the sweep carries each value's state to the
+    next; on the longer periods near chaos the ulp-level differences of the two kernels grow to ~1e-4, measured
+    5e-5, as they would between any two correct integrators)."""
+    from ridechaos.analysis.sweep import sweep
+
+    base = Config().replace({"sweep.fmin": 2.0, "sweep.fmax": 6.0, "sweep.num": 9, "sweep.transient_periods": 100,
+                             "sweep.record_periods": 20})
+    a = sweep(base.replace({"solver.trajectory": "exact"}))
+    b = sweep(base.replace({"solver.trajectory": "fast"}))
+    assert np.array_equal(a.period, b.period) and (a.period > 0).sum() >= 8
+    assert [(j.f_low, j.f_high) for j in a.jumps] == [(j.f_low, j.f_high) for j in b.jumps] and a.jumps
+    one = a.period == 1
+    assert one.any() and np.allclose(a.max_abs[one], b.max_abs[one], rtol=1e-9, atol=0)
+    periodic = a.period > 0
+    assert np.allclose(a.max_abs[periodic], b.max_abs[periodic], rtol=1e-3, atol=0)
+
+
+def test_the_key_is_checked():
+    with pytest.raises(ConfigError, match="solver.trajectory"):
+        Config().replace({"solver.trajectory": "quick"})
