@@ -18,10 +18,11 @@ What is compared:
   :func:`~ridechaos.integrate.observers.record` observer keeping the 201
   stroboscopic samples; ``+ window stats`` also keeps max |.| and RMS of the
   states over the last quarter; ``simulate()`` is :func:`ridechaos.simulate`
-  end to end (``keep_trajectory=False``; it also monitors the 8 model outputs
-  in the window), and ``simulate() kernel`` its own ``wall_time``.
+  on the exact kernel (``solver.trajectory = "exact"``) end to end
+  (``keep_trajectory=False``; it also monitors the model outputs in the
+  window), and ``simulate() kernel`` its own ``wall_time``.
 * ``ridechaos fast kernel (registers)`` and ``simulate() fast``: the same with
-  ``solver.trajectory = "fast"`` (:mod:`ridechaos.integrate.registers`: the
+  ``solver.trajectory = "fast"`` (the default) (:mod:`ridechaos.integrate.registers`: the
   state in registers, FMA, the inline sincos); checked against the C loop to
   1e-7 relative (it rounds otherwise), as the optimised C loop is.
 * ``C loop``: ``halfcar_rk4.c`` next to this file, the same equations written
@@ -210,7 +211,9 @@ def make_candidates(cfg):
 
     sim_kernel_times = []
 
-    def simulate(c=cfg, kernel_times=sim_kernel_times):
+    exact_cfg = cfg.replace({"solver.trajectory": "exact"})
+
+    def simulate(c=exact_cfg, kernel_times=sim_kernel_times):
         start = time.perf_counter()
         res = ridechaos.simulate(c, periods=PERIODS, keep_trajectory=False)
         wall = time.perf_counter() - start

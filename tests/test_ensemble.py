@@ -9,7 +9,7 @@ from ridechaos.analysis.ensemble import ensemble, grid_updates
 from ridechaos.config import ConfigError
 from ridechaos.simulation import simulate
 
-EXACT = rc.default_config().replace({"solver.ensemble": "exact"})
+EXACT = rc.default_config().replace({"solver.ensemble": "exact", "solver.trajectory": "exact"})
 
 
 def test_grid_updates_is_the_cartesian_product():

@@ -19,6 +19,12 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compil
 STATES = ["x_b", "theta", "x_f", "x_r", "v_b", "omega", "v_f", "v_r"]
 
 
+def exact(cfg):
+    """The configuration on the exact single-trajectory kernel: the FMU's C is bit for bit with it (the
+    default ``solver.trajectory = "fast"`` rounds otherwise, tests/test_registers.py)."""
+    return cfg.replace({"solver.trajectory": "exact"})
+
+
 def _export(tmp_path, cfg, controller="passive", name="car.fmu", fmi="2", model="halfcar"):
     from ridechaos.fmu.export import export_fmu
 
@@ -60,7 +66,7 @@ def test_passive_fmu_equals_simulate(tmp_path, f, extra):
     cfg = rc.default_config().replace({"road.frequency": f, **extra})
     T, spp = 1 / f, cfg.solver.steps_per_period
     res = fmpy.simulate_fmu(_export(tmp_path, cfg), stop_time=50 * T, output_interval=T / spp, output=STATES)
-    run = rc.simulate(cfg, periods=50)
+    run = rc.simulate(exact(cfg), periods=50)
     Y = np.column_stack([res[k] for k in STATES])
     assert Y.shape == run.states.shape and np.array_equal(res["time"], run.time)
     scale = np.max(np.abs(run.states), axis=0)
@@ -219,7 +225,7 @@ def test_fmi3_fmu_validates_and_equals_ridechaos(tmp_path, controller):
         assert ET.fromstring(z.read("modelDescription.xml")).get("fmiVersion") == "3.0"
     h = 1 / 4.2 / cfg.solver.steps_per_period
     if controller == "passive":
-        run = rc.simulate(cfg, periods=50)
+        run = rc.simulate(exact(cfg), periods=50)
         t, y = run.time, run.states
     else:
         run = simulate_controlled(cfg, controller, metrics=False)

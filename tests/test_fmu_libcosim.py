@@ -21,6 +21,12 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compil
 STATES = ["x_b", "theta", "x_f", "x_r", "v_b", "omega", "v_f", "v_r"]
 
 
+def exact(cfg):
+    """The configuration on the exact single-trajectory kernel: the FMU's C is bit for bit with it (the
+    default ``solver.trajectory = "fast"`` rounds otherwise, tests/test_registers.py)."""
+    return cfg.replace({"solver.trajectory": "exact"})
+
+
 def _step_ns(cfg, every=1):
     """The communication step [ns]: ``every`` RK4 steps, which must be a whole number of nanoseconds."""
     h_ns = 1e9 / (cfg.road.frequency * cfg.solver.steps_per_period)
@@ -75,7 +81,7 @@ def test_passive_fmu_under_libcosim_equals_simulate(tmp_path, f, extra):
     cfg = rc.default_config().replace({"road.frequency": f, **extra})
     n = 50 * cfg.solver.steps_per_period
     Y = _libcosim_run(_export(tmp_path, cfg), _step_ns(cfg), n)
-    assert _rel(Y, rc.simulate(cfg, periods=50).states) <= 1e-12
+    assert _rel(Y, rc.simulate(exact(cfg), periods=50).states) <= 1e-12
 
 
 def test_libcosim_sets_parameters_and_steps_in_multiples_of_h(tmp_path):
@@ -86,9 +92,9 @@ def test_libcosim_sets_parameters_and_steps_in_multiples_of_h(tmp_path):
     path = _export(tmp_path, cfg)
     n = 20 * cfg.solver.steps_per_period
     heavy = _libcosim_run(path, _step_ns(cfg), n, start={"vehicle.mb": 1274.4})
-    run = rc.simulate(cfg.replace({"vehicle.mb": 1274.4}), periods=20)
+    run = rc.simulate(exact(cfg.replace({"vehicle.mb": 1274.4})), periods=20)
     assert _rel(heavy, run.states) <= 1e-12
-    assert _rel(heavy, rc.simulate(cfg, periods=20).states) > 1e-3  # the mass did change the run
+    assert _rel(heavy, rc.simulate(exact(cfg), periods=20).states) > 1e-3  # the mass did change the run
     fine = _libcosim_run(path, _step_ns(cfg), n)
     coarse = _libcosim_run(path, _step_ns(cfg, 5), n // 5)
     ok = np.isfinite(coarse[:, 0])

@@ -8,7 +8,8 @@ project's CI machine (x86-64, numba 0.68, numpy 2.4); a change of compiler, numb
 bits, and then the digests are recorded again (``python tests/test_golden.py --record``) with the reason named
 in the commit.
 
-Intended differences since the recording: none.
+Intended differences since the recording: none.  The commands name the exact kernels (``solver.ensemble``,
+``solver.trajectory``), which the defaults are not since issue 24.
 """
 
 from __future__ import annotations
@@ -24,18 +25,20 @@ import pytest
 SHORT = ["--set", "road.frequency=4.2"]
 #: the scalar reference kernel of the batched runs (the SIMD lanes are held to it by tests/test_lanes.py)
 EXACT = ["--set", "solver.ensemble=exact"]
+#: the scalar reference kernel of one trajectory (the register kernel is held to it by tests/test_registers.py)
+ONE = ["--set", "solver.trajectory=exact"]
 CTL = [*SHORT, "--set", "control.on_periods=20", "--set", "control.periods=20", "--no-lle"]
 
 #: (name, argv, output): the commands of the comparison, each small enough for the default suite.
 COMMANDS = [
-    ("simulate", ["simulate", *SHORT, "--periods", "40"], "sim.nc"),
+    ("simulate", ["simulate", *SHORT, "--periods", "40", *ONE], "sim.nc"),
     ("simulate_stops", ["simulate", *SHORT, "--set", "stops.enabled=true", "--set", "road.amplitude=0.12",
-                        "--periods", "30"], "stops.nc"),
+                        "--periods", "30", *ONE], "stops.nc"),
     ("simulate_dopri5", ["simulate", *SHORT, "--set", "solver.method=dopri5", "--set", "solver.rtol=1e-6",
                          "--periods", "10"], "dopri.nc"),
-    ("simulate_iso8608", ["simulate", "--set", "road.kind=iso8608", "--duration", "3"], "iso.nc"),
+    ("simulate_iso8608", ["simulate", "--set", "road.kind=iso8608", "--duration", "3", *ONE], "iso.nc"),
     ("sweep", ["sweep", "--set", "sweep.fmin=3.5", "--set", "sweep.fmax=4.5", "--set", "sweep.num=5",
-               "--set", "sweep.transient_periods=10", "--set", "sweep.record_periods=10"], "sweep.nc"),
+               "--set", "sweep.transient_periods=10", "--set", "sweep.record_periods=10", *ONE], "sweep.nc"),
     ("lyapunov", ["lyapunov", *SHORT, "--transient", "10", "--periods", "30", "--spectrum"], "lyap.nc"),
     *[(f"control_{c}", ["control", "--controller", c, *CTL], f"ctl_{c}.nc")
       for c in ("passive", "pyragas", "sliding-delayed", "fuzzy-sliding-delayed", "fuzzy-sliding-ni", "skyhook",

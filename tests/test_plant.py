@@ -12,6 +12,12 @@ from ridechaos.errors import ConfigError
 pytest.importorskip("fmpy")
 
 
+def exact(cfg):
+    """The configuration on the exact single-trajectory kernel: the FMU's C is bit for bit with it (the
+    default ``solver.trajectory = "fast"`` rounds otherwise, tests/test_registers.py)."""
+    return cfg.replace({"solver.trajectory": "exact"})
+
+
 def _fmu(tmp_path, cfg, name="plant.fmu"):
     from ridechaos.fmu.export import export_fmu
 
@@ -118,7 +124,7 @@ def test_own_fmu_gets_the_configuration(tmp_path):
     cfg = rc.default_config().replace({"road.frequency": 4.2, "vehicle.mb": 1300.0, "control.on_periods": 3,
                                        "control.periods": 2})
     pr = simulate_plant(cfg, "pyragas", path)
-    ref = rc.simulate(cfg, periods=3)
+    ref = rc.simulate(exact(cfg), periods=3)
     assert pr.success and np.array_equal(pr.y[:3 * 400 + 1], ref.states)
     assert pr.start["road.frequency"] == 4.2 and pr.start["vehicle.mb"] == 1300.0
     ref_defl = ref.outputs[:, ref.output_names.index("suspension_deflection_f")]

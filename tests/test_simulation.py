@@ -129,15 +129,19 @@ def test_run_in_pieces_equals_one_call(cfg):
     assert runs[0][1].tobytes() == runs[1][1].tobytes()
 
 
-def test_interrupted_run_resumes_from_its_checkpoint(cfg, tmp_path, monkeypatch):
+@pytest.mark.parametrize("kernel", ["exact", "fast"])
+def test_interrupted_run_resumes_from_its_checkpoint(cfg, tmp_path, monkeypatch, kernel):
     """simulate(checkpoint=...) interrupted between pieces (a KeyboardInterrupt after the third piece) leaves
     its checkpoint; the rerun continues from it and equals the uninterrupted run bit for bit; the checkpoint
-    is removed at the end, and a checkpoint of other inputs is not used."""
+    is removed at the end, and a checkpoint of other inputs is not used.  Both single-trajectory kernels (the
+    fast one carries the last stage in the checkpoint)."""
     import ridechaos.simulation as sim
 
+    cfg = cfg.replace({"solver.trajectory": kernel})
     ck = tmp_path / "ck.npz"
     ref = rc.simulate(cfg, periods=120, output_stride=7)
-    real = sim.integrate_fixed
+    name = "integrate_fixed" if kernel == "exact" else "integrate_registers"
+    real = getattr(sim, name)
     calls = {"n": 0, "step0": []}
 
     def interrupting(*args, step0=0, **kw):
@@ -147,7 +151,7 @@ def test_interrupted_run_resumes_from_its_checkpoint(cfg, tmp_path, monkeypatch)
             raise KeyboardInterrupt
         return real(*args, step0=step0, **kw)
 
-    monkeypatch.setattr(sim, "integrate_fixed", interrupting)
+    monkeypatch.setattr(sim, name, interrupting)
     monkeypatch.setattr(sim, "PIECE_SECONDS", 1e-12)  # pieces of PIECE_MIN_STEPS
     monkeypatch.setattr(sim._time, "monotonic", lambda c=[0.0]: c.__setitem__(0, c[0] + 10.0) or c[0])
     with pytest.raises(KeyboardInterrupt):

@@ -274,10 +274,10 @@ SCHEMA: tuple[Key, ...] = (
        "kernel of the batched runs (map, exponent map, the report's scans): lanes (members in SIMD lanes, "
        "within 1e-12 of exact on regular members) | exact (the scalar reference, bit for bit with simulate)",
        choices=("lanes", "exact")),
-    _K("solver", "trajectory", str, "exact", "",
-       "kernel of one rk4 trajectory (simulate, sweep): exact (the scalar reference, bit for bit with the C "
-       "reference loop and the FMU) | fast (state in registers, FMA, inline sincos: within 1e-12 of exact on "
-       "regular runs)", choices=("exact", "fast")),
+    _K("solver", "trajectory", str, "fast", "",
+       "kernel of one rk4 trajectory of the half car (simulate, sweep, bifurcation): fast (state in registers, "
+       "FMA, inline sincos: within 1e-12 of exact on regular runs) | exact (the scalar reference, bit for bit "
+       "with the C reference loop, the FMU and ensembles on solver.ensemble = exact)", choices=("fast", "exact")),
     _K("solver", "divergence_bound", float, 1e3, "m or rad", "a run stops when any |state| exceeds this", _positive),
     # --- [sweep]: forcing-frequency (or any key) sweeps --------------------
     _K("sweep", "param", str, "road.frequency", "", "the swept configuration key (any numeric key)"),

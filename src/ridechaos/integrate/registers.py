@@ -32,8 +32,9 @@ Accuracy: FMA contraction is allowed (``fastmath={"contract"}`` only: NaN and in
 sine and cosine come from :func:`ridechaos.integrate.vecmath.sincos` (within 1 ulp), the RK4 update is summed
 as y + h/6 (k1 + k4) + h/3 (k2 + k3).  A run rounds differently from the reference by an ulp or so per
 operation: a regular run agrees to 1e-12 relative or better (tests/test_registers.py), a chaotic run parts
-from it as chaos parts any two runs.  The reference stays ``solver.trajectory = "exact"`` and keeps the
-bit-for-bit agreements (the C reference loop, the FMU, the checkpoints).
+from it as chaos parts any two runs.  It is the default of the half car's single runs; the reference is
+``solver.trajectory = "exact"`` and keeps the bit-for-bit agreements (the C reference loop, the FMU, the
+golden outputs, the ensembles on ``solver.ensemble = "exact"``).
 """
 
 from __future__ import annotations
