@@ -272,7 +272,8 @@ SCHEMA: tuple[Key, ...] = (
     _K("solver", "max_steps", int, 100_000_000, "-", "dopri5: step limit of one run", _at_least(1)),
     _K("solver", "ensemble", str, "lanes", "",
        "kernel of the batched runs (map, exponent map, the report's scans): lanes (members in SIMD lanes, "
-       "within 1e-12 of exact on regular members) | exact (the scalar reference, bit for bit with simulate)",
+       "within 1e-12 of exact on regular members) | exact (the scalar reference, bit for bit with simulate on "
+       "solver.trajectory = exact)",
        choices=("lanes", "exact")),
     _K("solver", "trajectory", str, "fast", "",
        "kernel of one rk4 trajectory of the half car (simulate, sweep, bifurcation): fast (state in registers, "

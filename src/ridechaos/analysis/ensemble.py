@@ -8,7 +8,8 @@ stacked into arrays and one ``numba.prange`` loop runs the ordinary stepping ker
 samples and the max |.| / RMS over the last quarter (the window of :func:`ridechaos.simulation.simulate`).
 No Python runs per step; per member only the packing (static equilibrium, road) before the call.
 With ``solver.ensemble = "exact"`` a member gives exactly the numbers :func:`~ridechaos.simulation.simulate`
-gives for its configuration (the same kernel; tests/test_ensemble.py), whatever the thread count.
+gives for its configuration on ``solver.trajectory = "exact"`` (the same kernel; tests/test_ensemble.py),
+whatever the thread count.
 
 By default (``solver.ensemble = "lanes"``) the members run in SIMD lanes instead
 (:mod:`ridechaos.integrate.lanes`), about 2x the scalar speed on AVX2 (docs/performance.md), within 1e-12

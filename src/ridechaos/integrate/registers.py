@@ -52,8 +52,8 @@ from .._jit import OVERLOAD_OPTIONS, njit
 from .plugins import _ROADS, ObserverSpec, RoadSpec, SystemSpec, _lookup, is_package_tag, observe_of
 from .rk import STATE_CHANGED, STATUS_NONFINITE, STATUS_OK, RunStatus, _message, integrate_fixed
 
-__all__ = ["RegisterSpec", "register_registers", "register_road_registers", "register_dense_steps", "variant_tag", "registers_of", "road_registers_of",
-           "integrate_registers", "register_kernel", "CONTRACT"]
+__all__ = ["RegisterSpec", "register_registers", "register_road_registers", "register_dense_steps", "variant_tag",
+           "registers_of", "road_registers_of", "integrate_registers", "register_kernel", "CONTRACT"]
 
 #: The fast-math flags of the register code: FMA contraction only.
 CONTRACT = {"contract"}
@@ -191,10 +191,7 @@ def _dense_of(ostate, t0, h):
 
 @overload(road_registers_of, **OVERLOAD_OPTIONS)
 def _road_registers_of(t, rp):
-    name = None
-    if isinstance(rp, types.BaseTuple) and len(rp) and isinstance(rp[0], types.Array) \
-            and isinstance(rp[0].dtype, types.Record):
-        name = next(iter(rp[0].dtype.fields))
+    name = _tag_field(rp[0]) if isinstance(rp, types.BaseTuple) and len(rp) else None
     if name is None:
         return None
     fn = _ROAD_REGS.get(name)
@@ -225,7 +222,8 @@ def _ops(n: int) -> dict:
         "def axpy(y, w, k):",
         f"    return ({', '.join(f'y[{i}] + w * k[{i}]' for i in idx)}{one})",
         "def rk4(y, h6, h3, k1, k2, k3, k4):",
-        f"    return ({', '.join(f'y[{i}] + (h6 * (k1[{i}] + k4[{i}]) + h3 * (k2[{i}] + k3[{i}]))' for i in idx)}{one})",
+        "    return ({}{})".format(", ".join(f"y[{i}] + (h6 * (k1[{i}] + k4[{i}]) + h3 * (k2[{i}] + k3[{i}]))"
+                                        for i in idx), one),
         "def total(y):",
         f"    return {' + '.join(f'y[{i}]' for i in idx)}",
     ])
