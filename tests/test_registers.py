@@ -163,3 +163,22 @@ def test_a_sweep_in_registers_finds_the_reference_jump():
 def test_the_key_is_checked():
     with pytest.raises(ConfigError, match="solver.trajectory"):
         Config().replace({"solver.trajectory": "quick"})
+
+
+def test_a_user_road_keeps_the_kernel_out_of_the_disk_cache():
+    """A user's road register form is not part of any tag's hash: a system carrying a user tag anywhere (here
+    its road) must get the uncached kernel, the package's own the cached one."""
+    from numba import njit
+
+    from ridechaos.integrate.plugins import register_road
+    from ridechaos.integrate.registers import _package_only
+
+    @njit(inline="always")
+    def flat(t, rp):
+        return 0.0, 0.0, 0.0, 0.0
+
+    spec = register_road("test_flat_registers", flat)
+    model = HalfCar.from_config(Config())
+    assert _package_only(model.system)
+    user = (model.system[0], model.system[1], (spec.tag, np.zeros(1)))
+    assert not _package_only(user)

@@ -299,7 +299,7 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
 
 def _ensemble_exact(P, rtag, RP, H, T, nsteps, periods, n_mon, template):
     """The scalar reference: one :func:`~ridechaos.integrate.rk.fixed_kernel` per member, its recorder read
-    back (bit for bit what ``simulate`` gives)."""
+    back (bit for bit what ``simulate`` gives on ``solver.trajectory = "exact"``)."""
     from ..models.halfcar import PASSIVE
 
     N = P.shape[0]

@@ -334,6 +334,7 @@ def register_kernel(system, ostate, vtag, P, y, t0, h, nsteps, work, step0=0, k0
         Yn = tup_rk4(Y, h6, h3, k1, k2, k3, k4)
         if not math.isfinite(tup_total(Yn)):
             tup_store(Yn, y)
+            tup_store(k1, K[0])  # f at the failed step's start, as the reference leaves it
             return STATUS_NONFINITE, step + 1 - step0, t1
         k5 = rhs_registers_of(system, q, Yn, F1, vtag)
         tup_store(Y, y0a)
@@ -349,6 +350,7 @@ def register_kernel(system, ostate, vtag, P, y, t0, h, nsteps, work, step0=0, k0
             Yn = load_state(system, y)
             k5 = rhs_registers_of(system, q, Yn, F1, vtag)
         elif code != 0:
+            tup_store(k1, K[0])
             return code, step + 1 - step0, t1
         Y = Yn
         k1 = k5
@@ -367,6 +369,16 @@ def _is_rk4(tableau) -> bool:
             and tableau.A[3, 2] == 1.0)
 
 
+def _package_only(obj) -> bool:
+    """True if every plug-in tag inside the system tuple (its road's too) is the package's own: a user's
+    register form is not part of a tag's hash, so a kernel that inlines one must not come from the disk cache."""
+    if isinstance(obj, tuple):
+        return all(_package_only(x) for x in obj)
+    if isinstance(obj, np.ndarray) and obj.size == 0 and obj.dtype.names:
+        return is_package_tag(obj)
+    return True
+
+
 def integrate_registers(system, ostate, tableau, y, t0, h, nsteps, step0=0, *, k0=None, k0_given=False) -> RunStatus:
     """:func:`~ridechaos.integrate.rk.integrate_fixed` by :func:`register_kernel` where the system has a register
     form and the tableau is the classical RK4, otherwise by the reference kernel.  The same arguments and
@@ -376,7 +388,7 @@ def integrate_registers(system, ostate, tableau, y, t0, h, nsteps, step0=0, *, k
         return integrate_fixed(system, ostate, tableau, y, t0, h, nsteps, step0, k0=k0, k0_given=k0_given)
     if not (h > 0 and math.isfinite(h)):
         raise ValueError(f"step size must be positive and finite, got {h!r}")
-    kern = register_kernel if is_package_tag(system[0]) and is_package_tag(ostate[0]) else _register_kernel_uncached
+    kern = register_kernel if _package_only(system) and is_package_tag(ostate[0]) else _register_kernel_uncached
     work = np.empty((tableau.stages + 5, y.shape[0]))
     given = k0 is not None and bool(k0_given)
     if given:
