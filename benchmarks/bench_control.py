@@ -48,6 +48,7 @@ def main() -> int:
     from ridechaos.control.closedloop import closed_loop
     from ridechaos.control.history import delay_observer, history_start
     from ridechaos.integrate.observers import Recorder
+    from ridechaos.integrate.registers import integrate_registers
     from ridechaos.integrate.rk import integrate_fixed
     from ridechaos.integrate.tableau import RK4
 
@@ -55,13 +56,21 @@ def main() -> int:
                                        "road.amplitude": 0.08, "control.on_periods": 0})
     steps = 200 * 400
 
-    def kernel_run():
+    def kernel_run(integrate=integrate_fixed, out=None):
         loop = closed_loop(cfg, "pyragas")
         y = np.zeros(loop.n)  # the car's 8 states (ideal actuators: no lag states)
         history_start(loop.H, 0.0, y, loop.derivative(0.0, y))
         loop.cp[0] = 1.0
         obs = delay_observer(loop.H, Recorder(n_states=loop.n).state)
-        return integrate_fixed(loop.system, obs, RK4, y, 0.0, loop.h, steps)
+        st = integrate(loop.system, obs, RK4, y, 0.0, loop.h, steps)
+        if out is not None:
+            out[:] = y[:8]
+        return st
+
+    y_f = np.zeros(8)
+
+    def fast_run():  # solver.trajectory = "fast": the loop in registers (control/register_loop.py)
+        return kernel_run(integrate_registers, y_f)
 
     def plain_run():
         model = rc.HalfCar.from_config(cfg) if hasattr(rc, "HalfCar") else None
@@ -73,7 +82,7 @@ def main() -> int:
 
     import ctypes
 
-    from bench_rk4 import compile_c, pack_c_parameters
+    from bench_rk4 import OPT_CFLAGS, OPT_SOURCE, compile_c, pack_c_parameters
 
     from ridechaos.control.pyragas import gain_matrix
 
@@ -97,6 +106,20 @@ def main() -> int:
                                         L, ybuf.ctypes.data, fbuf.ctypes.data, nbuf, ymax.ctypes.data)
         assert taken == steps
 
+    # issue 24's W4 peer: the same loop written for speed (halfcar_rk4_opt.c: FMA, 6 sincos, reciprocals)
+    opt = compile_c(source=OPT_SOURCE, flags=OPT_CFLAGS)
+    opt.halfcar_rk4_opt_pyragas.restype = ctypes.c_long
+    opt.halfcar_rk4_opt_pyragas.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
+                                            ctypes.c_long, ctypes.c_long, ctypes.c_long, ctypes.c_void_p,
+                                            ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p]
+    y_o = np.zeros(8)
+
+    def c_opt_run():
+        y_o[:] = 0.0
+        taken = opt.halfcar_rk4_opt_pyragas(p_c.ctypes.data, K_c.ctypes.data, y_o.ctypes.data, 1 / 2.5 / L, steps,
+                                            0, L, ybuf.ctypes.data, fbuf.ctypes.data, nbuf, ymax.ctypes.data)
+        assert taken == steps
+
     y_k = np.zeros(8)
 
     def kernel_final():
@@ -112,13 +135,23 @@ def main() -> int:
     plain_run()
     c_run()
     kernel_final()
+    c_opt_run()
+    fast_run()
     scale = np.maximum(np.abs(y_c), 1e-6)
     diff = float(np.max(np.abs(y_k - y_c) / scale))
+    diff_opt = float(np.max(np.abs(y_o - y_c) / scale))
+    diff_fast = float(np.max(np.abs(y_f - y_c) / scale))
     if not diff < 1e-6:
         sys.exit(f"bench_control: ridechaos and the C loop disagree (relative {diff:.2e})")
-    t_kernel, t_plain, t_c = interleaved_best([kernel_run, plain_run, c_run])
+    if not diff_fast < 1e-6:
+        sys.exit(f"bench_control: the register loop and the C loop disagree (relative {diff_fast:.2e})")
+    if not diff_opt < 1e-6:
+        sys.exit(f"bench_control: the optimised and the reference C loops disagree (relative {diff_opt:.2e})")
+    t_kernel, t_plain, t_c, t_opt, t_fast = interleaved_best([kernel_run, plain_run, c_run, c_opt_run, fast_run])
     results = {"pyragas_rk4_s": t_kernel, "passive_rk4_s": t_plain, "c_pyragas_rk4_s": t_c, "steps": steps,
-               "c_final_state_relative_difference": diff}
+               "c_final_state_relative_difference": diff, "c_opt_pyragas_rk4_s": t_opt,
+               "c_opt_final_state_relative_difference": diff_opt, "pyragas_rk4_fast_s": t_fast,
+               "fast_final_state_relative_difference": diff_fast}
     print(f"ridechaos control benchmark  {time.strftime('%Y-%m-%dT%H:%M:%S%z')}")
     print(f"  W4 Pyragas closed loop, 200 periods x 400 RK4 steps: {t_kernel * 1e3:7.2f} ms "
           f"({steps / t_kernel / 1e6:.2f} M steps/s; target >= 6 M steps/s and < 15 ms: "
@@ -128,6 +161,12 @@ def main() -> int:
     print(f"  hand-written C loop, tau = 400 h (gcc -O3):         {t_c * 1e3:7.2f} ms "
           f"({steps / t_c / 1e6:.2f} M steps/s; ridechaos / C speed = {t_c / t_kernel:.2f}, target 0.6; "
           f"final states agree to {diff:.1e})")
+    print(f"  optimised C loop (FMA, 6 sincos; halfcar_rk4_opt.c):  {t_opt * 1e3:7.2f} ms "
+          f"({steps / t_opt / 1e6:.2f} M steps/s; ridechaos / optimised C speed = {t_opt / t_kernel:.2f}, "
+          f"issue 24's target 0.9; final state within {diff_opt:.1e} of the reference C)")
+    print(f"  ridechaos, the loop in registers (trajectory = fast): {t_fast * 1e3:7.2f} ms "
+          f"({steps / t_fast / 1e6:.2f} M steps/s; / optimised C speed = {t_opt / t_fast:.2f}, target 0.9; "
+          f"final state within {diff_fast:.1e} of the reference C)")
     try:
         from test_control import _jitcdde_car
 

@@ -122,6 +122,12 @@ def main() -> int:
         if "c_pyragas_rk4_s" in ctl:  # the issue's 6 M against about 10 M steps/s for C: 0.6
             rows.append(("W4", ctl["pyragas_rk4_s"], "C loop with delay", ctl["c_pyragas_rk4_s"], ">= 0.6x C",
                          ctl["c_pyragas_rk4_s"] / ctl["pyragas_rk4_s"] >= 0.6))
+        if ctl.get("c_opt_pyragas_rk4_s"):  # issue 24's bar: >= 0.9x the optimised C loop with delay
+            for key, label in (("pyragas_rk4_s", "W4 exact vs optimised C"),
+                               ("pyragas_rk4_fast_s", "W4 fast (registers)")):
+                if ctl.get(key):
+                    rows.append((label, ctl[key], "optimised C with delay", ctl["c_opt_pyragas_rk4_s"],
+                                 ">= 0.90x opt. C", ctl["c_opt_pyragas_rk4_s"] / ctl[key] >= 0.9))
         if "jitcdde_s" in ctl:
             rows.append(("W4 vs jitcdde", ctl["pyragas_rk4_s"], "jitcdde", ctl["jitcdde_s"], "-", None))
     if rd:

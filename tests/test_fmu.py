@@ -89,7 +89,7 @@ def test_controlled_fmu_equals_the_closed_loop(tmp_path, controller, extra):
     cfg = rc.default_config().replace({"road.frequency": 4.2, "control.on_periods": 20, "control.periods": 30,
                                        **extra})
     h = 1 / cfg.road.frequency / cfg.solver.steps_per_period
-    run = simulate_controlled(cfg, controller, metrics=False)
+    run = simulate_controlled(exact(cfg), controller, metrics=False)
     res = fmpy.simulate_fmu(_export(tmp_path, cfg, controller), stop_time=run.t[-1], output_interval=h,
                             output=STATES + ["actuator_force_f"])
     Y = np.column_stack([res[k] for k in STATES])[np.round(run.t / h).astype(int)]
@@ -228,7 +228,7 @@ def test_fmi3_fmu_validates_and_equals_ridechaos(tmp_path, controller):
         run = rc.simulate(exact(cfg), periods=50)
         t, y = run.time, run.states
     else:
-        run = simulate_controlled(cfg, controller, metrics=False)
+        run = simulate_controlled(exact(cfg), controller, metrics=False)
         t, y = run.t, run.y[:, :8]
     res = fmpy.simulate_fmu(path, stop_time=t[-1], output_interval=h, output=STATES)
     Y = np.column_stack([res[k] for k in STATES])[np.round(t / h).astype(int)]

@@ -112,7 +112,7 @@ def test_controlled_fmu_under_libcosim_equals_the_closed_loop(tmp_path, controll
 
     cfg = rc.default_config().replace({"road.frequency": 4.0, "control.on_periods": 20, "control.periods": 30,
                                        "control.output_stride": 1, **extra})
-    run = simulate_controlled(cfg, controller, metrics=False)
+    run = simulate_controlled(exact(cfg), controller, metrics=False)
     h = 1 / cfg.road.frequency / cfg.solver.steps_per_period
     k = np.round(run.t / h).astype(int)
     assert np.array_equal(k, np.arange(k.size))

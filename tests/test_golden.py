@@ -27,7 +27,7 @@ SHORT = ["--set", "road.frequency=4.2"]
 EXACT = ["--set", "solver.ensemble=exact"]
 #: the scalar reference kernel of one trajectory (the register kernel is held to it by tests/test_registers.py)
 ONE = ["--set", "solver.trajectory=exact"]
-CTL = [*SHORT, "--set", "control.on_periods=20", "--set", "control.periods=20", "--no-lle"]
+CTL = [*SHORT, "--set", "control.on_periods=20", "--set", "control.periods=20", *ONE, "--no-lle"]
 
 #: (name, argv, output): the commands of the comparison, each small enough for the default suite.
 COMMANDS = [

@@ -60,6 +60,7 @@ def _contract(axes, periods, lle_periods):
     return ups, a, b, regular
 
 
+@pytest.mark.slow  # 40 s cold; the default suite keeps the lanes' other contract cases
 def test_lanes_match_the_scalar_kernel_on_a_coarse_w3_grid():
     """An 8 x 8 subgrid of W3 (1-6 Hz, 0.01-0.1 m), 60 periods, exponents over 60 more: the contract."""
     axes = {k: v[::4] + (v[1] - v[0]) * 0.5 for k, v in W3.items()}

@@ -43,7 +43,7 @@ def test_own_fmu_as_plant_holds_the_internal_loops_orbit(tmp_path):
         cfg = rc.default_config().replace({"road.frequency": 4.2, "control.on_periods": 20, "control.periods": 60,
                                            "solver.steps_per_period": spp, "control.output_stride": 1})
         pr = simulate_plant(cfg, "pyragas", _fmu(tmp_path, cfg, f"p{spp}.fmu"))
-        run = simulate_controlled(cfg, "pyragas", metrics=False)
+        run = simulate_controlled(exact(cfg), "pyragas", metrics=False)
         assert pr.success and pr.y.shape == run.y[:, :8].shape
         n_on = 20 * spp
         assert np.array_equal(pr.y[:n_on + 1], run.y[:n_on + 1, :8])

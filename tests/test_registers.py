@@ -14,6 +14,7 @@ import pytest
 
 import ridechaos
 from ridechaos.config import Config, ConfigError
+from ridechaos.control.common import CL_OUTPUT_NAMES as CL
 from ridechaos.integrate import pieces
 from ridechaos.integrate.observers import Recorder
 from ridechaos.integrate.registers import integrate_registers, registers_of
@@ -182,3 +183,74 @@ def test_a_user_road_keeps_the_kernel_out_of_the_disk_cache():
     assert _package_only(model.system)
     user = (model.system[0], model.system[1], (spec.tag, np.zeros(1)))
     assert not _package_only(user)
+
+
+# --- the closed loop in registers (control/register_loop.py) -------------------------------------------------
+
+def _controlled(overrides: dict, controller: str = "pyragas"):
+    from ridechaos.control.closedloop import simulate_controlled
+
+    base = Config().replace(overrides)
+    return [simulate_controlled(base.replace({"solver.trajectory": k}), controller, metrics=False)
+            for k in ("exact", "fast")]
+
+
+def test_the_pyragas_loop_in_registers_reaches_the_reference_orbit():
+    """Pyragas (body signals) on the chaotic 4.2 Hz car, 20 periods uncontrolled and 60 controlled: the two
+    kernels end on the same stabilised orbit to 1e-10 (measured 4e-15) with the same forces."""
+    exact, fast = _controlled({"road.frequency": 4.2, "control.on_periods": 20, "control.periods": 60})
+    assert exact.success and fast.success and np.array_equal(exact.t, fast.t)
+    scale = np.max(np.abs(exact.y[:, :8]), axis=0)
+    assert _rel(fast.y[-400:, :8], exact.y[-400:, :8], scale) <= 1e-10
+    u = [CL.index("u_f"), CL.index("u_r")]
+    fmax = np.max(np.abs(exact.outputs[:, u]))
+    assert np.max(np.abs(fast.outputs[:, u] - exact.outputs[:, u])) <= 1e-9 * fmax
+    assert not np.array_equal(fast.y, exact.y)  # the register kernel ran
+
+
+def test_the_suspension_law_saturated_on_the_stops_agrees_to_1e_12():
+    """Suspension signals, a saturated actuator and the bump stops (variant 1), on a regular car (8 Hz,
+    0.05 m): the whole run, uncontrolled and controlled, within 1e-12 per state."""
+    exact, fast = _controlled({"road.frequency": 8.0, "road.amplitude": 0.05, "stops.enabled": True,
+                               "control.pyragas_signals": "suspension", "control.force_limit": 200.0,
+                               "control.on_periods": 5, "control.periods": 20})
+    assert exact.success and fast.success
+    assert np.max(np.abs(exact.outputs[:, CL.index("u_cmd_f")])) > 200.0  # the saturation acted
+    scale = np.max(np.abs(exact.y[:, :8]), axis=0)
+    assert _rel(fast.y[:, :8], exact.y[:, :8], scale) <= TOL
+
+
+@pytest.mark.parametrize("overrides, controller", [({"control.actuator_bandwidth": 20.0}, "pyragas"),
+                                                   ({}, "skyhook")], ids=["actuator lag", "no register law"])
+def test_a_loop_the_register_form_does_not_cover_runs_the_reference(overrides, controller):
+    """An actuator lag (two more states) or a law without a register form: ``fast`` runs the reference kernel,
+    bit for bit."""
+    exact, fast = _controlled({"road.frequency": 4.2, "control.on_periods": 3, "control.periods": 3, **overrides},
+                              controller)
+    assert exact.success and np.array_equal(exact.y, fast.y) and np.array_equal(exact.outputs, fast.outputs)
+
+
+
+@pytest.mark.slow  # a new process with empty caches (about 40 s of compile)
+def test_the_exact_kernel_does_not_depend_on_what_was_compiled_before(tmp_path):
+    """numba compiles a callee that leaves ``fastmath`` unset with the flags of its first caller and keeps that
+    code for all (and in the disk cache): a helper first reached from the FMA-contracting register kernel once
+    changed the exact kernel's last bits (found by tests/test_golden.py on a warm cache).  The package's njit makes
+    the flag explicit; here a new process compiles the fast kernel first, then the exact one, and gets this
+    process's exact numbers bit for bit."""
+    import hashlib
+    import os
+    import subprocess
+    import sys
+
+    cfg = Config().replace({"road.kind": "iso8608", "solver.trajectory": "exact"})
+    here = hashlib.sha256(ridechaos.simulate(cfg, duration=1.0).states.tobytes()).hexdigest()
+    code = ("import hashlib, ridechaos as rc\n"
+            "c = rc.default_config().replace({'road.kind': 'iso8608'})\n"
+            "rc.simulate(c.replace({'solver.trajectory': 'fast'}), duration=0.2)\n"
+            "r = rc.simulate(c.replace({'solver.trajectory': 'exact'}), duration=1.0)\n"
+            "print(hashlib.sha256(r.states.tobytes()).hexdigest())\n")
+    env = dict(os.environ, RIDECHAOS_CACHE_DIR=str(tmp_path / "rc"), NUMBA_CACHE_DIR=str(tmp_path / "nb"))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == here

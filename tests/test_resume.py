@@ -200,14 +200,19 @@ def _same_run(a, b):
     assert a.status == b.status
 
 
-@pytest.mark.parametrize("name,stop", [("pyragas", 3), ("fuzzy-sliding-delayed", 7)])
-def test_simulate_controlled_resumes(cfg, tmp_path, monkeypatch, small_pieces, name, stop):
-    """Interrupted before the switch-on (pyragas) or after it (fuzzy-sliding-delayed: its internal states,
-    switch-on errors and the history's force channels)."""
+@pytest.mark.parametrize("name,stop,kernel", [("pyragas", 3, "exact"), ("pyragas", 3, "fast"), ("pyragas", 7, "fast"),
+                                              ("fuzzy-sliding-delayed", 7, "fast")])
+def test_simulate_controlled_resumes(cfg, tmp_path, monkeypatch, small_pieces, name, stop, kernel):
+    """Interrupted before the switch-on (pyragas, stop 3) or after it (pyragas in registers, stop 7;
+    fuzzy-sliding-delayed: its internal states, switch-on errors and the history's force channels)."""
+    import ridechaos.control.closedloop as cl
+
+    cfg = cfg.replace({"solver.trajectory": kernel})
     kw = dict(on_periods=4, periods=6, metrics=False)
     ref = simulate_controlled(cfg, name, **kw)
     small_pieces(500)
-    calls = Calls(monkeypatch, pieces, "integrate_fixed")
+    registers = kernel == "fast" and name == "pyragas"  # the loops with a register form (register_law)
+    calls = Calls(monkeypatch, cl, "integrate_registers") if registers else Calls(monkeypatch, pieces, "integrate_fixed")
     ck = tmp_path / "ck.npz"
     run = lambda path: simulate_controlled(cfg, name, checkpoint=str(path), checkpoint_every_s=0, **kw)
     run(tmp_path / "count.npz")

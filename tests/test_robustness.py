@@ -11,6 +11,9 @@ from ridechaos.control.robustness import PERTURBED_KEYS, mass_perturbed, random_
 
 CHAOTIC = {"road.frequency": 4.2}
 
+#: the full car's loop runs the reference kernel; the half car's is compared with it on the same kernel
+EXACT_ONE = {"solver.trajectory": "exact"}
+
 
 def test_mass_perturbation_scales_body_mass_and_inertia_only():
     cfg = rc.default_config()
@@ -77,7 +80,7 @@ def test_unmodeled_dynamics_full_car():
     cfg = rc.default_config().replace(CHAOTIC)
     for name in ("pyragas", "fuzzy-sliding-delayed"):
         full = simulate_fullcar_controlled(cfg, name)
-        half = simulate_controlled(cfg, name, metrics=False)
+        half = simulate_controlled(cfg.replace(EXACT_ONE), name, metrics=False)
         assert full.chaos_removed and full.max_abs_roll == 0.0
         assert np.max(np.abs(full.strobe_y[:, :2] - half.strobe_y[:, :2])) < 1e-10
     res = robustness(cfg.replace({"robustness.fullcar_phases": "0.1"}), "pyragas", samples=0)
@@ -97,7 +100,7 @@ def test_full_car_with_actuator_lag_and_sensor_noise():
 
     cfg = rc.default_config().replace(CHAOTIC | {"control.actuator_bandwidth": 5.0})
     full = simulate_fullcar_controlled(cfg, "pyragas")
-    half = simulate_controlled(cfg, "pyragas", metrics=False)
+    half = simulate_controlled(cfg.replace(EXACT_ONE), "pyragas", metrics=False)
     assert full.chaos_removed and np.max(np.abs(full.strobe_y[:, :2] - half.strobe_y[:, :2])) < 1e-10
     noisy = rc.default_config().replace(CHAOTIC | {"control.noise_position": 1e-4, "control.noise_velocity": 1e-3})
     r = simulate_fullcar_controlled(noisy, "pyragas")

@@ -38,7 +38,7 @@ SOURCE_HASH = compiled_sources_digest()
 
 #: Options of the package's ``@overload`` dispatchers (``rhs_of``, ``observe_of``, ``road_eval``, ...): no
 #: IR inlining; the implementation is a separate function that LLVM always inlines.
-OVERLOAD_OPTIONS = {"inline": "never", "jit_options": {"forceinline": True, "_nrt": False}}
+OVERLOAD_OPTIONS = {"inline": "never", "jit_options": {"forceinline": True, "_nrt": False, "fastmath": False}}
 
 
 def njit(fn=None, **options):
@@ -47,10 +47,15 @@ def njit(fn=None, **options):
 
     The NumPy error model makes a division by zero give inf or NaN, as in C, instead of
     raising: the kernels then report a non-finite state with its time (and skip the
-    per-division zero test).
+    per-division zero test).  ``fastmath`` is always explicit (default off): numba would otherwise compile a
+    function with the flags of whichever caller reached it first, and reuse that for all (tests/test_registers.py).
     """
     cache = options.pop("cache", True)
     options.setdefault("error_model", "numpy")
+    # explicit, never inherited: numba compiles a callee that leaves fastmath unset with its first caller's
+    # flags and keeps that compilation for every later caller (and in the disk cache), so a helper first
+    # reached from an FMA-contracting kernel (lanes, registers) would change the exact kernels' last bits
+    options.setdefault("fastmath", False)
     if options.get("inline") == "always":
         del options["inline"]
         options["forceinline"] = True

@@ -276,7 +276,8 @@ SCHEMA: tuple[Key, ...] = (
        "solver.trajectory = exact)",
        choices=("lanes", "exact")),
     _K("solver", "trajectory", str, "fast", "",
-       "kernel of one rk4 trajectory of the half car (simulate, sweep, bifurcation): fast (state in registers, "
+       "kernel of one rk4 trajectory of the half car (simulate, sweep, bifurcation; control with a register "
+       "law: pyragas): fast (state in registers, "
        "FMA, inline sincos: within 1e-12 of exact on regular runs) | exact (the scalar reference, bit for bit "
        "with the C reference loop, the FMU and ensembles on solver.ensemble = exact)", choices=("fast", "exact")),
     _K("solver", "divergence_bound", float, 1e3, "m or rad", "a run stops when any |state| exceeds this", _positive),

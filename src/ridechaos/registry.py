@@ -24,7 +24,7 @@ _ROOT = Path(__file__).resolve().parent
 #: Checks a declared key may name (``config.Key.check``); ``"at_least N"`` for integers.
 KEY_CHECKS = ("positive", "nonnegative", "unit_interval", "tolerance")
 #: Hooks a controller may declare (functions of its module; docs/howto/extend.md).
-CONTROLLER_HOOKS = ("switch_on", "per_period", "design", "lane_law")
+CONTROLLER_HOOKS = ("switch_on", "per_period", "design", "lane_law", "register_law")
 #: Report studies a controller may join.
 REPORT_LISTS = ("comparison", "robustness", "stops")
 #: The optional metrics a controller may declare: ``gain_bound_eq13``, the paper's switching-gain bound (13) along
@@ -55,7 +55,8 @@ class ControllerDecl:
         Of :data:`CONTROLLER_HOOKS`: ``switch_on(cp, y, y_delayed)`` at t_on, ``per_period(cp, design, x)``
         between periods (the run loop then holds its input over each period), ``design(config)``,
         ``lane_law(l, y, F, Q, sth, cth)``: the law in SIMD lanes for controlled ensembles
-        (:mod:`ridechaos.control.lane_loop`).
+        (:mod:`ridechaos.control.lane_loop`), ``register_law(system, y, yd, sd, cd, sth, cth)``: the law on
+        values for one run in registers (:mod:`ridechaos.control.register_loop`).
     keeps_force_history : bool
         Its delay history also keeps the closed-loop outputs (a law that reads its own past switching term).
     fullcar : bool
@@ -190,6 +191,9 @@ def controllers() -> dict[str, ControllerDecl]:
         if "lane_law" in hooks and (d.get("states") or d.get("keeps_force_history") or "switch_on" in hooks
                                     or "per_period" in hooks):
             raise ValueError(f"{where}: a lane law has no states, force history, switch-on or per-period hook")
+        if "register_law" in hooks and (d.get("states") or d.get("keeps_force_history") or "switch_on" in hooks
+                                        or "per_period" in hooks):
+            raise ValueError(f"{where}: a register law has no states, force history, switch-on or per-period hook")
         report = tuple(d.get("report", ()))
         if set(report) - set(REPORT_LISTS):
             raise ValueError(f"{where}: report must be of {REPORT_LISTS}, got {report}")

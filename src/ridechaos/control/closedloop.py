@@ -21,6 +21,7 @@ from ..config import Config, ConfigError
 from ..integrate import pieces
 from ..integrate.observers import Recorder
 from ..integrate.plugins import outputs_of, rhs_of
+from ..integrate.registers import integrate_registers, registers_of
 from ..integrate.rk import RunStatus
 from ..integrate.stepsize import make_step_control
 from ..integrate.tableau import DOPRI5, RK4
@@ -254,16 +255,20 @@ def simulate_controlled(config: Config, controller: str | None = None, *, plant:
         ck.track("step_control", ctrl)
     ck.resume()
     if config.solver.method == "rk4":
+        # the register kernel where the loop has a register form (integrate/registers.py), else the reference
+        fast = {}
+        if config.solver.trajectory == "fast" and registers_of(loop.system[0]) is not None:
+            fast = dict(integrate=integrate_registers)
         st = RunStatus(0, n_on, t_on, 0, "completed")
         if ck.phase == 0:
-            st = pieces.run_fixed(seg, RK4, 0.0, h, n_on, ck)
+            st = pieces.run_fixed(seg, RK4, 0.0, h, n_on, ck, **fast)
             if st.code == 0:
                 loop.switch_on(t_on, y)
                 t_next[0] = t_on
                 ck.phase = 1
         if ck.phase == 1:
             if per_period is None:
-                st2 = pieces.run_fixed(seg, RK4, t_on, h, n_ctrl, ck)
+                st2 = pieces.run_fixed(seg, RK4, t_on, h, n_ctrl, ck, **fast)
                 st = RunStatus(st2.code, n_on + st2.steps, st2.t_end, 0, st2.message)
             else:  # the input is held over each period and set from the stroboscopic state (OGY)
                 design = plugin.get(loop.controller).design(config)

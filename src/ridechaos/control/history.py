@@ -35,6 +35,7 @@ import numpy as np
 
 from .._jit import njit
 from ..integrate.plugins import observe_of, outputs_of, register_observer
+from ..integrate.registers import dense_of, register_dense_steps
 
 __all__ = ["DELAY", "History", "make_history", "history_start", "hist_eval", "hist_aux_eval", "hist_push", "delay_observer"]
 
@@ -189,6 +190,15 @@ def _delay_observe(ostate, system, t0, h, y0, y1, K, P):
 
 #: The history-recording observer: state ``(DELAY.tag, H, inner_observer_state)``.
 DELAY = register_observer("delay_history", _delay_observe)
+
+
+@njit(inline="always")
+def _delay_dense(ostate, t0, h):
+    """The history reads only f at the step's end (kept in every step): the stages as the inner observer needs."""
+    return dense_of(ostate[2], t0, h)
+
+
+register_dense_steps(DELAY, _delay_dense)
 
 
 def delay_observer(H: tuple, inner: tuple, n_outputs: int = 0) -> tuple:

@@ -77,11 +77,16 @@ def _load(name: str) -> Controller:
         if not callable(getattr(mod, fn, None)):
             raise TypeError(f"{decl.module}: declares controller {name!r} but defines no {fn}()")
     system = closed_loop_system(mod.__name__.rsplit(".", 1)[1], mod.law, len(decl.states))
-    hooks = {h: getattr(mod, h) if h in decl.hooks else None for h in ("switch_on", "per_period", "design", "lane_law")}
+    hooks = {h: getattr(mod, h) if h in decl.hooks else None
+             for h in ("switch_on", "per_period", "design", "lane_law", "register_law")}
     lanes = None
     if hooks["lane_law"] is not None:
         from .lane_loop import closed_loop_lanes
 
         lanes = closed_loop_lanes(system, hooks["lane_law"], getattr(mod, "LANE_READS_DELAY", True))
+    if hooks["register_law"] is not None:
+        from .register_loop import closed_loop_registers
+
+        closed_loop_registers(system, hooks["register_law"])
     return Controller(decl, mod, system, mod.law, mod.parameters, hooks["switch_on"] or _no_switch_on,
                       hooks["per_period"], hooks["design"], lanes)

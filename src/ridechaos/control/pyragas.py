@@ -31,7 +31,7 @@ from .lane_loop import LQ_CP
 
 CONTROLLER = {
     "name": "pyragas", "order": 10, "doc": "delayed feedback u = K [s(t - tau) - s(t)] (Pyragas 1992)",
-    "fullcar": True, "report": ["comparison", "robustness", "stops"], "compile_s": 12, "hooks": ["lane_law"],
+    "fullcar": True, "report": ["comparison", "robustness", "stops"], "compile_s": 12, "hooks": ["lane_law", "register_law"],
     "keys": [
         ('pyragas_signals', 'str', 'body', '',
          'pyragas: body (x_b, theta, v_b, omega) or suspension (deflections and rates)', None,
@@ -84,6 +84,30 @@ def law(t, y, system, dz):
     k = CP_K
     w[W_U] = cp[k] * d0 + cp[k + 1] * d1 + cp[k + 2] * d2 + cp[k + 3] * d3
     w[W_U + 1] = cp[k + 4] * d0 + cp[k + 5] * d1 + cp[k + 6] * d2 + cp[k + 7] * d3
+
+
+@njit(inline="always", fastmath={"contract"})
+def register_law(system, y, yd, sd, cd, sth, cth):
+    """:func:`law` on values for one run in registers (:mod:`ridechaos.control.register_loop`): the state tuple
+    ``y``, the delayed state ``yd``, sines and cosines of the two pitches."""
+    cp = system.cp
+    if cp[CP_MODE] == 0.0:
+        d0 = yd[0] - y[0]
+        d1 = yd[1] - y[1]
+        d2 = yd[4] - y[4]
+        d3 = yd[5] - y[5]
+    else:
+        p = system.p
+        lf = p[P_LF]
+        lr = p[P_LR]
+        d0 = (yd[0] - yd[2] - lf * sd) - (y[0] - y[2] - lf * sth)
+        d1 = (yd[0] - yd[3] + lr * sd) - (y[0] - y[3] + lr * sth)
+        d2 = (yd[4] - yd[6] - lf * cd * yd[5]) - (y[4] - y[6] - lf * cth * y[5])
+        d3 = (yd[4] - yd[7] + lr * cd * yd[5]) - (y[4] - y[7] + lr * cth * y[5])
+    k = CP_K
+    u_f = cp[k] * d0 + cp[k + 1] * d1 + cp[k + 2] * d2 + cp[k + 3] * d3
+    u_r = cp[k + 4] * d0 + cp[k + 5] * d1 + cp[k + 6] * d2 + cp[k + 7] * d3
+    return u_f, u_r
 
 
 @njit(inline="always", fastmath={"contract"})

@@ -19,7 +19,8 @@ A register form is registered next to the scalar form (:func:`register_registers
 
 An observer may tell which steps need the stages (:func:`register_dense_steps`: ``dense(ostate, t0, h) ->
 bool``, e.g. the recorder only at its sampling times); the kernel then writes the stages to memory in those
-steps only (in the others it costs 10 % of the step).  Without it, every step writes them.
+steps only (in the others it costs 10 % of the step).  Without it, every step writes them.  f at the step's
+end (the last row) is written in every step (a delay history keeps it).
 
 A road kind may register a register form of its ``evaluate`` (:func:`register_road_registers`, e.g. the sine
 road with the inline sincos and no cache); other kinds are evaluated by their scalar form.
@@ -73,13 +74,16 @@ class RegisterSpec:
     forcing: object
     rhs: object
     variant: object = None
+    accepts: object = None
 
 
-def register_registers(system: SystemSpec, n_states: int, prepare, forcing, rhs, *, variant=None) -> RegisterSpec:
+def register_registers(system: SystemSpec, n_states: int, prepare, forcing, rhs, *, variant=None,
+                       accepts=None) -> RegisterSpec:
     """Register the register form of ``system`` (module docstring), compiled with
     ``njit(inline="always", fastmath=CONTRACT)``; ``variant(system) -> int`` (Python) picks its compiled
-    variant for a packed system."""
-    spec = RegisterSpec(system.name, int(n_states), prepare, forcing, rhs, variant)
+    variant for a packed system, ``accepts(system, y) -> bool`` (Python) says whether the form covers it (e.g.
+    a closed loop without actuator lag; else the reference kernel runs)."""
+    spec = RegisterSpec(system.name, int(n_states), prepare, forcing, rhs, variant, accepts)
     _REGS[system.tag.dtype.names[0]] = spec
     return spec
 
@@ -339,12 +343,12 @@ def register_kernel(system, ostate, vtag, P, y, t0, h, nsteps, work, step0=0, k0
         k5 = rhs_registers_of(system, q, Yn, F1, vtag)
         tup_store(Y, y0a)
         tup_store(Yn, y)
+        tup_store(k5, K[4])  # f at the step's end: a delay history keeps it every step
         if dense_of(ostate, t, h):
             tup_store(k1, K[0])
             tup_store(k2, K[1])
             tup_store(k3, K[2])
             tup_store(k4, K[3])
-            tup_store(k5, K[4])
         code = observe_of(ostate, system, t, h, y0a, y, K, P)
         if code == STATE_CHANGED:
             Yn = load_state(system, y)
@@ -384,7 +388,7 @@ def integrate_registers(system, ostate, tableau, y, t0, h, nsteps, step0=0, *, k
     form and the tableau is the classical RK4, otherwise by the reference kernel.  The same arguments and
     result (``k0``: f at the final state out, and with ``k0_given`` f at the initial state in)."""
     spec = registers_of(system[0])
-    if spec is None or not _is_rk4(tableau):
+    if spec is None or not _is_rk4(tableau) or (spec.accepts is not None and not spec.accepts(system, y)):
         return integrate_fixed(system, ostate, tableau, y, t0, h, nsteps, step0, k0=k0, k0_given=k0_given)
     if not (h > 0 and math.isfinite(h)):
         raise ValueError(f"step size must be positive and finite, got {h!r}")

@@ -56,7 +56,7 @@ _C6 = -1.13596475577881948265e-11
 SINCOS_MAX_ARG = 2.0**20 * (math.pi / 2)
 
 
-@njit(inline="always")
+@njit(inline="always", fastmath={"contract"})
 def sincos_reduced(x):
     """(sin x, cos x) by the reduction and kernels of the module docstring, straight-line (a loop over lanes
     that calls it vectorises); within 1 ulp for |x| <= SINCOS_MAX_ARG, NaN for a non-finite x, inaccurate
@@ -87,7 +87,7 @@ def sincos_reduced(x):
     return sn, cs
 
 
-@njit(inline="always")
+@njit(inline="always", fastmath={"contract"})
 def sincos(x):
     """(sin x, cos x) [x in rad], within 1 ulp (module docstring); libm's values beyond SINCOS_MAX_ARG."""
     if abs(x) > SINCOS_MAX_ARG:

@@ -771,9 +771,16 @@ def rhs_registers(q, y, F, variant):
     """dy/dt of the passive car (:func:`rhs`) as a tuple, for the state tuple ``y`` and the road ``F``: the
     pitch's sine and cosine by the inline :func:`~ridechaos.integrate.vecmath.sincos`, reciprocal masses;
     ``variant`` (a compile-time constant, :func:`variant_registers`) 1: with the stops."""
+    sth, cth = sincos(y[1])
+    return car_registers(q, y, F, variant, sth, cth, 0.0, 0.0)
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def car_registers(q, y, F, variant, sth, cth, uf, ur):
+    """dy/dt of the car (:func:`rhs_actuated`) as a tuple with actuator forces ``uf``, ``ur`` [N], for the sine
+    and cosine ``sth``, ``cth`` of its pitch (:func:`rhs_registers`)."""
     (lf, lr, xsf, xsr, kf2, kf2c, cf2, cf2c, kr2, kr2c, cr2, cr2c, zsf, zsr, kf1, kf1c, cf1, kr1, kr1c, cr1,
      nmin, g, imb, ij, imf, imr) = q[0]
-    sth, cth = sincos(y[1])
     xf = xsf + y[0] - y[2] - lf * sth
     xr = xsr + y[0] - y[3] + lr * sth
     vf = y[4] - y[6] - lf * cth * y[5]
@@ -787,8 +794,10 @@ def rhs_registers(q, y, F, variant):
     zetr = zsr + y[3] - F[1]
     nf = max(-((kf1 + kf1c * zetf * zetf) * zetf + cf1 * (y[6] - F[2])), nmin)
     nr = max(-((kr1 + kr1c * zetr * zetr) * zetr + cr1 * (y[7] - F[3])), nmin)
-    return (y[4], y[5], y[6], y[7], -(ff + fr) * imb - g, (ff * lf - fr * lr) * cth * ij,
-            (ff + nf) * imf - g, (fr + nr) * imr - g)
+    af = ff - uf
+    ar = fr - ur
+    return (y[4], y[5], y[6], y[7], -(af + ar) * imb - g, (af * lf - ar * lr) * cth * ij,
+            (af + nf) * imf - g, (ar + nr) * imr - g)
 
 
 def variant_registers(system) -> int:
