@@ -91,6 +91,7 @@ def test_critical_kind():
     assert critical_kind(np.array([-1 + 1e-7j, -1 - 1e-7j]))[0] == "flip"
 
 
+@pytest.mark.slow  # 39 s cold (its own loop kernels)
 def test_segment_loop_holds_the_orbit_where_the_period_is_an_ulp_off_the_grid():
     """At 4.19 Hz, N h falls one ulp short of T, so the controlled period's first stage reads the history just
     before t = 0.  That must be the orbit, not the constant 0 history: the Pyragas loop (tau = T) then stays on the

@@ -40,6 +40,7 @@ def test_detail_regimes_across_the_doubling():
     assert got == {4.0: "periodic-1", 4.13: "periodic-2", 4.15: "chaotic"}
 
 
+@pytest.mark.slow  # 30 s cold; the browser stage drives the explorer end to end
 def test_overview_and_open(tmp_path):
     """The computed orbit diagram has one point per sample and value (period 1 at 3.6 Hz: its samples agree, chaos
     at 4.2 Hz: they spread);

@@ -170,9 +170,9 @@ def fuzz_dir(tmp_path_factory):
 
 
 @pytest.mark.filterwarnings("ignore:Consolidated metadata")
-@pytest.mark.parametrize("n", [pytest.param(1000, marks=pytest.mark.slow), 80])
+@pytest.mark.parametrize("n", [pytest.param(1000, marks=pytest.mark.slow), 50])
 def test_generated_inputs_end_in_a_run_or_one_line_exit_2(fuzz_dir, capsys, n):
-    """1000 cases in CI's slow stage, 80 in the default suite."""
+    """1000 cases in CI's slow stage, 50 in the default suite."""
     seen = {0: 0, 1: 0, 2: 0}
 
     @settings(max_examples=n, deadline=None, derandomize=True, database=None,
