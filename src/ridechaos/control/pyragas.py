@@ -52,6 +52,30 @@ CP_SIZE = CP_K + 8
 
 
 @njit(inline="always")
+def _body_differences(y, yd):
+    """s(t - tau) - s(t) of the body signals (x_b, theta, v_b, omega); ``y``, ``yd`` arrays or tuples."""
+    return yd[0] - y[0], yd[1] - y[1], yd[4] - y[4], yd[5] - y[5]
+
+
+@njit(inline="always")
+def _suspension_differences(lf, lr, y, yd, s1, c1, s2, c2):
+    """s(t - tau) - s(t) of the suspension signals (X_f, X_r, V_f, V_r) for the sines and cosines s1, c1 of the
+    pitch and s2, c2 of the delayed pitch."""
+    return ((yd[0] - yd[2] - lf * s2) - (y[0] - y[2] - lf * s1),
+            (yd[0] - yd[3] + lr * s2) - (y[0] - y[3] + lr * s1),
+            (yd[4] - yd[6] - lf * c2 * yd[5]) - (y[4] - y[6] - lf * c1 * y[5]),
+            (yd[4] - yd[7] + lr * c2 * yd[5]) - (y[4] - y[7] + lr * c1 * y[5]))
+
+
+@njit(inline="always")
+def _gain_forces(cp, d):
+    """(u_f, u_r) = K d [N], K row-major in cp[CP_K:CP_K + 8]."""
+    k = CP_K
+    return (cp[k] * d[0] + cp[k + 1] * d[1] + cp[k + 2] * d[2] + cp[k + 3] * d[3],
+            cp[k + 4] * d[0] + cp[k + 5] * d[1] + cp[k + 6] * d[2] + cp[k + 7] * d[3])
+
+
+@njit(inline="always")
 def law(t, y, system, dz):
     """u = K [s(t - tau) - s(t)] into w[W_U], w[W_U + 1] (writes only: no return value)."""
     p, cp, H, w = system.p, system.cp, system.H, system.w
@@ -66,24 +90,11 @@ def law(t, y, system, dz):
         w[W_YD + 8] = s
         w[W_YD + 9] = 1.0
     if cp[CP_MODE] == 0.0:
-        d0 = yd[0] - y[0]
-        d1 = yd[1] - y[1]
-        d2 = yd[4] - y[4]
-        d3 = yd[5] - y[5]
+        d = _body_differences(y, yd)
     else:
-        lf = p[P_LF]
-        lr = p[P_LR]
-        s1 = math.sin(y[1])
-        c1 = math.cos(y[1])
-        s2 = math.sin(yd[1])
-        c2 = math.cos(yd[1])
-        d0 = (yd[0] - yd[2] - lf * s2) - (y[0] - y[2] - lf * s1)
-        d1 = (yd[0] - yd[3] + lr * s2) - (y[0] - y[3] + lr * s1)
-        d2 = (yd[4] - yd[6] - lf * c2 * yd[5]) - (y[4] - y[6] - lf * c1 * y[5])
-        d3 = (yd[4] - yd[7] + lr * c2 * yd[5]) - (y[4] - y[7] + lr * c1 * y[5])
-    k = CP_K
-    w[W_U] = cp[k] * d0 + cp[k + 1] * d1 + cp[k + 2] * d2 + cp[k + 3] * d3
-    w[W_U + 1] = cp[k + 4] * d0 + cp[k + 5] * d1 + cp[k + 6] * d2 + cp[k + 7] * d3
+        d = _suspension_differences(p[P_LF], p[P_LR], y, yd, math.sin(y[1]), math.cos(y[1]), math.sin(yd[1]),
+                                    math.cos(yd[1]))
+    w[W_U], w[W_U + 1] = _gain_forces(cp, d)
 
 
 @njit(inline="always", fastmath={"contract"})
@@ -92,22 +103,10 @@ def register_law(system, y, yd, sd, cd, sth, cth):
     ``y``, the delayed state ``yd``, sines and cosines of the two pitches."""
     cp = system.cp
     if cp[CP_MODE] == 0.0:
-        d0 = yd[0] - y[0]
-        d1 = yd[1] - y[1]
-        d2 = yd[4] - y[4]
-        d3 = yd[5] - y[5]
+        d = _body_differences(y, yd)
     else:
-        p = system.p
-        lf = p[P_LF]
-        lr = p[P_LR]
-        d0 = (yd[0] - yd[2] - lf * sd) - (y[0] - y[2] - lf * sth)
-        d1 = (yd[0] - yd[3] + lr * sd) - (y[0] - y[3] + lr * sth)
-        d2 = (yd[4] - yd[6] - lf * cd * yd[5]) - (y[4] - y[6] - lf * cth * y[5])
-        d3 = (yd[4] - yd[7] + lr * cd * yd[5]) - (y[4] - y[7] + lr * cth * y[5])
-    k = CP_K
-    u_f = cp[k] * d0 + cp[k + 1] * d1 + cp[k + 2] * d2 + cp[k + 3] * d3
-    u_r = cp[k + 4] * d0 + cp[k + 5] * d1 + cp[k + 6] * d2 + cp[k + 7] * d3
-    return u_f, u_r
+        d = _suspension_differences(system.p[P_LF], system.p[P_LR], y, yd, sth, cth, sd, cd)
+    return _gain_forces(cp, d)
 
 
 @njit(inline="always", fastmath={"contract"})
