@@ -112,13 +112,22 @@ def main() -> int:
     opt.halfcar_rk4_opt_pyragas.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
                                             ctypes.c_long, ctypes.c_long, ctypes.c_long, ctypes.c_void_p,
                                             ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p]
+    # beyond the peer: the same C with ridechaos's scalar sincos technique ported back (-DNEAR_SINCOS)
+    near = compile_c("_near", ("-DNEAR_SINCOS",), source=OPT_SOURCE, flags=OPT_CFLAGS)
+    for lib in (opt, near):
+        lib.halfcar_rk4_opt_pyragas.restype = ctypes.c_long
+        lib.halfcar_rk4_opt_pyragas.argtypes = opt.halfcar_rk4_opt_pyragas.argtypes
     y_o = np.zeros(8)
+    y_n = np.zeros(8)
 
-    def c_opt_run():
-        y_o[:] = 0.0
-        taken = opt.halfcar_rk4_opt_pyragas(p_c.ctypes.data, K_c.ctypes.data, y_o.ctypes.data, 1 / 2.5 / L, steps,
+    def c_opt_run(lib=opt, y_out=y_o):
+        y_out[:] = 0.0
+        taken = lib.halfcar_rk4_opt_pyragas(p_c.ctypes.data, K_c.ctypes.data, y_out.ctypes.data, 1 / 2.5 / L, steps,
                                             0, L, ybuf.ctypes.data, fbuf.ctypes.data, nbuf, ymax.ctypes.data)
         assert taken == steps
+
+    def c_near_run():
+        c_opt_run(near, y_n)
 
     y_k = np.zeros(8)
 
@@ -136,22 +145,28 @@ def main() -> int:
     c_run()
     kernel_final()
     c_opt_run()
+    c_near_run()
     fast_run()
     scale = np.maximum(np.abs(y_c), 1e-6)
     diff = float(np.max(np.abs(y_k - y_c) / scale))
     diff_opt = float(np.max(np.abs(y_o - y_c) / scale))
     diff_fast = float(np.max(np.abs(y_f - y_c) / scale))
+    diff_near = float(np.max(np.abs(y_n - y_c) / scale))
     if not diff < 1e-6:
         sys.exit(f"bench_control: ridechaos and the C loop disagree (relative {diff:.2e})")
     if not diff_fast < 1e-6:
         sys.exit(f"bench_control: the register loop and the C loop disagree (relative {diff_fast:.2e})")
+    if not diff_near < 1e-6:
+        sys.exit(f"bench_control: the C loop with the inline pitch sincos disagrees (relative {diff_near:.2e})")
     if not diff_opt < 1e-6:
         sys.exit(f"bench_control: the optimised and the reference C loops disagree (relative {diff_opt:.2e})")
-    t_kernel, t_plain, t_c, t_opt, t_fast = interleaved_best([kernel_run, plain_run, c_run, c_opt_run, fast_run])
+    t_kernel, t_plain, t_c, t_opt, t_fast, t_near = interleaved_best([kernel_run, plain_run, c_run, c_opt_run,
+                                                                      fast_run, c_near_run])
     results = {"pyragas_rk4_s": t_kernel, "passive_rk4_s": t_plain, "c_pyragas_rk4_s": t_c, "steps": steps,
                "c_final_state_relative_difference": diff, "c_opt_pyragas_rk4_s": t_opt,
                "c_opt_final_state_relative_difference": diff_opt, "pyragas_rk4_fast_s": t_fast,
-               "fast_final_state_relative_difference": diff_fast}
+               "fast_final_state_relative_difference": diff_fast, "c_near_pyragas_rk4_s": t_near,
+               "c_near_final_state_relative_difference": diff_near}
     print(f"ridechaos control benchmark  {time.strftime('%Y-%m-%dT%H:%M:%S%z')}")
     print(f"  W4 Pyragas closed loop, 200 periods x 400 RK4 steps: {t_kernel * 1e3:7.2f} ms "
           f"({steps / t_kernel / 1e6:.2f} M steps/s; target >= 6 M steps/s and < 15 ms: "
@@ -167,6 +182,9 @@ def main() -> int:
     print(f"  ridechaos, the loop in registers (trajectory = fast): {t_fast * 1e3:7.2f} ms "
           f"({steps / t_fast / 1e6:.2f} M steps/s; / optimised C speed = {t_opt / t_fast:.2f}, target 0.9; "
           f"final state within {diff_fast:.1e} of the reference C)")
+    print(f"  optimised C + inline near-zero pitch sincos (-DNEAR_SINCOS): {t_near * 1e3:7.2f} ms "
+          f"({steps / t_near / 1e6:.2f} M steps/s; the register loop / it = {t_near / t_fast:.2f}: the same technique "
+          f"in C, beyond the issue's peer)")
     try:
         from test_control import _jitcdde_car
 

@@ -89,6 +89,9 @@ SIMD_SOURCE = HERE / "halfcar_rk4_simd.c"
 SIMD_CFLAGS = [*OPT_CFLAGS, "-fno-trapping-math"]
 #: Row of the optimised scalar peer.
 C_OPTIMISED = "C loop, optimised (FMA, 6 sincos)"
+#: The same with ridechaos's scalar sincos technique ported back (halfcar_rk4_opt.c, -DNEAR_SINCOS): beyond the
+#: issue's peer, the bar if C took the same step.
+C_OPTIMISED_NEAR = "C loop, optimised + inline near-zero pitch sincos"
 FAST_KERNEL = "ridechaos fast kernel (registers)"
 FAST_SIMULATE = "ridechaos simulate() fast"
 #: Its final state agrees with the reference loop to this (relative to each state's max |.|): FMA and the
@@ -256,6 +259,7 @@ def make_candidates(cfg):
         C_REFERENCE: c_loop(compile_c()),
         "C loop, rhs inlined (7 sincos)": c_loop(compile_c("_inline", ("-DHALFCAR_INLINE_RHS",))),
         C_OPTIMISED: c_loop(compile_c(source=OPT_SOURCE, flags=OPT_CFLAGS)),
+        C_OPTIMISED_NEAR: c_loop(compile_c("_near", ("-DNEAR_SINCOS",), source=OPT_SOURCE, flags=OPT_CFLAGS)),
         "ridechaos kernel": kernel(None),
         "ridechaos kernel + window stats": kernel(window),
         "ridechaos simulate()": simulate,
@@ -392,7 +396,7 @@ def main(argv=None) -> int:
         diff = np.abs(y - y_c)
         rel = float(np.max(diff / scale))
         adaptive = name.startswith(("scipy", "jitcode"))
-        fast = name == C_OPTIMISED or name.startswith((FAST_KERNEL, FAST_SIMULATE))
+        fast = name in (C_OPTIMISED, C_OPTIMISED_NEAR) or name.startswith((FAST_KERNEL, FAST_SIMULATE))
         tol = SCIPY_TOLERANCE if adaptive else (OPT_TOLERANCE if fast else C_TOLERANCE)
         ok = rel <= tol
         failed |= not ok and not adaptive
@@ -444,6 +448,12 @@ def main(argv=None) -> int:
     fast = {r["name"]: r["speed_vs_optimised_c"] for r in rows}
     print(f"  target (issue 24): one trajectory >= 0.90x the optimised scalar C: fast kernel {fast[FAST_KERNEL]:.2f}x, "
           f"simulate() fast end to end {fast[FAST_SIMULATE]:.2f}x (its kernel {fast[FAST_SIMULATE + ' kernel']:.2f}x)")
+    best_near = min(times[C_OPTIMISED_NEAR])
+    near = {r["name"]: best_near / r["best_s"] for r in rows}
+    print(f"  against the C loop with the same sincos technique ({C_OPTIMISED_NEAR}): fast kernel "
+          f"{near[FAST_KERNEL]:.2f}x, simulate() fast {near[FAST_SIMULATE]:.2f}x")
+    for r in rows:
+        r["speed_vs_optimised_c_near"] = best_near / r["best_s"]
 
     if opts.json:
         payload = {"machine": mach, "problem": {"periods": PERIODS, "steps_per_period": STEPS_PER_PERIOD,

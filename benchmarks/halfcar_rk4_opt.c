@@ -13,6 +13,11 @@
  *   - reciprocals of the masses and inertia precomputed, the stage loops unrolled by the compiler, the
  *     right-hand side inlined.
  *
+ * With -DNEAR_SINCOS the pitch's sincos takes ridechaos's scalar technique (src/ridechaos/integrate/vecmath.py,
+ * sincos_near): for |theta| < 0.78 fdlibm's sine and cosine kernels inline on theta itself (no reduction, the
+ * polynomials in Estrin's scheme), glibc's sincos beyond: the same technique ported back, the bar beyond the
+ * issue's peer.
+ *
  * Build (the benchmark does this itself):
  *     gcc -O3 -march=native -ffp-contract=fast -shared -fPIC halfcar_rk4_opt.c -o halfcar_rk4_opt.so -lm
  * The parameter vector p has the layout of halfcar_params.h (bench_rk4.py: C_PARAMS).
@@ -49,12 +54,32 @@ static inline road_t road_at(const car_t *c, double t)
     return r;
 }
 
+static inline void pitch_sincos(double x, double *s, double *c)
+{
+#ifdef NEAR_SINCOS
+    if (fabs(x) < 0.78) { /* fdlibm __kernel_sin(x, 0, 0), __kernel_cos(x, 0) (Sun Microsystems 1993) */
+        const double z = x * x, z2 = z * z, v = z * x;
+        const double ps = (8.33333333332248946124e-03 + z * -1.98412698298579493134e-04)
+                          + z2 * ((2.75573137070700676789e-06 + z * -2.50507602534068634195e-08)
+                                  + z2 * 1.58969099521155010221e-10);
+        *s = x + v * (-1.66666666666666324348e-01 + z * ps);
+        const double pc = z * ((4.16666666666666019037e-02 + z * -1.38888888888741095749e-03)
+                               + z2 * ((2.48015872894767294178e-05 + z * -2.75573143513906633035e-07)
+                                       + z2 * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11)));
+        const double hz = 0.5 * z, w1 = 1.0 - hz;
+        *c = w1 + (((1.0 - w1) - hz) + z * pc);
+        return;
+    }
+#endif
+    sincos(x, s, c);
+}
+
 /* dy/dt with the actuator forces uf, ur [N] between body and wheels (rhs: uf = ur = 0). */
 static inline void rhs_u(const car_t *restrict c, const road_t *restrict r, const double *restrict y, double uf,
                          double ur, double *restrict out)
 {
     double sth, cth;
-    sincos(y[1], &sth, &cth);
+    pitch_sincos(y[1], &sth, &cth);
     const double xf = c->xsf + y[0] - y[2] - c->lf * sth;
     const double xr = c->xsr + y[0] - y[3] + c->lr * sth;
     const double vf = y[4] - y[6] - c->lf * cth * y[5];

@@ -72,8 +72,13 @@ def main() -> int:
                     if f:  # solver.trajectory = "fast"
                         rows.append((label, f["best_s"], "C loop, optimised", opt["best_s"], ">= 0.90x opt. C",
                                      opt["best_s"] / f["best_s"] >= 0.9))
+                near = by.get("C loop, optimised + inline near-zero pitch sincos")
+                f = by.get("ridechaos fast kernel (registers)")
+                if near and f:  # beyond the peer: the C with the register kernel's sincos technique
+                    rows.append(("W1 fast kernel vs C + its sincos", f["best_s"], "C opt. + near sincos",
+                                 near["best_s"], "-", None))
             for n, r in by.items():
-                if n.startswith("C loop") and r is not c and r is not opt:
+                if n.startswith("C loop") and r is not c and r is not opt and "near-zero" not in n:
                     rows.append(("W1 vs " + n, k["best_s"], n[:20], r["best_s"], "-", None))
         for name, r in by.items():
             if name.startswith(("scipy", "jitcode")) and k:
@@ -128,6 +133,9 @@ def main() -> int:
                 if ctl.get(key):
                     rows.append((label, ctl[key], "optimised C with delay", ctl["c_opt_pyragas_rk4_s"],
                                  ">= 0.90x opt. C", ctl["c_opt_pyragas_rk4_s"] / ctl[key] >= 0.9))
+        if ctl.get("c_near_pyragas_rk4_s") and ctl.get("pyragas_rk4_fast_s"):  # beyond the peer
+            rows.append(("W4 fast vs C + its sincos", ctl["pyragas_rk4_fast_s"], "C opt. + near sincos",
+                         ctl["c_near_pyragas_rk4_s"], "-", None))
         if "jitcdde_s" in ctl:
             rows.append(("W4 vs jitcdde", ctl["pyragas_rk4_s"], "jitcdde", ctl["jitcdde_s"], "-", None))
     if rd:

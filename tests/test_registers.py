@@ -220,8 +220,109 @@ def test_the_suspension_law_saturated_on_the_stops_agrees_to_1e_12():
     assert _rel(fast.y[:, :8], exact.y[:, :8], scale) <= TOL
 
 
+@pytest.mark.parametrize("controller", ["skyhook", pytest.param("groundhook", marks=pytest.mark.slow),
+                                        pytest.param("lqr", marks=pytest.mark.slow),
+                                        pytest.param("passive", marks=pytest.mark.slow)])
+def test_the_laws_without_delay_in_registers_agree_to_1e_12(controller):
+    """The register laws that read no delayed state, on a regular car on its stops (8 Hz, 0.05 m), 3 periods
+    off and 10 on: the whole run within 1e-12 per state, with the same forces."""
+    exact, fast = _controlled({"road.frequency": 8.0, "road.amplitude": 0.05, "stops.enabled": True,
+                               "control.on_periods": 3, "control.periods": 10}, controller)
+    assert exact.success and fast.success
+    scale = np.max(np.abs(exact.y[:, :8]), axis=0)
+    assert _rel(fast.y[:, :8], exact.y[:, :8], scale) <= TOL
+    u = [CL.index("u_f"), CL.index("u_r")]
+    fmax = max(np.max(np.abs(exact.outputs[:, u])), 1.0)
+    assert np.max(np.abs(fast.outputs[:, u] - exact.outputs[:, u])) <= 1e-9 * fmax
+    assert not np.array_equal(fast.y, exact.y)  # the register kernel ran
+
+
+def test_a_delay_off_the_step_grid_is_read_by_the_search_and_agrees_to_1e_12():
+    """A delay of 400.3 steps (not a whole number: the ring's fixed-offset read does not apply, hist_eval reads
+    it), body signals on a regular car (8 Hz, 0.02 m): the whole run within 1e-12 per state."""
+    T = 1 / 8.0
+    exact, fast = _controlled({"road.frequency": 8.0, "road.amplitude": 0.02, "control.tau": T * 400.3 / 400,
+                               "control.on_periods": 3, "control.periods": 12})
+    assert exact.success and fast.success
+    scale = np.max(np.abs(exact.y[:, :8]), axis=0)
+    assert _rel(fast.y[:, :8], exact.y[:, :8], scale) <= TOL
+    assert not np.array_equal(fast.y, exact.y)  # the register kernel ran
+
+
+def _history_after(n_steps: int, tau_periods: float = 1.0):
+    """A Pyragas loop (4.2 Hz, switched on) run n_steps on the reference kernel: (loop, its history filled)."""
+    from ridechaos.control.closedloop import closed_loop
+    from ridechaos.control.history import delay_observer, history_start
+
+    cfg = Config().replace({"road.frequency": 4.2, "control.on_periods": 0,
+                            "control.tau": tau_periods / 4.2})
+    loop = closed_loop(cfg, "pyragas")
+    y = np.zeros(loop.n)
+    history_start(loop.H, 0.0, y, loop.derivative(0.0, y))
+    loop.cp[0] = 1.0
+    st = integrate_fixed(loop.system, delay_observer(loop.H, Recorder(n_states=loop.n).state),
+                         get_tableau("rk4"), y, 0.0, loop.h, n_steps)
+    assert st.success
+    return loop
+
+
+def _probe(loop, s: np.ndarray):
+    """y(s) by the register loop's delayed read and by hist_eval, at the times s [s] (tau added back)."""
+    import numba
+
+    from ridechaos.control.common import C_TAU
+    from ridechaos.control.history import hist_eval
+    from ridechaos.control.register_loop import _delayed
+
+    prepare = registers_of(loop.system[0]).prepare
+
+    @numba.njit(cache=False, _nrt=False)  # as the kernels (the prepared tuple holds arrays; no reference counts)
+    def run(system, t, fast, ref):
+        q = prepare(system)
+        for i in range(t.shape[0]):
+            d = _delayed(q, t[i])
+            for m in range(8):
+                fast[i, m] = d[m]
+            hist_eval(system.H, t[i] - system.cp[C_TAU], ref[i], 0, 8)
+
+    t = s + loop.cp[C_TAU]
+    fast, ref = np.empty((t.size, 8)), np.empty((t.size, 8))
+    run(loop.system, t, fast, ref)
+    return fast, ref
+
+
+def test_the_fixed_offset_read_equals_the_hermite_interpolant_at_the_grid_and_mid_steps():
+    """tau = T = 400 steps: at the stored points and mid-steps the ring's direct read and its theta = 1/2 Hermite
+    form equal hist_eval to rounding (1e-14 relative); before the first point both give the constant history;
+    a time off the grid (theta = 0.3) is hist_eval's own value, bit for bit."""
+    loop = _history_after(2000)
+    h = loop.h
+    j = np.arange(1000, 1990)
+    grid, mid, off = j * h, (j + 0.5) * h, (j + 0.3) * h
+    before = np.array([-0.5 * h, -7.0 * h, -400.5 * h])
+    fast, ref = _probe(loop, np.concatenate([grid, mid, off, before]))
+    scale = np.max(np.abs(ref), axis=0) + 1e-300
+    n = j.size
+    assert np.max(np.abs(fast[:2 * n] - ref[:2 * n]) / scale) <= 1e-14
+    assert not np.array_equal(fast[n:2 * n], ref[n:2 * n])  # the mid-step form is its own expression
+    np.testing.assert_array_equal(fast[2 * n:3 * n], ref[2 * n:3 * n])  # off the grid: hist_eval itself
+    np.testing.assert_array_equal(fast[3 * n:], np.broadcast_to(loop.H.hconst[:8], (3, 8)))
+
+
+def test_the_fixed_offset_read_falls_back_outside_the_kept_points():
+    """Times past the last stored point, or older than the ring keeps, are hist_eval's values (its extrapolation,
+    its clipping), not a stale ring entry."""
+    loop = _history_after(3000)
+    nbuf = loop.H.t.shape[0]
+    h = loop.h
+    s = np.array([3000.5 * h, 3001.0 * h, 3002.5 * h, (3000 - nbuf - 2) * h, (3000 - nbuf + 0.5 - 2) * h])
+    fast, ref = _probe(loop, s)
+    np.testing.assert_array_equal(fast, ref)
+
+
 @pytest.mark.parametrize("overrides, controller", [({"control.actuator_bandwidth": 20.0}, "pyragas"),
-                                                   ({}, "skyhook")], ids=["actuator lag", "no register law"])
+                                                   ({}, "sliding-delayed")],
+                         ids=["actuator lag", "no register law"])
 def test_a_loop_the_register_form_does_not_cover_runs_the_reference(overrides, controller):
     """An actuator lag (two more states) or a law without a register form: ``fast`` runs the reference kernel,
     bit for bit."""

@@ -14,7 +14,7 @@ import numba
 import numpy as np
 import pytest
 
-from ridechaos.integrate.vecmath import SINCOS_MAX_ARG, sincos, sincos_array
+from ridechaos.integrate.vecmath import SINCOS_MAX_ARG, SINCOS_NEAR_ARG, sincos, sincos_array, sincos_near
 
 
 @numba.njit(cache=False)
@@ -94,3 +94,67 @@ def test_the_lane_loop_vectorises():
     fresh(x, np.empty_like(x), np.empty_like(x))
     ir = next(iter(fresh.inspect_llvm().values()))
     assert " x double>" in ir
+
+
+def _near(x):
+    s, c = np.empty_like(x), np.empty_like(x)
+    _near_loop(x, s, c)
+    return s, c
+
+
+@numba.njit(cache=False)
+def _near_loop(x, s, c):
+    for i in range(x.shape[0]):
+        s[i], c[i] = sincos_near(x[i])
+
+
+def _near_arguments(n: int, seed: int = 20261224) -> np.ndarray:
+    """n arguments, most where sincos_near skips the reduction: uniform on (-SINCOS_NEAR_ARG, SINCOS_NEAR_ARG),
+    log-uniform in magnitude from 1e-300, the last 1000 ulp below the bound, and a tenth beyond it (up to 1e3)."""
+    rng = np.random.default_rng(seed)
+    k = n // 10
+    uni = rng.uniform(-SINCOS_NEAR_ARG, SINCOS_NEAR_ARG, n - 3 * k)
+    mag = 10.0 ** rng.uniform(-300, math.log10(SINCOS_NEAR_ARG), k) * rng.choice([-1.0, 1.0], k)
+    edge = SINCOS_NEAR_ARG - np.spacing(SINCOS_NEAR_ARG) * rng.integers(1, 1000, k)
+    far = rng.uniform(-1e3, 1e3, k)
+    return np.concatenate([uni, mag, edge * rng.choice([-1.0, 1.0], k), far])
+
+
+def test_the_near_zero_form_within_2_ulp_of_numpy_and_glibc_over_ten_million_arguments():
+    """sincos_near (the register kernels' pitch): the fdlibm kernels on x itself, in Estrin's order."""
+    x = _near_arguments(10_000_000)
+    s, c = _near(x)
+    ls, lc = np.empty_like(x), np.empty_like(x)
+    _libm(x, ls, lc)
+    worst = {"numpy sin": _ulps(s, np.sin(x)).max(), "numpy cos": _ulps(c, np.cos(x)).max(),
+             "glibc sin": _ulps(s, ls).max(), "glibc cos": _ulps(c, lc).max()}
+    assert all(v <= 2.0 for v in worst.values()), worst
+    inner = np.abs(x) < SINCOS_NEAR_ARG
+    ref_s, ref_c = _ours(x[inner])  # the reduced form differs from it only by the polynomials' order
+    assert np.count_nonzero(s[inner] != ref_s) + np.count_nonzero(c[inner] != ref_c) > 0
+    assert _ulps(s[inner], ref_s).max() <= 1.0 and _ulps(c[inner], ref_c).max() <= 1.0
+
+
+def test_the_near_zero_form_within_1_ulp_of_the_correctly_rounded_value():
+    mpmath = pytest.importorskip("mpmath")
+    mpmath.mp.dps = 60
+    rng = np.random.default_rng(11)
+    x = np.concatenate([rng.uniform(-SINCOS_NEAR_ARG, SINCOS_NEAR_ARG, 4000),
+                        SINCOS_NEAR_ARG - np.spacing(SINCOS_NEAR_ARG) * np.arange(1, 200),
+                        10.0 ** rng.uniform(-20, -1, 500)])
+    x = np.concatenate([x, -x])
+    s, c = _near(x)
+    ref_s = np.array([float(mpmath.sin(mpmath.mpf(v))) for v in x])
+    ref_c = np.array([float(mpmath.cos(mpmath.mpf(v))) for v in x])
+    assert _ulps(s, ref_s).max() <= 1.0 and _ulps(c, ref_c).max() <= 1.0
+
+
+def test_the_near_zero_form_keeps_special_values():
+    x = np.array([0.0, -0.0, 5e-324, -5e-324, np.inf, -np.inf, np.nan, SINCOS_MAX_ARG * 1.5])
+    s, c = _near(x)
+    assert s[0] == 0.0 and math.copysign(1.0, s[0]) == 1.0 and math.copysign(1.0, s[1]) == -1.0
+    assert c[0] == c[1] == c[2] == c[3] == 1.0 and s[2] == 5e-324 and s[3] == -5e-324
+    assert np.isnan(s[4:7]).all() and np.isnan(c[4:7]).all()  # a non-finite argument is not hidden
+    ls, lc = np.empty_like(x), np.empty_like(x)
+    _libm(x, ls, lc)
+    assert s[7] == ls[7] and c[7] == lc[7]  # beyond the reduction: libm's values, as sincos

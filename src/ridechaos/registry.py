@@ -55,8 +55,9 @@ class ControllerDecl:
         Of :data:`CONTROLLER_HOOKS`: ``switch_on(cp, y, y_delayed)`` at t_on, ``per_period(cp, design, x)``
         between periods (the run loop then holds its input over each period), ``design(config)``,
         ``lane_law(l, y, F, Q, sth, cth)``: the law in SIMD lanes for controlled ensembles
-        (:mod:`ridechaos.control.lane_loop`), ``register_law(system, y, yd, sd, cd, sth, cth)``: the law on
-        values for one run in registers (:mod:`ridechaos.control.register_loop`).
+        (:mod:`ridechaos.control.lane_loop`), ``register_law(system, y, yd, sd, cd, sth, cth, variant)``:
+        the law on values for one run in registers (:mod:`ridechaos.control.register_loop`; ``variant`` from the
+        module's optional ``register_variant(cp)``).
     keeps_force_history : bool
         Its delay history also keeps the closed-loop outputs (a law that reads its own past switching term).
     fullcar : bool

@@ -29,7 +29,7 @@ from .common import C_ACTIVE, C_OWN, W_U
 from .lane_loop import LQ_CP
 
 CONTROLLER = {
-    "name": "groundhook", "order": 45, "fullcar": True, "compile_s": 8, "hooks": ["lane_law"],
+    "name": "groundhook", "order": 45, "fullcar": True, "compile_s": 8, "hooks": ["lane_law", "register_law"],
     "doc": "ground-hook damping of the wheels, blended with skyhook (Valasek et al. 1997; Ahmadian & Pare 2000)",
     "keys": [
         ("groundhook_c", "float", 3000.0, "N s/m", "groundhook: damping coefficient c of the blended law",
@@ -69,6 +69,17 @@ def lane_law(l, y, F, Q, sth, cth):
     u_f = -c * (a * (y[4, l] - Q[P_LF, l] * cth * y[5, l]) - (1.0 - a) * y[6, l])
     u_r = -c * (a * (y[4, l] + Q[P_LR, l] * cth * y[5, l]) - (1.0 - a) * y[7, l])
     return u_f, u_r
+
+
+@njit(inline="always", fastmath={"contract"})
+def register_law(system, y, yd, sd, cd, sth, cth, variant):
+    """:func:`law` on values for one run in registers (:mod:`ridechaos.control.register_loop`); reads no delayed
+    state."""
+    c = system.cp[CP_C]
+    a = system.cp[CP_A]
+    p = system.p
+    return (-c * (a * (y[4] - p[P_LF] * cth * y[5]) - (1.0 - a) * y[6]),
+            -c * (a * (y[4] + p[P_LR] * cth * y[5]) - (1.0 - a) * y[7]))
 
 
 def parameters(config, model) -> np.ndarray:

@@ -27,7 +27,7 @@ __all__ = ["linearise", "lqr_gain", "gain_matrix"]
 
 CONTROLLER = {
     "name": "lqr", "order": 50, "doc": "state feedback u = -K x from the linearised car (python-control's lqr)",
-    "fullcar": True, "compile_s": 11, "hooks": ["lane_law"],
+    "fullcar": True, "compile_s": 11, "hooks": ["lane_law", "register_law"],
     "keys": [
         ('lqr_q', 'str', '1e4 1e4 0 0 100 100 0 0', '',
          'lqr: state weights diag(Q) on x_b theta x_f x_r v_b omega v_f v_r [1/unit^2]'),
@@ -69,6 +69,20 @@ def lane_law(l, y, F, Q, sth, cth):
     u_r = -(Q[k, l] * y[0, l] + Q[k + 1, l] * y[1, l] + Q[k + 2, l] * y[2, l] + Q[k + 3, l] * y[3, l]
             + Q[k + 4, l] * y[4, l] + Q[k + 5, l] * y[5, l] + Q[k + 6, l] * y[6, l] + Q[k + 7, l] * y[7, l])
     return u_f, u_r
+
+@njit(inline="always", fastmath={"contract"})
+def register_law(system, y, yd, sd, cd, sth, cth, variant):
+    """:func:`law` on values for one run in registers (:mod:`ridechaos.control.register_loop`), written out;
+    reads no delayed state."""
+    cp = system.cp
+    k = CP_K
+    u_f = -(cp[k] * y[0] + cp[k + 1] * y[1] + cp[k + 2] * y[2] + cp[k + 3] * y[3]
+            + cp[k + 4] * y[4] + cp[k + 5] * y[5] + cp[k + 6] * y[6] + cp[k + 7] * y[7])
+    k += 8
+    u_r = -(cp[k] * y[0] + cp[k + 1] * y[1] + cp[k + 2] * y[2] + cp[k + 3] * y[3]
+            + cp[k + 4] * y[4] + cp[k + 5] * y[5] + cp[k + 6] * y[6] + cp[k + 7] * y[7])
+    return u_f, u_r
+
 
 @njit(cache=True)
 def _actuated(p, rp, t, y, uf, ur, out):

@@ -9,7 +9,7 @@ from .common import C_OWN, W_U
 
 CONTROLLER = {
     "name": "passive", "order": 0, "doc": "u = 0: the uncontrolled car through the closed-loop machinery",
-    "fullcar": True, "report": ["comparison", "stops"], "compile_s": 8, "hooks": ["lane_law"],
+    "fullcar": True, "report": ["comparison", "stops"], "compile_s": 8, "hooks": ["lane_law", "register_law"],
 }
 CP_SIZE = C_OWN
 #: the lane law reads no delayed state (control/lane_loop.py)
@@ -27,6 +27,12 @@ def law(t, y, system, dz):
 @njit(inline="always")
 def lane_law(l, y, F, Q, sth, cth):
     """:func:`law` for lane l of a controlled ensemble (:mod:`ridechaos.control.lane_loop`)."""
+    return 0.0, 0.0
+
+
+@njit(inline="always")
+def register_law(system, y, yd, sd, cd, sth, cth, variant):
+    """:func:`law` on values for one run in registers (:mod:`ridechaos.control.register_loop`)."""
     return 0.0, 0.0
 
 

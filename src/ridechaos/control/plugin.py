@@ -87,6 +87,7 @@ def _load(name: str) -> Controller:
     if hooks["register_law"] is not None:
         from .register_loop import closed_loop_registers
 
-        closed_loop_registers(system, hooks["register_law"])
+        closed_loop_registers(system, hooks["register_law"], getattr(mod, "register_variant", None),
+                              getattr(mod, "LANE_READS_DELAY", True))
     return Controller(decl, mod, system, mod.law, mod.parameters, hooks["switch_on"] or _no_switch_on,
                       hooks["per_period"], hooks["design"], lanes)

@@ -98,15 +98,20 @@ def law(t, y, system, dz):
 
 
 @njit(inline="always", fastmath={"contract"})
-def register_law(system, y, yd, sd, cd, sth, cth):
+def register_law(system, y, yd, sd, cd, sth, cth, variant):
     """:func:`law` on values for one run in registers (:mod:`ridechaos.control.register_loop`): the state tuple
-    ``y``, the delayed state ``yd``, sines and cosines of the two pitches."""
-    cp = system.cp
-    if cp[CP_MODE] == 0.0:
+    ``y``, the delayed state ``yd``, sines and cosines of the two pitches; ``variant`` (compile-time,
+    :func:`register_variant`) 0: the body signals, 1: the suspension signals."""
+    if variant == 0:
         d = _body_differences(y, yd)
     else:
         d = _suspension_differences(system.p[P_LF], system.p[P_LR], y, yd, sth, cth, sd, cd)
-    return _gain_forces(cp, d)
+    return _gain_forces(system.cp, d)
+
+
+def register_variant(cp) -> int:
+    """The register law's variant for the parameters ``cp``: 0 body signals, 1 suspension signals."""
+    return int(cp[CP_MODE] != 0.0)
 
 
 @njit(inline="always", fastmath={"contract"})

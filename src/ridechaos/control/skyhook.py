@@ -25,7 +25,7 @@ from .lane_loop import LQ_CP
 
 CONTROLLER = {
     "name": "skyhook", "order": 40, "doc": "the classical active skyhook damper (Karnopp et al. 1974)",
-    "fullcar": True, "compile_s": 8, "hooks": ["lane_law"],
+    "fullcar": True, "compile_s": 8, "hooks": ["lane_law", "register_law"],
     "keys": [
         ('skyhook_c', 'float', 3000.0, 'N s/m', 'skyhook: damping to the sky per corner', 'nonnegative'),
     ],
@@ -58,6 +58,15 @@ def lane_law(l, y, F, Q, sth, cth):
     u_f = -c * (y[4, l] - Q[P_LF, l] * cth * y[5, l])
     u_r = -c * (y[4, l] + Q[P_LR, l] * cth * y[5, l])
     return u_f, u_r
+
+
+@njit(inline="always", fastmath={"contract"})
+def register_law(system, y, yd, sd, cd, sth, cth, variant):
+    """:func:`law` on values for one run in registers (:mod:`ridechaos.control.register_loop`); reads no delayed
+    state."""
+    c = system.cp[CP_C]
+    p = system.p
+    return -c * (y[4] - p[P_LF] * cth * y[5]), -c * (y[4] + p[P_LR] * cth * y[5])
 
 
 def parameters(config, model) -> np.ndarray:

@@ -29,7 +29,7 @@ import math
 
 from .._jit import njit
 
-__all__ = ["SINCOS_MAX_ARG", "sincos", "sincos_array", "sincos_reduced"]
+__all__ = ["SINCOS_MAX_ARG", "SINCOS_NEAR_ARG", "sincos", "sincos_array", "sincos_near", "sincos_reduced"]
 
 _INV_PIO2 = 6.36619772367581382433e-01  # 2/pi
 _PIO2_1 = 1.57079632673412561417e+00  # first 33 bits of pi/2
@@ -54,6 +54,10 @@ _C6 = -1.13596475577881948265e-11
 
 #: |x| [rad] up to which the three-part reduction is exact (|n| < 2^20)
 SINCOS_MAX_ARG = 2.0**20 * (math.pi / 2)
+
+#: |x| [rad] below which :func:`sincos_near` skips the reduction: x 2/pi + 1/2 < 1 there, so n = 0 and r = x
+#: exactly (pi/4 = 0.785...)
+SINCOS_NEAR_ARG = 0.78
 
 
 @njit(inline="always", fastmath={"contract"})
@@ -85,6 +89,30 @@ def sincos_reduced(x):
     sn = s if q == 0.0 else (c if q == 1.0 else (-s if q == 2.0 else -c))
     cs = c if q == 0.0 else (-s if q == 1.0 else (-c if q == 2.0 else s))
     return sn, cs
+
+
+@njit(inline="always", fastmath={"contract"})
+def sincos_near(x):
+    """(sin x, cos x) [x in rad] for one argument that is mostly small (a pitch angle), with the latency of a
+    scalar loop in mind: for |x| < SINCOS_NEAR_ARG the kernels of the module docstring on x itself (n = 0,
+    no tail: fdlibm's ``__kernel_sin(x, 0, 0)`` and ``__kernel_cos(x, 0)``), their polynomials in Estrin's
+    scheme (half Horner's dependency depth; the terms it reorders are below 2^-20 of the result, so the
+    rounding stays that of the kernels: within 1 ulp, tests/test_vecmath.py); :func:`sincos` beyond.  A branch
+    a scalar loop predicts; lanes use :func:`sincos_reduced` (straight-line)."""
+    if abs(x) < SINCOS_NEAR_ARG:
+        if x == 0.0:
+            return x, 1.0  # sin(-0) = -0 (x + a correction of +0 would round to +0)
+        z = x * x
+        z2 = z * z
+        v = z * x
+        ps = (_S2 + z * _S3) + z2 * ((_S4 + z * _S5) + z2 * _S6)
+        s = x + v * (_S1 + z * ps)
+        pc = z * ((_C1 + z * _C2) + z2 * ((_C3 + z * _C4) + z2 * (_C5 + z * _C6)))
+        hz = 0.5 * z
+        w1 = 1.0 - hz
+        c = w1 + (((1.0 - w1) - hz) + z * pc)
+        return s, c
+    return sincos(x)
 
 
 @njit(inline="always", fastmath={"contract"})

@@ -35,7 +35,7 @@ from .._jit import njit
 from ..integrate.lanes import CONTRACT, register_lanes, road_lanes_of
 from ..integrate.plugins import jacobian_of, outputs_of, register_system, rhs_of
 from ..integrate.registers import register_registers, road_registers_of
-from ..integrate.vecmath import sincos, sincos_reduced
+from ..integrate.vecmath import sincos, sincos_near, sincos_reduced
 from ..config import STOP_CURVE_MAX_KNOTS, Config, ConfigError
 from ..roads import Road, make_road, road_eval
 
@@ -771,7 +771,7 @@ def rhs_registers(q, y, F, variant):
     """dy/dt of the passive car (:func:`rhs`) as a tuple, for the state tuple ``y`` and the road ``F``: the
     pitch's sine and cosine by the inline :func:`~ridechaos.integrate.vecmath.sincos`, reciprocal masses;
     ``variant`` (a compile-time constant, :func:`variant_registers`) 1: with the stops."""
-    sth, cth = sincos(y[1])
+    sth, cth = sincos_near(y[1])
     return car_registers(q, y, F, variant, sth, cth, 0.0, 0.0)
 
 
