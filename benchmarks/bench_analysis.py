@@ -10,7 +10,9 @@ Target: < 2.5 s (the C loop ~1.8 s on the machines the target was set on).
 
 Lyapunov (issue 3): the largest exponent through the variational equations (8 + 8 states) and the
 full spectrum (8 + 64 states) over 200 forcing periods, against a plain run of the same periods
-(ridechaos.simulate, keep_trajectory=False).  Targets: at most 3x and 12x.
+(ridechaos.simulate, keep_trajectory=False).  Targets: at most 3x and 12x.  Both on the default kernel
+(``solver.trajectory = "fast"``: the plain run and the one-vector exponent in registers, the spectrum on the
+reference) and, for the exponent's gain, the plain run and the exponent on the reference kernel.
 """
 
 from __future__ import annotations
@@ -88,11 +90,16 @@ def main() -> int:
 
         results["c_loop_same_steps_s"] = best(c_run)
     periods = 200
-    plain, lle, spec = interleaved([lambda: rc.simulate(cfg, periods=periods, keep_trajectory=False),
-                                    lambda: lyapunov(cfg, transient_periods=0, periods=periods),
-                                    lambda: lyapunov(cfg, spectrum=True, transient_periods=0, periods=periods)],
-                                   repeats=9)
-    results.update(plain_run_s=plain, lle_s=lle, spectrum_s=spec)
+    exact = cfg.replace({"solver.trajectory": "exact"})  # the reference kernel, for the register kernel's gain
+    lyapunov(exact, transient_periods=0, periods=10)
+    rc.simulate(exact, periods=10, keep_trajectory=False)
+    plain, lle, spec, plain_x, lle_x = interleaved(
+        [lambda: rc.simulate(cfg, periods=periods, keep_trajectory=False),
+         lambda: lyapunov(cfg, transient_periods=0, periods=periods),
+         lambda: lyapunov(cfg, spectrum=True, transient_periods=0, periods=periods),
+         lambda: rc.simulate(exact, periods=periods, keep_trajectory=False),
+         lambda: lyapunov(exact, transient_periods=0, periods=periods)], repeats=9)
+    results.update(plain_run_s=plain, lle_s=lle, spectrum_s=spec, plain_run_exact_s=plain_x, lle_exact_s=lle_x)
 
     # continuation: one Newton (corrector) iteration = the variational period map plus two plain ones for G_p
     from ridechaos.analysis.continuation import FlowMap, car_builder, continue_orbits, _Problem
@@ -118,6 +125,8 @@ def main() -> int:
     print(f"  plain run, {periods} periods:          {p * 1e3:8.1f} ms")
     print(f"  largest exponent (8 + 8 states):   {lle[0] * 1e3:8.1f} ms  = {lle[0] / p:5.2f}x plain   target <= 3x: "
           f"{'met' if lle[0] / p <= 3 else 'NOT met'}")
+    print(f"  on solver.trajectory = exact: plain {plain_x[0] * 1e3:.1f} ms, largest exponent {lle_x[0] * 1e3:.1f} ms "
+          f"(the register kernel {lle_x[0] / lle[0]:.2f}x faster on the exponent)")
     print(f"  full spectrum (8 + 64 states):     {spec[0] * 1e3:8.1f} ms  = {spec[0] / p:5.2f}x plain   target <= 12x: "
           f"{'met' if spec[0] / p <= 12 else 'NOT met'}")
     print(f"  one period, 8 + 64 variational:    {one_period[0] * 1e3:8.2f} ms;  one Newton iteration "

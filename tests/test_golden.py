@@ -39,7 +39,7 @@ COMMANDS = [
     ("simulate_iso8608", ["simulate", "--set", "road.kind=iso8608", "--duration", "3", *ONE], "iso.nc"),
     ("sweep", ["sweep", "--set", "sweep.fmin=3.5", "--set", "sweep.fmax=4.5", "--set", "sweep.num=5",
                "--set", "sweep.transient_periods=10", "--set", "sweep.record_periods=10", *ONE], "sweep.nc"),
-    ("lyapunov", ["lyapunov", *SHORT, "--transient", "10", "--periods", "30", "--spectrum"], "lyap.nc"),
+    ("lyapunov", ["lyapunov", *SHORT, "--transient", "10", "--periods", "30", "--spectrum", *ONE], "lyap.nc"),
     *[(f"control_{c}", ["control", "--controller", c, *CTL], f"ctl_{c}.nc")
       for c in ("passive", "pyragas", "sliding-delayed", "fuzzy-sliding-delayed", "fuzzy-sliding-ni", "skyhook",
                 "lqr", "sliding", "ogy")],

@@ -355,3 +355,91 @@ def test_the_exact_kernel_does_not_depend_on_what_was_compiled_before(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().splitlines()[-1] == here
+
+
+# --- the Lyapunov exponents in registers (analysis/lyapunov.py's register forms) ----------------------------
+
+def _tangent_probe(cfg_overrides: dict, states: np.ndarray, t: np.ndarray):
+    """(f, J v) of the half car by its tangent register form and by the scalar ``tangent``, at states (m, 16)."""
+    import numba
+
+    from ridechaos.analysis.lyapunov import tangent_system
+    from ridechaos.integrate.plugins import rhs_of
+
+    model = HalfCar.from_config(Config().replace(cfg_overrides))
+    system = tangent_system(model.system, 8)
+    spec = registers_of(system[0])
+    prepare, forcing, rhs = spec.prepare, spec.forcing, spec.rhs
+    variant = int(spec.variant(system))
+
+    @numba.njit(cache=False, _nrt=False)
+    def run(system, t, y, fast, ref):
+        q = prepare(system)
+        for i in range(t.shape[0]):
+            yt = (y[i, 0], y[i, 1], y[i, 2], y[i, 3], y[i, 4], y[i, 5], y[i, 6], y[i, 7],
+                  y[i, 8], y[i, 9], y[i, 10], y[i, 11], y[i, 12], y[i, 13], y[i, 14], y[i, 15])
+            d = rhs(q, yt, forcing(q, t[i]), variant)
+            for m in range(16):
+                fast[i, m] = d[m]
+            rhs_of(system, t[i], y[i], ref[i])
+
+    fast, ref = np.empty_like(states), np.empty_like(states)
+    run(system, t, states, fast, ref)
+    return fast, ref
+
+
+@pytest.mark.parametrize("overrides", [{}, {"stops.enabled": True}], ids=["no stops", "stops (variant 1)"])
+def test_the_tangent_register_form_equals_the_scalar_tangent(overrides):
+    """f and J v of the register form against the scalar ``tangent`` at 2000 random states (deflections up to
+    +-0.2 m: on the stops where enabled; wheels up to 0.1 m off the road: contact off), to 1e-12 of each row's
+    scale."""
+    rng = np.random.default_rng(5)
+    m = 2000
+    x = np.column_stack([rng.uniform(-0.2, 0.2, m), rng.uniform(-0.3, 0.3, m), rng.uniform(-0.1, 0.1, (m, 2)),
+                         rng.uniform(-2, 2, (m, 2)), rng.uniform(-3, 3, (m, 2))])
+    v = rng.normal(size=(m, 8))
+    fast, ref = _tangent_probe({"road.frequency": 4.2, **overrides}, np.hstack([x, v]), rng.uniform(0, 10, m))
+    scale = np.max(np.abs(ref), axis=0)
+    assert np.all(scale[:8] > 0) and np.all(scale[8:] > 0)
+    assert np.max(np.abs(fast - ref) / scale) <= TOL
+
+
+def _lle_pair(overrides: dict, **kw):
+    from ridechaos.analysis.lyapunov import lyapunov
+
+    base = Config().replace(overrides)
+    return [lyapunov(base.replace({"solver.trajectory": k}), **kw) for k in ("exact", "fast")]
+
+
+@pytest.mark.parametrize("method, rel", [("variational", 1e-8), ("two-trajectory", 1e-4)])
+def test_a_regular_orbit_has_the_reference_exponent(method, rel):
+    """1.5 Hz (period 1, below the jump) on the stops: the largest exponent of the two kernels agrees.
+
+    Variational: to 1e-8 relative (the trajectories agree to 1e-12; the log of the tangent's growth carries
+    it).  Two trajectories: to 1e-4 (measured 8e-6), the method's own floor: each step rounds the two states
+    (about 1e-17 m at 0.1 m) independently against their 1e-8 separation, 1e-9 of log d per step, up to 4e-7
+    over a period's 400 steps against lambda T = -0.012."""
+    exact, fast = _lle_pair({"road.frequency": 1.5, "stops.enabled": True}, transient_periods=50, periods=300,
+                            method=method)
+    assert exact.success and fast.success and exact.exponents[0] < 0
+    assert fast.exponents[0] == pytest.approx(exact.exponents[0], rel=rel)
+    assert np.max(np.abs(fast.running - exact.running)) <= rel * np.max(np.abs(exact.running))
+    assert not np.array_equal(fast.running, exact.running)  # the register kernel ran
+
+
+def test_a_chaotic_orbit_has_exponents_inside_each_others_bands():
+    """4.2 Hz (chaotic, positive exponent): the two kernels' trajectories part, as chaos parts any two roundings;
+    their estimates are positive and each lies in the other's 95 % band (the issue's contract for chaos)."""
+    exact, fast = _lle_pair({"road.frequency": 4.2}, transient_periods=100, periods=600)
+    lo_e, hi_e = exact.band[0]
+    lo_f, hi_f = fast.band[0]
+    assert exact.exponents[0] > 0 and fast.exponents[0] > 0 and lo_e > 0 and lo_f > 0
+    assert lo_f <= exact.exponents[0] <= hi_f and lo_e <= fast.exponents[0] <= hi_e
+
+
+def test_the_spectrum_runs_the_reference_kernel():
+    """Eight tangent vectors (72 states) have no register form: without a transient (whose plain car would run
+    in registers) ``fast`` is the reference, bit for bit."""
+    exact, fast = _lle_pair({"road.frequency": 4.2}, spectrum=True, transient_periods=0, periods=20)
+    assert exact.success and exact.exponents.size == 8
+    assert np.array_equal(exact.exponents, fast.exponents) and np.array_equal(exact.running, fast.running)

@@ -147,15 +147,25 @@ def test_adaptive_simulate_resumes(cfg, tmp_path, monkeypatch, small_pieces, cap
 # --- lyapunov ------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("method,spectrum,stop", [("variational", True, 3), ("variational", False, 8),
-                                                  ("two-trajectory", False, 7)])
-def test_lyapunov_resumes(cfg, tmp_path, monkeypatch, small_pieces, method, spectrum, stop):
-    """Interrupted in the transient (stop 3 of 4 transient pieces) or in the renormalised run."""
+@pytest.mark.parametrize("method,spectrum,stop,kernel", [("variational", True, 3, "exact"),
+                                                         ("variational", False, 8, "exact"),
+                                                         ("two-trajectory", False, 7, "exact"),
+                                                         ("variational", True, 3, "fast"),
+                                                         ("variational", False, 8, "fast"),
+                                                         ("two-trajectory", False, 7, "fast")])
+def test_lyapunov_resumes(cfg, tmp_path, monkeypatch, small_pieces, method, spectrum, stop, kernel):
+    """Interrupted in the transient (stop 3 of 4 transient pieces) or in the renormalised run; on the reference
+    kernel and on the register kernel (``fast``: the transient and the one-vector and pair measurements in
+    registers, the spectrum's measurement on the reference)."""
+    from ridechaos.analysis import lyapunov as ly
+
+    cfg = cfg.replace({"solver.trajectory": kernel})
     kw = dict(spectrum=spectrum, transient_periods=5, periods=20, method=method)
     ref = lyapunov(cfg, **kw)
     assert ref.success
     small_pieces(500)
-    calls = Calls(monkeypatch, pieces, "integrate_fixed")
+    calls = Calls(monkeypatch, ly, "integrate_registers") if kernel == "fast" else Calls(monkeypatch, pieces,
+                                                                                          "integrate_fixed")
     ck = tmp_path / "ck.npz"
     run = lambda path: lyapunov(cfg, checkpoint=str(path), checkpoint_every_s=0, **kw)
     run(tmp_path / "count.npz")
@@ -170,9 +180,21 @@ def test_lyapunov_resumes(cfg, tmp_path, monkeypatch, small_pieces, method, spec
 
 def test_lyapunov_checkpoint_of_other_inputs_or_truncated_is_not_used(cfg, tmp_path, monkeypatch, small_pieces,
                                                                      capsys):
+    from ridechaos.analysis import lyapunov as ly
+
     kw = dict(transient_periods=5, periods=20)
     small_pieces(500)
-    calls = Calls(monkeypatch, pieces, "integrate_fixed", stop=6)
+    # a checkpoint of the register kernel (fast) is not resumed by the reference kernel: they round otherwise
+    fast = Calls(monkeypatch, ly, "integrate_registers", stop=6)
+    ck = tmp_path / "ck.npz"
+    with pytest.raises(KeyboardInterrupt):
+        lyapunov(cfg.replace({"solver.trajectory": "fast"}), checkpoint=str(ck), checkpoint_every_s=0, **kw)
+    assert ck.exists()
+    cfg = cfg.replace({"solver.trajectory": "exact"})
+    calls = Calls(monkeypatch, pieces, "integrate_fixed")
+    lyapunov(cfg, checkpoint=str(ck), checkpoint_every_s=0, **kw)
+    assert calls.kw[0]["step0"] == 0 and not ck.exists() and len(fast.kw) == 6
+    calls.reset(6)
     ck = tmp_path / "ck.npz"
     with pytest.raises(KeyboardInterrupt):
         lyapunov(cfg, checkpoint=str(ck), checkpoint_every_s=0, **kw)

@@ -43,10 +43,12 @@ import numpy as np
 
 from .._jit import njit
 from ..config import Config, ConfigError
+from ..models import halfcar as hc
 from ..integrate import pieces
 from ..integrate.observers import Recorder
 from ..integrate.plugins import register_observer, register_system, rhs_of, tangent_of
-from ..integrate.rk import STATE_CHANGED, STATUS_DEGENERATE, STATUS_DIVERGED
+from ..integrate.registers import CONTRACT, integrate_registers, register_dense_steps, register_registers
+from ..integrate.rk import STATE_CHANGED, STATUS_DEGENERATE, STATUS_DIVERGED, integrate_fixed
 from ..integrate.tableau import RK4, ButcherTableau
 
 __all__ = ["LyapunovResult", "lyapunov", "lyapunov_spectrum", "lyapunov_two_trajectory", "tangent_system"]
@@ -146,6 +148,43 @@ def _renormalise(ostate, system, t0, h, y0, y1, K, P):
 
 
 RENORM = register_observer("renormalise", _renormalise)
+
+
+@njit(inline="always")
+def _renormalise_dense(ostate, t0, h):
+    """The renormalisation reads the step's end only, never the stages."""
+    return False
+
+
+register_dense_steps(RENORM, _renormalise_dense)
+
+
+# --- register forms (solver.trajectory = "fast"): the half car with one tangent vector, and its pair ---------
+
+def _on_half_car(system, y) -> bool:
+    """The register forms below cover a tangent or pair system whose base is the passive half car, 16 states."""
+    return y.shape[0] == 16 and system[1][0].dtype.names == hc.PASSIVE.tag.dtype.names
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def _base_prepare(system):
+    return hc.prepare_registers(system[1])
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def _pair_registers(q, y, F, variant):
+    """Both copies of the half car, on the same road."""
+    return hc.rhs_registers(q, y[0:8], F, variant) + hc.rhs_registers(q, y[8:16], F, variant)
+
+
+def _base_variant(system) -> int:
+    return hc.variant_registers(system[1])
+
+
+register_registers(TANGENT, 16, _base_prepare, hc.forcing_registers, hc.tangent_registers, variant=_base_variant,
+                   accepts=_on_half_car)
+register_registers(PAIR, 16, _base_prepare, hc.forcing_registers, _pair_registers, variant=_base_variant,
+                   accepts=_on_half_car)
 
 
 @dataclass(frozen=True)
@@ -249,9 +288,10 @@ def _check(n_steps, renorm_steps):
 
 
 def _measure(system, x0, make_y, mode, k, method, *, h, n_steps, renorm_steps, t0, transient_steps, bound,
-             tableau, key, checkpoint, checkpoint_every_s) -> LyapunovResult:
+             tableau, key, checkpoint, checkpoint_every_s, integrate=None) -> LyapunovResult:
     """Transient from ``x0`` (phase 0), then the renormalised run of ``system`` from ``make_y(x)`` (phase 1),
-    both in pieces with a checkpoint (:mod:`ridechaos.integrate.pieces`)."""
+    both in pieces with a checkpoint (:mod:`ridechaos.integrate.pieces`), by ``integrate`` (None: the
+    reference kernel)."""
     n = x0.size
     x = x0.copy()
     y = make_y(x)
@@ -263,13 +303,13 @@ def _measure(system, x0, make_y, mode, k, method, *, h, n_steps, renorm_steps, t
     t_start = t0 + transient_steps * h if transient_steps > 0 else t0
     if run.phase == 0:
         if transient_steps > 0:  # the first transient_steps steps are dropped
-            st = pieces.run_fixed(seg0, tableau, t0, h, transient_steps, run)
+            st = pieces.run_fixed(seg0, tableau, t0, h, transient_steps, run, integrate=integrate)
             if not st.success:
                 run.finish()
                 return _failed(k, method, f"transient: {st.message} at t = {st.t_end:.6g} s")
         y[:] = make_y(x)
         run.phase = 1
-    status = pieces.run_fixed(seg1, tableau, t_start, h, n_steps, run)
+    status = pieces.run_fixed(seg1, tableau, t_start, h, n_steps, run, integrate=integrate)
     run.finish()
     logs, times = _renorm_results(obs, k)
     if not status.success or logs.shape[0] < N_BATCHES:
@@ -281,7 +321,7 @@ def _measure(system, x0, make_y, mode, k, method, *, h, n_steps, renorm_steps, t
 def lyapunov_spectrum(system: tuple, y0: np.ndarray, *, n_exponents: int, h: float, n_steps: int,
                       renorm_steps: int, t0: float = 0.0, transient_steps: int = 0, bound: float = math.inf,
                       tableau: ButcherTableau = RK4, seed: int = 0, checkpoint: str | None = None,
-                      checkpoint_every_s: float = 2.0) -> LyapunovResult:
+                      checkpoint_every_s: float = 2.0, integrate=None) -> LyapunovResult:
     """The ``n_exponents`` largest Lyapunov exponents of a registered system with a Jacobian.
 
     Parameters
@@ -307,6 +347,10 @@ def lyapunov_spectrum(system: tuple, y0: np.ndarray, *, n_exponents: int, h: flo
         A file where the transient and the measurement save their state between pieces (at most every
         ``checkpoint_every_s`` seconds of wall time; <= 0: between every two pieces); a run with the same
         inputs (system arrays included) resumes from it, bit-identical; removed at the end.
+    integrate : callable, optional
+        The fixed-step integrator (:func:`~ridechaos.integrate.rk.integrate_fixed`, the default, or
+        :func:`~ridechaos.integrate.registers.integrate_registers`: the register kernel where the system has a
+        register form, here the half car with one tangent vector).
 
     Returns
     -------
@@ -321,31 +365,36 @@ def lyapunov_spectrum(system: tuple, y0: np.ndarray, *, n_exponents: int, h: flo
     v = q[:, :n_exponents].T.ravel()
     key = "" if checkpoint is None else pieces.run_key("lyapunov_spectrum", system, y0, n_exponents, h, n_steps,
                                                        renorm_steps, t0, transient_steps, bound, tableau.name,
-                                                       tableau.A, tableau.b, seed)
+                                                       tableau.A, tableau.b, seed, *_kernel_key(integrate))
     return _measure(tangent_system(system, n), y0, lambda x: np.concatenate([x, v]), MODE_QR, n_exponents,
                     "variational", h=h, n_steps=n_steps, renorm_steps=renorm_steps, t0=t0,
                     transient_steps=transient_steps, bound=bound, tableau=tableau, key=key, checkpoint=checkpoint,
-                    checkpoint_every_s=checkpoint_every_s)
+                    checkpoint_every_s=checkpoint_every_s, integrate=integrate)
 
 
 def lyapunov_two_trajectory(system: tuple, y0: np.ndarray, *, h: float, n_steps: int, renorm_steps: int,
                             t0: float = 0.0, transient_steps: int = 0, bound: float = math.inf,
                             tableau: ButcherTableau = RK4, seed: int = 0, checkpoint: str | None = None,
-                            checkpoint_every_s: float = 2.0) -> LyapunovResult:
+                            checkpoint_every_s: float = 2.0, integrate=None) -> LyapunovResult:
     """Largest exponent from a neighbouring trajectory rescaled to d0 = 1e-8 every ``renorm_steps`` steps.
 
-    ``checkpoint``, ``checkpoint_every_s``: as in :func:`lyapunov_spectrum`."""
+    ``checkpoint``, ``checkpoint_every_s``, ``integrate``: as in :func:`lyapunov_spectrum`."""
     y0 = np.ascontiguousarray(y0, dtype=np.float64)
     n = y0.size
     _check(n_steps, renorm_steps)
     d = np.random.default_rng(seed).normal(size=n)
     key = "" if checkpoint is None else pieces.run_key("lyapunov_two_trajectory", system, y0, h, n_steps,
                                                        renorm_steps, t0, transient_steps, bound, tableau.name,
-                                                       tableau.A, tableau.b, seed)
+                                                       tableau.A, tableau.b, seed, *_kernel_key(integrate))
     return _measure((PAIR.tag, system), y0, lambda x: np.concatenate([x, x + PAIR_SEPARATION * d / np.linalg.norm(d)]),
                     MODE_PAIR, 1, "two-trajectory", h=h, n_steps=n_steps, renorm_steps=renorm_steps, t0=t0,
                     transient_steps=transient_steps, bound=bound, tableau=tableau, key=key, checkpoint=checkpoint,
-                    checkpoint_every_s=checkpoint_every_s)
+                    checkpoint_every_s=checkpoint_every_s, integrate=integrate)
+
+
+def _kernel_key(integrate) -> tuple:
+    """What the checkpoint key adds for a kernel other than the reference (the two round differently)."""
+    return () if integrate is None or integrate is integrate_fixed else ("fast",)
 
 
 def _failed(k: int, method: str, message: str) -> LyapunovResult:
@@ -386,7 +435,8 @@ def lyapunov(config: Config, *, spectrum: bool = False, transient_periods: int =
     spp = config.solver.steps_per_period
     h = T / spp
     common = dict(h=h, n_steps=periods * spp, renorm_steps=renorm_periods * spp, transient_steps=transient_periods * spp,
-                  bound=config.solver.divergence_bound, checkpoint=checkpoint, checkpoint_every_s=checkpoint_every_s)
+                  bound=config.solver.divergence_bound, checkpoint=checkpoint, checkpoint_every_s=checkpoint_every_s,
+                  integrate=integrate_registers if config.solver.trajectory == "fast" else None)
     if method == "two-trajectory":
         if spectrum:
             raise ConfigError("--spectrum: the two-trajectory method gives the largest exponent only")

@@ -776,9 +776,9 @@ def rhs_registers(q, y, F, variant):
 
 
 @njit(inline="always", fastmath=CONTRACT)
-def car_registers(q, y, F, variant, sth, cth, uf, ur):
-    """dy/dt of the car (:func:`rhs_actuated`) as a tuple with actuator forces ``uf``, ``ur`` [N], for the sine
-    and cosine ``sth``, ``cth`` of its pitch (:func:`rhs_registers`)."""
+def _forces_registers(q, y, F, variant, sth, cth):
+    """The suspension and tire laws of :func:`_forces_full` on values: (F_f, F_r, N_f, N_r, X_f, X_r, V_f, V_r,
+    zeta_f, zeta_r) [N, m, m/s] at the car state y[0:8] (a longer tuple's first 8) and the road ``F``."""
     (lf, lr, xsf, xsr, kf2, kf2c, cf2, cf2c, kr2, kr2c, cr2, cr2c, zsf, zsr, kf1, kf1c, cf1, kr1, kr1c, cr1,
      nmin, g, imb, ij, imf, imr) = q[0]
     xf = xsf + y[0] - y[2] - lf * sth
@@ -794,10 +794,61 @@ def car_registers(q, y, F, variant, sth, cth, uf, ur):
     zetr = zsr + y[3] - F[1]
     nf = max(-((kf1 + kf1c * zetf * zetf) * zetf + cf1 * (y[6] - F[2])), nmin)
     nr = max(-((kr1 + kr1c * zetr * zetr) * zetr + cr1 * (y[7] - F[3])), nmin)
-    af = ff - uf
-    ar = fr - ur
+    return ff, fr, nf, nr, xf, xr, vf, vr, zetf, zetr
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def _accelerations_registers(q, y, cth, af, ar, nf, nr):
+    """dy/dt of the car from its net suspension forces af, ar (suspension minus actuator) and tire forces."""
+    lf, lr = q[0][0], q[0][1]
+    g, imb, ij, imf, imr = q[0][21], q[0][22], q[0][23], q[0][24], q[0][25]
     return (y[4], y[5], y[6], y[7], -(af + ar) * imb - g, (af * lf - ar * lr) * cth * ij,
             (af + nf) * imf - g, (ar + nr) * imr - g)
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def car_registers(q, y, F, variant, sth, cth, uf, ur):
+    """dy/dt of the car (:func:`rhs_actuated`) as a tuple with actuator forces ``uf``, ``ur`` [N], for the sine
+    and cosine ``sth``, ``cth`` of its pitch (:func:`rhs_registers`)."""
+    ff, fr, nf, nr, xf, xr, vf, vr, zetf, zetr = _forces_registers(q, y, F, variant, sth, cth)
+    return _accelerations_registers(q, y, cth, ff - uf, fr - ur, nf, nr)
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def tangent_registers(q, y, F, variant):
+    """:func:`tangent` with one tangent vector as a tuple, ``y = (x (8), v (8))``: (f(x), J(x) v), the Jacobian
+    applied through its structure (:func:`_gradients`; the stops' stiffness and damping with variant 1)."""
+    (lf, lr, xsf, xsr, kf2, kf2c, cf2, cf2c, kr2, kr2c, cr2, cr2c, zsf, zsr, kf1, kf1c, cf1, kr1, kr1c, cr1,
+     nmin, g, imb, ij, imf, imr) = q[0]
+    sth, cth = sincos_near(y[1])
+    ff, fr, nf, nr, xf, xr, vf, vr, zetf, zetr = _forces_registers(q, y, F, variant, sth, cth)
+    dx = _accelerations_registers(q, y, cth, ff, fr, nf, nr)
+    kf = kf2 + 3.0 * kf2c * xf * xf
+    kr = kr2 + 3.0 * kr2c * xr * xr
+    cf = cf2 + 3.0 * cf2c * vf * vf
+    cr = cr2 + 3.0 * cr2c * vr * vr
+    if variant == 1:
+        _, skf, scf = stop_force(xf - xsf, vf, q[1])
+        _, skr, scr = stop_force(xr - xsr, vr, q[1])
+        kf += skf
+        cf += scf
+        kr += skr
+        cr += scr
+    om = y[5]
+    gf1 = -kf * lf * cth + cf * lf * sth * om
+    gr1 = kr * lr * cth - cr * lr * sth * om
+    gf5 = -cf * lf * cth
+    gr5 = cr * lr * cth
+    ktf = kf1 + 3.0 * kf1c * zetf * zetf if nf > nmin else 0.0
+    ktr = kr1 + 3.0 * kr1c * zetr * zetr if nr > nmin else 0.0
+    ctf = cf1 if nf > nmin else 0.0
+    ctr = cr1 if nr > nmin else 0.0
+    v0, v1, v2, v3, v4, v5, v6, v7 = y[8], y[9], y[10], y[11], y[12], y[13], y[14], y[15]
+    dff = kf * (v0 - v2) + gf1 * v1 + cf * (v4 - v6) + gf5 * v5
+    dfr = kr * (v0 - v3) + gr1 * v1 + cr * (v4 - v7) + gr5 * v5
+    return dx + (v4, v5, v6, v7, -(dff + dfr) * imb,
+                 (dff * lf - dfr * lr) * cth * ij - (ff * lf - fr * lr) * sth * ij * v1,
+                 (dff - ktf * v2 - ctf * v6) * imf, (dfr - ktr * v3 - ctr * v7) * imr)
 
 
 def variant_registers(system) -> int:
