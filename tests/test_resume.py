@@ -304,7 +304,11 @@ def test_every_controller_resumes(tmp_path, monkeypatch, small_pieces, name):
     kw = dict(on_periods=4, periods=10)
     ref = simulate_controlled(c, name, **kw)
     small_pieces(500)
-    calls = Calls(monkeypatch, pieces, "integrate_fixed")
+    import ridechaos.control.closedloop as cl
+
+    registers = name in ("passive", "skyhook", "lqr")  # their register laws run on solver.trajectory = fast
+    calls = Calls(monkeypatch, cl, "integrate_registers") if registers else Calls(monkeypatch, pieces,
+                                                                                   "integrate_fixed")
     res, _ = interrupt_and_resume(lambda p: simulate_controlled(c, name, checkpoint=str(p), checkpoint_every_s=0,
                                                                 **kw), calls, tmp_path / "ck.npz", stop=9)
     _same_run(res, ref)

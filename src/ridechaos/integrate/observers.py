@@ -24,7 +24,7 @@ import numpy as np
 
 from .._jit import njit
 from .plugins import outputs_of, register_observer
-from .registers import register_dense_steps
+from .registers import register_dense_steps, register_given_outputs
 from .rk import STATUS_BUFFER_FULL, STATUS_DIVERGED, dense_eval
 
 __all__ = ["RECORD", "STOP_DIVERGED", "STOP_BUFFER_FULL", "Recorder", "record"]
@@ -34,7 +34,8 @@ STOP_BUFFER_FULL = STATUS_BUFFER_FULL
 
 # integer switches, counters and buffer offsets (ip)
 (I_TRAJ, I_TRAJ_CAP, I_TRAJ_N, I_STROBE, I_STROBE_CAP, I_STROBE_N, I_N, I_NM,
- O_TRAJ_T, O_TRAJ_Y, O_TRAJ_M, O_STROBE_T, O_STROBE_Y, O_SMAX, O_SSQ, O_SNONPOS, O_YBUF, O_MBUF, I_SIZE) = range(19)
+ O_TRAJ_T, O_TRAJ_Y, O_TRAJ_M, O_STROBE_T, O_STROBE_Y, O_SMAX, O_SSQ, O_SNONPOS, O_YBUF, O_MBUF, I_GIVEN,
+ I_SIZE) = range(20)
 # float settings and accumulators at the head of fp; the buffers follow at the O_* offsets
 F_TRAJ_T0, F_TRAJ_DT, F_STROBE_T0, F_STROBE_T, F_WIN_T0, F_WIN_T1, F_BOUND, F_WIN_TIME, F_NEXT, F_NBOUND, F_SIZE = range(11)
 
@@ -110,7 +111,10 @@ def _record_stats(ip, fp, system, t1, h, y1):
         fp[ssq + m] += h * y1[m] * y1[m]
     if nm > 0:
         ob = ip[O_MBUF]
-        outputs_of(system, t1, y1, fp[ob:ob + nm])
+        if ip[I_GIVEN] != 0:  # the register kernel computed them on values (record_give_outputs)
+            ip[I_GIVEN] = 0
+        else:
+            outputs_of(system, t1, y1, fp[ob:ob + nm])
         nonpos = ip[O_SNONPOS]
         for m in range(nm):
             v = fp[ob + m]
@@ -156,6 +160,33 @@ def record_dense(ostate, t0, h):
 
 
 register_dense_steps(RECORD, record_dense)
+
+
+@njit(inline="always")
+def record_wants_outputs(ostate, t0, h):
+    """True if :func:`record`'s step from t0 by h [s] accumulates the outputs' window statistics."""
+    ip = ostate[1]
+    fp = ostate[2]
+    t1 = t0 + h
+    return ip[I_NM] > 0 and fp[F_WIN_T0] + _GRID_EPS * h < t1 <= fp[F_WIN_T1] + _GRID_EPS * h
+
+
+@njit(inline="always")
+def record_give_outputs(ostate, values):
+    """The outputs at the step's end, computed by the register kernel, for the step's statistics (a tuple of the
+    monitored channels; a recorder that monitors another count computes its own)."""
+    ip = ostate[1]
+    fp = ostate[2]
+    nm = ip[I_NM]
+    if nm != len(values):
+        return
+    ob = ip[O_MBUF]
+    for m in range(nm):
+        fp[ob + m] = values[m]
+    ip[I_GIVEN] = 1
+
+
+register_given_outputs(RECORD, record_wants_outputs, record_give_outputs)
 
 
 @dataclass

@@ -53,7 +53,8 @@ from .._jit import OVERLOAD_OPTIONS, njit
 from .plugins import _ROADS, ObserverSpec, RoadSpec, SystemSpec, _lookup, is_package_tag, observe_of
 from .rk import STATE_CHANGED, STATUS_NONFINITE, STATUS_OK, RunStatus, _message, integrate_fixed
 
-__all__ = ["RegisterSpec", "register_registers", "register_road_registers", "register_dense_steps", "variant_tag",
+__all__ = ["RegisterSpec", "register_registers", "register_road_registers", "register_dense_steps",
+           "register_given_outputs", "variant_tag",
            "registers_of", "road_registers_of", "integrate_registers", "register_kernel", "CONTRACT"]
 
 #: The fast-math flags of the register code: FMA contraction only.
@@ -62,6 +63,7 @@ CONTRACT = {"contract"}
 _REGS: dict[str, "RegisterSpec"] = {}
 _ROAD_REGS: dict[str, object] = {}
 _DENSE: dict[str, object] = {}
+_GIVEN: dict[str, tuple] = {}
 
 
 @dataclass(frozen=True)
@@ -75,15 +77,18 @@ class RegisterSpec:
     rhs: object
     variant: object = None
     accepts: object = None
+    outputs: object = None
 
 
 def register_registers(system: SystemSpec, n_states: int, prepare, forcing, rhs, *, variant=None,
-                       accepts=None) -> RegisterSpec:
+                       accepts=None, outputs=None) -> RegisterSpec:
     """Register the register form of ``system`` (module docstring), compiled with
     ``njit(inline="always", fastmath=CONTRACT)``; ``variant(system) -> int`` (Python) picks its compiled
     variant for a packed system, ``accepts(system, y) -> bool`` (Python) says whether the form covers it (e.g.
-    a closed loop without actuator lag; else the reference kernel runs)."""
-    spec = RegisterSpec(system.name, int(n_states), prepare, forcing, rhs, variant, accepts)
+    a closed loop without actuator lag; else the reference kernel runs); ``outputs(q, y, F, variant) -> tuple``
+    the system's outputs on values (those of its scalar ``outputs``), for the observers that take them
+    (:func:`register_given_outputs`)."""
+    spec = RegisterSpec(system.name, int(n_states), prepare, forcing, rhs, variant, accepts, outputs)
     _REGS[system.tag.dtype.names[0]] = spec
     return spec
 
@@ -92,6 +97,15 @@ def register_dense_steps(observer: ObserverSpec, dense) -> None:
     """Register ``dense(ostate, t0, h) -> bool`` of an observer: True if its step from ``t0`` by ``h`` [s] reads
     the stages (dense output); compiled ``njit(inline="always")``."""
     _DENSE[observer.tag.dtype.names[0]] = dense
+
+
+def register_given_outputs(observer: ObserverSpec, wants, give) -> None:
+    """Register how an observer takes the system's outputs from the register kernel: ``wants(ostate, t0, h) ->
+    bool`` (its step from ``t0`` by ``h`` [s] reads the outputs at the step's end) and ``give(ostate, values)``
+    (the outputs as a tuple, before the step is observed; the observer then uses them instead of evaluating the
+    scalar ``outputs``); both compiled ``njit(inline="always")``.  The kernel evaluates them on values only
+    where the system's register form has ``outputs``."""
+    _GIVEN[observer.tag.dtype.names[0]] = (wants, give)
 
 
 @lru_cache(maxsize=None)
@@ -127,6 +141,11 @@ def rhs_registers_of(system, q, y, F, vtag):
 
 def dense_of(ostate, t0, h):
     """True if the observer's step reads the stages (compiled code only)."""
+    raise NotImplementedError("compiled code only")
+
+
+def give_outputs_of(system, q, y, F, vtag, ostate, t0, h):
+    """The outputs at the step's end on values, to an observer that takes them (compiled code only)."""
     raise NotImplementedError("compiled code only")
 
 
@@ -189,6 +208,24 @@ def _dense_of(ostate, t0, h):
 
     def impl(ostate, t0, h):
         return fn(ostate, t0, h)
+
+    return impl
+
+
+@overload(give_outputs_of, **OVERLOAD_OPTIONS)
+def _give_outputs_of(system, q, y, F, vtag, ostate, t0, h):
+    outputs = _lookup(_REGS, system, "register form of a system").outputs
+    name = _tag_field(ostate[0]) if isinstance(ostate, types.BaseTuple) and len(ostate) else None
+    hooks = _GIVEN.get(name)
+    vname = _tag_field(vtag)
+    if outputs is None or hooks is None or vname is None:
+        return lambda system, q, y, F, vtag, ostate, t0, h: None
+    wants, give = hooks
+    variant = int(vname[len("regvariant"):])
+
+    def impl(system, q, y, F, vtag, ostate, t0, h):
+        if wants(ostate, t0, h):
+            give(ostate, outputs(q, y, F, variant))
 
     return impl
 
@@ -341,6 +378,7 @@ def register_kernel(system, ostate, vtag, P, y, t0, h, nsteps, work, step0=0, k0
             tup_store(k1, K[0])  # f at the failed step's start, as the reference leaves it
             return STATUS_NONFINITE, step + 1 - step0, t1
         k5 = rhs_registers_of(system, q, Yn, F1, vtag)
+        give_outputs_of(system, q, Yn, F1, vtag, ostate, t, h)
         tup_store(Y, y0a)
         tup_store(Yn, y)
         tup_store(k5, K[4])  # f at the step's end: a delay history keeps it every step

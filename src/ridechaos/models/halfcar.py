@@ -851,6 +851,26 @@ def tangent_registers(q, y, F, variant):
                  (dff - ktf * v2 - ctf * v6) * imf, (dfr - ktr * v3 - ctr * v7) * imr)
 
 
+@njit(inline="always", fastmath=CONTRACT)
+def outputs_registers(q, y, F, variant):
+    """:func:`outputs` on values (:data:`OUTPUT_NAMES`), the pitch's sincos by ``sincos_near``."""
+    xsf, xsr = q[0][2], q[0][3]
+    sth, cth = sincos_near(y[1])
+    ff, fr, nf, nr, xf, xr, vf, vr, zetf, zetr = _forces_registers(q, y, F, 0, sth, cth)
+    jf = 0.0
+    jr = 0.0
+    rf = 0.0
+    rr = 0.0
+    if variant == 1:
+        sf = stop_value(xf - xsf, vf, q[1])
+        sr = stop_value(xr - xsr, vr, q[1])
+        jf = -sf if sf < 0.0 else 0.0  # no -0.0: off the stops the channels are exactly +0
+        jr = -sr if sr < 0.0 else 0.0
+        rf = sf if sf > 0.0 else 0.0
+        rr = sr if sr > 0.0 else 0.0
+    return (F[0], F[1], 0.0, 0.0, nf, nr, xf - xsf, xr - xsr, jf, jr, rf, rr)
+
+
 def variant_registers(system) -> int:
     """The compiled variant of the register form for a packed car: 1 with the stops enabled, else 0 (a branch
     in every stage costs about 5 %; a constant folds away)."""
@@ -858,7 +878,7 @@ def variant_registers(system) -> int:
 
 
 REGISTERS = register_registers(PASSIVE, 8, prepare_registers, forcing_registers, rhs_registers,
-                               variant=variant_registers)
+                               variant=variant_registers, outputs=outputs_registers)
 
 
 @njit
