@@ -443,3 +443,17 @@ def test_the_spectrum_runs_the_reference_kernel():
     exact, fast = _lle_pair({"road.frequency": 4.2}, spectrum=True, transient_periods=0, periods=20)
     assert exact.success and exact.exponents.size == 8
     assert np.array_equal(exact.exponents, fast.exponents) and np.array_equal(exact.running, fast.running)
+
+
+def test_outputs_handed_over_never_outlive_their_step():
+    """The register kernel hands the recorder the outputs of each step in its window; a run that stops there
+    (here the divergence bound, met in the window) leaves none handed over for a later step or kernel."""
+    from ridechaos.integrate.observers import I_GIVEN
+
+    model = HalfCar.from_config(Config().replace({"road.frequency": 4.2}))
+    T = model.road.period
+    h = T / 400
+    rec = Recorder(n_states=8, n_monitor=len(model.output_names), window=(0.0, 50 * T), bound=2.0)  # at step 32
+    st = integrate_registers(model.system, rec.state, get_tableau("rk4"), np.zeros(8), 0.0, h, 400 * 50)
+    assert not st.success and st.steps < 400 * 50 and rec.window_stats()["time"] > 0
+    assert rec.ip[I_GIVEN] == 0

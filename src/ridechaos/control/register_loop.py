@@ -27,7 +27,8 @@ theta = 1/2 on [t_j, t_j+1] at the mid stages,
 
 without a search, a division or scratch memory (loads and a pure expression: LLVM drops the components a
 law does not read).  Any other time (a delay off the grid, a time outside the kept points, a variable-step
-history) is read by :func:`~ridechaos.control.history.hist_eval`.  The two agree to rounding.
+history) is read by :func:`~ridechaos.control.history.hist_eval`.  The two agree to rounding (a delay within
+:data:`GRID_TOLERANCE` of L h, times on the grid to their own rounding).
 """
 
 from __future__ import annotations
@@ -43,8 +44,9 @@ from .history import M_COUNT, M_H, M_INVH, M_NBUF, M_T0, M_UNIFORM, hist_eval
 
 __all__ = ["closed_loop_registers"]
 
-#: How far (in units of the history's step) a delayed time may lie from the ring's grid and still be read there.
-GRID_TOLERANCE = 1e-9
+#: How far (relative, in units of the history's step) a delay or a delayed time may lie from the ring's grid and
+#: still be read there: a few tens of ulp, the rounding of the times themselves (farther off, hist_eval reads it)
+GRID_TOLERANCE = 64 * 2.0**-52
 
 
 def _accepts(system, y) -> bool:
@@ -98,7 +100,7 @@ def _delayed(q, t):
         m = math.floor(x2 + 0.5)
         if abs(x2 - m) <= 2.0 * GRID_TOLERANCE * (1.0 + abs(x2)):
             k = int(m)
-            if k < 0:  # before the first point: the constant history
+            if k < 0 or s < ring[5]:  # before the first point: the constant history (as hist_eval, s < T0)
                 return _vec(ring[8])
             count = int(ring[3][M_COUNT])
             j = k >> 1
@@ -111,6 +113,7 @@ def _delayed(q, t):
     loop = q[3]
     yd = loop.w[W_YD:W_YD + 8]
     hist_eval(loop.H, s, yd, 0, 8)
+    loop.w[W_YD + 9] = 0.0  # the scalar law's cache of this scratch (its time in W_YD + 8) no longer holds
     return _vec(yd)
 
 

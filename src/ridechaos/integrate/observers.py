@@ -97,8 +97,9 @@ def _record_samples(ip, fp, system, t0, h, y0, y1, K, P):
 
 
 @njit
-def _record_stats(ip, fp, system, t1, h, y1):
-    """Accumulate max |.|, RMS (rectangle rule on the step end, weighted by h) and time <= 0."""
+def _record_stats(ip, fp, system, t1, h, y1, given=False):
+    """Accumulate max |.|, RMS (rectangle rule on the step end, weighted by h) and time <= 0; ``given``: the
+    outputs at t1 are already in the recorder's buffer (the register kernel's, :func:`record_give_outputs`)."""
     n = ip[I_N]
     nm = ip[I_NM]
     fp[F_WIN_TIME] += h
@@ -111,9 +112,7 @@ def _record_stats(ip, fp, system, t1, h, y1):
         fp[ssq + m] += h * y1[m] * y1[m]
     if nm > 0:
         ob = ip[O_MBUF]
-        if ip[I_GIVEN] != 0:  # the register kernel computed them on values (record_give_outputs)
-            ip[I_GIVEN] = 0
-        else:
+        if not given:
             outputs_of(system, t1, y1, fp[ob:ob + nm])
         nonpos = ip[O_SNONPOS]
         for m in range(nm):
@@ -137,6 +136,8 @@ def record(ostate, system, t0, h, y0, y1, K, P):
     ip = ostate[1]
     fp = ostate[2]
     t1 = t0 + h
+    given = ip[I_GIVEN] != 0  # outputs handed over for this step (record_give_outputs): consumed here, whatever
+    ip[I_GIVEN] = 0           # the step does next, so that none outlives its step
     bound = fp[F_BOUND]
     for m in range(min(y1.shape[0], int(fp[F_NBOUND]))):
         if abs(y1[m]) > bound:
@@ -146,7 +147,7 @@ def record(ostate, system, t0, h, y0, y1, K, P):
         if code != 0:
             return code
     if fp[F_WIN_T0] + _GRID_EPS * h < t1 <= fp[F_WIN_T1] + _GRID_EPS * h:
-        _record_stats(ip, fp, system, t1, h, y1)
+        _record_stats(ip, fp, system, t1, h, y1, given)
     return 0
 
 

@@ -30,7 +30,7 @@ kernel writes the two states and the stages into its work arrays, so every obser
 samples by dense output, window statistics, divergence bound) works unchanged and sees the same quantities.
 
 Accuracy: FMA contraction is allowed (``fastmath={"contract"}`` only: NaN and inf still seen), the pitch's
-sine and cosine come from :func:`ridechaos.integrate.vecmath.sincos` (within 1 ulp), the RK4 update is summed
+sine and cosine come from :func:`ridechaos.integrate.vecmath.sincos_near` (within 1 ulp), the RK4 update is summed
 as y + h/6 (k1 + k4) + h/3 (k2 + k3).  A run rounds differently from the reference by an ulp or so per
 operation: a regular run agrees to 1e-12 relative or better (tests/test_registers.py), a chaotic run parts
 from it as chaos parts any two runs.  It is the default of the half car's single runs; the reference is

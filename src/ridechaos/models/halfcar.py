@@ -769,7 +769,7 @@ def forcing_registers(q, t):
 @njit(inline="always", fastmath=CONTRACT)
 def rhs_registers(q, y, F, variant):
     """dy/dt of the passive car (:func:`rhs`) as a tuple, for the state tuple ``y`` and the road ``F``: the
-    pitch's sine and cosine by the inline :func:`~ridechaos.integrate.vecmath.sincos`, reciprocal masses;
+    pitch's sine and cosine by the inline :func:`~ridechaos.integrate.vecmath.sincos_near`, reciprocal masses;
     ``variant`` (a compile-time constant, :func:`variant_registers`) 1: with the stops."""
     sth, cth = sincos_near(y[1])
     return car_registers(q, y, F, variant, sth, cth, 0.0, 0.0)
