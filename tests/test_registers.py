@@ -321,8 +321,8 @@ def test_the_fixed_offset_read_falls_back_outside_the_kept_points():
 
 
 @pytest.mark.parametrize("overrides, controller", [({"control.actuator_bandwidth": 20.0}, "pyragas"),
-                                                   ({}, "sliding-delayed")],
-                         ids=["actuator lag", "no register law"])
+                                                   pytest.param({}, "sliding-delayed", marks=pytest.mark.slow)],
+                         ids=["actuator lag", "no register law"])  # slow: 19 s of its own loop's compile, cold
 def test_a_loop_the_register_form_does_not_cover_runs_the_reference(overrides, controller):
     """An actuator lag (two more states) or a law without a register form: ``fast`` runs the reference kernel,
     bit for bit."""
