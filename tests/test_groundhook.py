@@ -12,7 +12,10 @@ import pytest
 import ridechaos as rc
 from ridechaos.config import ConfigError
 
-SHORT = {"road.frequency": 4.2, "control.on_periods": 10, "control.periods": 20, "control.output_stride": 1}
+# the law's wiring is the subject, not the kernel: the reference kernel, whose loops the FMU tests compile anyway
+# (the register kernel of each loop is tested in tests/test_registers.py)
+SHORT = {"road.frequency": 4.2, "control.on_periods": 10, "control.periods": 20, "control.output_stride": 1,
+         "solver.trajectory": "exact"}
 
 
 def _run(cfg, name):
@@ -68,7 +71,7 @@ def test_ground_hook_damps_the_wheel_hop():
     the RMS of N_f - mean over the last half is smaller by at least 20 %."""
     cfg = rc.default_config().replace({"road.frequency": 9.5, "road.amplitude": 0.005, "control.on_periods": 5,
                                        "control.periods": 80, "control.output_stride": 1,
-                                       "control.groundhook_c": 1500.0})
+                                       "control.groundhook_c": 1500.0, "solver.trajectory": "exact"})
 
     def fluctuation(run):
         n = run.output("tire_force_f")

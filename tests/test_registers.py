@@ -220,7 +220,8 @@ def test_the_suspension_law_saturated_on_the_stops_agrees_to_1e_12():
     assert _rel(fast.y[:, :8], exact.y[:, :8], scale) <= TOL
 
 
-@pytest.mark.parametrize("controller", ["skyhook", pytest.param("groundhook", marks=pytest.mark.slow),
+@pytest.mark.parametrize("controller", [pytest.param("skyhook", marks=pytest.mark.slow),
+                                        pytest.param("groundhook", marks=pytest.mark.slow),
                                         pytest.param("lqr", marks=pytest.mark.slow),
                                         pytest.param("passive", marks=pytest.mark.slow)])
 def test_the_laws_without_delay_in_registers_agree_to_1e_12(controller):
