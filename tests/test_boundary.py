@@ -180,13 +180,19 @@ def test_car_boundary_meets_the_passive_doublings_and_direct_simulation():
         assert (growth > 1) == (factor < 1) and (rho > 1) == (factor < 1)
 
 
-def test_boundary_refuses_an_invasive_loop_and_bad_keys():
+@pytest.mark.slow  # about 50 s cold: the first compile of the boundary's loop machinery in the suite
+def test_boundary_refuses_an_invasive_loop():
     from ridechaos.control.boundary import boundary_study
 
     cfg = rc.default_config().replace({"road.frequency": 4.2, "control.tau": 0.3})
     with pytest.raises(ConfigError, match="invasive"):
         boundary_study(cfg, "pyragas", x="control.pyragas_kv_pitch", y="road.frequency", start=0, stop=1500,
                        scan_points=3)
+
+
+def test_boundary_refuses_bad_keys():
+    from ridechaos.control.boundary import boundary_study
+
     with pytest.raises(ConfigError, match="not a numeric"):
         boundary_study(rc.default_config(), "pyragas", x="control.pyragas_signals", y="road.frequency", start=0,
                        stop=1)
