@@ -45,13 +45,19 @@ def _arguments(n: int, seed: int = 20261222) -> np.ndarray:
     return np.concatenate([uni, mag * rng.choice([-1.0, 1.0], n - half)])
 
 
-def test_within_2_ulp_of_numpy_and_glibc_over_ten_million_arguments():
-    x = _arguments(10_000_000)
-    s, c = _ours(x)
+def _worst_against_numpy_and_glibc(x, s, c):
+    """The largest distance [ulp] of (s, c) from numpy's and from glibc's sin and cos of x, and glibc's values."""
     ls, lc = np.empty_like(x), np.empty_like(x)
     _libm(x, ls, lc)
     worst = {"numpy sin": _ulps(s, np.sin(x)).max(), "numpy cos": _ulps(c, np.cos(x)).max(),
              "glibc sin": _ulps(s, ls).max(), "glibc cos": _ulps(c, lc).max()}
+    return worst, ls, lc
+
+
+def test_within_2_ulp_of_numpy_and_glibc_over_ten_million_arguments():
+    x = _arguments(10_000_000)
+    s, c = _ours(x)
+    worst, ls, lc = _worst_against_numpy_and_glibc(x, s, c)
     assert all(v <= 2.0 for v in worst.values()), worst
     # and it is not a copy of libm: the two differ somewhere by one rounding
     assert np.count_nonzero(s != ls) + np.count_nonzero(c != lc) > 0
@@ -124,10 +130,7 @@ def test_the_near_zero_form_within_2_ulp_of_numpy_and_glibc_over_ten_million_arg
     """sincos_near (the register kernels' pitch): the fdlibm kernels on x itself, in Estrin's order."""
     x = _near_arguments(10_000_000)
     s, c = _near(x)
-    ls, lc = np.empty_like(x), np.empty_like(x)
-    _libm(x, ls, lc)
-    worst = {"numpy sin": _ulps(s, np.sin(x)).max(), "numpy cos": _ulps(c, np.cos(x)).max(),
-             "glibc sin": _ulps(s, ls).max(), "glibc cos": _ulps(c, lc).max()}
+    worst, _, _ = _worst_against_numpy_and_glibc(x, s, c)
     assert all(v <= 2.0 for v in worst.values()), worst
     inner = np.abs(x) < SINCOS_NEAR_ARG
     ref_s, ref_c = _ours(x[inner])  # the reduced form differs from it only by the polynomials' order

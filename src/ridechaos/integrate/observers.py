@@ -125,6 +125,12 @@ def _record_stats(ip, fp, system, t1, h, y1, given=False):
 
 
 @njit(inline="always")
+def _in_window(fp, t1, h):
+    """The step ending at t1 lies in the statistics window (its ends on the step grid to _GRID_EPS)."""
+    return fp[F_WIN_T0] + _GRID_EPS * h < t1 <= fp[F_WIN_T1] + _GRID_EPS * h
+
+
+@njit(inline="always")
 def record(ostate, system, t0, h, y0, y1, K, P):
     """The general observer plug-in (module docstring); returns 0 or a stop code.
 
@@ -146,7 +152,7 @@ def record(ostate, system, t0, h, y0, y1, K, P):
         code = _record_samples(ip, fp, system, t0, h, y0, y1, K, P)
         if code != 0:
             return code
-    if fp[F_WIN_T0] + _GRID_EPS * h < t1 <= fp[F_WIN_T1] + _GRID_EPS * h:
+    if _in_window(fp, t1, h):
         _record_stats(ip, fp, system, t1, h, y1, given)
     return 0
 
@@ -166,10 +172,7 @@ register_dense_steps(RECORD, record_dense)
 @njit(inline="always")
 def record_wants_outputs(ostate, t0, h):
     """True if :func:`record`'s step from t0 by h [s] accumulates the outputs' window statistics."""
-    ip = ostate[1]
-    fp = ostate[2]
-    t1 = t0 + h
-    return ip[I_NM] > 0 and fp[F_WIN_T0] + _GRID_EPS * h < t1 <= fp[F_WIN_T1] + _GRID_EPS * h
+    return ostate[1][I_NM] > 0 and _in_window(ostate[2], t0 + h, h)
 
 
 @njit(inline="always")
