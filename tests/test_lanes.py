@@ -396,3 +396,75 @@ def test_controlled_kernel_choice():
     for cfg, ctl in ((lagged, "pyragas"), (LANES, "sliding-delayed"), (EXACT, "pyragas"),
                      (LANES.replace({"control.history": "constant"}), "pyragas")):
         assert _kernel_description(cfg, ctl) == "exact"
+
+
+def _ring(L, nbuf, count, n, h, rng):
+    """A lane history ring of ``count`` uniform points pushed from t = 0 with steps h (L,) [s] (the oldest
+    overwritten past nbuf), random states and derivatives; the tuple hist_eval_lanes reads."""
+    HT, HY, HD = np.zeros((nbuf, L)), np.zeros((nbuf, n, L)), np.zeros((nbuf, n, L))
+    pts_y, pts_d = rng.normal(size=(count, n, L)), rng.normal(size=(count, n, L))
+    for j in range(count):
+        HT[j % nbuf] = j * h
+        HY[j % nbuf], HD[j % nbuf] = pts_y[j], pts_d[j]
+    hconst = rng.normal(size=(n, L))
+    hist = (HT, HY, HD, np.array([count], dtype=np.int64), np.zeros(L), 1.0 / h, hconst, np.empty(L))
+    return hist, pts_y, pts_d, hconst
+
+
+def _hermite_oracle(s, h, pts_y, pts_d, hconst):
+    """y(s) lane by lane by the cubic Hermite formula on the stored step holding s (numpy, independent of the
+    kernels), the constant history for s < 0."""
+    n, L = pts_y.shape[1:]
+    out = np.empty((n, L))
+    for l in range(L):
+        if s[l] < 0.0:
+            out[:, l] = hconst[:, l]
+            continue
+        j = min(int(np.floor(s[l] / h[l] + 1e-6)), pts_y.shape[0] - 2)
+        th = (s[l] - j * h[l]) / h[l]
+        a = ((1 + 2 * th) * (1 - th) ** 2, th * (1 - th) ** 2 * h[l], th * th * (3 - 2 * th), th * th * (th - 1) * h[l])
+        out[:, l] = a[0] * pts_y[j, :, l] + a[1] * pts_d[j, :, l] + a[2] * pts_y[j + 1, :, l] + a[3] * pts_d[j + 1, :, l]
+    return out
+
+
+def test_the_lanes_delayed_read_at_a_fixed_offset():
+    """The controlled lanes' delayed read (integrate/lanes.hist_eval_lanes): with tau a whole number of every
+    lane's step and the lanes in lockstep, the fixed-offset form reads the stored point at a whole step and the
+    Hermite midpoint at a half step (no search, no division); any other case goes to the general read.  Both
+    against the cubic Hermite formula in numpy to 1e-13 (rounding of the interpolation weights); which form
+    reads is checked on _grid_read_lanes's answer: a delay 0.3 steps off, lanes a step apart, a time before the
+    first point and one whose step is no longer kept take the general read."""
+    from numba import njit
+
+    @njit
+    def probe(L, hist, t, tau, F):
+        taken = lanes._grid_read_lanes(L, hist, t, tau, F, 0, 8)
+        lanes.hist_eval_lanes(L, hist, t, tau, F, 0, 8)
+        return taken
+
+    L, nbuf, count = 4, 16, 40
+    rng = np.random.default_rng(7)
+    h = np.array([1e-3, 7.3e-4, 2.5e-3, 1.1e-3])
+    hist, pts_y, pts_d, hconst = _ring(L, nbuf, count, 8, h, rng)
+    F = np.empty((8, L))
+    cases = []
+    for step in (30, 33, 38):  # kept points: 24..39; the delay 5 steps
+        for frac, grid in ((0.0, True), (0.5, True), (1.0, True), (0.3, False)):
+            cases.append(((step + frac) * h, 5 * h, grid))
+    cases.append(((33 + 0.5) * h, 5.3 * h, False))  # a delay off the grid
+    cases.append(((33 + 0.5) * h, np.array([5, 6, 5, 5]) * h, False))  # lanes one step apart
+    cases.append((np.full(L, 2.0) * h, 5 * h, False))  # before the first point: the constant history
+    hit = 0
+    for t, tau, grid in cases:
+        F[:] = np.nan
+        taken = probe(L, hist, t, tau, F)
+        assert taken == grid, (t / h, tau / h)
+        hit += taken
+        want = _hermite_oracle(t - tau, h, pts_y, pts_d, hconst)
+        np.testing.assert_allclose(F, want, rtol=0, atol=1e-13 * max(1.0, np.abs(want).max()))
+    assert hit == 9
+    # a time whose step fell out of the ring (24 is the oldest kept point): the general read's business
+    assert not probe(L, hist, 20.5 * h + 5 * h, 5 * h, F)
+    # an empty ring: nothing to read at a fixed offset
+    empty = (hist[0], hist[1], hist[2], np.array([0], dtype=np.int64)) + hist[4:]
+    assert not probe(L, empty, 30 * h, 5 * h, F)

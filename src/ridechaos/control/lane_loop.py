@@ -13,7 +13,8 @@ inlined into the lane loop of the right-hand side: ``y`` (n, L) the states, ``Q`
 * F[0:4]: the road (z_f, z_r, dz_f/dt, dz_r/dt) [m, m/s];
 * F[4:12]: the delayed car state y(t - tau) (the history's cubic Hermite interpolant, as the scalar loop's
   :func:`ridechaos.control.history.hist_eval` gives it);
-* F[12], F[13]: sin and cos of the delayed pitch.
+* F[12], F[13]: sin and cos of the delayed pitch (0 and 1 in a block none of whose lanes reads them, when the
+  module says which by an optional ``lane_delayed_pitch(L, Q) -> bool``).
 
 The loop around the law is the scalar loop's (:func:`ridechaos.control.common.closed_loop_system`): zero force
 before the switch-on (``cp[C_ACTIVE]``), the saturation at +-F_max, then the car.  A lane law has no states of
@@ -69,11 +70,19 @@ def _stop_outputs_loop(L, y, Q, o):
         o[_O_ACCEL, l] -= (o[O_STOPS + 2, l] - o[O_STOPS, l] + o[O_STOPS + 3, l] - o[O_STOPS + 1, l]) * p[L_IMB]
 
 
-def closed_loop_lanes(system, lane_law, reads_delay: bool = True):
+@njit(inline="always")
+def _always(L, Q):
+    return True
+
+
+def closed_loop_lanes(system, lane_law, reads_delay: bool = True, delayed_pitch=None):
     """Register the lane form of the closed loop ``system`` (:func:`ridechaos.control.common.closed_loop_system`)
     of a controller whose per-lane law is ``lane_law`` (module docstring).  ``reads_delay`` False (a law that
     reads no delayed state: the module's ``LANE_READS_DELAY = False``): F[4:14] is not filled, the history is
-    still kept."""
+    still kept.  ``delayed_pitch(L, Q) -> bool`` (the module's optional ``lane_delayed_pitch``): whether a lane
+    of the block reads sin and cos of the delayed pitch; when none does, F[12], F[13] hold 0 and 1 and the two
+    are not computed (default: always computed)."""
+    needs_pitch = _always if delayed_pitch is None else delayed_pitch
 
     @njit(inline="always", fastmath=CONTRACT)
     def forcing(L, t, sysl, F):
@@ -81,10 +90,15 @@ def closed_loop_lanes(system, lane_law, reads_delay: bool = True):
         if reads_delay:
             Q = sysl[1]
             hist_eval_lanes(L, sysl[3], t, Q[LQ_CP + C_TAU], F, 4, 8)
-            for l in range(L):
-                s, c = sincos_reduced(F[5, l])
-                F[12, l] = s
-                F[13, l] = c
+            if needs_pitch(L, Q):
+                for l in range(L):
+                    s, c = sincos_reduced(F[5, l])
+                    F[12, l] = s
+                    F[13, l] = c
+            else:
+                for l in range(L):
+                    F[12, l] = 0.0
+                    F[13, l] = 1.0
 
     @njit(inline="always", fastmath=CONTRACT)
     def control(l, y, F, Q):

@@ -83,7 +83,8 @@ def _load(name: str) -> Controller:
     if hooks["lane_law"] is not None:
         from .lane_loop import closed_loop_lanes
 
-        lanes = closed_loop_lanes(system, hooks["lane_law"], getattr(mod, "LANE_READS_DELAY", True))
+        lanes = closed_loop_lanes(system, hooks["lane_law"], getattr(mod, "LANE_READS_DELAY", True),
+                                  getattr(mod, "lane_delayed_pitch", None))
     if hooks["register_law"] is not None:
         from .register_loop import closed_loop_registers
 

@@ -137,6 +137,16 @@ def lane_law(l, y, F, Q, sth, cth):
     return u_f, u_r
 
 
+@njit(inline="always")
+def lane_delayed_pitch(L, Q):
+    """True if a lane of the block feeds back the suspension signals (the only ones that read sin and cos of
+    the delayed pitch)."""
+    on = False
+    for l in range(L):
+        on = on or Q[LQ_CP + CP_MODE, l] != 0.0
+    return on
+
+
 def gain_matrix(config) -> np.ndarray:
     """K (2, 4) [N per signal unit] from the [control] keys."""
     c = config.control

@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 
 from .._jit import njit
+from ..integrate.lanes import GRID_TOLERANCE  # the same read's tolerance (farther off, hist_eval reads it)
 from ..integrate.registers import CONTRACT, register_registers, road_registers_of
 from ..integrate.vecmath import sincos_near
 from ..models.halfcar import car_registers, prepare_registers, variant_registers
@@ -44,9 +45,6 @@ from .history import M_COUNT, M_H, M_INVH, M_NBUF, M_T0, M_UNIFORM, hist_eval
 
 __all__ = ["closed_loop_registers"]
 
-#: How far (relative, in units of the history's step) a delay or a delayed time may lie from the ring's grid and
-#: still be read there: a few tens of ulp, the rounding of the times themselves (farther off, hist_eval reads it)
-GRID_TOLERANCE = 64 * 2.0**-52
 
 
 def _accepts(system, y) -> bool:

@@ -68,6 +68,9 @@ CONTRACT = {"contract"}
 MAX_LANES = 64
 #: Relative distance to a window boundary treated as on it (observers._GRID_EPS).
 _GRID_EPS = 1e-9
+#: How far (relative, in half steps) a delayed time may lie from its ring's grid and still be read there by the
+#: fixed-offset form: a few tens of ulp, the rounding of the times themselves (the register loop's tolerance)
+GRID_TOLERANCE = 64 * 2.0**-52
 
 _LANES: dict[str, "LaneSpec"] = {}
 _ROAD_LANES: dict[str, object] = {}
@@ -349,6 +352,53 @@ def _hermite_weights(th, dt):
 
 
 @njit(inline="always", fastmath=CONTRACT)
+def _grid_read_lanes(L, hist, t, tau, F, row0, nd):
+    """The fixed-offset read of :func:`hist_eval_lanes`: True (and F filled) when every lane's delayed time
+    s = t - tau lies, within :data:`GRID_TOLERANCE` of its own rounding, on the same half step k / 2 of its
+    uniform ring counted from its first point (so every lane reads the same stored step) and that step is
+    kept: at a whole step the stored point y_j, at a half step the cubic Hermite interpolant at theta = 1/2,
+
+        y(t_j + h/2) = (y_j + y_j+1) / 2 + h/8 (y'_j - y'_j+1),
+
+    loads and a pure expression without a division (the register loop's read, lane by lane).  False: the
+    general read decides (a delay off the grid, lanes on different steps, before the first point, outside the
+    kept points)."""
+    HT, HY, HD, cnt, T0h, invh = hist[0], hist[1], hist[2], hist[3], hist[4], hist[5]
+    nbuf = HT.shape[0]
+    mask = nbuf - 1
+    c = cnt[0]
+    k0 = math.floor(2.0 * (t[0] - tau[0] - T0h[0]) * invh[0] + 0.5)
+    off = 0
+    for l in range(L):
+        s = t[l] - tau[l]
+        x2 = 2.0 * (s - T0h[l]) * invh[l]
+        off |= 1 if (abs(x2 - k0) > 2.0 * GRID_TOLERANCE * (1.0 + abs(x2)) or s < T0h[l]) else 0
+    if off != 0 or k0 < 0.0 or c == 0:
+        return False
+    k = int(k0)
+    j = k >> 1
+    if j < c - nbuf:  # the step's first point is no longer kept
+        return False
+    if k & 1 == 0:
+        if j >= c:
+            return False
+        i = j & mask
+        for l in range(L):
+            for m in range(nd):
+                F[row0 + m, l] = HY[i, m, l]
+        return True
+    if j + 1 >= c:
+        return False
+    i0 = j & mask
+    i1 = (j + 1) & mask
+    for l in range(L):
+        h8 = 0.125 * (HT[i1, l] - HT[i0, l])
+        for m in range(nd):
+            F[row0 + m, l] = (HY[i0, m, l] + HY[i1, m, l]) * 0.5 + h8 * (HD[i0, m, l] - HD[i1, m, l])
+    return True
+
+
+@njit(inline="always", fastmath=CONTRACT)
 def hist_eval_lanes(L, hist, t, tau, F, row0, nd):
     """The delayed states y_m(t - tau), m < nd, of every lane into F[row0 + m]: the cubic Hermite interpolant on
     the stored step holding t - tau, the constant history before the first point, the first point while it is
@@ -356,7 +406,10 @@ def hist_eval_lanes(L, hist, t, tau, F, row0, nd):
     ``t``, ``tau`` (L,) [s]; ``nd`` a compile-time constant (the states loop is unrolled inside the lane loop,
     which then vectorises).  The lanes of a block step in lockstep, so with tau a whole number of steps (the
     usual tau = T) they all read the same stored step: the ring is then read with one index, a vector load per
-    state, and otherwise lane by lane."""
+    state, and otherwise lane by lane.  On the ring's grid (tau a whole number of steps within rounding, the
+    lanes stepping on it) the read is :func:`_grid_read_lanes`: no step search, no division."""
+    if _grid_read_lanes(L, hist, t, tau, F, row0, nd):
+        return
     HT, HY, HD, cnt, T0h, invh, hc, jf = hist
     nbuf = HT.shape[0]
     mask = nbuf - 1
