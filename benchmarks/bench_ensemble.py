@@ -16,7 +16,8 @@ Candidates (best of ``--repeats`` after a warm-up, interleaved so that a noisy m
   step) with OpenMP, the bar of a lane kernel.
 * ``SIMD C lanes, OpenMP``: ``halfcar_rk4_simd.c``, 8 members per block in SIMD lanes (structure of arrays,
   ``#pragma omp simd``, the inline sincos of ridechaos.integrate.vecmath in C), blocks shared among threads:
-  the limit a lane kernel aims at.
+  the limit a lane kernel aims at.  ``SIMD C + near sincos``: the same built with ``-DNEAR_SINCOS``, the
+  lanes' block-wise near-zero pitch sincos (vecmath.sincos_rows) ported back: the limit beyond it.
 * ``plain numba prange``: the same equations written as one flat ``@njit(parallel=True)`` function (no plug-in
   dispatch, no observer), the way a numba user would write it.
 
@@ -49,6 +50,8 @@ TOLERANCE = 1e-9  # final states, relative to each state's max |.| over the memb
 OPTIMISED = "optimised C, OpenMP"
 #: The SIMD C loop (members in lanes, inline sincos), the limit a lane kernel aims at; agreement as OPTIMISED.
 SIMD = "SIMD C lanes, OpenMP"
+#: The same with the lanes' block-wise near-zero pitch sincos ported back (-DNEAR_SINCOS): the limit beyond it.
+SIMD_NEAR = "SIMD C + near sincos"
 #: The package's default ensemble (SIMD lanes) and its scalar reference kernel.
 LANES = "ridechaos ensemble"
 EXACT = "ridechaos exact"
@@ -56,11 +59,13 @@ OPT_TOLERANCE = 1e-7
 PERIODS = 100
 
 
-def compile_c_simd() -> ctypes.CDLL:
-    """halfcar_rk4_simd.c (members in SIMD lanes, inline sincos) with OpenMP, called as ``halfcar_rk4_ensemble``."""
+def compile_c_simd(near: bool = False) -> ctypes.CDLL:
+    """halfcar_rk4_simd.c (members in SIMD lanes, inline sincos) with OpenMP, called as ``halfcar_rk4_ensemble``;
+    ``near``: built with -DNEAR_SINCOS (the lanes' block-wise near-zero pitch sincos ported back)."""
     import bench_rk4
 
-    dll = bench_rk4.compile_c("_omp", ("-fopenmp",), source=bench_rk4.SIMD_SOURCE, flags=bench_rk4.SIMD_CFLAGS)
+    dll = bench_rk4.compile_c("_omp_near" if near else "_omp", ("-fopenmp",) + (("-DNEAR_SINCOS",) if near else ()),
+                              source=bench_rk4.SIMD_SOURCE, flags=bench_rk4.SIMD_CFLAGS)
     fn = dll.halfcar_rk4_simd_ensemble
     fn.restype = None
     fn.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_long, ctypes.c_long] + [ctypes.c_void_p] * 2
@@ -194,6 +199,7 @@ def main() -> int:
         cands["C loop, 1 thread"] = c_run(compile_c_ensemble(False))
         cands[OPTIMISED] = c_run(compile_c_ensemble(True, optimised=True))
         cands[SIMD] = c_run(compile_c_simd())
+        cands[SIMD_NEAR] = c_run(compile_c_simd(near=True))
     except (subprocess.CalledProcessError, SystemExit, OSError) as exc:
         print(f"  C peers unavailable: {exc}")
     cands["plain numba prange"] = nb_run
@@ -221,13 +227,13 @@ def main() -> int:
         per = np.max(np.abs(finals[k][ok] - ref[ok]) / scale, axis=1)
         diff = float(per.max())
         within = float(np.mean(per <= OPT_TOLERANCE))
-        if diff > TOLERANCE and k not in (OPTIMISED, SIMD, LANES):
+        if diff > TOLERANCE and k not in (OPTIMISED, SIMD, SIMD_NEAR, LANES):
             bad.append(k)
         rows.append({"name": k, "best_s": b, "steps_per_s": steps / b, "ridechaos_speed_ratio": b / best_rc,
                      "max_rel_diff": diff, "fraction_within_1e-7": within})
         print(f"  {k:<22} {b:8.3f} {steps / b / 1e6:10.2f} {best_rc / b:12.2f}x {diff:14.1e}"
               + (f"  ({within:.0%} of the members within {OPT_TOLERANCE:g}: FMA rounds otherwise, chaotic "
-                 "members part)" if k in (OPTIMISED, SIMD, LANES) else ""))
+                 "members part)" if k in (OPTIMISED, SIMD, SIMD_NEAR, LANES) else ""))
     print("  target: ridechaos >= 16 M steps/s on 2 cores")
     if args.json:
         args.json.write_text(json.dumps({"seconds": best_rc, "steps": steps, "threads": numba.get_num_threads(),

@@ -13,6 +13,11 @@
  *   - a lane whose state became non-finite is frozen (its state kept, its step count recorded) while the
  *     block goes on.
  *
+ * With -DNEAR_SINCOS the pitch's sincos takes ridechaos's lane technique (src/ridechaos/integrate/vecmath.py,
+ * sincos_rows): a block whose pitches are all below 0.78 rad in magnitude gets fdlibm's kernels on theta
+ * itself (no reduction, the polynomials in Estrin's scheme), any other block the reduced form; one test per
+ * block, one straight-line vector loop per case: the same technique ported back, the limit beyond the first.
+ *
  * Build (the benchmark does this itself):
  *     gcc -O3 -march=native -ffp-contract=fast -fno-trapping-math -fopenmp -shared -fPIC halfcar_rk4_simd.c ... -lm
  * (-fno-trapping-math: without it gcc does not vectorise floor(); NaN and inf keep their IEEE meaning).
@@ -61,6 +66,25 @@ static inline sc_t sincos_inline(double x)
     return out;
 }
 
+#ifdef NEAR_SINCOS
+/* fdlibm __kernel_sin(x, 0, 0) and __kernel_cos(x, 0) (Sun Microsystems 1993) for |x| < 0.78, Estrin's order */
+static inline sc_t sincos_small(double x)
+{
+    const double z = x * x, z2 = z * z, v = z * x;
+    const double ps = (8.33333333332248946124e-03 + z * -1.98412698298579493134e-04)
+                      + z2 * ((2.75573137070700676789e-06 + z * -2.50507602534068634195e-08)
+                              + z2 * 1.58969099521155010221e-10);
+    const double pc = z * ((4.16666666666666019037e-02 + z * -1.38888888888741095749e-03)
+                           + z2 * ((2.48015872894767294178e-05 + z * -2.75573143513906633035e-07)
+                                   + z2 * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11)));
+    const double hz = 0.5 * z, w1 = 1.0 - hz;
+    sc_t out;
+    out.s = x + v * (-1.66666666666666324348e-01 + z * ps);
+    out.c = w1 + (((1.0 - w1) - hz) + z * pc);
+    return out;
+}
+#endif
+
 typedef struct {
     double kf2[LANES], kr2[LANES], kf1[LANES], kr1[LANES], cf2[LANES], cr2[LANES], cf1[LANES], cr1[LANES];
     double lf[LANES], lr[LANES], g[LANES], kf2c[LANES], kr2c[LANES], cf2c[LANES], cr2c[LANES], kf1c[LANES];
@@ -89,10 +113,35 @@ static inline void road_at(const block_t *restrict b, const double *restrict t, 
 static inline void rhs(const block_t *restrict b, const road_t *restrict r, const double (*restrict y)[LANES],
                        double (*restrict k)[LANES])
 {
+#ifdef NEAR_SINCOS
+    double st[LANES], ct[LANES], big = 0.0;
+#pragma omp simd reduction(max : big)
+    for (int l = 0; l < LANES; l++)
+        big = fmax(big, fabs(y[1][l]));
+    if (big < 0.78) {
+#pragma omp simd
+        for (int l = 0; l < LANES; l++) {
+            const sc_t sc = sincos_small(y[1][l]);
+            st[l] = sc.s;
+            ct[l] = sc.c;
+        }
+    } else {
+#pragma omp simd
+        for (int l = 0; l < LANES; l++) {
+            const sc_t sc = sincos_inline(y[1][l]);
+            st[l] = sc.s;
+            ct[l] = sc.c;
+        }
+    }
+#endif
 #pragma omp simd
     for (int l = 0; l < LANES; l++) {
+#ifdef NEAR_SINCOS
+        const double sth = st[l], cth = ct[l];
+#else
         const sc_t sc = sincos_inline(y[1][l]);
         const double sth = sc.s, cth = sc.c;
+#endif
         const double xf = b->xsf[l] + y[0][l] - y[2][l] - b->lf[l] * sth;
         const double xr = b->xsr[l] + y[0][l] - y[3][l] + b->lr[l] * sth;
         const double vf = y[4][l] - y[6][l] - b->lf[l] * cth * y[5][l];

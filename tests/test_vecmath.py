@@ -14,7 +14,8 @@ import numba
 import numpy as np
 import pytest
 
-from ridechaos.integrate.vecmath import SINCOS_MAX_ARG, SINCOS_NEAR_ARG, sincos, sincos_array, sincos_near
+from ridechaos.integrate.vecmath import (SINCOS_MAX_ARG, SINCOS_NEAR_ARG, sincos, sincos_array, sincos_near,
+                                        sincos_reduced, sincos_rows)
 
 
 @numba.njit(cache=False)
@@ -161,3 +162,61 @@ def test_the_near_zero_form_keeps_special_values():
     ls, lc = np.empty_like(x), np.empty_like(x)
     _libm(x, ls, lc)
     assert s[7] == ls[7] and c[7] == lc[7]  # beyond the reduction: libm's values, as sincos
+
+
+@numba.njit(cache=False)
+def _rows_in_blocks(x, L, s, c):
+    """sincos_rows on x in blocks of L lanes (row 1 of a (2, L) block into rows 0 and 2 of another)."""
+    a = np.zeros((2, L))
+    o = np.empty((3, L))
+    for b in range(x.shape[0] // L):
+        for l in range(L):
+            a[1, l] = x[b * L + l]
+        sincos_rows(L, a, 1, o, 0, 2)
+        for l in range(L):
+            s[b * L + l] = o[0, l]
+            c[b * L + l] = o[2, l]
+
+
+@numba.njit(cache=False)
+def _reduced_loop(x, s, c):
+    for i in range(x.shape[0]):
+        s[i], c[i] = sincos_reduced(x[i])
+
+
+def test_the_lanes_block_form_skips_the_reduction_only_where_every_lane_is_near_zero():
+    """sincos_rows (the lanes' pitch): a block of 16 lanes whose arguments are all below SINCOS_NEAR_ARG gets
+    the near-zero kernels, any other block the reduced form in every lane (sincos_reduced's values, bit for bit).
+    The near blocks are within 1 ulp of sincos_near (the vector loop contracts its FMAs otherwise: measured
+    1 ulp on 2 % of the sines), 2 ulp of numpy and glibc and 1 ulp of the correctly rounded value (mpmath);
+    NaN in a near block stays NaN there without touching its neighbours; an infinite argument sends its block
+    through the reduction (NaN)."""
+    L = 16
+    rng = np.random.default_rng(5)
+    near = _near_arguments(160_000)
+    near = rng.permutation(near[np.abs(near) < SINCOS_NEAR_ARG])[: 4000 * L]
+    mixed = rng.permutation(_near_arguments(64_000))  # a tenth beyond the bound: most blocks hold one
+    x = np.concatenate([near, mixed, [0.1] * 15 + [np.nan], [0.1] * 15 + [np.inf]])
+    s, c = np.empty_like(x), np.empty_like(x)
+    _rows_in_blocks(x, L, s, c)
+    blocks = x.reshape(-1, L)
+    all_near = np.repeat(np.abs(np.nan_to_num(blocks, nan=0.0)).max(axis=1) < SINCOS_NEAR_ARG, L)
+    assert all_near[: near.size].all() and 0 < np.count_nonzero(~all_near[near.size:-2 * L]) < mixed.size
+    rs, rc = np.empty_like(x), np.empty_like(x)
+    _reduced_loop(x, rs, rc)
+    fin = np.isfinite(x)
+    far, inner = ~all_near & fin, all_near & fin
+    assert np.array_equal(s[far], rs[far]) and np.array_equal(c[far], rc[far])
+    assert np.count_nonzero(s[inner] != rs[inner]) + np.count_nonzero(c[inner] != rc[inner]) > 0  # not reduced
+    ns, nc = _near(x[inner])
+    assert _ulps(s[inner], ns).max() <= 1.0 and _ulps(c[inner], nc).max() <= 1.0
+    worst, _, _ = _worst_against_numpy_and_glibc(x[inner], s[inner], c[inner])
+    assert all(v <= 2.0 for v in worst.values()), worst
+    mpmath = pytest.importorskip("mpmath")
+    mpmath.mp.dps = 60
+    pick = np.flatnonzero(inner)[::40]
+    ref_s = np.array([float(mpmath.sin(mpmath.mpf(v))) for v in x[pick]])
+    ref_c = np.array([float(mpmath.cos(mpmath.mpf(v))) for v in x[pick]])
+    assert _ulps(s[pick], ref_s).max() <= 1.0 and _ulps(c[pick], ref_c).max() <= 1.0
+    assert np.isnan(s[-L - 1]) and np.isnan(c[-L - 1]) and np.isnan(s[-1]) and np.isnan(c[-1])
+    assert _ulps(s[-2 * L], _near(x[-2 * L:-2 * L + 1])[0][0]) <= 1.0 and s[-L] == rs[-L]

@@ -29,7 +29,7 @@ import numpy as np
 
 from .._jit import njit
 from ..integrate.lanes import CONTRACT, hist_eval_lanes, register_lanes, road_lanes_of
-from ..integrate.vecmath import sincos_reduced
+from ..integrate.vecmath import sincos_rows
 from ..models.halfcar import (L_IMB, L_IMR, P_G, P_LF, P_LR, P_SIZE, car_forces_lane, car_lane, pack_lanes,
                               stop_outputs, stop_pass_lanes, stops_in_lanes)
 from .common import C_ACTIVE, C_FMAX, C_TAU, O_STOPS, O_UCMD
@@ -91,28 +91,26 @@ def closed_loop_lanes(system, lane_law, reads_delay: bool = True, delayed_pitch=
             Q = sysl[1]
             hist_eval_lanes(L, sysl[3], t, Q[LQ_CP + C_TAU], F, 4, 8)
             if needs_pitch(L, Q):
-                for l in range(L):
-                    s, c = sincos_reduced(F[5, l])
-                    F[12, l] = s
-                    F[13, l] = c
+                sincos_rows(L, F, 5, F, 12, 13)
             else:
                 for l in range(L):
                     F[12, l] = 0.0
                     F[13, l] = 1.0
 
     @njit(inline="always", fastmath=CONTRACT)
-    def control(l, y, F, Q):
-        """Lane l's pitch sine and cosine, commanded forces (u_f, u_r) and applied forces (a_f, a_r) [N]."""
-        sth, cth = sincos_reduced(y[1, l])
+    def control(l, y, F, Q, sth, cth):
+        """Lane l's commanded forces (u_f, u_r) and applied forces (a_f, a_r) [N] for sin, cos of its pitch."""
         u_f, u_r = lane_law(l, y, F, Q, sth, cth)
-        u_f, u_r, a_f, a_r = _forces_in(l, Q, u_f, u_r)
-        return sth, cth, u_f, u_r, a_f, a_r
+        return _forces_in(l, Q, u_f, u_r)
 
     @njit(inline="always", fastmath=CONTRACT)
     def rhs(L, t, y, F, sysl, k):
         Q = sysl[1]
+        sincos_rows(L, y, 1, k, 0, 1)  # the pitch's sin and cos, held in k[0], k[1] until car_lane writes them
         for l in range(L):
-            sth, cth, u_f, u_r, a_f, a_r = control(l, y, F, Q)
+            sth = k[0, l]
+            cth = k[1, l]
+            u_f, u_r, a_f, a_r = control(l, y, F, Q, sth, cth)
             car_lane(l, y, F, Q, sth, cth, a_f, a_r, k)
         if stops_in_lanes(L, Q):
             stop_pass_lanes(L, y, Q, k)
@@ -120,8 +118,11 @@ def closed_loop_lanes(system, lane_law, reads_delay: bool = True, delayed_pitch=
     @njit(inline="always", fastmath=CONTRACT)
     def outputs(L, t, y, F, sysl, o):
         Q = sysl[1]
+        sincos_rows(L, y, 1, o, 6, 7)  # held in o[6], o[7] until the deflections are written there
         for l in range(L):
-            sth, cth, u_f, u_r, a_f, a_r = control(l, y, F, Q)
+            sth = o[6, l]
+            cth = o[7, l]
+            u_f, u_r, a_f, a_r = control(l, y, F, Q, sth, cth)
             ff, fr, nf, nr, vf, vr = car_forces_lane(l, y, F, Q, sth, cth)
             o[0, l] = F[0, l]
             o[1, l] = F[1, l]

@@ -29,7 +29,8 @@ import math
 
 from .._jit import njit
 
-__all__ = ["SINCOS_MAX_ARG", "SINCOS_NEAR_ARG", "sincos", "sincos_array", "sincos_near", "sincos_reduced"]
+__all__ = ["SINCOS_MAX_ARG", "SINCOS_NEAR_ARG", "sincos", "sincos_array", "sincos_near", "sincos_reduced", "sincos_rows",
+           "sincos_small"]
 
 _INV_PIO2 = 6.36619772367581382433e-01  # 2/pi
 _PIO2_1 = 1.57079632673412561417e+00  # first 33 bits of pi/2
@@ -92,27 +93,56 @@ def sincos_reduced(x):
 
 
 @njit(inline="always", fastmath={"contract"})
+def sincos_small(x):
+    """(sin x, cos x) for |x| < SINCOS_NEAR_ARG only (no reduction, no check): the kernels of the module
+    docstring on x itself (n = 0, no tail: fdlibm's ``__kernel_sin(x, 0, 0)`` and ``__kernel_cos(x, 0)``),
+    their polynomials in Estrin's scheme (half Horner's dependency depth; the terms it reorders are below 2^-20
+    of the result, so the rounding stays that of the kernels: within 1 ulp, tests/test_vecmath.py).
+    Straight-line: sin(-0) = -0 by a select."""
+    z = x * x
+    z2 = z * z
+    v = z * x
+    ps = (_S2 + z * _S3) + z2 * ((_S4 + z * _S5) + z2 * _S6)
+    s = x + v * (_S1 + z * ps)
+    pc = z * ((_C1 + z * _C2) + z2 * ((_C3 + z * _C4) + z2 * (_C5 + z * _C6)))
+    hz = 0.5 * z
+    w1 = 1.0 - hz
+    c = w1 + (((1.0 - w1) - hz) + z * pc)
+    return (x if x == 0.0 else s), c  # sin(-0) = -0 (x + a correction of +0 would round to +0)
+
+
+@njit(inline="always", fastmath={"contract"})
 def sincos_near(x):
     """(sin x, cos x) [x in rad] for one argument that is mostly small (a pitch angle), with the latency of a
-    scalar loop in mind: for |x| < SINCOS_NEAR_ARG the kernels of the module docstring on x itself (n = 0,
-    no tail: fdlibm's ``__kernel_sin(x, 0, 0)`` and ``__kernel_cos(x, 0)``), their polynomials in Estrin's
-    scheme (half Horner's dependency depth; the terms it reorders are below 2^-20 of the result, so the
-    rounding stays that of the kernels: within 1 ulp, tests/test_vecmath.py); :func:`sincos` beyond.  A branch
-    a scalar loop predicts; lanes use :func:`sincos_reduced` (straight-line)."""
+    scalar loop in mind: :func:`sincos_small` for |x| < SINCOS_NEAR_ARG, :func:`sincos` beyond.  A branch a
+    scalar loop predicts; lanes use :func:`sincos_rows`."""
     if abs(x) < SINCOS_NEAR_ARG:
-        if x == 0.0:
-            return x, 1.0  # sin(-0) = -0 (x + a correction of +0 would round to +0)
-        z = x * x
-        z2 = z * z
-        v = z * x
-        ps = (_S2 + z * _S3) + z2 * ((_S4 + z * _S5) + z2 * _S6)
-        s = x + v * (_S1 + z * ps)
-        pc = z * ((_C1 + z * _C2) + z2 * ((_C3 + z * _C4) + z2 * (_C5 + z * _C6)))
-        hz = 0.5 * z
-        w1 = 1.0 - hz
-        c = w1 + (((1.0 - w1) - hz) + z * pc)
-        return s, c
+        return sincos_small(x)
     return sincos(x)
+
+
+@njit(inline="always", fastmath={"contract"})
+def _all_near(L, a, row):
+    """True if |a[row, l]| < SINCOS_NEAR_ARG in every lane l < L (NaN counts as near: it gives NaN either way):
+    one max reduction, which vectorises."""
+    big = 0.0
+    for l in range(L):
+        big = max(big, abs(a[row, l]))
+    return big < SINCOS_NEAR_ARG
+
+
+@njit(inline="always", fastmath={"contract"})
+def sincos_rows(L, a, row, out, rs, rc):
+    """out[rs, l], out[rc, l] = sin, cos of a[row, l] for the lanes l < L of a block (SIMD lanes,
+    :mod:`ridechaos.integrate.lanes`): :func:`sincos_small` when every lane's argument is below
+    SINCOS_NEAR_ARG (a block's pitch angles, nearly always), else :func:`sincos_reduced`: one test per block
+    and one straight-line vector loop per case (a select inside one loop would compute both)."""
+    if _all_near(L, a, row):
+        for l in range(L):
+            out[rs, l], out[rc, l] = sincos_small(a[row, l])
+    else:
+        for l in range(L):
+            out[rs, l], out[rc, l] = sincos_reduced(a[row, l])
 
 
 @njit(inline="always", fastmath={"contract"})

@@ -35,7 +35,7 @@ from .._jit import njit
 from ..integrate.lanes import CONTRACT, register_lanes, road_lanes_of
 from ..integrate.plugins import jacobian_of, outputs_of, register_system, rhs_of
 from ..integrate.registers import register_registers, road_registers_of
-from ..integrate.vecmath import sincos, sincos_near, sincos_reduced
+from ..integrate.vecmath import sincos, sincos_near, sincos_rows
 from ..config import STOP_CURVE_MAX_KNOTS, Config, ConfigError
 from ..roads import Road, make_road, road_eval
 
@@ -684,13 +684,14 @@ def stops_in_lanes(L, Q):
 @njit(inline="always", fastmath=CONTRACT)
 def rhs_lanes(L, t, y, F, sysl, k):
     """dy/dt of the passive car (:func:`rhs`) in every lane: sin and cos of the pitch by the inline
-    :func:`~ridechaos.integrate.vecmath.sincos_reduced`, reciprocal masses.  The stops (the law branches and
-    searches its table: no vector form) are added in a second, per-lane pass, taken only by a block with a
-    member whose stops are enabled; without them the right-hand side is one vector loop."""
+    :func:`~ridechaos.integrate.vecmath.sincos_rows` (no range reduction in a block whose pitches are all
+    small), reciprocal masses.  The stops (the law branches and searches its table: no vector form) are added
+    in a second, per-lane pass, taken only by a block with a member whose stops are enabled; without them the
+    right-hand side is one vector loop."""
     Q = sysl[1]
+    sincos_rows(L, y, 1, k, 0, 1)  # the pitch's sin and cos, held in k[0], k[1] until car_lane writes them
     for l in range(L):
-        sth, cth = sincos_reduced(y[1, l])
-        car_lane(l, y, F, Q, sth, cth, 0.0, 0.0, k)
+        car_lane(l, y, F, Q, k[0, l], k[1, l], 0.0, 0.0, k)
     if stops_in_lanes(L, Q):
         stop_pass_lanes(L, y, Q, k)
 
@@ -702,7 +703,7 @@ def stop_pass_lanes(L, y, Q, k):
     for l in range(L):
         if Q[P_STOPS, l] != 0.0:
             p = Q[:, l]
-            sth, cth = sincos_reduced(y[1, l])
+            sth, cth = sincos_near(y[1, l])
             sf = stop_value(y[0, l] - y[2, l] - p[P_LF] * sth, y[4, l] - y[6, l] - p[P_LF] * cth * y[5, l], p)
             sr = stop_value(y[0, l] - y[3, l] + p[P_LR] * sth, y[4, l] - y[7, l] + p[P_LR] * cth * y[5, l], p)
             k[4, l] -= (sf + sr) * p[L_IMB]
@@ -715,8 +716,9 @@ def stop_pass_lanes(L, y, Q, k):
 def outputs_lanes(L, t, y, F, sysl, o):
     """The derived channels :data:`OUTPUT_NAMES` (:func:`outputs`) in every lane."""
     Q = sysl[1]
+    sincos_rows(L, y, 1, o, 6, 7)  # held in o[6], o[7] until the deflections are written there
     for l in range(L):
-        sth, cth = sincos_reduced(y[1, l])
+        sth = o[6, l]
         zetf = Q[P_ZSF, l] + y[2, l] - F[0, l]
         zetr = Q[P_ZSR, l] + y[3, l] - F[1, l]
         nf = -((Q[P_KF1, l] + Q[P_KF1C, l] * zetf * zetf) * zetf + Q[P_CF1, l] * (y[6, l] - F[2, l]))
