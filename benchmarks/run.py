@@ -108,6 +108,9 @@ def main() -> int:
         if "SIMD C lanes, OpenMP" in by:
             rows.append(("W3 vs SIMD C lanes (the limit)", ens["seconds"], "SIMD C lanes, OpenMP",
                          by["SIMD C lanes, OpenMP"]["best_s"], "-", None))
+        if "SIMD C + near sincos" in by:  # the lanes' block-wise pitch sincos ported back to the SIMD C loop
+            rows.append(("W3 vs SIMD C + its near sincos", ens["seconds"], "SIMD C + near sincos",
+                         by["SIMD C + near sincos"]["best_s"], "-", None))
         for name in ("ridechaos exact", "C loop, 1 thread", "plain numba prange"):
             if name in by:
                 rows.append((f"W3 vs {name}", ens["seconds"], name, by[name]["best_s"], "-", None))

@@ -200,9 +200,9 @@ def test_boundary_refuses_bad_keys():
         boundary_study(rc.default_config(), "pyragas", x="control.pyragas_kv_pitch", y="road.frequency")
 
 
+@pytest.mark.slow  # 46 s cold (the boundary scan's compile); its refusals stay in the default suite
 def test_cli_curves_controller(tmp_path, capsys):
-    """`curves --controller`: the boundary near 4.2 Hz as NetCDF (with the critical kinds), JSON and a figure; the
-    options it does not take are refused with exit 2."""
+    """`curves --controller`: the boundary near 4.2 Hz as NetCDF (with the critical kinds), JSON and a figure."""
     import json
 
     import xarray as xr
@@ -220,6 +220,14 @@ def test_cli_curves_controller(tmp_path, capsys):
     ds = xr.load_dataset(out)
     assert set(ds["critical_kind"].values) == {"flip"} and ds.attrs["x_key"] == "control.pyragas_kv_pitch"
     assert fig.stat().st_size > 0
+
+
+def test_cli_curves_controller_refusals(capsys):
+    """`curves --controller`: the options it does not take, an unknown controller and a missing range are refused
+    with exit 2 and a one-line error each, before anything is computed."""
+    from ridechaos.cli import main
+
+    capsys.readouterr()
     for extra in (["--kind", "pd"], ["--k", "2"], ["--scan-points", "1"]):
         assert main(["curves", "--controller", "pyragas", "--x", "control.pyragas_kv_pitch", "--y", "road.frequency",
                      "--start", "0", "--stop", "600", *extra]) == 2
