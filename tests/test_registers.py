@@ -238,6 +238,28 @@ def test_the_laws_without_delay_in_registers_agree_to_1e_12(controller):
     assert not np.array_equal(fast.y, exact.y)  # the register kernel ran
 
 
+@pytest.mark.slow  # a register variant of its own (about 15 s cold)
+def test_ogy_in_registers_captures_the_same_orbit():
+    """OGY (forces held over each period, set between periods: each period a register-kernel call) on the
+    chaotic 4.2 Hz car (the default 100 periods uncontrolled, 200 controlled): both kernels capture the
+    period-1 UPO after the same waiting time, with held forces of hundreds of newtons on the way, and end on the
+    same orbit to 1e-8 relative (the chaotic stretch before the capture grows the kernels' rounding difference
+    by its exponent; measured 2e-15)."""
+    from ridechaos.control.closedloop import simulate_controlled
+
+    base = Config().replace({"road.frequency": 4.2})
+    exact, fast = [simulate_controlled(base.replace({"solver.trajectory": k}), "ogy") for k in ("exact", "fast")]
+    assert exact.success and fast.success
+    for k in ("ogy_waiting_periods", "strobe_converged"):
+        assert exact.metrics[k] == fast.metrics[k], k
+    assert exact.metrics["strobe_converged"] and exact.metrics["ogy_waiting_periods"] is not None
+    u = [CL.index("u_f"), CL.index("u_r")]
+    assert np.max(np.abs(exact.outputs[:, u])) > 100.0  # the held forces acted
+    scale = np.max(np.abs(exact.y[:, :8]), axis=0)
+    assert _rel(fast.y[-400:, :8], exact.y[-400:, :8], scale) <= 1e-8
+    assert not np.array_equal(fast.y, exact.y)  # the register kernel ran
+
+
 def test_a_delay_off_the_step_grid_is_read_by_the_search_and_agrees_to_1e_12():
     """A delay of 400.3 steps (not a whole number: the ring's fixed-offset read does not apply, hist_eval reads
     it), body signals on a regular car (8 Hz, 0.02 m): the whole run within 1e-12 per state."""

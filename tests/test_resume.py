@@ -306,7 +306,7 @@ def test_every_controller_resumes(tmp_path, monkeypatch, small_pieces, name):
     small_pieces(500)
     import ridechaos.control.closedloop as cl
 
-    registers = name in ("passive", "skyhook", "lqr")  # their register laws run on solver.trajectory = fast
+    registers = name in ("passive", "skyhook", "lqr", "ogy")  # their register laws run on solver.trajectory = fast
     calls = Calls(monkeypatch, cl, "integrate_registers") if registers else Calls(monkeypatch, pieces,
                                                                                    "integrate_fixed")
     res, _ = interrupt_and_resume(lambda p: simulate_controlled(c, name, checkpoint=str(p), checkpoint_every_s=0,

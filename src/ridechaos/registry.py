@@ -192,9 +192,10 @@ def controllers() -> dict[str, ControllerDecl]:
         if "lane_law" in hooks and (d.get("states") or d.get("keeps_force_history") or "switch_on" in hooks
                                     or "per_period" in hooks):
             raise ValueError(f"{where}: a lane law has no states, force history, switch-on or per-period hook")
-        if "register_law" in hooks and (d.get("states") or d.get("keeps_force_history") or "switch_on" in hooks
-                                        or "per_period" in hooks):
-            raise ValueError(f"{where}: a register law has no states, force history, switch-on or per-period hook")
+        # a per-period input is allowed: the single-run driver calls the kernel once per period and the law reads
+        # the held input from cp (OGY); the batched kernels, which run many periods in one call, refuse it above
+        if "register_law" in hooks and (d.get("states") or d.get("keeps_force_history") or "switch_on" in hooks):
+            raise ValueError(f"{where}: a register law has no states, force history or switch-on hook")
         report = tuple(d.get("report", ()))
         if set(report) - set(REPORT_LISTS):
             raise ValueError(f"{where}: report must be of {REPORT_LISTS}, got {report}")

@@ -276,7 +276,7 @@ def simulate_controlled(config: Config, controller: str | None = None, *, plant:
                 while counts[2] < periods:
                     k = int(counts[2])
                     active[k] = per_period(loop.cp, design, y)
-                    st2 = pieces.run_fixed(seg, RK4, float(t_next[0]), h, steps_per_T)  # saved between periods
+                    st2 = pieces.run_fixed(seg, RK4, float(t_next[0]), h, steps_per_T, **fast)  # saved between periods
                     t_next[0] += steps_per_T * h
                     counts[2] = k + 1
                     if st2.code != 0:

@@ -33,7 +33,7 @@ __all__ = ["ogy_gain", "unstable_left_subspace"]
 
 CONTROLLER = {
     "name": "ogy", "order": 70, "doc": "Ott-Grebogi-Yorke: forces held over each period from the stroboscopic map",
-    "hooks": ["per_period", "design"], "compile_s": 15,
+    "hooks": ["per_period", "design", "register_law"], "compile_s": 15,
     "keys": [
         ('ogy_force_max', 'float', 5000.0, 'N',
          'ogy: largest held force per actuator; the control waits until the computed one is smaller', 'positive'),
@@ -41,6 +41,8 @@ CONTROLLER = {
 }
 CP_P = C_OWN  # the held forces (u_f, u_r) [N] of the current period
 CP_SIZE = CP_P + 2
+#: the law reads no delayed state (its register form: control/register_loop.py)
+LANE_READS_DELAY = False
 
 
 def unstable_left_subspace(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -70,6 +72,14 @@ def law(t, y, system, dz):
     on = cp[C_ACTIVE] != 0.0
     w[W_U] = cp[CP_P] if on else 0.0
     w[W_U + 1] = cp[CP_P + 1] if on else 0.0
+
+
+@njit(inline="always", fastmath={"contract"})
+def register_law(system, y, yd, sd, cd, sth, cth, variant):
+    """:func:`law` on values for one run in registers (:mod:`ridechaos.control.register_loop`): this period's
+    held forces, read from ``cp`` (set between periods by :func:`per_period`, each period a kernel call)."""
+    cp = system.cp
+    return cp[CP_P], cp[CP_P + 1]
 
 
 @dataclass
