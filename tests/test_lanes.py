@@ -423,7 +423,8 @@ def _hermite_oracle(s, h, pts_y, pts_d, hconst):
         j = min(int(np.floor(s[l] / h[l] + 1e-6)), pts_y.shape[0] - 2)
         th = (s[l] - j * h[l]) / h[l]
         a = ((1 + 2 * th) * (1 - th) ** 2, th * (1 - th) ** 2 * h[l], th * th * (3 - 2 * th), th * th * (th - 1) * h[l])
-        out[:, l] = a[0] * pts_y[j, :, l] + a[1] * pts_d[j, :, l] + a[2] * pts_y[j + 1, :, l] + a[3] * pts_d[j + 1, :, l]
+        out[:, l] = (a[0] * pts_y[j, :, l] + a[1] * pts_d[j, :, l] + a[2] * pts_y[j + 1, :, l]
+                     + a[3] * pts_d[j + 1, :, l])
     return out
 
 

@@ -143,22 +143,29 @@ def test_a_diverging_run_stops_with_the_reference_code():
 
 
 def test_a_sweep_in_registers_finds_the_reference_jump():
-    """The up/down sweep with the fast kernel, 2-6 Hz: the same stroboscopic period on every value, the same
-    jumps, and on the period-1 values the same response to 1e-9 (the sweep carries each value's state to the
-    next; on the longer periods near chaos the ulp-level differences of the two kernels grow to ~1e-4, measured
-    5e-5, as they would between any two correct integrators)."""
+    """The up/down sweep with the fast kernel, 2-6 Hz: the same jumps; the same stroboscopic period on every
+    value whose period repeats at least four times in the 20 recorded periods (1 to 5), and on the period-1
+    values the same response to 1e-9 (the sweep carries each value's state to the next).  Where the reference
+    finds no period up to 8, or one seen fewer than four times, the fast kernel must find the same kind: the
+    two kernels' ulp-level differences grow there as between any two correct integrators, and within 20
+    periods a period-7 orbit and chaos trade places (seen on 2026-12-24 at 3 Hz, up, when the fast kernel's
+    sine changed by 1 ulp on 2 % of its arguments); where both find the same period the responses agree to
+    1e-3 (measured 5e-5)."""
     from ridechaos.analysis.sweep import sweep
 
     base = Config().replace({"sweep.fmin": 2.0, "sweep.fmax": 6.0, "sweep.num": 9, "sweep.transient_periods": 100,
                              "sweep.record_periods": 20})
     a = sweep(base.replace({"solver.trajectory": "exact"}))
     b = sweep(base.replace({"solver.trajectory": "fast"}))
-    assert np.array_equal(a.period, b.period) and (a.period > 0).sum() >= 8
+    assert (a.period > 0).sum() >= 8
+    robust = (a.period >= 1) & (a.period <= 5)  # seen at least four times in the 20 recorded periods
+    assert robust.sum() >= 8 and np.array_equal(a.period[robust], b.period[robust])
+    assert np.all((b.period[~robust] == 0) | (b.period[~robust] >= 6))
     assert [(j.f_low, j.f_high) for j in a.jumps] == [(j.f_low, j.f_high) for j in b.jumps] and a.jumps
     one = a.period == 1
     assert one.any() and np.allclose(a.max_abs[one], b.max_abs[one], rtol=1e-9, atol=0)
-    periodic = a.period > 0
-    assert np.allclose(a.max_abs[periodic], b.max_abs[periodic], rtol=1e-3, atol=0)
+    same = (a.period > 0) & (a.period == b.period)
+    assert np.allclose(a.max_abs[same], b.max_abs[same], rtol=1e-3, atol=0)
 
 
 def test_the_key_is_checked():

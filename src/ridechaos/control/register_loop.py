@@ -46,7 +46,6 @@ from .history import M_COUNT, M_H, M_INVH, M_NBUF, M_T0, M_UNIFORM, hist_eval
 __all__ = ["closed_loop_registers"]
 
 
-
 def _accepts(system, y) -> bool:
     """The register form covers the loop: the car's 8 states only (no controller states, no actuator lag)."""
     return y.shape[0] == 8 and system.cp[C_LAG] == 0.0

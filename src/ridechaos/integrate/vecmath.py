@@ -29,8 +29,8 @@ import math
 
 from .._jit import njit
 
-__all__ = ["SINCOS_MAX_ARG", "SINCOS_NEAR_ARG", "sincos", "sincos_array", "sincos_near", "sincos_reduced", "sincos_rows",
-           "sincos_small"]
+__all__ = ["SINCOS_MAX_ARG", "SINCOS_NEAR_ARG", "sincos", "sincos_array", "sincos_near", "sincos_reduced",
+           "sincos_rows", "sincos_small"]
 
 _INV_PIO2 = 6.36619772367581382433e-01  # 2/pi
 _PIO2_1 = 1.57079632673412561417e+00  # first 33 bits of pi/2
@@ -114,10 +114,23 @@ def sincos_small(x):
 @njit(inline="always", fastmath={"contract"})
 def sincos_near(x):
     """(sin x, cos x) [x in rad] for one argument that is mostly small (a pitch angle), with the latency of a
-    scalar loop in mind: :func:`sincos_small` for |x| < SINCOS_NEAR_ARG, :func:`sincos` beyond.  A branch a
-    scalar loop predicts; lanes use :func:`sincos_rows`."""
+    scalar loop in mind: for |x| < SINCOS_NEAR_ARG the kernels of :func:`sincos_small`, :func:`sincos` beyond.
+    A branch a scalar loop predicts; lanes use :func:`sincos_rows`.  Written out rather than calling
+    sincos_small: the zero case as a branch, which the register kernels were measured and validated with (the
+    select form contracts otherwise: 1 ulp on 2 % of the sines, enough to move a chaotic run)."""
     if abs(x) < SINCOS_NEAR_ARG:
-        return sincos_small(x)
+        if x == 0.0:
+            return x, 1.0  # sin(-0) = -0 (x + a correction of +0 would round to +0)
+        z = x * x
+        z2 = z * z
+        v = z * x
+        ps = (_S2 + z * _S3) + z2 * ((_S4 + z * _S5) + z2 * _S6)
+        s = x + v * (_S1 + z * ps)
+        pc = z * ((_C1 + z * _C2) + z2 * ((_C3 + z * _C4) + z2 * (_C5 + z * _C6)))
+        hz = 0.5 * z
+        w1 = 1.0 - hz
+        c = w1 + (((1.0 - w1) - hz) + z * pc)
+        return s, c
     return sincos(x)
 
 
@@ -131,12 +144,14 @@ def _all_near(L, a, row):
     return big < SINCOS_NEAR_ARG
 
 
-@njit(inline="always", fastmath={"contract"})
+@njit(_nrt=False, fastmath={"contract"})
 def sincos_rows(L, a, row, out, rs, rc):
     """out[rs, l], out[rc, l] = sin, cos of a[row, l] for the lanes l < L of a block (SIMD lanes,
     :mod:`ridechaos.integrate.lanes`): :func:`sincos_small` when every lane's argument is below
     SINCOS_NEAR_ARG (a block's pitch angles, nearly always), else :func:`sincos_reduced`: one test per block
-    and one straight-line vector loop per case (a select inside one loop would compute both)."""
+    and one straight-line vector loop per case (a select inside one loop would compute both).  Out of line: one
+    call per block and stage (the values go through memory either way), compiled once instead of in every
+    inlined right-hand side (2-3 s less compile per lane kernel)."""
     if _all_near(L, a, row):
         for l in range(L):
             out[rs, l], out[rc, l] = sincos_small(a[row, l])
