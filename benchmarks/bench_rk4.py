@@ -164,7 +164,8 @@ def compile_c(variant: str = "", defines: tuple[str, ...] = (), source: Path = C
     cflags = [*(CFLAGS if flags is None else flags), *defines]
     text = " ".join(cflags)
     fresh = (lib.exists() and stamp.exists() and stamp.read_text() == text
-             and lib.stat().st_mtime >= max(source.stat().st_mtime, (HERE / "halfcar_params.h").stat().st_mtime))
+             and lib.stat().st_mtime >= max(source.stat().st_mtime, *((HERE / h).stat().st_mtime
+                                                      for h in ("halfcar_params.h", "near_sincos.h"))))
     if not fresh:
         subprocess.run([gcc, *cflags, str(source), "-o", str(lib), "-lm"], check=True)
         stamp.write_text(text)
