@@ -7,8 +7,8 @@ only), and numba's own count of the functions it compiled (``numba:compile`` eve
 
 With ``--baseline TREE`` (a checkout of other code, e.g. ``git worktree add /tmp/base <commit>``) every
 family runs alternately on TREE/src and on this tree's src, in the same run, and the table gives the
-ratio.  ``--suite`` also runs the default test suite (``python -m pytest``) on this tree in an empty cache
-with a probe plugin that counts its compilations: specialisations compiled, compile seconds, share of the
+ratio.  ``--suite`` also runs the default test suite (``python -m pytest -n 0``: in one process, without the
+worker processes of the project's pytest options) on this tree in an empty cache with a probe plugin that counts its compilations: specialisations compiled, compile seconds, share of the
 suite's wall time.
 
 Run: python benchmarks/bench_compile.py [--baseline TREE] [--families NAME,...] [--suite] [--json FILE]
@@ -117,7 +117,7 @@ def run_suite(tree: Path, out_json: Path) -> dict:
         env = dict(os.environ, PYTHONPATH=f"{tree / 'src'}{os.pathsep}{HERE}", NUMBA_CACHE_DIR=str(Path(d) / "nb"),
                    RIDECHAOS_CACHE_DIR=str(Path(d) / "rc"), RIDECHAOS_COMPILE_PROBE=str(out_json))
         t = time.perf_counter()
-        r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "_compile_probe"], cwd=tree, env=env,
+        r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-n", "0", "-p", "_compile_probe"], cwd=tree, env=env,
                            capture_output=True, text=True)
         wall = time.perf_counter() - t
     res = json.loads(out_json.read_text()) if out_json.exists() else {}
