@@ -14,6 +14,12 @@ Candidates (best of ``--repeats`` after a warm-up, interleaved):
   loop for tau = L h (direct reads of the history at the grid stages, the Hermite midpoint at the mid stages)
   with FMA, 6 sincos a step and reciprocal masses, ``gcc -O3 -march=native -ffp-contract=fast -fopenmp``:
   the bar (issue 24: the lanes >= 4x).  It has no observers.
+* ``SIMD C lanes, OpenMP`` and ``SIMD C + near sincos``: ``halfcar_rk4_simd_pyragas.c``'s
+  ``halfcar_rk4_simd_pyragas_ensemble``, the same loop with 8 members per block in SIMD lanes (structure of
+  arrays, ``#pragma omp simd``, the inline sincos; each block keeps its lanes' ring, read with vector loads when
+  the block's members share their delay in steps, as here), built as bench_ensemble.py builds the passive
+  ``halfcar_rk4_simd.c`` (the second with ``-DNEAR_SINCOS``): the limit a controlled lane kernel aims at.  No
+  observers either.
 
 Correctness: the lanes' final states against the exact kernel's, and the C peer's, as the fraction of members
 within 1e-7 relative to each state's max |.| (the chaotic members the control does not catch part by
@@ -43,6 +49,8 @@ sys.path.insert(0, str(HERE))
 LANES = "ridechaos lanes"
 EXACT = "ridechaos exact"
 OPTIMISED = "optimised C, OpenMP"
+SIMD = "SIMD C lanes, OpenMP"
+SIMD_NEAR = "SIMD C + near sincos"
 WITHIN = 1e-7
 ON, PERIODS = 1, 99
 
@@ -55,6 +63,21 @@ def compile_peer() -> ctypes.CDLL:
     fn.restype = None
     fn.argtypes = ([ctypes.c_void_p] * 4 + [ctypes.c_long, ctypes.c_long, ctypes.c_void_p]
                    + [ctypes.c_long, ctypes.c_long] + [ctypes.c_void_p] * 2)
+    return dll
+
+
+def compile_simd(near: bool = False) -> ctypes.CDLL:
+    """halfcar_rk4_simd_pyragas.c with OpenMP, built as bench_ensemble.py builds halfcar_rk4_simd.c; ``near``:
+    -DNEAR_SINCOS."""
+    import bench_rk4
+
+    dll = bench_rk4.compile_c("_omp_near" if near else "_omp", ("-fopenmp",) + (("-DNEAR_SINCOS",) if near else ()),
+                              source=bench_rk4.SIMD_PYRAGAS_SOURCE, flags=bench_rk4.SIMD_CFLAGS)
+    fn = dll.halfcar_rk4_simd_pyragas_ensemble
+    fn.restype = None
+    fn.argtypes = ([ctypes.c_void_p] * 4 + [ctypes.c_long, ctypes.c_long, ctypes.c_void_p]
+                   + [ctypes.c_long, ctypes.c_long] + [ctypes.c_void_p] * 2)
+    dll.halfcar_rk4_opt_pyragas_ensemble = fn  # c_run calls every build by this name
     return dll
 
 
@@ -108,6 +131,8 @@ def main() -> int:
     try:
         if ctl == "pyragas":
             cands[OPTIMISED] = c_run(compile_peer())
+            cands[SIMD] = c_run(compile_simd())
+            cands[SIMD_NEAR] = c_run(compile_simd(near=True))
     except (subprocess.CalledProcessError, SystemExit, OSError) as exc:
         print(f"  C peer unavailable: {exc}")
     kernel = controlled_ensemble(lanes_cfg, ctl, ups[:2], on_periods=1, periods=4).kernel  # compile / load
@@ -135,7 +160,7 @@ def main() -> int:
     bar = min(times[OPTIMISED]) if OPTIMISED in times else None
     for k in names:
         b = min(times[k])
-        y = out[k] if k == OPTIMISED else out[k].strobe[:, -1, :]
+        y = out[k] if k in (OPTIMISED, SIMD, SIMD_NEAR) else out[k].strobe[:, -1, :]
         ok = np.isfinite(ref_y).all(axis=1)
         within = float(np.mean(np.max(np.abs(y[ok] - ref_y[ok]) / scale, axis=1) <= WITHIN))
         rows.append({"name": k, "best_s": b, "steps_per_s": steps / b,

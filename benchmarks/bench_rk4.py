@@ -84,6 +84,8 @@ OPT_SOURCE = HERE / "halfcar_rk4_opt.c"
 OPT_CFLAGS = ["-O3", "-march=native", "-ffp-contract=fast", "-shared", "-fPIC"]
 #: The SIMD limit of the ensemble (halfcar_rk4_simd.c: members in lanes, inline sincos), bench_ensemble.py.
 SIMD_SOURCE = HERE / "halfcar_rk4_simd.c"
+#: Its controlled form (halfcar_rk4_simd_pyragas.c: Pyragas, each block's ring in lanes), bench_controlled_ensemble.py.
+SIMD_PYRAGAS_SOURCE = HERE / "halfcar_rk4_simd_pyragas.c"
 #: -fno-trapping-math lets gcc vectorise floor() (FP exception flags are not observed; NaN and inf keep their
 #: IEEE meaning, unlike -ffast-math)
 SIMD_CFLAGS = [*OPT_CFLAGS, "-fno-trapping-math"]
@@ -165,7 +167,7 @@ def compile_c(variant: str = "", defines: tuple[str, ...] = (), source: Path = C
     text = " ".join(cflags)
     fresh = (lib.exists() and stamp.exists() and stamp.read_text() == text
              and lib.stat().st_mtime >= max(source.stat().st_mtime, *((HERE / h).stat().st_mtime
-                                                      for h in ("halfcar_params.h", "near_sincos.h"))))
+                                                      for h in ("halfcar_params.h", "near_sincos.h", "simd_lanes.h"))))
     if not fresh:
         subprocess.run([gcc, *cflags, str(source), "-o", str(lib), "-lm"], check=True)
         stamp.write_text(text)

@@ -122,6 +122,10 @@ def main() -> int:
             c = by["optimised C, OpenMP"]["best_s"]
             rows.append((f"W3c Pyragas ensemble ({rate:.1f} M steps/s)", lanes["best_s"], "optimised C, OpenMP", c,
                          ">= 4x opt. C", c / lanes["best_s"] >= 4))
+        for name, label in (("SIMD C lanes, OpenMP", "W3c vs SIMD C lanes with delay (the limit)"),
+                            ("SIMD C + near sincos", "W3c vs SIMD C with delay + near sincos")):
+            if name in by:
+                rows.append((label, lanes["best_s"], name, by[name]["best_s"], "-", None))
         rows.append(("W3c vs ridechaos exact", lanes["best_s"], "ridechaos exact", by["ridechaos exact"]["best_s"],
                      "-", None))
     if ctl:
