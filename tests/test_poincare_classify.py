@@ -99,6 +99,40 @@ def test_classifier_sees_converging_samples():
     assert classify_samples(creep, scale=np.array([1.0, 1.0]), lyapunov_band=(-0.5, -0.3)).label == "unresolved"
 
 
+def test_the_zero_one_test_only_where_the_label_needs_it():
+    """zero_one_if_needed (the maps'): the same label and period as the eager classifier on every kind of
+    series (periodic, converging, quasi-periodic, chaotic, disputed), K NaN exactly where a period was found,
+    and the eager K (bit for bit) where none was."""
+    rng = np.random.default_rng(0)
+    n = np.arange(1000)
+    j = np.arange(100)
+    x = np.empty(1000)
+    x[0] = 0.3
+    for i in range(999):
+        x[i + 1] = 4.0 * x[i] * (1 - x[i])
+    quasi = np.column_stack([np.cos(n * 1.0) + np.cos(n * np.sqrt(2.0)), np.sin(n * 1.0)])
+    cases = [
+        (np.column_stack([np.where(n % 2, 1.0, -0.5), np.where(n % 2, 0.3, 0.7)]) + 1e-9 * rng.normal(size=(1000, 2)),
+         {}),
+        (np.column_stack([1 + 0.005 * 0.98**j * np.cos(0.4 * np.pi * j), 0.005 * 0.98**j * np.sin(0.4 * np.pi * j)]),
+         {"scale": np.array([1.0, 1.0])}),
+        (np.column_stack([0.3 * (-1.0) ** j + 0.1 * 0.9**j, 0.2 + 0.05 * 0.9**j]), {"lyapunov_band": (-0.5, -0.3)}),
+        (quasi, {}), (quasi, {"lyapunov_band": (0.1, 0.2)}), (quasi, {"lyapunov_band": (-0.01, 0.01)}),
+        (x, {}), (x, {"lyapunov_band": (0.6, 0.8)}),
+    ]
+    labels = set()
+    for s, kw in cases:
+        eager = classify_samples(s, **kw)
+        lazy = classify_samples(s, zero_one_if_needed=True, **kw)
+        assert (lazy.label, lazy.period, lazy.converging) == (eager.label, eager.period, eager.converging)
+        if eager.period > 0:
+            assert np.isnan(lazy.k_01) and np.isfinite(eager.k_01)
+        else:
+            assert lazy.k_01 == eager.k_01 and lazy.reasons == eager.reasons
+        labels.add(eager.label)
+    assert {"periodic-2", "periodic-1", "quasi-periodic", "chaotic", "unresolved"} <= labels
+
+
 def test_classify_half_car_slow_transient(cfg):
     """At 3.1 Hz (exponent about -0.2 1/s, so transients shrink by ~0.94 per period) 100 transient periods leave
     a decaying oscillation that repeats after 5 periods to the tolerance; the classifier sees the convergence

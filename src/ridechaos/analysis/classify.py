@@ -162,12 +162,16 @@ def converging_period(x: np.ndarray, n: int) -> tuple[bool, float, float]:
 
 
 def classify_samples(samples: np.ndarray, *, scale: np.ndarray | None = None, lyapunov_band: tuple | None = None,
-                     k_01: float | None = None, broadband_fraction: float = np.nan) -> Classification:
+                     k_01: float | None = None, broadband_fraction: float = np.nan,
+                     zero_one_if_needed: bool = False) -> Classification:
     """Classify from stroboscopic samples (m, d) and, optionally, the largest exponent's band [1/s].
 
     ``scale`` (d,): the motion's amplitude per component (max |.| over the run), against which
     samples are compared (default: max |sample|).  Without an exponent, K of the 0-1 test
-    decides between chaotic (K > 0.5) and quasi-periodic.
+    decides between chaotic (K > 0.5) and quasi-periodic.  ``zero_one_if_needed``: run the 0-1 test
+    (when ``k_01`` is not given) only where the label depends on it, i.e. where no period is found;
+    a periodic result then has ``k_01`` NaN and no K among its reasons, with the same label and
+    period (a map, which keeps neither, saves the test on its periodic points).
     """
     samples = np.asarray(samples, dtype=float)
     if samples.ndim == 1:
@@ -176,9 +180,6 @@ def classify_samples(samples: np.ndarray, *, scale: np.ndarray | None = None, ly
         raise ConfigError("samples: need >= 16 finite stroboscopic samples")
     amp = np.max(np.abs(samples), axis=0) if scale is None else np.asarray(scale, dtype=float)
     period = detect_period(samples / np.maximum(amp, 1e-300), rtol=0.0, atol=PERIOD_TOL).period
-    if k_01 is None:
-        z = zero_one_test(samples[:, 0])
-        k_01 = z.k if z.success else np.nan
     lo, hi = lyapunov_band if lyapunov_band is not None else (np.nan, np.nan)
     lam = 0.5 * (lo + hi) if lyapunov_band is not None else np.nan
     reasons = []
@@ -200,6 +201,11 @@ def classify_samples(samples: np.ndarray, *, scale: np.ndarray | None = None, ly
                                f"transient periods would put them within the tolerance {PERIOD_TOL:g})"
                                + (f"; exponent band [{lo:.4g}, {hi:.4g}]" if np.isfinite(lo) else ""))
                 break
+    if k_01 is None and (period == 0 or not zero_one_if_needed):  # the labels below read K only without a period
+        z = zero_one_test(samples[:, 0])
+        k_01 = z.k if z.success else np.nan
+    elif k_01 is None:
+        k_01 = np.nan
     if period > 0:
         label = f"periodic-{period}"
         if not converging:

@@ -164,7 +164,7 @@ def point_quantities(config: Config, res, transient: int) -> dict[str, np.ndarra
         lam = out["lle"][i]
         band = (lam - LLE_RESOLUTION, lam + LLE_RESOLUTION) if np.isfinite(lam) else None
         try:  # against the motion's amplitude, not the samples'; with the exponent when it was mapped
-            c = classify_samples(s, scale=res.max_abs[i, :8], lyapunov_band=band)
+            c = classify_samples(s, scale=res.max_abs[i, :8], lyapunov_band=band, zero_one_if_needed=True)
             out["period"][i] = c.period
             out["converging"][i] = int(c.converging)
             out["dynamics"][i] = LABELS.index(c.label)
