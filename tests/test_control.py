@@ -187,6 +187,12 @@ def test_cli_control_json_and_bad_input(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--controller" in err[0]
     assert main(["control", "--set", "control.tau=-1"]) == 2
+    capsys.readouterr()
+    # a delay whose history could not be kept (found by tests/test_fuzz.py on robustness): one line, exit 2
+    for cmd in (["control", "--no-lle"], ["robustness", "--samples", "1", "--no-lle", "--no-fullcar"]):
+        assert main(["-q", *cmd, "--set", "control.tau=1e40"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "delay history" in err[0] and "control.tau" in err[0]
 
 
 @pytest.mark.slow

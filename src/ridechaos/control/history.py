@@ -36,6 +36,7 @@ import numpy as np
 from .._jit import njit
 from ..integrate.plugins import observe_of, outputs_of, register_observer
 from ..integrate.registers import dense_of, register_dense_steps
+from ..io import check_memory
 
 __all__ = ["DELAY", "History", "make_history", "history_start", "hist_eval", "hist_aux_eval", "hist_push", "delay_observer"]
 
@@ -60,6 +61,8 @@ def make_history(n: int, tau_max: float, h: float, hconst: np.ndarray, *, unifor
         raise ValueError(f"the delay {tau_max:g} s must be at least one step ({h:g} s)")
     hmin = h if h_min is None else h_min
     nbuf = 1 << (int(math.ceil(tau_max / hmin)) + 4).bit_length()  # a power of two: ring index by mask
+    check_memory(8.0 * nbuf * (1 + 2 * n + n_aux), f"the delay history (a delay of {tau_max:g} s in steps of "
+                 f"{hmin:g} s)", "give a shorter delay (control.tau) or a longer step")
     meta = np.zeros(M_SIZE)
     meta[M_NBUF] = nbuf
     meta[M_UNIFORM] = 1.0 if uniform else 0.0

@@ -252,36 +252,62 @@ def _times(L, T0, H, step, t, tm, t1):
 
 
 @njit(inline="always", fastmath=CONTRACT)
-def _rk4_lanes(L, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1, act, nbound, total, big):
+def _rk4_lanes(L, Lr, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1, act, nbound, total, big):
     """One RK4 step of every lane from y (k1 = f(t, y) given).  The stage sums and the update are those of
     :func:`ridechaos.integrate.rk.fixed_kernel` (weights h a_ij, h b_j, in its order).  The new state is
     committed to y in the active lanes (``act`` != 0; a lane that stops on this step keeps its stopping state,
     as the scalar kernel does; a frozen lane keeps its state), and per lane its components' sum is added to
-    ``total`` and the largest |.| of its first ``nbound`` components to ``big`` (the caller's checks), in the
-    same pass."""
+    ``total`` and the largest |.| of its first ``nbound`` components to ``big`` (the caller's checks).
+
+    The element-wise loops run to ``Lr``, the lane count as a value the compiler cannot see (it equals L): with
+    the constant L, LLVM unrolled them fully before its loop vectorizer ran, and its straight-line vectorizer
+    cannot prove that the arrays do not overlap, so they stayed scalar (a third of W3's time, sampled with
+    perf); with an unknown count the loop vectorizer takes them, behind run-time overlap checks, which the
+    kernel's own arrays pass.  The update is split so that each loop needs few checks (LLVM gives up beyond 8
+    pairs): the committed state (the new one in an active lane, the old one otherwise) into yt, the checks'
+    sums from it, then the copy to y; a conditional store of the new state would become a masked store
+    (``_store_max``).
     n = y.shape[0]
     for m in range(n):
-        for l in range(L):
+        for l in range(Lr):
             yt[m, l] = y[m, l] + (H[l] * 0.5) * k1[m, l]
     rhs_lanes_of(L, sysl, tm, yt, fm, k2)
     for m in range(n):
-        for l in range(L):
+        for l in range(Lr):
             yt[m, l] = y[m, l] + (H[l] * 0.5) * k2[m, l]
     rhs_lanes_of(L, sysl, tm, yt, fm, k3)
     for m in range(n):
-        for l in range(L):
+        for l in range(Lr):
             yt[m, l] = y[m, l] + H[l] * k3[m, l]
     rhs_lanes_of(L, sysl, t1, yt, f1, k4)
     b0, b1, b2, b3 = b[0], b[1], b[2], b[3]
-    for m in range(n):
-        for l in range(L):
+    for m in range(n):  # the committed state into yt (free now)
+        for l in range(Lr):
             v = y[m, l] + (H[l] * b0) * k1[m, l]
             v += (H[l] * b1) * k2[m, l]
             v += (H[l] * b2) * k3[m, l]
             v += (H[l] * b3) * k4[m, l]
-            total[l] += v
-            big[l] = max(big[l], abs(v)) if m < nbound else big[l]
-            y[m, l] = v if act[l] != 0.0 else y[m, l]
+            yt[m, l] = v if act[l] != 0.0 else y[m, l]
+    for m in range(n):  # the checks' sums (an inactive lane's are not read), in the components' order
+        if m < nbound:
+            for l in range(Lr):
+                v = yt[m, l]
+                total[l] += v
+                big[l] = _store_max(big[l], abs(v))
+        else:
+            for l in range(Lr):
+                total[l] += yt[m, l]
+    for m in range(n):
+        for l in range(Lr):
+            y[m, l] = yt[m, l]
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def _store_max(b, a):
+    """max(b, a) for a, b >= 0 or NaN (as max: a NaN a is ignored), to be stored where b was loaded: + 0.0 (exact
+    here) keeps LLVM from turning the store into a masked one (the case b kept would store the loaded value;
+    vmaskmovpd stores are microcoded on AMD Zen: 9 % of W3's time, sampled)."""
+    return max(b, a) + 0.0
 
 
 @njit(inline="always", fastmath=CONTRACT)
@@ -452,6 +478,7 @@ def hist_eval_lanes(L, hist, t, tau, F, row0, nd):
 def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strobe, win_lo, W0B, W1B, bound, nbound,
                     n_forcing, HT, HY, HD, HCNT, HT0, HINV, HC, STROBE, SMAX, SSQ, NONPOS, WTIME, CODES):
     L = lane_count(ltag)
+    Lr = Y.shape[2]  # = L, a value the compiler cannot see (_rk4_lanes)
     nblocks = Y.shape[0]
     n = Y.shape[1]
     nm = SMAX.shape[1] - n
@@ -500,7 +527,7 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
                     for l in range(L):
                         y0[m, l] = y[m, l]
             _zero(L, tm, w)
-            _rk4_lanes(L, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1, act, nbound, tm, w)
+            _rk4_lanes(L, Lr, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1, act, nbound, tm, w)
             _verdict(L, tm, w, bound, act, code, ok)
             if step == 0 and n_strobe > 0:  # the first sample, as the scalar recorder takes it: after a good step
                 for m in range(n):
@@ -522,17 +549,17 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
                     w[l] = H[l] if inwin else 0.0
                     wtime[l] += w[l]
                 for m in range(n):
-                    for l in range(L):
+                    for l in range(Lr):
                         a = abs(y[m, l])
-                        smax[m, l] = a if (w[l] > 0.0 and a > smax[m, l]) else smax[m, l]
+                        smax[m, l] = _store_max(smax[m, l], a if w[l] > 0.0 else 0.0)
                         ssq[m, l] += (w[l] * y[m, l]) * y[m, l] if w[l] > 0.0 else 0.0
                 if nm > 0:
                     outputs_lanes_of(L, sysl, t1, y, f1, o)
                     for m in range(nm):
-                        for l in range(L):
+                        for l in range(Lr):
                             v = o[m, l]
                             a = abs(v)
-                            smax[n + m, l] = a if (w[l] > 0.0 and a > smax[n + m, l]) else smax[n + m, l]
+                            smax[n + m, l] = _store_max(smax[n + m, l], a if w[l] > 0.0 else 0.0)
                             ssq[n + m, l] += (w[l] * v) * v if w[l] > 0.0 else 0.0
                             nonpos[m, l] += w[l] if (w[l] > 0.0 and v <= 0.0) else 0.0
             for l in range(L):
@@ -558,6 +585,7 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
 def _pairs_lanes(ltag, stag, QB, rtag, RQB, b, Y, Y2, HB, T0B, NB, every, cap, sep, bound, n_forcing, LOGS, COUNT,
                  CODES):
     L = lane_count(ltag)
+    Lr = Y.shape[2]  # = L, a value the compiler cannot see (_rk4_lanes)
     nblocks = Y.shape[0]
     n = Y.shape[1]
     for blk in prange(nblocks):
@@ -593,8 +621,8 @@ def _pairs_lanes(ltag, stag, QB, rtag, RQB, b, Y, Y2, HB, T0B, NB, every, cap, s
             forcing_lanes_of(L, sysl, tm, fm)
             forcing_lanes_of(L, sysl, t1, f1)
             _zero(L, tm, t)
-            _rk4_lanes(L, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1, act, n, tm, t)
-            _rk4_lanes(L, sysl, tm, t1, H, b, z, j1, j2, j3, j4, zt, fm, f1, act, 0, tm, t)  # the bound: y only
+            _rk4_lanes(L, Lr, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1, act, n, tm, t)
+            _rk4_lanes(L, Lr, sysl, tm, t1, H, b, z, j1, j2, j3, j4, zt, fm, f1, act, 0, tm, t)  # the bound: y only
             _verdict(L, tm, t, bound, act, code, ok)
             for l in range(L):
                 act[l] = ok[l]

@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .._jit import njit
 
 __all__ = ["SINCOS_MAX_ARG", "SINCOS_NEAR_ARG", "sincos", "sincos_array", "sincos_near", "sincos_reduced",
@@ -66,7 +68,7 @@ def sincos_reduced(x):
     """(sin x, cos x) by the reduction and kernels of the module docstring, straight-line (a loop over lanes
     that calls it vectorises); within 1 ulp for |x| <= SINCOS_MAX_ARG, NaN for a non-finite x, inaccurate
     beyond SINCOS_MAX_ARG (the caller checks the bound, as :func:`sincos_array` does)."""
-    fn = math.floor(x * _INV_PIO2 + 0.5)
+    fn = np.floor(x * _INV_PIO2 + 0.5)  # a float (math.floor gives an int: no vector form on AVX2)
     r = x - fn * _PIO2_1  # exact (Sterbenz): n * _PIO2_1 has at most 53 bits
     t = r
     w = fn * _PIO2_2
@@ -86,7 +88,7 @@ def sincos_reduced(x):
     hz = 0.5 * z
     w1 = 1.0 - hz
     c = w1 + (((1.0 - w1) - hz) + (z * pc - y0 * y1))
-    q = fn - 4.0 * math.floor(fn * 0.25)  # n mod 4 in {0, 1, 2, 3}
+    q = fn - 4.0 * np.floor(fn * 0.25)  # n mod 4 in {0, 1, 2, 3}
     sn = s if q == 0.0 else (c if q == 1.0 else (-s if q == 2.0 else -c))
     cs = c if q == 0.0 else (-s if q == 1.0 else (-c if q == 2.0 else s))
     return sn, cs
