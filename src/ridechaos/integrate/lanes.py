@@ -266,7 +266,7 @@ def _rk4_lanes(L, Lr, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1, act, nb
     kernel's own arrays pass.  The update is split so that each loop needs few checks (LLVM gives up beyond 8
     pairs): the committed state (the new one in an active lane, the old one otherwise) into yt, the checks'
     sums from it, then the copy to y; a conditional store of the new state would become a masked store
-    (``_store_max``).
+    (``_store_max``)."""
     n = y.shape[0]
     for m in range(n):
         for l in range(Lr):
