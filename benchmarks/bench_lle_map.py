@@ -51,11 +51,12 @@ def main() -> int:
     cfg = rc.default_config()
     folder = Path(tempfile.mkdtemp())
     try:
-        run_map(cfg, 2, 2, folder, "warm")  # compile / load the kernels
         rows = {}
         kernels = [("lanes", cfg.replace({"solver.ensemble": "lanes"}))]
         if not args.no_exact:
             kernels.append(("exact", cfg.replace({"solver.ensemble": "exact"})))
+        for name, c in kernels:  # compile / load each kernel's code outside the timed maps
+            run_map(c, 2, 2, folder, f"warm_{name}")
         results = {}
         for name, c in kernels:
             dt, ds = run_map(c, args.nx, args.ny, folder, name)
