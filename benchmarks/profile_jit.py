@@ -26,7 +26,7 @@ from pathlib import Path
 
 
 def _workload(name: str, ready: Path, dump: Path) -> None:
-    """In the child: warm up, say ready, run the workload three times, dump the JIT code."""
+    """In the child: warm up, say ready, run the workload until told to stop, dump the JIT code."""
     import numpy as np
 
     import ridechaos as rc
@@ -37,12 +37,13 @@ def _workload(name: str, ready: Path, dump: Path) -> None:
     ups = grid_updates({"road.frequency": np.linspace(1, 6, 32), "road.amplitude": np.linspace(0.01, 0.1, 32)})
     run = (lambda u, p: ensemble(cfg, u, periods=p)) if name == "w3" else \
         (lambda u, p: controlled_ensemble(cfg, "pyragas", u, on_periods=1, periods=p - 1))
-    run(ups[:2], 4)
+    run(ups[:2], 5)  # warm-up (the controlled ensemble needs >= 4 controlled periods)
     ready.write_text(str(os.getpid()))
-    t = time.perf_counter()
-    for _ in range(3):
+    t, runs = time.perf_counter(), 0
+    while not (dump / "stop").exists():  # until the sampling is over
         run(ups, 100)
-    print(f"{name}: 3 runs in {time.perf_counter() - t:.2f} s", file=sys.stderr)
+        runs += 1
+    print(f"{name}: {runs} runs, {(time.perf_counter() - t) / runs:.2f} s each", file=sys.stderr)
     regions = []
     for line in Path("/proc/self/maps").read_text().splitlines():
         parts = line.split()
@@ -92,7 +93,9 @@ def main() -> int:
         data = d / "perf.data"
         subprocess.run(["perf", "record", "-e", "cpu-clock", "-F", "2000", "-p", ready.read_text(), "-o", str(data),
                         "--", "sleep", str(args.seconds)], capture_output=True, check=True)
-        child.wait()
+        (d / "stop").touch()
+        if child.wait() != 0:
+            sys.exit("profile_jit: the workload failed")
         script = subprocess.run(["perf", "script", "-i", str(data), "-F", "ip"], capture_output=True, text=True).stdout
         ips = [int(x, 16) for x in script.split()]
         regions = json.loads((d / "regions.json").read_text())
