@@ -61,8 +61,10 @@ def make_history(n: int, tau_max: float, h: float, hconst: np.ndarray, *, unifor
         raise ValueError(f"the delay {tau_max:g} s must be at least one step ({h:g} s)")
     hmin = h if h_min is None else h_min
     nbuf = 1 << (int(math.ceil(tau_max / hmin)) + 4).bit_length()  # a power of two: ring index by mask
-    check_memory(8.0 * nbuf * (1 + 2 * n + n_aux), f"the delay history (a delay of {tau_max:g} s in steps of "
-                 f"{hmin:g} s)", "give a shorter delay (control.tau) or a longer step")
+    nbytes = 8.0 * nbuf * (1 + 2 * n + n_aux)
+    if nbytes > 2**26:  # a history that could not be kept: refused up front (reading the free memory costs 0.1 ms)
+        check_memory(nbytes, f"the delay history (a delay of {tau_max:g} s in steps of {hmin:g} s)",
+                     "give a shorter delay (control.tau) or a longer step")
     meta = np.zeros(M_SIZE)
     meta[M_NBUF] = nbuf
     meta[M_UNIFORM] = 1.0 if uniform else 0.0
