@@ -84,53 +84,17 @@ void halfcar_rk4_simd_ensemble(const double *restrict P, double *restrict Y, con
             road_at(&b, tm, &rm);
             road_at(&b, t1, &r1);
             rhs(&b, &r0, (const double(*)[LANES])y, k1);
-            for (int m = 0; m < N; m++)
-#pragma omp simd
-                for (int l = 0; l < LANES; l++)
-                    yt[m][l] = y[m][l] + 0.5 * b.h[l] * k1[m][l];
+            stage_arg(&b, (const double(*)[LANES])y, (const double(*)[LANES])k1, 0.5, yt);
             rhs(&b, &rm, (const double(*)[LANES])yt, k2);
-            for (int m = 0; m < N; m++)
-#pragma omp simd
-                for (int l = 0; l < LANES; l++)
-                    yt[m][l] = y[m][l] + 0.5 * b.h[l] * k2[m][l];
+            stage_arg(&b, (const double(*)[LANES])y, (const double(*)[LANES])k2, 0.5, yt);
             rhs(&b, &rm, (const double(*)[LANES])yt, k3);
-            for (int m = 0; m < N; m++)
-#pragma omp simd
-                for (int l = 0; l < LANES; l++)
-                    yt[m][l] = y[m][l] + b.h[l] * k3[m][l];
+            stage_arg(&b, (const double(*)[LANES])y, (const double(*)[LANES])k3, 1.0, yt);
             rhs(&b, &r1, (const double(*)[LANES])yt, k4);
-            double total[LANES];
-#pragma omp simd
-            for (int l = 0; l < LANES; l++)
-                total[l] = 0.0;
-            for (int m = 0; m < N; m++)
-#pragma omp simd
-                for (int l = 0; l < LANES; l++) {
-                    const double ynew = y[m][l] + (b.h[l] * (1.0 / 6.0)) * (k1[m][l] + k4[m][l])
-                                        + (b.h[l] * (1.0 / 3.0)) * (k2[m][l] + k3[m][l]);
-                    y[m][l] = live[l] != 0.0 ? ynew : y[m][l]; /* a frozen lane keeps its state */
-                    total[l] += ynew;
-                    const double a = fabs(y[m][l]);
-                    ym[m][l] = a > ym[m][l] ? a : ym[m][l];
-                }
-            int any_live = 0;
-            for (int l = 0; l < LANES; l++) {
-                if (live[l] != 0.0 && !isfinite(total[l])) {
-                    live[l] = 0.0;
-                    done[l] = step + 1;
-                }
-                any_live |= live[l] != 0.0;
-            }
-            if (!any_live)
+            if (!rk4_commit(&b, y, (const double(*)[LANES])k1, (const double(*)[LANES])k2,
+                            (const double(*)[LANES])k3, (const double(*)[LANES])k4, live, done, step, ym))
                 break;
             memcpy(&r0, &r1, sizeof r0);
         }
-        for (int l = 0; l < count; l++) {
-            for (int m = 0; m < N; m++) {
-                Y[(first + l) * N + m] = y[m][l];
-                YMAX[(first + l) * N + m] = ym[m][l];
-            }
-            steps[first + l] = done[l];
-        }
+        store_block(first, count, (const double(*)[LANES])y, (const double(*)[LANES])ym, done, Y, YMAX, steps);
     }
 }

@@ -154,54 +154,18 @@ void halfcar_rk4_simd_pyragas_ensemble(const double *restrict P, const double *r
             if (!direct)  /* yj was in the ring; yj1 and ya may read the row just stored (a delay of one step) */
                 delayed_block(&b, (const double(*)[N][LANES])ybuf, (const double(*)[N][LANES])fbuf,
                               (const double(*)[LANES])y0, step, L, 0, mask, yj, yj1, ya);
-            for (int m = 0; m < N; m++)
-#pragma omp simd
-                for (int l = 0; l < LANES; l++)
-                    yt[m][l] = y[m][l] + 0.5 * b.h[l] * k1[m][l];
+            stage_arg(&b, (const double(*)[LANES])y, (const double(*)[LANES])k1, 0.5, yt);
             rhs_pyragas(&b, &rm, (const double(*)[LANES])yt, (const double(*)[LANES])ya, K, on, k2);
-            for (int m = 0; m < N; m++)
-#pragma omp simd
-                for (int l = 0; l < LANES; l++)
-                    yt[m][l] = y[m][l] + 0.5 * b.h[l] * k2[m][l];
+            stage_arg(&b, (const double(*)[LANES])y, (const double(*)[LANES])k2, 0.5, yt);
             rhs_pyragas(&b, &rm, (const double(*)[LANES])yt, (const double(*)[LANES])ya, K, on, k3);
-            for (int m = 0; m < N; m++)
-#pragma omp simd
-                for (int l = 0; l < LANES; l++)
-                    yt[m][l] = y[m][l] + b.h[l] * k3[m][l];
+            stage_arg(&b, (const double(*)[LANES])y, (const double(*)[LANES])k3, 1.0, yt);
             rhs_pyragas(&b, &r1, (const double(*)[LANES])yt, (const double(*)[LANES])yj1, K, on, k4);
-            double total[LANES];
-#pragma omp simd
-            for (int l = 0; l < LANES; l++)
-                total[l] = 0.0;
-            for (int m = 0; m < N; m++)
-#pragma omp simd
-                for (int l = 0; l < LANES; l++) {
-                    const double ynew = y[m][l] + (b.h[l] * (1.0 / 6.0)) * (k1[m][l] + k4[m][l])
-                                        + (b.h[l] * (1.0 / 3.0)) * (k2[m][l] + k3[m][l]);
-                    y[m][l] = live[l] != 0.0 ? ynew : y[m][l];
-                    total[l] += ynew;
-                    const double a = fabs(y[m][l]);
-                    ym[m][l] = a > ym[m][l] ? a : ym[m][l];
-                }
-            int any_live = 0;
-            for (int l = 0; l < LANES; l++) {
-                if (live[l] != 0.0 && !isfinite(total[l])) {
-                    live[l] = 0.0;
-                    done[l] = step + 1;
-                }
-                any_live |= live[l] != 0.0;
-            }
-            if (!any_live)
+            if (!rk4_commit(&b, y, (const double(*)[LANES])k1, (const double(*)[LANES])k2,
+                            (const double(*)[LANES])k3, (const double(*)[LANES])k4, live, done, step, ym))
                 break;
             memcpy(&r0, &r1, sizeof r0);
         }
-        for (int l = 0; l < count; l++) {
-            for (int m = 0; m < N; m++) {
-                Y[(first + l) * N + m] = y[m][l];
-                YMAX[(first + l) * N + m] = ym[m][l];
-            }
-            steps[first + l] = done[l];
-        }
+        store_block(first, count, (const double(*)[LANES])y, (const double(*)[LANES])ym, done, Y, YMAX, steps);
         free(ybuf);
     }
 }

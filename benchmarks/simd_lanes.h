@@ -2,7 +2,8 @@
  * What the SIMD lane loops of benchmarks/ share (halfcar_rk4_simd.c, the W3 ensemble; halfcar_rk4_simd_pyragas.c,
  * the W3c controlled ensemble): LANES members of a block in SIMD lanes as structure of arrays, the inline sincos
  * with one range reduction for both (src/ridechaos/integrate/vecmath.py's algorithm), the road per lane, the
- * car's derivatives of a lane (CAR_LANE), and with -DNEAR_SINCOS the block-wise pitch sincos.  Each loop is its
+ * car's derivatives of a lane (CAR_LANE), with -DNEAR_SINCOS the block-wise pitch sincos, and the
+ * RK4 step around a right-hand side (stage_arg, rk4_commit) and the block's write-back (store_block).  Each loop is its
  * own translation unit: built in one file, gcc compiled the passive loop 7 % slower (other code generation).
  */
 
@@ -154,6 +155,62 @@ static void load_block(const double *P, const double *H, long first, long count,
         b->ampw[l] = p[P_AMP] * p[P_OMEGA];
         b->imb[l] = 1.0 / p[P_MB]; b->ij[l] = 1.0 / p[P_J]; b->imf[l] = 1.0 / p[P_MF]; b->imr[l] = 1.0 / p[P_MR];
         b->h[l] = H[first + (l < count ? l : count - 1)];
+    }
+}
+
+/* yt = y + (c h) k in every lane: the argument of an RK4 stage */
+static inline void stage_arg(const block_t *restrict b, const double (*restrict y)[LANES],
+                             const double (*restrict k)[LANES], double c, double (*restrict yt)[LANES])
+{
+    for (int m = 0; m < N; m++)
+#pragma omp simd
+        for (int l = 0; l < LANES; l++)
+            yt[m][l] = y[m][l] + c * b->h[l] * k[m][l];
+}
+
+/* The RK4 update of the live lanes (a frozen lane keeps its state), with max |y| kept in ym; a lane whose new
+ * state is not finite is frozen, its steps done[l] = step + 1.  Returns whether a lane is still live. */
+static inline int rk4_commit(const block_t *restrict b, double (*restrict y)[LANES], const double (*restrict k1)[LANES],
+                             const double (*restrict k2)[LANES], const double (*restrict k3)[LANES],
+                             const double (*restrict k4)[LANES], double *restrict live, long *restrict done, long step,
+                             double (*restrict ym)[LANES])
+{
+    double total[LANES];
+#pragma omp simd
+    for (int l = 0; l < LANES; l++)
+        total[l] = 0.0;
+    for (int m = 0; m < N; m++)
+#pragma omp simd
+        for (int l = 0; l < LANES; l++) {
+            const double ynew = y[m][l] + (b->h[l] * (1.0 / 6.0)) * (k1[m][l] + k4[m][l])
+                                + (b->h[l] * (1.0 / 3.0)) * (k2[m][l] + k3[m][l]);
+            y[m][l] = live[l] != 0.0 ? ynew : y[m][l];
+            total[l] += ynew;
+            const double a = fabs(y[m][l]);
+            ym[m][l] = a > ym[m][l] ? a : ym[m][l];
+        }
+    int any_live = 0;
+    for (int l = 0; l < LANES; l++) {
+        if (live[l] != 0.0 && !isfinite(total[l])) {
+            live[l] = 0.0;
+            done[l] = step + 1;
+        }
+        any_live |= live[l] != 0.0;
+    }
+    return any_live;
+}
+
+/* The block's final states, their max |.| and steps back into the members' rows. */
+static inline void store_block(long first, long count, const double (*restrict y)[LANES],
+                               const double (*restrict ym)[LANES], const long *restrict done, double *restrict Y,
+                               double *restrict YMAX, long *restrict steps)
+{
+    for (int l = 0; l < count; l++) {
+        for (int m = 0; m < N; m++) {
+            Y[(first + l) * N + m] = y[m][l];
+            YMAX[(first + l) * N + m] = ym[m][l];
+        }
+        steps[first + l] = done[l];
     }
 }
 
