@@ -50,6 +50,111 @@ def test_fuzzy_inference_matches_scikit_fuzzy():
             assert infer_py(x1, x2, F) == pytest.approx(sim.output["k"], abs=1e-9)
 
 
+def _tri_py(x, a, b, c):
+    if x < a or x > c:
+        return 0.0
+    if x == b:
+        return 1.0
+    return (x - a) / (b - a) if x < b else (c - x) / (c - b)
+
+
+def infer_merged(x1, x2, im, om, rules, n):
+    """Reference Mamdani inference in Python: the aggregated set sampled at the n universe points merged with
+    the clipped terms' corners, integrated as a piecewise-linear function (scikit-fuzzy's construction,
+    written out as a single merge; the compiled form sums the grid and corrects the intervals with corners)."""
+    x1, x2 = min(max(x1, 0.0), 1.0), min(max(x2, 0.0), 1.0)
+    m1 = [_tri_py(x1, *im[i]) for i in range(3)]
+    m2 = [_tri_py(x2, *im[i]) for i in range(3)]
+    w = [0.0] * 5
+    for i in range(3):
+        for j in range(3):
+            r = int(rules[i][j])
+            w[r] = max(w[r], min(m1[i], m2[j]))
+    du = 1.0 / (n - 1)
+    pts = {k * du for k in range(n)}
+    for q in range(5):
+        a, b, c = om[q]
+        if 0.0 < w[q] < 1.0:
+            if b > a:
+                pts.add(a + w[q] * (b - a))
+            if c > b:
+                pts.add(c - w[q] * (c - b))
+    u = np.array(sorted(pts))
+    y = np.array([max(min(w[q], _tri_py(v, *om[q])) for q in range(5)) for v in u])
+    d = np.diff(u)
+    area = np.sum(0.5 * d * (y[:-1] + y[1:]))
+    moment = np.sum(d / 6.0 * (u[:-1] * (2 * y[:-1] + y[1:]) + u[1:] * (y[:-1] + 2 * y[1:])))
+    return 0.0 if area <= 0 else moment / area
+
+
+def _random_triangles(rng, count):
+    """``count`` triangles on [0, 1], off the universe's grid, some of them shoulders (a == b or b == c)."""
+    t = np.sort(rng.uniform(0, 1, (count, 3)), axis=1)
+    t[0, :2] = 0.0  # a left shoulder at 0
+    t[-1, 1:] = 1.0  # a right shoulder at 1
+    if count > 3:
+        t[2, 1] = t[2, 2]  # an inner right-angled triangle
+    return t
+
+
+@pytest.mark.parametrize("n", [2, 3, 7, 50, 101, 1001])
+def test_fuzzy_inference_equals_the_merged_sample_construction(n):
+    """The compiled inference (grid sums from the membership table, the chords holding corners replaced) equals
+    the direct merge of samples and corners (:func:`infer_merged`) to 1e-12, on the default tables and on
+    random off-grid ones with shoulders, for universes whose last sample k du rounds below 1 (n = 50) and
+    coarse ones (n = 2, 3: every corner between two samples)."""
+    rng = np.random.default_rng(n)
+    c = rc.default_config().control
+    tables = [(fuzzy.parse_mf(c.fuzzy_input_mf, 3, "in"), fuzzy.parse_mf(c.fuzzy_output_mf, 5, "out"),
+               fuzzy.parse_rules(c.fuzzy_rules))]
+    for _ in range(4):
+        tables.append((_random_triangles(rng, 3), _random_triangles(rng, 5), rng.integers(0, 5, (3, 3))))
+    for im, om, rules in tables:
+        F = fuzzy.pack(im, im, om, np.asarray(rules, float), n)
+        assert F.size == fuzzy.packed_size(n)
+        xs = np.concatenate([rng.uniform(-0.2, 1.2, (60, 2)), [[0, 0], [1, 1], [0.5, 0.5], [0, 1]]])
+        for x1, x2 in xs:
+            assert infer_py(x1, x2, F) == pytest.approx(infer_merged(x1, x2, im, om, rules, n), abs=1e-12)
+
+
+def test_fuzzy_inference_of_nan_is_nan():
+    """A non-finite sliding surface (a failing run) gives a NaN gain, which the kernel then reports, rather
+    than a number."""
+    F = fuzzy_system(rc.default_config())
+    assert math.isnan(infer_py(math.nan, 0.3, F)) and math.isnan(infer_py(0.3, math.nan, F))
+    assert infer_py(math.inf, -math.inf, F) == pytest.approx(infer_py(1.0, 0.0, F), abs=0)
+
+
+def test_fuzzy_inference_matches_scikit_fuzzy_off_the_grid():
+    """scikit-fuzzy on random triangles (n = 37), where the clipped terms' corners and the terms' crossings fall
+    between samples: the same output to 1e-9.  Their feet and peaks lie on samples: scikit-fuzzy's terms are
+    the sampled arrays (linear between samples), which for a peak between two samples is another triangle
+    than the one the configuration names (2.7e-3 apart in the centroid on one such table), while ridechaos
+    evaluates the named triangles (the corners with them)."""
+    skf = pytest.importorskip("skfuzzy")
+    from skfuzzy import control as ctrl
+
+    rng = np.random.default_rng(7)
+    im, om = (np.round(_random_triangles(rng, m) * 36) / 36 for m in (3, 5))
+    R = fuzzy.parse_rules("VS M L; S L VL; M S VS")
+    F = fuzzy.pack(im, im, om, R, 37)
+    u = np.linspace(0, 1, 37)
+    s, sd = ctrl.Antecedent(u, "s"), ctrl.Antecedent(u, "sd")
+    k = ctrl.Consequent(u, "k", defuzzify_method="centroid")
+    for i, lab in enumerate(fuzzy.INPUT_LABELS):
+        s[lab] = skf.trimf(u, im[i])
+        sd[lab] = skf.trimf(u, im[i])
+    for i, lab in enumerate(fuzzy.OUTPUT_LABELS):
+        k[lab] = skf.trimf(u, om[i])
+    rules = [ctrl.Rule(s[fuzzy.INPUT_LABELS[i]] & sd[fuzzy.INPUT_LABELS[j]], k[fuzzy.OUTPUT_LABELS[int(R[i, j])]])
+             for i in range(3) for j in range(3)]
+    sim = ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
+    for x1, x2 in rng.uniform(0, 1, (60, 2)):
+        sim.input["s"], sim.input["sd"] = x1, x2
+        sim.compute()
+        assert infer_py(x1, x2, F) == pytest.approx(sim.output["k"], abs=1e-9)
+
+
 def test_fuzzy_gain_is_small_near_the_surface_and_large_far():
     F = fuzzy_system(rc.default_config())
     assert infer_py(0, 0, F) == pytest.approx(0.25 / 3, abs=1e-12)  # centroid of the VS triangle

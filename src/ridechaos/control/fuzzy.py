@@ -24,17 +24,21 @@ fuzzy sliding-mode gain adaptation as in S.-W. Kim, J.-J. Lee, Fuzzy Sets Syst. 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .._jit import njit
 from ..config import ConfigError
 
-__all__ = ["OUTPUT_LABELS", "INPUT_LABELS", "pack", "parse_mf", "parse_rules", "infer"]
+__all__ = ["OUTPUT_LABELS", "INPUT_LABELS", "pack", "packed_size", "parse_mf", "parse_rules", "infer"]
 
 INPUT_LABELS = ("Z", "M", "L")
 OUTPUT_LABELS = ("VS", "S", "M", "L", "VL")
 # packed layout
-F_IN1, F_IN2, F_OUT, F_RULES, F_N, F_SIZE = 0, 9, 18, 33, 42, 43
+F_IN1, F_IN2, F_OUT, F_RULES, F_N, F_TABLE = 0, 9, 18, 33, 42, 43
+#: Length of the packed header; the membership table of the output terms follows it (:func:`packed_size`).
+F_SIZE = F_TABLE
 MAX_UNIVERSE = 1001
 
 
@@ -63,15 +67,30 @@ def parse_rules(text: str, key: str = "control.fuzzy_rules") -> np.ndarray:
         raise ConfigError(f"{key}: labels must be among {' '.join(OUTPUT_LABELS)}, got {text!r}") from None
 
 
+def packed_size(n: int) -> int:
+    """Length of a packed system on an output universe of n samples: the header; the table mu_q(u_k)
+    (5 x n) of the output terms on the samples u_k = k / (n - 1); the ramp k (n); :func:`infer`'s scratch
+    for y_k and k y_k (2 x n, rewritten by every call: a packed system serves one thread at a time, as the
+    controller's parameters it lives in do)."""
+    return F_TABLE + 8 * int(n)
+
+
 def pack(in1: np.ndarray, in2: np.ndarray, out: np.ndarray, rules: np.ndarray, n: int) -> np.ndarray:
+    """The system in one float array (:func:`packed_size`): input and output triangles, rules, n, the
+    output terms' membership table on the universe's samples."""
     if not 2 <= n <= MAX_UNIVERSE:
         raise ConfigError(f"control.fuzzy_universe: must lie in [2, {MAX_UNIVERSE}], got {n!r}")
-    F = np.zeros(F_SIZE)
+    F = np.zeros(packed_size(n))
     F[F_IN1:F_IN1 + 9] = in1.ravel()
     F[F_IN2:F_IN2 + 9] = in2.ravel()
     F[F_OUT:F_OUT + 15] = out.ravel()
     F[F_RULES:F_RULES + 9] = rules.ravel()
     F[F_N] = n
+    du = 1.0 / (n - 1)
+    for q in range(5):
+        a, b, c = out[q]
+        F[F_TABLE + q * n:F_TABLE + (q + 1) * n] = [_tri(k * du, a, b, c) for k in range(n)]
+    F[F_TABLE + 5 * n:F_TABLE + 6 * n] = np.arange(n)
     return F
 
 
@@ -87,10 +106,40 @@ def _tri(x, a, b, c):
     return (c - x) / (c - b)
 
 
+@njit(inline="always")
+def _direct_y(u, F, o, w0, w1, w2, w3, w4):
+    """The aggregated output set max_q min(w_q, mu_q(u)) at any u in [0, 1] (terms of strength 0 skipped)."""
+    y = min(w0, _tri(u, F[o], F[o + 1], F[o + 2])) if w0 > 0.0 else 0.0
+    if w1 > 0.0:
+        y = max(y, min(w1, _tri(u, F[o + 3], F[o + 4], F[o + 5])))
+    if w2 > 0.0:
+        y = max(y, min(w2, _tri(u, F[o + 6], F[o + 7], F[o + 8])))
+    if w3 > 0.0:
+        y = max(y, min(w3, _tri(u, F[o + 9], F[o + 10], F[o + 11])))
+    if w4 > 0.0:
+        y = max(y, min(w4, _tri(u, F[o + 12], F[o + 13], F[o + 14])))
+    return y
+
+
 @njit
 def infer(x1, x2, F, off, extra):
-    """Crisp output in [0, 1] of the packed system ``F[off:off + F_SIZE]`` for inputs x1, x2 (clipped to
-    [0, 1]); ``extra`` is scratch of 10 values (no allocation: the stepping kernels call this)."""
+    """Crisp output in [0, 1] of the packed system ``F[off:off + packed_size(n)]`` for inputs x1, x2 (clipped
+    to [0, 1]; NaN gives NaN); ``extra`` is scratch of 10 values (no allocation: the stepping kernels call
+    this).
+
+    The centroid integrates the linear interpolant of the aggregated set y(u) through the samples
+    u_k = k du (du = 1 / (n - 1)) and the clipped terms' corners (module docstring).  On the grid alone, with
+    A = sum_k y_k and B = sum_k k y_k (the trapezoid rule and the exact first moment of each linear piece,
+    collected per sample):
+
+        area = du (A - (y_0 + y_{n-1}) / 2),   moment = du^2 (B + y_0 / 6 - (3n - 2) y_{n-1} / 6),
+
+    y_k from the membership table the packing stores (mu_q(u_k), input-independent); then each grid
+    interval holding corners has its chord replaced by the polyline through them.  O(n) loads, min and max
+    per call and no branch in the grid loop: the same integral as merging the corners into the samples, to
+    round-off (tests/test_control.py)."""
+    if not (x1 == x1 and x2 == x2):
+        return math.nan
     x1 = min(max(x1, 0.0), 1.0)
     x2 = min(max(x2, 0.0), 1.0)
     m1_0 = _tri(x1, F[off + 0], F[off + 1], F[off + 2])
@@ -123,8 +172,7 @@ def infer(x1, x2, F, off, extra):
                 w4 = max(w4, w)
     n = int(F[off + F_N])
     o = off + F_OUT
-    # the sample points of [0, 1] plus, per output term, the two points where it reaches its rule
-    # strength (the corners of the clipped triangle), merged in order
+    # the corners of the clipped triangles, where a term reaches its rule strength, in order
     ne = 0
     for q in range(5):
         wq = w0 if q == 0 else (w1 if q == 1 else (w2 if q == 2 else (w3 if q == 3 else w4)))
@@ -145,34 +193,78 @@ def infer(x1, x2, F, off, extra):
             extra[j + 1] = extra[j]
             j -= 1
         extra[j + 1] = v
+    # the grid: y_k and k y_k into the scratch (a loop LLVM vectorises: slices, no wrap-around index), then
+    # their sums in four fixed partial sums (the same bits on every machine)
+    tab = off + F_TABLE
+    t0 = F[tab:tab + n]
+    t1 = F[tab + n:tab + 2 * n]
+    t2 = F[tab + 2 * n:tab + 3 * n]
+    t3 = F[tab + 3 * n:tab + 4 * n]
+    t4 = F[tab + 4 * n:tab + 5 * n]
+    ramp = F[tab + 5 * n:tab + 6 * n]
+    ys = F[tab + 6 * n:tab + 7 * n]
+    ks = F[tab + 7 * n:tab + 8 * n]
+    for k in range(n):
+        y = max(max(max(min(w0, t0[k]), min(w1, t1[k])), max(min(w2, t2[k]), min(w3, t3[k]))), min(w4, t4[k]))
+        ys[k] = y
+        ks[k] = ramp[k] * y
+    a0 = a1 = a2 = a3 = 0.0
+    b0 = b1 = b2 = b3 = 0.0
+    m = n - n % 4
+    for k in range(0, m, 4):
+        a0 += ys[k]
+        a1 += ys[k + 1]
+        a2 += ys[k + 2]
+        a3 += ys[k + 3]
+        b0 += ks[k]
+        b1 += ks[k + 1]
+        b2 += ks[k + 2]
+        b3 += ks[k + 3]
+    for k in range(m, n):
+        a0 += ys[k]
+        b0 += ks[k]
     du = 1.0 / (n - 1)
-    area = 0.0
-    moment = 0.0
-    yp = 0.0
-    up = -1.0
-    k = 0
+    y0 = ys[0]
+    yn = ys[n - 1]
+    area = du * (((a0 + a1) + (a2 + a3)) - 0.5 * (y0 + yn))
+    moment = du * du * (((b0 + b1) + (b2 + b3)) + y0 / 6.0 - (3.0 * n - 2.0) / 6.0 * yn)
+    # the corners: the chord over each grid interval that holds some replaced by the polyline through them
     e = 0
-    while k < n or e < ne:
-        uk = k * du if k < n else 2.0
-        if e < ne and extra[e] < uk:
+    while e < ne:
+        u = extra[e]
+        j = min(int(u * (n - 1)), n - 1)
+        while j > 0 and j * du > u:
+            j -= 1
+        while j + 1 < n and (j + 1) * du <= u:
+            j += 1
+        ul = j * du
+        if u == ul:  # a corner on a sample
+            e += 1
+            continue
+        yl = ys[j]
+        last = j + 1 == n  # beyond the last sample (its rounding below 1): no chord to replace
+        ur = 2.0 if last else (j + 1) * du
+        if not last:
+            yr = ys[j + 1]
+            d = ur - ul
+            area -= 0.5 * d * (yl + yr)
+            moment -= d / 6.0 * (ul * (2.0 * yl + yr) + ur * (yl + 2.0 * yr))
+        up = ul
+        yp = yl
+        while e < ne and extra[e] < ur:
             u = extra[e]
             e += 1
-        else:
-            u = uk
-            k += 1
-            if e < ne and extra[e] == u:
-                e += 1
-        y = min(w0, _tri(u, F[o], F[o + 1], F[o + 2]))
-        y = max(y, min(w1, _tri(u, F[o + 3], F[o + 4], F[o + 5])))
-        y = max(y, min(w2, _tri(u, F[o + 6], F[o + 7], F[o + 8])))
-        y = max(y, min(w3, _tri(u, F[o + 9], F[o + 10], F[o + 11])))
-        y = max(y, min(w4, _tri(u, F[o + 12], F[o + 13], F[o + 14])))
-        if up >= 0.0 and u > up:  # exact integrals of the linear interpolant on [up, u]
-            d = u - up
-            area += 0.5 * d * (yp + y)
-            moment += d / 6.0 * (up * (2.0 * yp + y) + u * (yp + 2.0 * y))
-        yp = y
-        up = u
+            if u > up:
+                y = _direct_y(u, F, o, w0, w1, w2, w3, w4)
+                d = u - up
+                area += 0.5 * d * (yp + y)
+                moment += d / 6.0 * (up * (2.0 * yp + y) + u * (yp + 2.0 * y))
+                up = u
+                yp = y
+        if not last:
+            d = ur - up
+            area += 0.5 * d * (yp + yr)
+            moment += d / 6.0 * (up * (2.0 * yp + yr) + ur * (yp + 2.0 * yr))
     if area <= 0.0:
         return 0.0
     return moment / area

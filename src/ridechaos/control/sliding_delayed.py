@@ -108,8 +108,7 @@ CP_SDREF = CP_SREF + 2  # fuzzy |dS/dt| scale (heave, pitch)
 CP_UDELAY = CP_SDREF + 2  # share R of the delayed switching term cancelled (1 all, 0 none: the paper)
 CP_MODEL = CP_UDELAY + 1  # weight of the model terms
 CP_WASH = CP_MODEL + 1  # > 0: the non-invasive variant's washout rate lambda [1/s] (no offsets, leaky integral)
-CP_FUZZY = CP_WASH + 1
-CP_SIZE = CP_FUZZY + fuzzy.F_SIZE
+CP_FUZZY = CP_WASH + 1  # the packed fuzzy system (fuzzy.packed_size(control.fuzzy_universe) values) to the end
 MODE_SIGN, MODE_LAYER, MODE_FUZZY = 0.0, 1.0, 2.0
 
 
@@ -177,7 +176,8 @@ def law(t, y, system, dz):
 
 def parameters(config, model, mode: float = MODE_SIGN, *, non_invasive: bool = False) -> np.ndarray:
     c = config.control
-    cp = np.zeros(CP_SIZE)
+    fz = fuzzy_system(config)
+    cp = np.zeros(CP_FUZZY + fz.size)
     cp[CP_ALPHA:CP_ALPHA + 6] = [c.alpha1_heave, c.alpha2_heave, c.alpha3_heave,
                                  c.alpha1_pitch, c.alpha2_pitch, c.alpha3_pitch]
     cp[CP_K:CP_K + 2] = [c.switching_gain_heave, c.switching_gain_pitch]
@@ -192,7 +192,7 @@ def parameters(config, model, mode: float = MODE_SIGN, *, non_invasive: bool = F
     cp[CP_SDREF:CP_SDREF + 2] = [c.fuzzy_sdot_ref_heave, c.fuzzy_sdot_ref_pitch]
     cp[CP_UDELAY] = c.delayed_switching
     cp[CP_MODEL] = c.model_terms
-    cp[CP_FUZZY:CP_FUZZY + fuzzy.F_SIZE] = fuzzy_system(config)
+    cp[CP_FUZZY:] = fz
     if non_invasive:
         cp[CP_WASH] = c.ni_washout
         cp[CP_PHI:CP_PHI + 2] = [c.ni_layer_heave, c.ni_layer_pitch]
