@@ -51,6 +51,19 @@ def test_cli_robustness_json_and_bad_input(capsys):
     assert len(err) == 2 and "--samples" in err[0] and "--controller" in err[1]
 
 
+def test_cases_on_threads_give_the_results_of_one_thread():
+    """The cases run on threads (the kernels release the GIL): two threads and one give the same verdicts and
+    metrics, value for value, in the same order; the progress callback counts every case once."""
+    cfg = rc.default_config().replace(CHAOTIC | {"control.on_periods": 40, "control.periods": 80})
+    seen = []
+    one = robustness(cfg, "pyragas", samples=3, fullcar=False, workers=1)
+    two = robustness(cfg, "pyragas", samples=3, fullcar=False, workers=2, progress=lambda d, t: seen.append((d, t)))
+    assert json.dumps(one.summary(), sort_keys=True, default=str) == json.dumps(two.summary(), sort_keys=True,
+                                                                                  default=str)
+    assert len(one.cases) == 3 and one.cases[0]["settling_time_s"] > 0
+    assert seen == [(i, 5) for i in range(1, 6)]
+
+
 @pytest.mark.slow
 def test_paper_mass_test_fuzzy_controller_still_removes_the_chaos():
     """The source paper's robustness test: body mass and pitch inertia +8 % in the plant, the fuzzy sliding

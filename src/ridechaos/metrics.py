@@ -293,8 +293,8 @@ def gain_bound(run, nominal) -> dict:
     acc = np.stack([(uf + ur) / p[P_MB], (-uf * p[P_LF] + ur * p[P_LR]) * np.cos(y[:, 1]) / p[P_J]], axis=1)
     sw = np.stack([run.output("switching_term_heave"), run.output("switching_term_pitch")], axis=1)
     smooth = acc + sw  # a = ... - K sign(S) / a_3: add the switching term back
-    f_now = np.array([nominal.derivative(y[i, :8], t[i])[4:6] for i in k])
-    f_del = np.array([nominal.derivative(y[i - lag, :8], t[i] - run.T)[4:6] for i in k])
+    f_now = nominal.evaluate_derivatives(t[k], y[k, :8])[:, 4:6]
+    f_del = nominal.evaluate_derivatives(t[k] - run.T, y[k - lag, :8])[:, 4:6]
     out = {}
     for ch, name in enumerate(("heave", "pitch")):
         a1, a2, a3 = alphas[ch]

@@ -179,11 +179,39 @@ class RobustnessResult:
                                  "mass_perturbed_json": json.dumps(self.mass, default=float)})
 
 
+def _in_threads(fn, items, workers: int, done):
+    """[fn(x) for x in items] on up to ``workers`` threads, in the items' order; ``done()`` after each.  The
+    stepping kernels release the GIL (``nogil``), so the cases' integrations overlap; each case has its own
+    arrays, so a result does not depend on the thread count."""
+    if workers <= 1 or len(items) <= 1:
+        out = []
+        for x in items:
+            out.append(fn(x))
+            done()
+        return out
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    with ThreadPoolExecutor(max_workers=min(workers, len(items))) as pool:
+        futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
+        out = [None] * len(items)
+        try:
+            for f in as_completed(futures):
+                out[futures[f]] = f.result()
+                done()
+        except BaseException:  # an error or an interrupt: no new case starts, the running ones end
+            for f in futures:
+                f.cancel()
+            raise
+    return out
+
+
 def robustness(config: Config, controller: str | None = None, *, samples: int | None = None,
                spread: float | None = None, seed: int | None = None, mass_factor: float | None = None,
-               lle: bool = False, fullcar: bool = True, progress=None) -> RobustnessResult:
+               lle: bool = False, fullcar: bool = True, progress=None, workers: int | None = None) -> RobustnessResult:
     """Run ``controller`` (default ``control.kind``) on the nominal plant, the +8 % mass plant and
-    ``samples`` random plants; ``progress(done, total)`` is called after each run."""
+    ``samples`` random plants; ``progress(done, total)`` is called after each run.  The cases run on
+    ``workers`` threads (default: numba's thread count, ``NUMBA_NUM_THREADS``), the same results for any
+    count."""
     from .closedloop import closed_loop_lle, simulate_controlled
 
     r = config.robustness
@@ -200,21 +228,30 @@ def robustness(config: Config, controller: str | None = None, *, samples: int | 
     if not plugin.get(name).decl.fullcar:
         phases = []
     total = samples + 2 + len(phases)
-    out = []
-    metrics = []
-    for i, plant in enumerate([None, mass_perturbed(config, mass_factor)] + plants):
+    if workers is None:
+        import numba
+
+        workers = numba.get_num_threads()
+    count = [0]
+
+    def done():
+        count[0] += 1
+        if progress is not None:
+            progress(count[0], total)
+
+    def case(plant):
         run = simulate_controlled(config, name, plant=plant)
         ex = closed_loop_lle(config, name, plant=plant) if lle and run.success else None
-        out.append(_verdict(run, ex))
-        metrics.append(run.metrics)
-        if progress is not None:
-            progress(i + 1, total)
-    full = []
-    for j, ph in enumerate(phases):
+        return _verdict(run, ex), run.metrics
+
+    def fullcar_case(ph):
         fr = simulate_fullcar_controlled(config, name, plant=config.replace({"fullcar.track_phase": ph}))
         passive = simulate_fullcar_controlled(config, "passive", plant=config.replace({"fullcar.track_phase": ph}))
-        full.append(fr.summary() | {"track_phase_rad": ph, "uncontrolled_periodic": passive.chaos_removed})
-        if progress is not None:
-            progress(samples + 3 + j, total)
+        return fr.summary() | {"track_phase_rad": ph, "uncontrolled_periodic": passive.chaos_removed}
+
+    res = _in_threads(case, [None, mass_perturbed(config, mass_factor)] + plants, workers, done)
+    out = [r[0] for r in res]
+    metrics = [r[1] for r in res]
+    full = _in_threads(fullcar_case, phases, workers, done)
     return RobustnessResult(name, out[0], out[1], mass_factor, out[2:], factors, spread, seed, metrics[0], metrics[1],
                             full)

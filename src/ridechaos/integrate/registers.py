@@ -338,7 +338,7 @@ def _tup_total(y):
 
 # --- the kernel ----------------------------------------------------------------------------------------
 
-@njit(_nrt=False, fastmath=CONTRACT)
+@njit(_nrt=False, fastmath=CONTRACT, nogil=True)
 def register_kernel(system, ostate, vtag, P, y, t0, h, nsteps, work, step0=0, k0_given=False):
     """Classical RK4 (the 3/8-free tableau: c = 0, 1/2, 1/2, 1) with the state in registers: steps ``step0``
     to ``step0 + nsteps`` of ``h`` [s] from ``t0`` [s]; the interface of

@@ -116,7 +116,7 @@ def dense_eval(theta, h, y0, K, P, out):
         out[m] = y0[m] + h * out[m]
 
 
-@njit(_nrt=False)
+@njit(_nrt=False, nogil=True)
 def fixed_kernel(system, ostate, A, b, c, P, y, t0, h, nsteps, work, step0=0, k0_given=False):
     """Fixed-step explicit Runge–Kutta: steps ``step0`` to ``step0 + nsteps`` of size ``h`` from ``t0``.
 
@@ -181,7 +181,7 @@ def fixed_kernel(system, ostate, A, b, c, P, y, t0, h, nsteps, work, step0=0, k0
     return STATUS_OK, nsteps, t0 + (step0 + nsteps) * h
 
 
-@njit(_nrt=False)
+@njit(_nrt=False, nogil=True)
 def adaptive_kernel(system, ostate, ctrl, A, b, c, E, P, err_order, y, t0, t_end, h0, h_max, rtol, atol, max_steps,
                     work, piece_steps=0, accepted0=0, rejected0=0, k0_given=False):
     """Embedded explicit Runge–Kutta with error control, from ``t0`` exactly to ``t_end``.
