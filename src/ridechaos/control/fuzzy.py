@@ -193,25 +193,40 @@ def infer(x1, x2, F, off, extra):
             extra[j + 1] = extra[j]
             j -= 1
         extra[j + 1] = v
-    # the grid: y_k and k y_k into the scratch (a loop LLVM vectorises: slices, no wrap-around index), then
-    # their sums in four fixed partial sums (the same bits on every machine)
-    tab = off + F_TABLE
-    t0 = F[tab:tab + n]
-    t1 = F[tab + n:tab + 2 * n]
-    t2 = F[tab + 2 * n:tab + 3 * n]
-    t3 = F[tab + 3 * n:tab + 4 * n]
-    t4 = F[tab + 4 * n:tab + 5 * n]
-    ramp = F[tab + 5 * n:tab + 6 * n]
-    ys = F[tab + 6 * n:tab + 7 * n]
-    ks = F[tab + 7 * n:tab + 8 * n]
-    for k in range(n):
+    # the grid, over the active terms' supports only (y_k = 0 exactly elsewhere): y_k and k y_k into the
+    # scratch (a loop LLVM vectorises: slices, no wrap-around index), then their sums in four fixed partial
+    # sums by k mod 4 (the same bits on every machine, and as over the whole grid: the skipped terms are 0)
+    lo = 2.0
+    hi = -1.0
+    for q in range(5):
+        wq = w0 if q == 0 else (w1 if q == 1 else (w2 if q == 2 else (w3 if q == 3 else w4)))
+        if wq > 0.0:
+            lo = min(lo, F[o + 3 * q])
+            hi = max(hi, F[o + 3 * q + 2])
+    if hi < lo:  # no rule fires
+        return 0.0
+    klo = max(int(lo * (n - 1)) - 1, 0) & ~3
+    kend = min((int(hi * (n - 1)) + 5) & ~3, n)
+    tab = off + F_TABLE + klo
+    span = kend - klo
+    t0 = F[tab:tab + span]
+    t1 = F[tab + n:tab + n + span]
+    t2 = F[tab + 2 * n:tab + 2 * n + span]
+    t3 = F[tab + 3 * n:tab + 3 * n + span]
+    t4 = F[tab + 4 * n:tab + 4 * n + span]
+    ramp = F[tab + 5 * n:tab + 5 * n + span]
+    yw = F[tab + 6 * n:tab + 6 * n + span]
+    kw = F[tab + 7 * n:tab + 7 * n + span]
+    for k in range(span):  # slices from klo: the loop LLVM vectorises (from 0, the same length everywhere)
         y = max(max(max(min(w0, t0[k]), min(w1, t1[k])), max(min(w2, t2[k]), min(w3, t3[k]))), min(w4, t4[k]))
-        ys[k] = y
-        ks[k] = ramp[k] * y
+        yw[k] = y
+        kw[k] = ramp[k] * y
+    ys = F[off + F_TABLE + 6 * n:off + F_TABLE + 7 * n]
+    ks = F[off + F_TABLE + 7 * n:off + F_TABLE + 8 * n]
     a0 = a1 = a2 = a3 = 0.0
     b0 = b1 = b2 = b3 = 0.0
-    m = n - n % 4
-    for k in range(0, m, 4):
+    m = min(n - n % 4, kend)
+    for k in range(klo, m, 4):
         a0 += ys[k]
         a1 += ys[k + 1]
         a2 += ys[k + 2]
@@ -220,12 +235,12 @@ def infer(x1, x2, F, off, extra):
         b1 += ks[k + 1]
         b2 += ks[k + 2]
         b3 += ks[k + 3]
-    for k in range(m, n):
+    for k in range(m, kend):
         a0 += ys[k]
         b0 += ks[k]
     du = 1.0 / (n - 1)
-    y0 = ys[0]
-    yn = ys[n - 1]
+    y0 = ys[0] if klo == 0 else 0.0
+    yn = ys[n - 1] if kend == n else 0.0
     area = du * (((a0 + a1) + (a2 + a3)) - 0.5 * (y0 + yn))
     moment = du * du * (((b0 + b1) + (b2 + b3)) + y0 / 6.0 - (3.0 * n - 2.0) / 6.0 * yn)
     # the corners: the chord over each grid interval that holds some replaced by the polyline through them
