@@ -86,12 +86,19 @@ def pack(in1: np.ndarray, in2: np.ndarray, out: np.ndarray, rules: np.ndarray, n
     F[F_OUT:F_OUT + 15] = out.ravel()
     F[F_RULES:F_RULES + 9] = rules.ravel()
     F[F_N] = n
-    du = 1.0 / (n - 1)
+    u = np.arange(n) * (1.0 / (n - 1))  # the samples as infer's grid has them (k * du)
     for q in range(5):
-        a, b, c = out[q]
-        F[F_TABLE + q * n:F_TABLE + (q + 1) * n] = [_tri(k * du, a, b, c) for k in range(n)]
+        F[F_TABLE + q * n:F_TABLE + (q + 1) * n] = _tri_array(u, *out[q])
     F[F_TABLE + 5 * n:F_TABLE + 6 * n] = np.arange(n)
     return F
+
+
+def _tri_array(x: np.ndarray, a: float, b: float, c: float) -> np.ndarray:
+    """:func:`_tri` on an array, value for value (the same IEEE operations)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rise = (x - a) / (b - a)
+        fall = (c - x) / (c - b)
+    return np.where((x < a) | (x > c), 0.0, np.where(x == b, 1.0, np.where(x < b, rise, fall)))
 
 
 @njit
