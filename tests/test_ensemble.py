@@ -94,6 +94,78 @@ def test_controlled_ensemble_members_equal_simulate_controlled(controller):
         assert bool(res.converged[i]) == run.metrics["strobe_converged"]
 
 
+@pytest.mark.parametrize("extra,freqs", [({}, [2.0, 4.2, 5.5]),
+                                         ({"control.tau": 0.2, "control.force_limit": 800.0}, [4.0, 4.2, 4.5]),
+                                         ({"control.history": "constant", "control.actuator_bandwidth": 5.0},
+                                          [2.0, 4.2, 5.5])])
+def test_road_members_are_the_loops_closed_loop_builds(extra, freqs):
+    """The controlled ensemble's array packing (members changing only the sine road's keys, a controller declared
+    road_free) gives every member the arrays closed_loop(config.replace(u)) builds, value for value: parameters,
+    controller parameters (so each road_free declaration is checked: its design does not move with the road),
+    scratch, nominal parameters, road rows, step, period, delay and an empty history of the same layout; other
+    members and controllers take the per-member path."""
+    from ridechaos.control import plugin
+    from ridechaos.control.closedloop import closed_loop
+    from ridechaos.control.ensemble import _road_members
+
+    cfg = rc.default_config().replace(extra)
+    ups = grid_updates({"road.frequency": freqs, "road.amplitude": [0.03, 0.08], "road.phase": [0.0, 0.4]})
+    free = [n for n in plugin.names() if plugin.get(n).decl.road_free]
+    assert {"pyragas", "fuzzy-sliding-delayed", "lqr"} <= set(free) and "sliding" not in free
+    for name in free:
+        fast = _road_members(cfg, name, ups)
+        assert fast is not None, name
+        loops, P, CP, W, NP, RP, rtag, Hstep, T = fast
+        for i, u in enumerate(ups):
+            ref = closed_loop(cfg.replace(u), name)
+            for got, want in ((P[i], ref.system.p), (CP[i], ref.cp), (W[i], ref.system.w), (NP[i], ref.system.pn),
+                              (RP[i], ref.model.road.data), (loops[i].system.cp, ref.cp)):
+                np.testing.assert_array_equal(got, want, err_msg=f"{name} {u}")
+            assert (Hstep[i], T[i], loops[i].tau, loops[i].h, loops[i].n) == (ref.h, ref.T, ref.tau, ref.h, ref.n)
+            for a, b in zip(loops[i].H, ref.H):
+                np.testing.assert_array_equal(a, b)
+            assert (loops[i].history_constant is None) == (ref.history_constant is None)
+        assert rtag.dtype == ref.model.road.rp[0].dtype
+    assert _road_members(cfg, "sliding", ups) is None
+    assert _road_members(cfg, "pyragas", [{"vehicle.mb": 700.0}]) is None
+    if "control.tau" in extra:  # a fixed delay over periods whose rings differ in size: refused on both paths
+        wide = [{"road.frequency": 2.0}, {"road.frequency": 5.5}]
+        for fn in (lambda: _road_members(cfg, "pyragas", wide),
+                   lambda: ensemble_of(cfg, wide)):
+            with pytest.raises(ConfigError, match="differ in size"):
+                fn()
+
+
+def ensemble_of(cfg, ups):
+    """The per-member path of the controlled ensemble (the array packing switched off)."""
+    from ridechaos.control import ensemble as ens
+
+    saved = ens._road_members
+    ens._road_members = lambda *args: None
+    try:
+        return ens.controlled_ensemble(cfg, "pyragas", ups, on_periods=1, periods=4)
+    finally:
+        ens._road_members = saved
+
+
+@pytest.mark.parametrize("name,exact", [("pyragas", True), ("pyragas", False),
+                                        pytest.param("fuzzy-sliding-delayed", True, marks=pytest.mark.slow)])
+def test_road_members_run_as_the_per_member_loops(monkeypatch, name, exact):
+    """The packed members run to the same results as the per-member loops, bit for bit: on the scalar kernel
+    and in lanes (Pyragas), and with a switch-on hook writing each member's parameters (the paper's controller,
+    slow: it compiles its ensemble kernel)."""
+    from ridechaos.control import ensemble
+
+    ups = [{"road.frequency": 4.2}, {"road.frequency": 3.0, "road.amplitude": 0.05}]
+    for cfg in [EXACT if exact else rc.default_config()]:
+        a = ensemble.controlled_ensemble(cfg, name, ups, on_periods=3, periods=6)
+        monkeypatch.setattr(ensemble, "_road_members", lambda *args: None)
+        b = ensemble.controlled_ensemble(cfg, name, ups, on_periods=3, periods=6)
+        monkeypatch.undo()
+        assert a.kernel == b.kernel and np.array_equal(a.codes, b.codes)
+        assert np.array_equal(a.strobe, b.strobe, equal_nan=True) and np.array_equal(a.rms, b.rms, equal_nan=True)
+
+
 def test_controlled_ensemble_bad_input():
     from ridechaos.control.ensemble import controlled_ensemble
 

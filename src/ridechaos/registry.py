@@ -68,6 +68,10 @@ class ControllerDecl:
         Of :data:`CONTROLLER_METRICS`: the optional metrics its runs get.
     compile_s : float
         Typical first-compile time [s] of its loop on a 2-core machine (the CLI's compile notice).
+    road_free : bool
+        Its ``parameters(config, model)`` read no ``[road]`` key and nothing of the model's road, so that a
+        controlled ensemble over the sine road's keys (the usual controlled map) designs it once and packs the
+        members by array arithmetic (:func:`ridechaos.control.ensemble.controlled_ensemble`).
     """
 
     name: str
@@ -82,6 +86,7 @@ class ControllerDecl:
     report: tuple[str, ...]
     metrics: tuple[str, ...]
     compile_s: float
+    road_free: bool = False
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -180,7 +185,7 @@ def controllers() -> dict[str, ControllerDecl]:
     """Every declared controller by name, in declared order."""
     found = []
     fields = {"name", "doc", "order", "states", "keys", "hooks", "keeps_force_history", "fullcar", "report",
-              "metrics", "compile_s"}
+              "metrics", "compile_s", "road_free"}
     for path, where, d in _declarations("control", "CONTROLLER", fields):
         hooks = tuple(d.get("hooks", ()))
         if set(hooks) - set(CONTROLLER_HOOKS):
@@ -207,7 +212,7 @@ def controllers() -> dict[str, ControllerDecl]:
             states=tuple(tuple(s) for s in d.get("states", ())), keys=_check_keys(where, d.get("keys", ())),
             hooks=hooks, keeps_force_history=bool(d.get("keeps_force_history", False)),
             fullcar=bool(d.get("fullcar", False)), report=report, metrics=metrics,
-            compile_s=float(d.get("compile_s", 10.0))))
+            compile_s=float(d.get("compile_s", 10.0)), road_free=bool(d.get("road_free", False))))
     return _by_name(found, "controllers")
 
 

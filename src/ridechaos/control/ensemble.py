@@ -88,22 +88,26 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
         raise ConfigError("the ensemble is empty")
     _check_ensemble_memory(len(updates), on_periods + periods + 1, 2 * 20 + 8)
     _check_steps((on_periods + periods) * config.solver.steps_per_period)
-    loops = [closed_loop(config.replace(u), controller) for u in updates]
-    if any(lp.model.road.period is None or not isinstance(lp.model.road.data, np.ndarray) for lp in loops):
-        raise ConfigError("road.kind: controlled ensembles need a periodic road (sine or wavelength)")
-    shapes = {(lp.n, lp.cp.shape, lp.model.road.data.shape, lp.model.road.rp[0].dtype, tuple(a.shape for a in lp.H))
-              for lp in loops}
-    if len(shapes) != 1:
-        raise ConfigError("the members' loops differ in size (the delay or road kind varies); "
-                          "keep control.tau and road.kind fixed across the map")
+    fast = _road_members(config, controller, updates)
+    if fast is not None:
+        loops, P, CP, W, NP, RP, rtag, Hstep, T = fast
+    else:
+        loops = [closed_loop(config.replace(u), controller) for u in updates]
+        if any(lp.model.road.period is None or not isinstance(lp.model.road.data, np.ndarray) for lp in loops):
+            raise ConfigError("road.kind: controlled ensembles need a periodic road (sine or wavelength)")
+        shapes = {(lp.n, lp.cp.shape, lp.model.road.data.shape, lp.model.road.rp[0].dtype,
+                   tuple(a.shape for a in lp.H)) for lp in loops}
+        if len(shapes) != 1:
+            raise ConfigError("the members' loops differ in size (the delay or road kind varies); "
+                              "keep control.tau and road.kind fixed across the map")
+        P, CP, W, NP = [np.ascontiguousarray(np.stack([getattr(lp.system, f) for lp in loops]))
+                        for f in ("p", "cp", "w", "pn")]
+        rtag = loops[0].model.road.rp[0]
+        RP = np.ascontiguousarray(np.stack([lp.model.road.data for lp in loops]))
+        Hstep = np.array([lp.h for lp in loops])
+        T = np.array([lp.T for lp in loops])
     N, n = len(loops), loops[0].n
-    P, CP, W, NP = [np.ascontiguousarray(np.stack([getattr(lp.system, f) for lp in loops]))
-                    for f in ("p", "cp", "w", "pn")]
-    rtag = loops[0].model.road.rp[0]
-    RP = np.ascontiguousarray(np.stack([lp.model.road.data for lp in loops]))
     spp = config.solver.steps_per_period
-    Hstep = np.array([lp.h for lp in loops])
-    T = np.array([lp.T for lp in loops])
     if any(round(t / h) != spp for t, h in zip(T, Hstep)):
         raise ConfigError("solver.steps_per_period: every member must take the same steps per period")
     L = _loop_lanes(config, loops, n, RP, rtag, float(np.max((on_periods + periods) * spp * Hstep)))
@@ -161,6 +165,59 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
         conv[i] = codes[i] == 0 and strobe_converged(ys[on_periods:, :8], tol)[0]
     return ControlledEnsembleResult(list(updates), controller, codes, strobe, mx, rms, STATE_NAMES + CL_OUTPUT_NAMES,
                                     on_periods, periods, conv, nonpos)
+
+
+def _road_members(config: Config, controller: str, updates: list[dict]):
+    """The members' loops packed by array arithmetic, or None where that does not apply: members that change only
+    the sine road's keys (a controlled map over frequency and amplitude) of a controller whose parameters read no
+    road (its declared ``road_free``).  The car and the controller are then designed once, on ``config``; per
+    member only the road rows (:func:`ridechaos.analysis.ensemble.pack_arrays`), the period, step and delay, and
+    an empty history differ.  (loops, P, CP, W, NP, RP, road tag, steps, periods), each member's arrays those that
+    ``closed_loop(config.replace(u), controller)`` builds, value for value (tests/test_ensemble.py); about 40 us a
+    member instead of 300 us."""
+    from dataclasses import replace
+
+    from . import plugin
+    from .closedloop import closed_loop
+    from .common import C_TAU, LoopSystem
+    from .history import make_history
+    from ..analysis.ensemble import _pack_sine_members
+    from ..simulation import step_size
+
+    if controller is None or not plugin.get(controller).decl.road_free:
+        return None
+    packed = _pack_sine_members(config, updates)
+    if packed is None:
+        return None
+    base = closed_loop(config, controller)
+    if base.model.road.period is None:
+        return None
+    P, RP, rtag, T = packed
+    if RP.shape[1] != base.model.road.data.shape[0]:
+        return None
+    c = config.control
+    N = len(updates)
+    Hstep = np.array([step_size(config, float(t)) for t in T])
+    tau = np.full(N, c.tau) if c.tau > 0 else T.copy()
+    if np.any(tau < Hstep):
+        return None  # the per-member path says which member's delay is shorter than its step
+    CP = np.ascontiguousarray(np.broadcast_to(base.cp, (N, base.cp.shape[0])))
+    CP[:, C_TAU] = tau
+    W = np.zeros((N, base.system.w.shape[0]))
+    NP = np.ascontiguousarray(np.broadcast_to(base.system.pn, (N, base.system.pn.shape[0])))
+    n_aux = base.H.aux.shape[1]
+    sizes = {make_history(base.n, float(tau[i]), float(Hstep[i]), base.H.hconst, n_aux=n_aux).t.shape
+             for i in (int(np.argmin(tau / Hstep)), int(np.argmax(tau / Hstep)))}
+    if len(sizes) != 1:
+        raise ConfigError("the members' loops differ in size (the delay or road kind varies); "
+                          "keep control.tau and road.kind fixed across the map")
+    loops = []
+    for i in range(N):
+        H = make_history(base.n, float(tau[i]), float(Hstep[i]), base.H.hconst.copy(), n_aux=n_aux)
+        system = LoopSystem(base.system.tag, P[i], (rtag, RP[i]), CP[i], H, W[i], NP[i])
+        loops.append(replace(base, system=system, H=H, cp=CP[i], h=float(Hstep[i]), T=float(T[i]),
+                             tau=float(tau[i]), model=None))
+    return loops, P, CP, W, NP, RP, rtag, Hstep, T
 
 
 def _loop_lanes(config: Config, loops, n: int, RP, rtag, t_end: float) -> int | None:

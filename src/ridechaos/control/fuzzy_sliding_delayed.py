@@ -12,7 +12,7 @@ from . import sliding_delayed
 from .sliding_delayed import MODE_FUZZY, law, switch_on  # noqa: F401  (the shared law and hook)
 
 CONTROLLER = {
-    "name": "fuzzy-sliding-delayed", "order": 30,
+    "name": "fuzzy-sliding-delayed", "order": 30, "road_free": True,
     "doc": "the paper's controller: sliding-mode delayed feedback with a fuzzy-tuned switching gain",
     "hooks": ["switch_on"], "keeps_force_history": True, "fullcar": True,
     "report": ["comparison", "robustness", "stops"], "metrics": ["gain_bound_eq13"], "compile_s": 20,

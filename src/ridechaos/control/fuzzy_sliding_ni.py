@@ -23,7 +23,7 @@ from . import sliding_delayed
 from .sliding_delayed import MODE_FUZZY, law, switch_on  # noqa: F401  (the shared law and hook)
 
 CONTROLLER = {
-    "name": "fuzzy-sliding-ni", "order": 80,
+    "name": "fuzzy-sliding-ni", "order": 80, "road_free": True,
     "doc": "the paper's law made non-invasive: no offsets, a washed-out integral, a boundary layer",
     "hooks": ["switch_on"], "keeps_force_history": True, "fullcar": True,
     "report": ["comparison", "robustness", "stops"], "metrics": ["gain_bound_eq13"], "compile_s": 20,

@@ -29,7 +29,7 @@ from .common import C_ACTIVE, C_OWN, W_U
 from .lane_loop import LQ_CP
 
 CONTROLLER = {
-    "name": "groundhook", "order": 45, "fullcar": True, "compile_s": 8, "hooks": ["lane_law", "register_law"],
+    "name": "groundhook", "order": 45, "road_free": True, "fullcar": True, "compile_s": 8, "hooks": ["lane_law", "register_law"],
     "doc": "ground-hook damping of the wheels, blended with skyhook (Valasek et al. 1997; Ahmadian & Pare 2000)",
     "keys": [
         ("groundhook_c", "float", 3000.0, "N s/m", "groundhook: damping coefficient c of the blended law",

@@ -26,7 +26,7 @@ from .lane_loop import LQ_CP
 __all__ = ["linearise", "lqr_gain", "gain_matrix"]
 
 CONTROLLER = {
-    "name": "lqr", "order": 50, "doc": "state feedback u = -K x from the linearised car (python-control's lqr)",
+    "name": "lqr", "order": 50, "road_free": True, "doc": "state feedback u = -K x from the linearised car (python-control's lqr)",
     "fullcar": True, "compile_s": 11, "hooks": ["lane_law", "register_law"],
     "keys": [
         ('lqr_q', 'str', '1e4 1e4 0 0 100 100 0 0', '',

@@ -8,7 +8,7 @@ from .._jit import njit
 from .common import C_OWN, W_U
 
 CONTROLLER = {
-    "name": "passive", "order": 0, "doc": "u = 0: the uncontrolled car through the closed-loop machinery",
+    "name": "passive", "order": 0, "road_free": True, "doc": "u = 0: the uncontrolled car through the closed-loop machinery",
     "fullcar": True, "report": ["comparison", "stops"], "compile_s": 8, "hooks": ["lane_law", "register_law"],
 }
 CP_SIZE = C_OWN

@@ -30,7 +30,7 @@ from .history import hist_eval
 from .lane_loop import LQ_CP
 
 CONTROLLER = {
-    "name": "pyragas", "order": 10, "doc": "delayed feedback u = K [s(t - tau) - s(t)] (Pyragas 1992)",
+    "name": "pyragas", "order": 10, "road_free": True, "doc": "delayed feedback u = K [s(t - tau) - s(t)] (Pyragas 1992)",
     "fullcar": True, "report": ["comparison", "robustness", "stops"], "compile_s": 12, "hooks": ["lane_law", "register_law"],
     "keys": [
         ('pyragas_signals', 'str', 'body', '',

@@ -24,7 +24,7 @@ from .common import C_ACTIVE, C_OWN, W_U
 from .lane_loop import LQ_CP
 
 CONTROLLER = {
-    "name": "skyhook", "order": 40, "doc": "the classical active skyhook damper (Karnopp et al. 1974)",
+    "name": "skyhook", "order": 40, "road_free": True, "doc": "the classical active skyhook damper (Karnopp et al. 1974)",
     "fullcar": True, "compile_s": 8, "hooks": ["lane_law", "register_law"],
     "keys": [
         ('skyhook_c', 'float', 3000.0, 'N s/m', 'skyhook: damping to the sky per corner', 'nonnegative'),

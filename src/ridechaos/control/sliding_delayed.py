@@ -46,7 +46,7 @@ from .common import C_ACTIVE, C_OWN, C_TAU, O_SWITCHING, W_AUX, W_FZ, W_T1, W_T2
 from .history import hist_aux_eval, hist_eval
 
 CONTROLLER = {
-    "name": "sliding-delayed", "order": 20,
+    "name": "sliding-delayed", "order": 20, "road_free": True,
     "doc": "sliding-mode delayed feedback, fixed switching gain (Salarieh & Alasty 2009)",
     "hooks": ["switch_on"], "keeps_force_history": True, "fullcar": True, "report": ["comparison", "stops"],
     "metrics": ["gain_bound_eq13"], "compile_s": 20,
