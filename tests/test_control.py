@@ -186,6 +186,27 @@ def test_weighted_rms_of_a_sine_and_chattering_index():
     assert chattering_index(u, dt, 30.0) == pytest.approx(50.0, rel=1e-9)  # 10^2 / 2
 
 
+def test_strobe_verdicts_of_many_runs_are_those_of_each_run():
+    """strobe_converged_many (the controlled ensembles' verdicts) gives strobe_converged's verdict run by run:
+    converging, oscillating, a NaN increment inside and outside the last quarter, one increment at the
+    tolerance, and too few samples."""
+    from ridechaos.metrics import strobe_converged, strobe_converged_many
+
+    rng = np.random.default_rng(3)
+    m, tol = 41, 1e-3
+    k = np.arange(m)[:, None]
+    runs = [np.exp(-0.3 * k) * rng.normal(size=8), 0.01 * (-1.0) ** k * np.ones(8), rng.normal(size=(m, 8))]
+    late, early = np.exp(-0.3 * k) * np.ones(8), np.exp(-0.3 * k) * np.ones(8)
+    late[-3, 2], early[2, 5] = np.nan, np.nan
+    edge = np.zeros((m, 8))
+    edge[-5:, 0] = [0, tol, 0, tol, 0]
+    S = np.stack(runs + [late, early, edge])
+    want = [strobe_converged(s, tol)[0] for s in S]
+    assert strobe_converged_many(S, tol).tolist() == want
+    assert want == [True, False, False, False, True, True]
+    assert strobe_converged_many(S[:, :7], tol).tolist() == [strobe_converged(s, tol)[0] for s in S[:, :7]]
+
+
 def test_settling_time_definition():
     t = np.linspace(0, 10, 1001)
     err = np.exp(-t)

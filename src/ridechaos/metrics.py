@@ -37,7 +37,7 @@ import numpy as np
 from . import registry
 from .config import ConfigError
 
-__all__ = ["iso2631_wk", "wk_weighted_rms", "settling_time", "chattering_index", "control_metrics", "gain_bound",
+__all__ = ["iso2631_wk", "wk_weighted_rms", "settling_time", "strobe_converged_many", "chattering_index", "control_metrics", "gain_bound",
            "explain_undefined", "UNDEFINED_REASONS", "chaos_removed"]
 
 #: ISO 2631-1:1997 Annex A, weighting Wk (vertical, seated): band limits and weighting poles.
@@ -109,6 +109,16 @@ def strobe_converged(samples: np.ndarray, tol: float) -> tuple[bool, float | Non
     inc = np.max(np.abs(np.diff(samples, axis=0)), axis=1)
     q = last_quarter(inc.size)
     return bool(inc[-q:].max() <= tol), float(inc[-1])
+
+
+def strobe_converged_many(samples: np.ndarray, tol: float) -> np.ndarray:
+    """:func:`strobe_converged`'s verdict for each of N runs at once, samples (N, m, 8): bool (N,), the same
+    verdict run by run (a NaN increment fails, as there)."""
+    if samples.shape[1] < 8:
+        return np.zeros(samples.shape[0], dtype=bool)
+    inc = np.max(np.abs(np.diff(samples, axis=1)), axis=2)
+    q = last_quarter(inc.shape[1])
+    return np.max(inc[:, -q:], axis=1) <= tol
 
 
 def settling_time(t: np.ndarray, err: np.ndarray, tol: float, t_on: float) -> float:

@@ -242,7 +242,7 @@ def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep
     from .common import C_ACTIVE, CL_OUTPUT_NAMES
     from .history import M_NBUF
     from ..integrate.lanes import LaneHistory, provenance, run_ensemble
-    from ..metrics import strobe_converged
+    from ..metrics import strobe_converged_many
     from ..models.halfcar import STATE_NAMES
 
     N = P.shape[0]
@@ -269,6 +269,6 @@ def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep
         rms = np.where(span > 0, np.sqrt(two["sumsq"] / span), np.nan)
         nonpos = np.where(span > 0, two["nonpositive"] / span, np.nan)
     tol = config.control.settle_tolerance
-    conv = np.array([codes[i] == 0 and strobe_converged(strobe[i, on_periods:], tol)[0] for i in range(N)], dtype=bool)
+    conv = (codes == 0) & strobe_converged_many(strobe[:, on_periods:], tol)
     return ControlledEnsembleResult(updates, controller, codes, strobe, mx, rms, STATE_NAMES + CL_OUTPUT_NAMES,
                                     on_periods, periods, conv, nonpos, provenance(L))
