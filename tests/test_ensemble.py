@@ -115,7 +115,7 @@ def test_road_members_are_the_loops_closed_loop_builds(extra, freqs):
     for name in free:
         fast = _road_members(cfg, name, ups)
         assert fast is not None, name
-        loops, P, CP, W, NP, RP, rtag, Hstep, T = fast
+        loops, P, CP, W, NP, RP, rtag, Hstep, T, Hs = fast
         for i, u in enumerate(ups):
             ref = closed_loop(cfg.replace(u), name)
             for got, want in ((P[i], ref.system.p), (CP[i], ref.cp), (W[i], ref.system.w), (NP[i], ref.system.pn),

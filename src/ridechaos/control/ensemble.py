@@ -89,8 +89,9 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     _check_ensemble_memory(len(updates), on_periods + periods + 1, 2 * 20 + 8)
     _check_steps((on_periods + periods) * config.solver.steps_per_period)
     fast = _road_members(config, controller, updates)
+    Hs = None
     if fast is not None:
-        loops, P, CP, W, NP, RP, rtag, Hstep, T = fast
+        loops, P, CP, W, NP, RP, rtag, Hstep, T, Hs = fast
     else:
         loops = [closed_loop(config.replace(u), controller) for u in updates]
         if any(lp.model.road.period is None or not isinstance(lp.model.road.data, np.ndarray) for lp in loops):
@@ -114,7 +115,8 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     if L is not None:
         return _controlled_lanes(config, controller, list(updates), loops, P, CP, RP, rtag, Hstep, spp, on_periods,
                                  periods, L)
-    Hs = [np.ascontiguousarray(np.stack([getattr(lp.H, f) for lp in loops])) for f in History._fields]
+    if Hs is None:
+        Hs = [np.ascontiguousarray(np.stack([getattr(lp.H, f) for lp in loops])) for f in History._fields]
     Y = np.zeros((N, n))
     for i, lp in enumerate(loops):  # the loops now read and write the stacked arrays
         lp.H = History(*(a[i] for a in Hs))
@@ -172,15 +174,13 @@ def _road_members(config: Config, controller: str, updates: list[dict]):
     the sine road's keys (a controlled map over frequency and amplitude) of a controller whose parameters read no
     road (its declared ``road_free``).  The car and the controller are then designed once, on ``config``; per
     member only the road rows (:func:`ridechaos.analysis.ensemble.pack_arrays`), the period, step and delay, and
-    an empty history differ.  (loops, P, CP, W, NP, RP, road tag, steps, periods), each member's arrays those that
-    ``closed_loop(config.replace(u), controller)`` builds, value for value (tests/test_ensemble.py); about 40 us a
-    member instead of 300 us."""
-    from dataclasses import replace
-
+    an empty history differ.  (loops, P, CP, W, NP, RP, road tag, steps, periods, the histories' fields stacked),
+    each member's arrays those that ``closed_loop(config.replace(u), controller)`` builds, value for value
+    (tests/test_ensemble.py)."""
     from . import plugin
-    from .closedloop import closed_loop
+    from .closedloop import ClosedLoop, closed_loop
     from .common import C_TAU, LoopSystem
-    from .history import make_history
+    from .history import M_H, M_INVH, make_history
     from ..analysis.ensemble import _pack_sine_members
     from ..simulation import step_size
 
@@ -206,18 +206,29 @@ def _road_members(config: Config, controller: str, updates: list[dict]):
     W = np.zeros((N, base.system.w.shape[0]))
     NP = np.ascontiguousarray(np.broadcast_to(base.system.pn, (N, base.system.pn.shape[0])))
     n_aux = base.H.aux.shape[1]
-    sizes = {make_history(base.n, float(tau[i]), float(Hstep[i]), base.H.hconst, n_aux=n_aux).t.shape
-             for i in (int(np.argmin(tau / Hstep)), int(np.argmax(tau / Hstep)))}
-    if len(sizes) != 1:
+    ends = [make_history(base.n, float(tau[i]), float(Hstep[i]), base.H.hconst, n_aux=n_aux)
+            for i in (int(np.argmin(tau / Hstep)), int(np.argmax(tau / Hstep)))]
+    if ends[0].t.shape != ends[1].t.shape:
         raise ConfigError("the members' loops differ in size (the delay or road kind varies); "
                           "keep control.tau and road.kind fixed across the map")
+    # the members' empty rings stacked, as make_history builds each (its meta with the member's step)
+    one = ends[0]
+    from ..io import check_memory
+
+    check_memory(8.0 * N * sum(a.size for a in one), f"the delay histories of {N} members",
+                 "run fewer members at once (a smaller map chunk) or a shorter delay")
+    Hs = [np.zeros((N,) + a.shape) for a in one]
+    Hs[3][:] = one.meta
+    Hs[3][:, M_H] = Hstep
+    Hs[3][:, M_INVH] = 1.0 / Hstep
+    Hs[4][:] = base.H.hconst
     loops = []
     for i in range(N):
-        H = make_history(base.n, float(tau[i]), float(Hstep[i]), base.H.hconst.copy(), n_aux=n_aux)
+        H = History(*(a[i] for a in Hs))
         system = LoopSystem(base.system.tag, P[i], (rtag, RP[i]), CP[i], H, W[i], NP[i])
-        loops.append(replace(base, system=system, H=H, cp=CP[i], h=float(Hstep[i]), T=float(T[i]),
-                             tau=float(tau[i]), model=None))
-    return loops, P, CP, W, NP, RP, rtag, Hstep, T
+        loops.append(ClosedLoop(base.controller, system, H, CP[i], base.n, float(Hstep[i]), float(T[i]),
+                                float(tau[i]), None, base.nominal, base.history_constant))
+    return loops, P, CP, W, NP, RP, rtag, Hstep, T, Hs
 
 
 def _loop_lanes(config: Config, loops, n: int, RP, rtag, t_end: float) -> int | None:
