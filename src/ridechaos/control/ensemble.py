@@ -182,9 +182,11 @@ def _road_members(config: Config, controller: str, updates: list[dict]):
     from .common import C_TAU, LoopSystem
     from .history import M_H, M_INVH, make_history
     from ..analysis.ensemble import _pack_sine_members
+    from ..io import check_memory
     from ..simulation import step_size
 
-    if controller is None or not plugin.get(controller).decl.road_free:
+    controller = config.control.kind if controller is None else controller
+    if not plugin.get(controller).decl.road_free:
         return None
     packed = _pack_sine_members(config, updates)
     if packed is None:
@@ -213,8 +215,6 @@ def _road_members(config: Config, controller: str, updates: list[dict]):
                           "keep control.tau and road.kind fixed across the map")
     # the members' empty rings stacked, as make_history builds each (its meta with the member's step)
     one = ends[0]
-    from ..io import check_memory
-
     check_memory(8.0 * N * sum(a.size for a in one), f"the delay histories of {N} members",
                  "run fewer members at once (a smaller map chunk) or a shorter delay")
     Hs = [np.zeros((N,) + a.shape) for a in one]
