@@ -8,8 +8,12 @@ project's CI machine (x86-64, numba 0.68, numpy 2.4); a change of compiler, numb
 bits, and then the digests are recorded again (``python tests/test_golden.py --record``) with the reason named
 in the commit.
 
-Intended differences since the recording: none.  The commands name the exact kernels (``solver.ensemble``,
-``solver.trajectory``), which the defaults are not since issue 24.
+Intended differences since the recording: the two fuzzy controllers' runs (``control_fuzzy-sliding-delayed``,
+``control_fuzzy-sliding-ni``), recorded again on 2026-12-24: the fuzzy inference sums its grid from a
+membership table in another order (:mod:`ridechaos.control.fuzzy`), the same integral to round-off; their 31
+changed variables each differ from the former by at most 8.8e-15 of their max |.|, every other command is
+unchanged.  The commands name the exact kernels (``solver.ensemble``, ``solver.trajectory``), which the defaults
+are not since issue 24.
 """
 
 from __future__ import annotations

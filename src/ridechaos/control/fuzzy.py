@@ -15,8 +15,10 @@ clipped output term, integrated as a piecewise-linear function: the construction
 control module (``find_memberships`` then ``centroid``), so the two agree to round-off.  The gain is K = K_min + (K_max - K_min) * output: small near the sliding surface, which
 removes chattering, and large far from it, which keeps the reaching fast.
 
-Parameters live in one float array (``pack``); the membership functions and the rule table are
-configuration keys (``control.fuzzy_input_mf``, ``control.fuzzy_output_mf``, ``control.fuzzy_rules``).
+Parameters live in one float array (``pack``, :func:`packed_size`): the triangles, the rules, the output
+terms' membership table on the universe's samples and :func:`infer`'s scratch; the membership functions and
+the rule table are configuration keys (``control.fuzzy_input_mf``, ``control.fuzzy_output_mf``,
+``control.fuzzy_rules``).
 
 References: E. H. Mamdani, S. Assilian, Int. J. Man-Mach. Stud. 7 (1975) 1; the tuning scheme follows
 fuzzy sliding-mode gain adaptation as in S.-W. Kim, J.-J. Lee, Fuzzy Sets Syst. 71 (1995) 359.
@@ -141,9 +143,9 @@ def infer(x1, x2, F, off, extra):
 
         area = du (A - (y_0 + y_{n-1}) / 2),   moment = du^2 (B + y_0 / 6 - (3n - 2) y_{n-1} / 6),
 
-    y_k from the membership table the packing stores (mu_q(u_k), input-independent); then each grid
-    interval holding corners has its chord replaced by the polyline through them.  O(n) loads, min and max
-    per call and no branch in the grid loop: the same integral as merging the corners into the samples, to
+    y_k from the membership table the packing stores (mu_q(u_k), input-independent), over the supports of the
+    terms that fire only; then each grid interval holding corners has its chord replaced by the polyline
+    through them.  At most n loads, min and max per call and no branch in the grid loop: the same integral as merging the corners into the samples, to
     round-off (tests/test_control.py)."""
     if not (x1 == x1 and x2 == x2):
         return math.nan
