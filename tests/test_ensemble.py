@@ -126,6 +126,9 @@ def test_road_members_are_the_loops_closed_loop_builds(extra, freqs):
                 np.testing.assert_array_equal(a, b)
             assert (loops[i].history_constant is None) == (ref.history_constant is None)
         assert rtag.dtype == ref.model.road.rp[0].dtype
+    one = _road_members(cfg, "pyragas", ups[:1])  # a single member (a map chunk of 1): its arrays are its own
+    assert all(a.flags.writeable and a.flags.c_contiguous for a in one[1:5] + (one[5],))
+    np.testing.assert_array_equal(one[2][0], closed_loop(cfg.replace(ups[0]), "pyragas").cp)
     assert _road_members(cfg, "sliding", ups) is None
     assert _road_members(cfg, "pyragas", [{"vehicle.mb": 700.0}]) is None
     if "control.tau" in extra:  # a fixed delay over periods whose rings differ in size: refused on both paths

@@ -203,10 +203,13 @@ def _road_members(config: Config, controller: str, updates: list[dict]):
     tau = np.full(N, c.tau) if c.tau > 0 else T.copy()
     if np.any(tau < Hstep):
         return None  # the per-member path says which member's delay is shorter than its step
-    CP = np.ascontiguousarray(np.broadcast_to(base.cp, (N, base.cp.shape[0])))
+    # new, writable arrays (a broadcast of one member is read-only, and the kernels take the stacked arrays'
+    # types as the per-member path builds them)
+    P = np.repeat(P[:1], N, axis=0) if not P.flags.writeable else P
+    CP = np.repeat(base.cp[None, :], N, axis=0)
     CP[:, C_TAU] = tau
     W = np.zeros((N, base.system.w.shape[0]))
-    NP = np.ascontiguousarray(np.broadcast_to(base.system.pn, (N, base.system.pn.shape[0])))
+    NP = np.repeat(base.system.pn[None, :], N, axis=0)
     n_aux = base.H.aux.shape[1]
     ends = [make_history(base.n, float(tau[i]), float(Hstep[i]), base.H.hconst, n_aux=n_aux)
             for i in (int(np.argmin(tau / Hstep)), int(np.argmax(tau / Hstep)))]
