@@ -199,26 +199,13 @@ def per_call(rounds: int) -> dict:
             best = min(best, time.perf_counter() - t)
         out[name] = best / xs.shape[0] * 1e9
     try:
-        import skfuzzy as skf
-        from skfuzzy import control as ctrl
-    except ImportError:
-        skf = None
-    if skf is not None:
         c = rc.default_config().control
-        u = np.linspace(0, 1, c.fuzzy_universe)
-        s, sd = ctrl.Antecedent(u, "s"), ctrl.Antecedent(u, "sd")
-        k = ctrl.Consequent(u, "k", defuzzify_method="centroid")
         im = fuzzy.parse_mf(c.fuzzy_input_mf, 3, "in")
-        om = fuzzy.parse_mf(c.fuzzy_output_mf, 5, "out")
-        for i, lab in enumerate(fuzzy.INPUT_LABELS):
-            s[lab] = skf.trimf(u, im[i])
-            sd[lab] = skf.trimf(u, im[i])
-        for i, lab in enumerate(fuzzy.OUTPUT_LABELS):
-            k[lab] = skf.trimf(u, om[i])
-        R = fuzzy.parse_rules(c.fuzzy_rules)
-        rules = [ctrl.Rule(s[fuzzy.INPUT_LABELS[i]] & sd[fuzzy.INPUT_LABELS[j]],
-                           k[fuzzy.OUTPUT_LABELS[int(R[i, j])]]) for i in range(3) for j in range(3)]
-        sim = ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
+        sim = fuzzy.to_scikit_fuzzy(im, im, fuzzy.parse_mf(c.fuzzy_output_mf, 5, "out"),
+                                    fuzzy.parse_rules(c.fuzzy_rules), c.fuzzy_universe)
+    except ImportError:
+        sim = None
+    if sim is not None:
         m = 300
         t = time.perf_counter()
         for x1, x2 in np.minimum(xs[:m], 1.0):

@@ -24,25 +24,12 @@ CHAOTIC = {"road.frequency": 4.2}  # the default chaotic case (issue 3: lambda_1
 def test_fuzzy_inference_matches_scikit_fuzzy():
     """The compiled Mamdani inference equals scikit-fuzzy's control module (same membership functions, rules,
     sampled output universe) on a 13 x 11 grid of inputs, to 1e-9."""
-    skf = pytest.importorskip("skfuzzy")
-    from skfuzzy import control as ctrl
-
+    pytest.importorskip("skfuzzy")
     c = rc.default_config().control
     F = fuzzy_system(rc.default_config())
-    u = np.linspace(0, 1, c.fuzzy_universe)
-    s, sd = ctrl.Antecedent(u, "s"), ctrl.Antecedent(u, "sd")
-    k = ctrl.Consequent(u, "k", defuzzify_method="centroid")
     im = fuzzy.parse_mf(c.fuzzy_input_mf, 3, "in")
-    om = fuzzy.parse_mf(c.fuzzy_output_mf, 5, "out")
-    for i, lab in enumerate(fuzzy.INPUT_LABELS):
-        s[lab] = skf.trimf(u, im[i])
-        sd[lab] = skf.trimf(u, im[i])
-    for i, lab in enumerate(fuzzy.OUTPUT_LABELS):
-        k[lab] = skf.trimf(u, om[i])
-    R = fuzzy.parse_rules(c.fuzzy_rules)
-    rules = [ctrl.Rule(s[fuzzy.INPUT_LABELS[i]] & sd[fuzzy.INPUT_LABELS[j]], k[fuzzy.OUTPUT_LABELS[int(R[i, j])]])
-             for i in range(3) for j in range(3)]
-    sim = ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
+    sim = fuzzy.to_scikit_fuzzy(im, im, fuzzy.parse_mf(c.fuzzy_output_mf, 5, "out"),
+                                fuzzy.parse_rules(c.fuzzy_rules), c.fuzzy_universe)
     for x1 in np.linspace(0, 1, 13):
         for x2 in np.linspace(0, 1, 11):
             sim.input["s"], sim.input["sd"] = x1, x2
@@ -131,24 +118,12 @@ def test_fuzzy_inference_matches_scikit_fuzzy_off_the_grid():
     the sampled arrays (linear between samples), which for a peak between two samples is another triangle
     than the one the configuration names (2.7e-3 apart in the centroid on one such table), while ridechaos
     evaluates the named triangles (the corners with them)."""
-    skf = pytest.importorskip("skfuzzy")
-    from skfuzzy import control as ctrl
-
+    pytest.importorskip("skfuzzy")
     rng = np.random.default_rng(7)
     im, om = (np.round(_random_triangles(rng, m) * 36) / 36 for m in (3, 5))
     R = fuzzy.parse_rules("VS M L; S L VL; M S VS")
     F = fuzzy.pack(im, im, om, R, 37)
-    u = np.linspace(0, 1, 37)
-    s, sd = ctrl.Antecedent(u, "s"), ctrl.Antecedent(u, "sd")
-    k = ctrl.Consequent(u, "k", defuzzify_method="centroid")
-    for i, lab in enumerate(fuzzy.INPUT_LABELS):
-        s[lab] = skf.trimf(u, im[i])
-        sd[lab] = skf.trimf(u, im[i])
-    for i, lab in enumerate(fuzzy.OUTPUT_LABELS):
-        k[lab] = skf.trimf(u, om[i])
-    rules = [ctrl.Rule(s[fuzzy.INPUT_LABELS[i]] & sd[fuzzy.INPUT_LABELS[j]], k[fuzzy.OUTPUT_LABELS[int(R[i, j])]])
-             for i in range(3) for j in range(3)]
-    sim = ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
+    sim = fuzzy.to_scikit_fuzzy(im, im, om, R, 37)
     for x1, x2 in rng.uniform(0, 1, (60, 2)):
         sim.input["s"], sim.input["sd"] = x1, x2
         sim.compute()

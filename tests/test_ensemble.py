@@ -217,6 +217,8 @@ def test_the_sine_road_members_are_packed_by_arrays_bit_for_bit():
     np.testing.assert_array_equal(RP, np.stack([r.data for r in roads]))
     np.testing.assert_array_equal(T, [r.period for r in roads])
     assert tag.dtype == roads[0].rp[0].dtype
+    one = _pack_sine_members(cfg, [{"road.frequency": 4.0}])  # a map chunk of one member
+    assert one[0].flags.writeable and one[0].flags.c_contiguous and one[0].shape == (1, P.shape[1])
     assert _pack_sine_members(cfg, [{"vehicle.mb": 700.0}]) is None
     assert _pack_sine_members(cfg.replace({"road.kind": "wavelength"}), [{"road.amplitude": 0.05}]) is None
     with pytest.raises(ConfigError, match="road.frequency"):

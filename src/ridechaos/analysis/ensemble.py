@@ -248,7 +248,7 @@ def _pack_sine_members(config: Config, updates: list[dict]):
     trig = {a: (math.cos(a), math.sin(a)) for a in set(phase.tolist())}
     RP[:, 2] = [trig[a][0] for a in phase.tolist()]
     RP[:, 3] = [trig[a][1] for a in phase.tolist()]
-    P = np.ascontiguousarray(np.broadcast_to(nominal.p, (N, nominal.p.shape[0])))
+    P = np.repeat(nominal.p[None, :], N, axis=0)  # writable for any N (a broadcast of one is not)
     return P, RP, make_road(config).rp[0], 1.0 / f
 
 

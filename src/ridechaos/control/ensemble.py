@@ -180,7 +180,7 @@ def _road_members(config: Config, controller: str, updates: list[dict]):
     from . import plugin
     from .closedloop import ClosedLoop, closed_loop
     from .common import C_TAU, LoopSystem
-    from .history import M_H, M_INVH, make_history
+    from .history import M_H, M_INVH, make_history, ring_size
     from ..analysis.ensemble import _pack_sine_members
     from ..io import check_memory
     from ..simulation import step_size
@@ -203,21 +203,17 @@ def _road_members(config: Config, controller: str, updates: list[dict]):
     tau = np.full(N, c.tau) if c.tau > 0 else T.copy()
     if np.any(tau < Hstep):
         return None  # the per-member path says which member's delay is shorter than its step
-    # new, writable arrays (a broadcast of one member is read-only, and the kernels take the stacked arrays'
-    # types as the per-member path builds them)
-    P = np.repeat(P[:1], N, axis=0) if not P.flags.writeable else P
     CP = np.repeat(base.cp[None, :], N, axis=0)
     CP[:, C_TAU] = tau
     W = np.zeros((N, base.system.w.shape[0]))
     NP = np.repeat(base.system.pn[None, :], N, axis=0)
     n_aux = base.H.aux.shape[1]
-    ends = [make_history(base.n, float(tau[i]), float(Hstep[i]), base.H.hconst, n_aux=n_aux)
-            for i in (int(np.argmin(tau / Hstep)), int(np.argmax(tau / Hstep)))]
-    if ends[0].t.shape != ends[1].t.shape:
+    lo, hi = int(np.argmin(tau / Hstep)), int(np.argmax(tau / Hstep))  # the ring grows with tau / h
+    if ring_size(float(tau[lo]), float(Hstep[lo])) != ring_size(float(tau[hi]), float(Hstep[hi])):
         raise ConfigError("the members' loops differ in size (the delay or road kind varies); "
                           "keep control.tau and road.kind fixed across the map")
     # the members' empty rings stacked, as make_history builds each (its meta with the member's step)
-    one = ends[0]
+    one = make_history(base.n, float(tau[lo]), float(Hstep[lo]), base.H.hconst, n_aux=n_aux)
     check_memory(8.0 * N * sum(a.size for a in one), f"the delay histories of {N} members",
                  "run fewer members at once (a smaller map chunk) or a shorter delay")
     Hs = [np.zeros((N,) + a.shape) for a in one]

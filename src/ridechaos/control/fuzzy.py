@@ -33,7 +33,8 @@ import numpy as np
 from .._jit import njit
 from ..config import ConfigError
 
-__all__ = ["OUTPUT_LABELS", "INPUT_LABELS", "pack", "packed_size", "parse_mf", "parse_rules", "infer"]
+__all__ = ["OUTPUT_LABELS", "INPUT_LABELS", "pack", "packed_size", "parse_mf", "parse_rules", "infer",
+           "to_scikit_fuzzy"]
 
 INPUT_LABELS = ("Z", "M", "L")
 OUTPUT_LABELS = ("VS", "S", "M", "L", "VL")
@@ -93,6 +94,30 @@ def pack(in1: np.ndarray, in2: np.ndarray, out: np.ndarray, rules: np.ndarray, n
         F[F_TABLE + q * n:F_TABLE + (q + 1) * n] = _tri_array(u, *out[q])
     F[F_TABLE + 5 * n:F_TABLE + 6 * n] = np.arange(n)
     return F
+
+
+def to_scikit_fuzzy(in1: np.ndarray, in2: np.ndarray, out: np.ndarray, rules: np.ndarray, n: int):
+    """The same system as a scikit-fuzzy ``ControlSystemSimulation`` (inputs ``"s"``, ``"sd"``, output
+    ``"k"``, centroid defuzzification on n samples of [0, 1]): the independent implementation the tests
+    compare :func:`infer` with, and an export for users of scikit-fuzzy (J. Warner et al., scikit-fuzzy,
+    doi:10.5281/zenodo.1002946).  scikit-fuzzy holds each term as its sampled array, so a triangle whose
+    feet or peak fall between samples is another triangle there; :func:`infer` evaluates the named ones.
+    Needs scikit-fuzzy (``pip install scikit-fuzzy``; the ``test`` extra has it)."""
+    import skfuzzy
+    from skfuzzy import control as ctrl
+
+    u = np.linspace(0.0, 1.0, int(n))
+    s, sd = ctrl.Antecedent(u, "s"), ctrl.Antecedent(u, "sd")
+    k = ctrl.Consequent(u, "k", defuzzify_method="centroid")
+    for i, lab in enumerate(INPUT_LABELS):
+        s[lab] = skfuzzy.trimf(u, np.asarray(in1[i], dtype=float))
+        sd[lab] = skfuzzy.trimf(u, np.asarray(in2[i], dtype=float))
+    for q, lab in enumerate(OUTPUT_LABELS):
+        k[lab] = skfuzzy.trimf(u, np.asarray(out[q], dtype=float))
+    table = np.asarray(rules).reshape(3, 3)
+    return ctrl.ControlSystemSimulation(ctrl.ControlSystem(
+        [ctrl.Rule(s[INPUT_LABELS[i]] & sd[INPUT_LABELS[j]], k[OUTPUT_LABELS[int(table[i, j])]])
+         for i in range(3) for j in range(3)]))
 
 
 def _tri_array(x: np.ndarray, a: float, b: float, c: float) -> np.ndarray:

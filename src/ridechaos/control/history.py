@@ -49,6 +49,12 @@ M_COUNT, M_NBUF, M_UNIFORM, M_T0, M_H, M_INVH, M_SIZE = range(7)
 History = namedtuple("History", ["t", "y", "dy", "meta", "hconst", "aux", "aux_out"])
 
 
+def ring_size(tau_max: float, h_min: float) -> int:
+    """Points the ring of a history keeps for delays up to ``tau_max`` [s] in steps of at least ``h_min`` [s]:
+    the next power of two above ceil(tau_max / h_min) + 4, so that a ring index is a mask."""
+    return 1 << (int(math.ceil(tau_max / h_min)) + 4).bit_length()
+
+
 def make_history(n: int, tau_max: float, h: float, hconst: np.ndarray, *, uniform: bool = True,
                  h_min: float | None = None, n_aux: int = 0) -> tuple:
     """An empty history for an n-state loop with delays up to ``tau_max`` [s] and steps ``h`` [s].
@@ -60,7 +66,7 @@ def make_history(n: int, tau_max: float, h: float, hconst: np.ndarray, *, unifor
     if not tau_max >= h:
         raise ValueError(f"the delay {tau_max:g} s must be at least one step ({h:g} s)")
     hmin = h if h_min is None else h_min
-    nbuf = 1 << (int(math.ceil(tau_max / hmin)) + 4).bit_length()  # a power of two: ring index by mask
+    nbuf = ring_size(tau_max, hmin)
     nbytes = 8.0 * nbuf * (1 + 2 * n + n_aux)
     if nbytes > 2**26:  # a history that could not be kept: refused up front (reading the free memory costs 0.1 ms)
         check_memory(nbytes, f"the delay history (a delay of {tau_max:g} s in steps of {hmin:g} s)",
