@@ -345,11 +345,13 @@ def _push(L, hist, t, y, d):
     HT, HY, HD, cnt = hist[0], hist[1], hist[2], hist[3]
     c = cnt[0]
     i = c & (HT.shape[0] - 1)  # the ring's length is a power of two
-    for l in range(L):
+    Lr = HT.shape[1]  # == L, as a run-time count: the loops vectorise (a literal L unrolls them to scalar copies)
+    for l in range(Lr):
         HT[i, l] = t[l]
     for m in range(HY.shape[1]):
-        for l in range(L):
+        for l in range(Lr):
             HY[i, m, l] = y[m, l]
+        for l in range(Lr):
             HD[i, m, l] = d[m, l]
     if c == 0:
         T0h = hist[4]
