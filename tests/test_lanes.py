@@ -469,3 +469,31 @@ def test_the_lanes_delayed_read_at_a_fixed_offset():
     # an empty ring: nothing to read at a fixed offset
     empty = (hist[0], hist[1], hist[2], np.array([0], dtype=np.int64)) + hist[4:]
     assert not probe(L, empty, 30 * h, 5 * h, F)
+
+
+def _compiled_signatures() -> set:
+    """Every (dispatcher, signature) pair compiled or loaded so far in ridechaos's modules."""
+    import sys
+
+    from numba.core.registry import CPUDispatcher
+
+    out = set()
+    for name, mod in list(sys.modules.items()):
+        if name.startswith("ridechaos"):
+            for attr, v in vars(mod).items():
+                if isinstance(v, CPUDispatcher):
+                    out |= {(name, attr, str(s)) for s in v.signatures}
+    return out
+
+
+def test_the_member_count_does_not_compile_the_kernels_again():
+    """A member count that is a whole number of lane blocks once passed read-only broadcasts through to the
+    kernels (nothing to pad, so nothing copied): numba types those apart, and every map whose chunk filled its
+    blocks compiled the lane ensemble and the twins a second time (22 s each here).  Runs with 5 and then 32
+    members, with exponents, on both kernels: the second compiles nothing new."""
+    for cfg in (LANES, EXACT):
+        ensemble(cfg, [{"road.frequency": f} for f in np.linspace(2, 4, 5)], periods=2, lle_periods=2)
+    before = _compiled_signatures()
+    for cfg in (LANES, EXACT):
+        ensemble(cfg, [{"road.frequency": f} for f in np.linspace(2, 4, 32)], periods=2, lle_periods=2)
+    assert _compiled_signatures() - before == set()

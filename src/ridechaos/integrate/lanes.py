@@ -699,8 +699,9 @@ def provenance(lanes: int) -> str:
 
 
 def _to_blocks(x: np.ndarray, L: int, fill=None) -> np.ndarray:
-    """Rows (N, ...) to lane blocks (ceil(N / L), ..., L), C-contiguous; padded with the last row (or
-    ``fill``)."""
+    """Rows (N, ...) to lane blocks (ceil(N / L), ..., L), C-contiguous and writable; padded with the last row
+    (or ``fill``).  Always writable: numba types a read-only array apart, so a broadcast passed through (N a
+    multiple of L, no padding to copy it) would compile every kernel a second time (22 s for the ensemble)."""
     x = np.asarray(x)
     N = x.shape[0]
     nb = -(-N // L)
@@ -708,8 +709,8 @@ def _to_blocks(x: np.ndarray, L: int, fill=None) -> np.ndarray:
     if pad:
         extra = np.repeat(x[-1:], pad, axis=0) if fill is None else np.full((pad,) + x.shape[1:], fill, x.dtype)
         x = np.concatenate([x, extra])
-    x = x.reshape((nb, L) + x.shape[1:])
-    return np.ascontiguousarray(np.moveaxis(x, 1, -1))
+    x = np.ascontiguousarray(np.moveaxis(x.reshape((nb, L) + x.shape[1:]), 1, -1))
+    return x if x.flags.writeable else x.copy()
 
 
 def _from_blocks(xb: np.ndarray, N: int) -> np.ndarray:
