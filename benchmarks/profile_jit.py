@@ -4,9 +4,11 @@ samples are counted per instruction of the disassembled code.  Prints the share 
 scalar-double and other instructions and the hottest 256-byte windows; ``--show N`` prints the N hottest
 windows' instructions with their samples (the code's addresses change from run to run).  This is how the lanes' scalar loops were found (docs/performance.md, "The
 lanes' element-wise loops vectorised"); it needs no hardware counters (this VM has none), only ``perf`` and
-``objdump`` on the PATH.
+``objdump`` on the PATH.  Workloads: ``w3`` (bench_ensemble's lane ensemble), ``w3c`` (the Pyragas controlled
+ensemble in lanes), ``control`` (one default run of the paper's controller, fuzzy-sliding-delayed, on the scalar
+loop kernel).
 
-Run: python benchmarks/profile_jit.py [--workload w3|w3c] [--seconds 8] [--top 20] [--show 0]
+Run: python benchmarks/profile_jit.py [--workload w3|w3c|control] [--seconds 8] [--top 20] [--show 0]
 """
 
 from __future__ import annotations
@@ -35,9 +37,17 @@ def _workload(name: str, ready: Path, dump: Path) -> None:
 
     cfg = rc.default_config()
     ups = grid_updates({"road.frequency": np.linspace(1, 6, 32), "road.amplitude": np.linspace(0.01, 0.1, 32)})
-    run = (lambda u, p: ensemble(cfg, u, periods=p)) if name == "w3" else \
-        (lambda u, p: controlled_ensemble(cfg, "pyragas", u, on_periods=1, periods=p - 1))
-    run(ups[:2], 5)  # warm-up (the controlled ensemble needs >= 4 controlled periods)
+    if name == "control":  # the paper's controller, one trajectory (``ridechaos control`` at its defaults)
+        from ridechaos.control.closedloop import simulate_controlled
+
+        def run(u, p):
+            simulate_controlled(cfg, "fuzzy-sliding-delayed")
+        sample = None
+    else:
+        run = (lambda u, p: ensemble(cfg, u, periods=p)) if name == "w3" else \
+            (lambda u, p: controlled_ensemble(cfg, "pyragas", u, on_periods=1, periods=p - 1))
+        sample = ups[:2]
+    run(sample, 5)  # warm-up (the controlled ensemble needs >= 4 controlled periods)
     ready.write_text(str(os.getpid()))
     t, runs = time.perf_counter(), 0
     while not (dump / "stop").exists():  # until the sampling is over
@@ -70,7 +80,7 @@ def _instructions(lo: int, path: str) -> dict[int, str]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--workload", choices=("w3", "w3c"), default="w3")
+    ap.add_argument("--workload", choices=("w3", "w3c", "control"), default="w3")
     ap.add_argument("--seconds", type=float, default=8.0, help="how long perf samples")
     ap.add_argument("--top", type=int, default=20)
     ap.add_argument("--show", type=int, default=0, help="print the instructions of the N hottest windows")
