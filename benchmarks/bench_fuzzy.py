@@ -172,7 +172,7 @@ def per_call(rounds: int) -> dict:
 
     import ridechaos as rc
     from ridechaos.control import fuzzy
-    from ridechaos.control.sliding_delayed import fuzzy_system
+    from ridechaos.control.sliding_delayed import fuzzy_system, fuzzy_tables
 
     F = fuzzy_system(rc.default_config())
     merge = merge_form()
@@ -199,10 +199,7 @@ def per_call(rounds: int) -> dict:
             best = min(best, time.perf_counter() - t)
         out[name] = best / xs.shape[0] * 1e9
     try:
-        c = rc.default_config().control
-        im = fuzzy.parse_mf(c.fuzzy_input_mf, 3, "in")
-        sim = fuzzy.to_scikit_fuzzy(im, im, fuzzy.parse_mf(c.fuzzy_output_mf, 5, "out"),
-                                    fuzzy.parse_rules(c.fuzzy_rules), c.fuzzy_universe)
+        sim = fuzzy.to_scikit_fuzzy(*fuzzy_tables(rc.default_config()))
     except ImportError:
         sim = None
     if sim is not None:

@@ -10,7 +10,7 @@ import ridechaos as rc
 from ridechaos.cli import main
 from ridechaos.control import fuzzy
 from ridechaos.control.closedloop import simulate_controlled
-from ridechaos.control.sliding_delayed import fuzzy_system
+from ridechaos.control.sliding_delayed import fuzzy_system, fuzzy_tables
 from ridechaos.metrics import chattering_index, iso2631_wk, settling_time, wk_weighted_rms
 
 
@@ -25,11 +25,8 @@ def test_fuzzy_inference_matches_scikit_fuzzy():
     """The compiled Mamdani inference equals scikit-fuzzy's control module (same membership functions, rules,
     sampled output universe) on a 13 x 11 grid of inputs, to 1e-9."""
     pytest.importorskip("skfuzzy")
-    c = rc.default_config().control
     F = fuzzy_system(rc.default_config())
-    im = fuzzy.parse_mf(c.fuzzy_input_mf, 3, "in")
-    sim = fuzzy.to_scikit_fuzzy(im, im, fuzzy.parse_mf(c.fuzzy_output_mf, 5, "out"),
-                                fuzzy.parse_rules(c.fuzzy_rules), c.fuzzy_universe)
+    sim = fuzzy.to_scikit_fuzzy(*fuzzy_tables(rc.default_config()))
     for x1 in np.linspace(0, 1, 13):
         for x2 in np.linspace(0, 1, 11):
             sim.input["s"], sim.input["sd"] = x1, x2

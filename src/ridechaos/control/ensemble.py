@@ -208,7 +208,8 @@ def _road_members(config: Config, controller: str, updates: list[dict]):
     W = np.zeros((N, base.system.w.shape[0]))
     NP = np.repeat(base.system.pn[None, :], N, axis=0)
     n_aux = base.H.aux.shape[1]
-    lo, hi = int(np.argmin(tau / Hstep)), int(np.argmax(tau / Hstep))  # the ring grows with tau / h
+    steps = tau / Hstep  # the ring grows with the delay in steps
+    lo, hi = int(np.argmin(steps)), int(np.argmax(steps))
     if ring_size(float(tau[lo]), float(Hstep[lo])) != ring_size(float(tau[hi]), float(Hstep[hi])):
         raise ConfigError("the members' loops differ in size (the delay or road kind varies); "
                           "keep control.tau and road.kind fixed across the map")

@@ -203,12 +203,17 @@ def parameters(config, model, mode: float = MODE_SIGN, *, non_invasive: bool = F
     return cp
 
 
-def fuzzy_system(config) -> np.ndarray:
+def fuzzy_tables(config) -> tuple:
+    """The configured tuner's tables (|S| and |dS/dt| input triangles, output triangles, rules, universe
+    samples): the arguments of :func:`fuzzy.pack` and of :func:`fuzzy.to_scikit_fuzzy`."""
     c = config.control
-    return fuzzy.pack(fuzzy.parse_mf(c.fuzzy_input_mf, 3, "control.fuzzy_input_mf"),
-                      fuzzy.parse_mf(c.fuzzy_input_mf, 3, "control.fuzzy_input_mf"),
-                      fuzzy.parse_mf(c.fuzzy_output_mf, 5, "control.fuzzy_output_mf"),
-                      fuzzy.parse_rules(c.fuzzy_rules), c.fuzzy_universe)
+    inputs = fuzzy.parse_mf(c.fuzzy_input_mf, 3, "control.fuzzy_input_mf")
+    return (inputs, inputs, fuzzy.parse_mf(c.fuzzy_output_mf, 5, "control.fuzzy_output_mf"),
+            fuzzy.parse_rules(c.fuzzy_rules), c.fuzzy_universe)
+
+
+def fuzzy_system(config) -> np.ndarray:
+    return fuzzy.pack(*fuzzy_tables(config))
 
 
 def switch_on(cp: np.ndarray, y: np.ndarray, y_delayed: np.ndarray) -> None:
