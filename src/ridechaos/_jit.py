@@ -15,10 +15,23 @@ numba copying, re-typing and re-lowering the helper's IR into every call site of
 generated loop is the same (bit-identical results), and compiling it is several times faster
 (docs/performance.md, compile times).  Helpers compiled this way run without numba's reference counting
 (``_nrt=False``, as the kernels do): they may not allocate.
+
+Distinct symbols across processes.  numba names a compiled function by its qualified name, an ABI tag
+``v<uid>`` from a per-process counter that starts at 1, and its argument types, in which a record type (the
+plug-in tags) is written by its per-process type number.  Two processes that compile *different*
+specialisations of one kernel (the half car's system tag and the full car's) can therefore give them the very
+same symbol, and a third process that loads both from the disk cache runs one for the other: seen 2026-12-24,
+the full car's scalar ensemble ran the half car's kernel after the half car's entry was loaded, its last six
+states left at zero (tests/test_jit_symbols.py; numba issue #10128 is the same class of fault for gufuncs).
+:func:`_distinct_symbols` starts the counter at a random 48-bit number in every process (and again in a forked
+child), so the symbols of compilations made by different processes differ.
 """
 
 from __future__ import annotations
 
+import itertools
+import os
+import secrets
 import warnings
 
 import numba
@@ -35,6 +48,19 @@ __all__ = ["SOURCE_HASH", "OVERLOAD_OPTIONS", "njit", "compiled_sources_digest"]
 
 
 SOURCE_HASH = compiled_sources_digest()
+
+
+def _distinct_symbols() -> None:
+    """Start numba's function-identity counter (the ``v<uid>`` ABI tag of every compiled symbol) at a random
+    48-bit number (module docstring)."""
+    from numba.core.bytecode import FunctionIdentity
+
+    FunctionIdentity._unique_ids = itertools.count(secrets.randbits(48) + 1)
+
+
+_distinct_symbols()
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_distinct_symbols)
 
 #: Options of the package's ``@overload`` dispatchers (``rhs_of``, ``observe_of``, ``road_eval``, ...): no
 #: IR inlining; the implementation is a separate function that LLVM always inlines.
