@@ -63,8 +63,8 @@ def _pair_lle(tag, P, roadtag, RP, Y, H, t0, spp: int, periods: int, bound: floa
     sqrt(periods) / T (the periods taken as independent)."""
     from .lyapunov import MODE_PAIR, PAIR, PAIR_SEPARATION, Q_CAP, Q_COUNT, Q_EVERY, Q_ISIZE, Q_K, Q_MODE, Q_N, RENORM
 
-    N = P.shape[0]
-    d = np.random.default_rng(seed).normal(size=8)
+    N, n = Y.shape
+    d = np.random.default_rng(seed).normal(size=n)
     d *= PAIR_SEPARATION / np.linalg.norm(d)
     if lanes is not None:
         out = run_pairs(tag, P, roadtag, RP, Y, Y + d, H, t0, periods * spp, every=spp, cap=periods,
@@ -73,12 +73,12 @@ def _pair_lle(tag, P, roadtag, RP, Y, H, t0, spp: int, periods: int, bound: floa
     Y2 = np.ascontiguousarray(np.concatenate([Y, Y + d], axis=1))
     cap = periods
     IPR = np.zeros((N, Q_ISIZE), dtype=np.int64)
-    IPR[:, [Q_N, Q_K, Q_EVERY, Q_CAP, Q_MODE]] = 8, 1, spp, cap, MODE_PAIR
+    IPR[:, [Q_N, Q_K, Q_EVERY, Q_CAP, Q_MODE]] = n, 1, spp, cap, MODE_PAIR
     FPR = np.zeros((N, 1 + 2 * cap))
     FPR[:, 0] = bound
     codes = np.zeros(N, dtype=np.int64)
     _pair_kernel(PAIR.tag, tag, P, roadtag, RP, RENORM.tag, IPR, FPR, RK4.A, RK4.b, RK4.c, RK4.P, Y2, H, t0, periods * spp,
-                 np.empty((N, RK4.stages + 5, 16)), codes)
+                 np.empty((N, RK4.stages + 5, 2 * n)), codes)
     counts = IPR[:, Q_COUNT]
     return _lle_of(FPR[:, 1:1 + cap], (codes == 0) & (counts == cap), periods * spp * H, band)
 
@@ -133,8 +133,9 @@ class MemberStatus:
 
 @dataclass
 class EnsembleResult(MemberStatus):
-    """Per member: status code and message, stroboscopic samples (N, periods + 1, 8), and max |.| and RMS
-    over the last quarter (N, 8 states + 8 outputs, in :attr:`names` order)."""
+    """Per member: status code and message, stroboscopic samples (N, periods + 1, n), and max |.| and RMS
+    over the last quarter (N, n states + the outputs, in :attr:`names` order); n = 8 for the half car, 14 for
+    the full car (:attr:`model`)."""
 
     updates: list
     codes: np.ndarray
@@ -148,6 +149,12 @@ class EnsembleResult(MemberStatus):
     nonpositive: np.ndarray | None = None
     #: which kernel ran: "exact" (the scalar reference) or the lanes, their width and instruction set
     kernel: str = "exact"
+    #: the car: "halfcar" or "fullcar"
+    model: str = "halfcar"
+
+    @property
+    def n_states(self) -> int:
+        return self.strobe.shape[2]
 
 
 def ensemble_lanes(config: Config, system_tag, road_tag, RP, t_end: float) -> int | None:
@@ -161,26 +168,66 @@ def ensemble_lanes(config: Config, system_tag, road_tag, RP, t_end: float) -> in
     return lane_width()
 
 
-def pack_members(config: Config, updates: list[dict]) -> tuple[list[np.ndarray], list]:
-    """The packed parameters ``p`` and roads of ``config.replace(u)`` for every u in ``updates``: what
-    ``HalfCar.from_config`` gives, member by member, bit for bit.  A member that changes only ``road.*`` keys
+#: The cars an ensemble runs: ``--model`` names.
+MODELS = ("halfcar", "fullcar")
+
+
+@dataclass(frozen=True)
+class _Model:
+    """What the ensembles need of a car: its class (``from_config``), the passive ``(tag, p, rp)`` system, the
+    state and output names."""
+
+    car: type
+    system: object
+    states: tuple
+    outputs: tuple
+
+    @property
+    def n(self) -> int:
+        return len(self.states)
+
+
+def model_of(model: str) -> _Model:
+    """The ensembles' view of ``model`` (one of :data:`MODELS`); anything else is bad input."""
+    if model == "halfcar":
+        from ..models.halfcar import PASSIVE, HalfCar
+
+        return _Model(HalfCar, PASSIVE, HalfCar.state_names, HalfCar.output_names)
+    if model == "fullcar":
+        from ..models.fullcar import FREE, FullCar
+
+        return _Model(FullCar, FREE, FullCar.state_names, FullCar.output_names)
+    raise ConfigError(f"--model: expected one of {', '.join(MODELS)}, got {model!r}")
+
+
+def pack_members(config: Config, updates: list[dict], model: str = "halfcar") -> tuple[list[np.ndarray], list]:
+    """The packed parameters ``p`` and roads of ``config.replace(u)`` for every u in ``updates``: what the
+    model's ``from_config`` gives, member by member, bit for bit.  A member that changes only ``road.*`` keys
     shares the nominal car's ``p`` (the car's parameters and static equilibrium do not depend on the road:
-    :func:`ridechaos.models.halfcar.pack_parameters`), so only its configuration is checked and its road
-    packed: about 50 us a member instead of 150 us (docs/performance.md), which matters for maps of 10^6
-    points.  Returns ``(ps, roads)``."""
-    from ..models.halfcar import HalfCar
+    :func:`ridechaos.models.halfcar.pack_parameters`; the full car's right-track shift, a fraction of the
+    road's period, is packed again), so only its configuration is checked and its road packed: about 50 us a
+    member instead of 150 us (docs/performance.md), which matters for maps of 10^6 points.  Returns
+    ``(ps, roads)``."""
     from ..roads import make_road
 
+    car = model_of(model).car
     nominal = None
     ps, roads = [], []
     for u in updates:
         cfg = config.replace(u)
         if all(k.startswith("road.") for k in u):
-            nominal = HalfCar.from_config(config) if nominal is None else nominal
-            ps.append(nominal.p)
-            roads.append(make_road(cfg))
+            nominal = car.from_config(config) if nominal is None else nominal
+            road = make_road(cfg)
+            p = nominal.p
+            if model == "fullcar":
+                from ..models.fullcar import Q_SHIFT, track_shift
+
+                p = p.copy()
+                p[Q_SHIFT] = track_shift(cfg, road)
+            ps.append(p)
+            roads.append(road)
         else:
-            m = HalfCar.from_config(cfg)
+            m = car.from_config(cfg)
             ps.append(m.p)
             roads.append(m.road)
     return ps, roads
@@ -190,7 +237,8 @@ def pack_members(config: Config, updates: list[dict]) -> tuple[list[np.ndarray],
 _SINE_KEYS = frozenset({"road.frequency", "road.amplitude", "road.phase"})
 
 
-def pack_arrays(config: Config, updates: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def pack_arrays(config: Config, updates: list[dict], model: str = "halfcar") \
+        -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The members of an ensemble as arrays: parameters P (N, k), packed roads RP (N, kr), the road kind's tag
     and the forcing periods T (N,) [s]; bit for bit what :func:`pack_members` gives, stacked.
 
@@ -199,11 +247,12 @@ def pack_arrays(config: Config, updates: list[dict]) -> tuple[np.ndarray, np.nda
     (no check involves two of these keys), the car is packed once, and the road rows (A, 2 pi f, cos alpha,
     sin alpha, ...) are formed as :func:`ridechaos.roads.sine.make` forms them (its sin and cos of each
     distinct phase by libm): about 1 us a member instead of 50 us (docs/performance.md).  Any other member
-    goes through :func:`pack_members`.  A road that is not periodic, or of several kinds, is refused."""
-    fast = _pack_sine_members(config, updates)
+    goes through :func:`pack_members`.  A road that is not periodic, or of several kinds, is refused.
+    ``model``: one of :data:`MODELS`."""
+    fast = _pack_sine_members(config, updates, model)
     if fast is not None:
         return fast
-    ps, roads = pack_members(config, updates)
+    ps, roads = pack_members(config, updates, model)
     rps = [r.data for r in roads]
     if any(r.period is None for r in roads) or any(not isinstance(d, np.ndarray) for d in rps) \
             or len({d.shape for d in rps}) != 1 or len({r.rp[0].dtype for r in roads}) != 1:
@@ -212,11 +261,10 @@ def pack_arrays(config: Config, updates: list[dict]) -> tuple[np.ndarray, np.nda
     return np.ascontiguousarray(np.stack(ps)), np.ascontiguousarray(np.stack(rps)), roads[0].rp[0], T
 
 
-def _pack_sine_members(config: Config, updates: list[dict]):
+def _pack_sine_members(config: Config, updates: list[dict], model: str = "halfcar"):
     """:func:`pack_arrays`'s fast path, or None where it does not apply."""
     import math
 
-    from ..models.halfcar import HalfCar
     from ..roads import make_road
 
     if config.road.kind != "sine" or not updates:
@@ -233,7 +281,7 @@ def _pack_sine_members(config: Config, updates: list[dict]):
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 return None
             checked[(k, v)] = config.replace({k: v}).as_dict()[k]  # raises the member's ConfigError
-    nominal = HalfCar.from_config(config)
+    nominal = model_of(model).car.from_config(config)
     base = nominal.road.data
     N = len(updates)
     cols = {}
@@ -249,37 +297,46 @@ def _pack_sine_members(config: Config, updates: list[dict]):
     RP[:, 2] = [trig[a][0] for a in phase.tolist()]
     RP[:, 3] = [trig[a][1] for a in phase.tolist()]
     P = np.repeat(nominal.p[None, :], N, axis=0)  # writable for any N (a broadcast of one is not)
-    return P, RP, make_road(config).rp[0], 1.0 / f
+    T = 1.0 / f  # the sine road's period, as make_road forms it
+    if model == "fullcar":  # the right track's shift, as track_shift forms it
+        from ..models.fullcar import Q_SHIFT
+
+        P[:, Q_SHIFT] = config.fullcar.track_phase / (2 * math.pi) * T
+    return P, RP, make_road(config).rp[0], T
 
 
-def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_periods: int = 0) -> EnsembleResult:
+def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_periods: int = 0,
+             model: str = "halfcar") -> EnsembleResult:
     """Integrate ``config.replace(u)`` for every u in ``updates`` (``periods`` forcing periods from rest);
     ``lle_periods`` > 0 then continues each member with its twin for that many periods and estimates its
-    largest Lyapunov exponent [1/s] (:attr:`EnsembleResult.lle`)."""
-    from ..models.halfcar import PASSIVE, HalfCar
-
+    largest Lyapunov exponent [1/s] (:attr:`EnsembleResult.lle`).  ``model``: the passive half car (8 states)
+    or the passive full car (14 states, :mod:`ridechaos.models.fullcar`)."""
+    mdl = model_of(model)
     if config.solver.method != "rk4":
         raise ConfigError("solver.method: ensembles run the fixed-step rk4 kernel")
     if periods < 1:
         raise ConfigError(f"--periods: must be >= 1, got {periods}")
     if not updates:
         raise ConfigError("the ensemble is empty")
-    _check_ensemble_memory(len(updates), periods + 1, 2 * (8 + 8) + 16)
+    n = mdl.n
+    _check_ensemble_memory(len(updates), periods + 1, 2 * (n + n) + 16)
     _check_steps((periods + lle_periods) * config.solver.steps_per_period)
-    P, RP, rtag, T = pack_arrays(config, updates)
+    P, RP, rtag, T = pack_arrays(config, updates, model)
     spp = config.solver.steps_per_period
     H = T / spp
     nsteps = periods * spp
-    n_mon = len(HalfCar.output_names)
-    template = Recorder(n_states=8, n_monitor=n_mon, strobe_t0=0.0, strobe_period=1.0, strobe_count=periods + 1,
+    n_mon = len(mdl.outputs)
+    template = Recorder(n_states=n, n_monitor=n_mon, strobe_t0=0.0, strobe_period=1.0, strobe_count=periods + 1,
                         window=(0.0, 1.0), bound=config.solver.divergence_bound)
     duration = nsteps * H
-    L = ensemble_lanes(config, PASSIVE.tag, rtag, RP, float(np.max((nsteps + lle_periods * spp) * H)))
+    tag = mdl.system.tag
+    L = ensemble_lanes(config, tag, rtag, RP, float(np.max((nsteps + lle_periods * spp) * H)))
     if L is None:
-        CODES, Y, strobe, mx, rms, nonpos = _ensemble_exact(P, rtag, RP, H, T, nsteps, periods, n_mon, template)
+        CODES, Y, strobe, mx, rms, nonpos = _ensemble_exact(tag, P, rtag, RP, H, T, nsteps, periods, n_mon,
+                                                            template)
         kernel = "exact"
     else:
-        out = run_ensemble(PASSIVE.tag, P, rtag, RP, H, nsteps, every=spp, n_strobe=periods + 1,
+        out = run_ensemble(tag, P, rtag, RP, H, nsteps, every=spp, n_strobe=periods + 1,
                            window=(0.75 * duration, duration), bound=config.solver.divergence_bound, lanes=L)
         CODES, Y, strobe = out["codes"], out["y"], out["strobe"]
         span = out["time"][:, None]
@@ -290,28 +347,27 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
         kernel = lanes_provenance(L)
     lle = None
     if lle_periods > 0:
-        lle = _pair_lle(PASSIVE.tag, P, rtag, RP, Y, H, nsteps * H, spp, int(lle_periods),
+        lle = _pair_lle(tag, P, rtag, RP, Y, H, nsteps * H, spp, int(lle_periods),
                         config.solver.divergence_bound, lanes=L)
         lle[CODES != 0] = np.nan
-    return EnsembleResult(list(updates), CODES, strobe, mx, rms, HalfCar.state_names + HalfCar.output_names,
-                          periods, lle, nonpos, kernel)
+    return EnsembleResult(list(updates), CODES, strobe, mx, rms, mdl.states + mdl.outputs, periods, lle, nonpos,
+                          kernel, model)
 
 
-def _ensemble_exact(P, rtag, RP, H, T, nsteps, periods, n_mon, template):
-    """The scalar reference: one :func:`~ridechaos.integrate.rk.fixed_kernel` per member, its recorder read
-    back (bit for bit what ``simulate`` gives on ``solver.trajectory = "exact"``)."""
-    from ..models.halfcar import PASSIVE
-
+def _ensemble_exact(tag, P, rtag, RP, H, T, nsteps, periods, n_mon, template):
+    """The scalar reference: one :func:`~ridechaos.integrate.rk.fixed_kernel` per member of the system ``tag``,
+    its recorder read back (bit for bit what ``simulate`` gives on ``solver.trajectory = "exact"``)."""
     N = P.shape[0]
+    n = template.n_states
     duration = nsteps * H
     IP, FP = template.stacked(T, 0.75 * duration, duration)  # simulate's default window: the last quarter
-    Y = np.zeros((N, 8))
-    WORK = np.empty((N, RK4.stages + 5, 8))
+    Y = np.zeros((N, n))
+    WORK = np.empty((N, RK4.stages + 5, n))
     CODES = np.zeros(N, dtype=np.int64)
-    _ensemble_kernel(PASSIVE.tag, P, rtag, RP, template.state[0], IP, FP, RK4.A, RK4.b, RK4.c, RK4.P, Y, H, nsteps, WORK,
+    _ensemble_kernel(tag, P, rtag, RP, template.state[0], IP, FP, RK4.A, RK4.b, RK4.c, RK4.P, Y, H, nsteps, WORK,
                      CODES)
-    strobe = np.full((N, periods + 1, 8), np.nan)
-    mx = np.full((N, 8 + n_mon), np.nan)
+    strobe = np.full((N, periods + 1, n), np.nan)
+    mx = np.full((N, n + n_mon), np.nan)
     rms = np.full_like(mx, np.nan)
     nonpos = np.full((N, n_mon), np.nan)
     for i in range(N):  # read back (views into each member's buffer)

@@ -572,7 +572,8 @@ def map_cmd(
     x: str = typer.Option(..., "--x", help="x axis: section.key=START:STOP:COUNT (or a comma list)."),
     y: str = typer.Option(..., "--y", help="y axis: section.key=START:STOP:COUNT (or a comma list)."),
     quantity: str = typer.Option("regime,max_abs_x_b", "--quantity", help="Comma-separated: regime, period, converging, "
-                                 "max_abs_x_b, max_abs_theta, lle (the largest exponent: twice the time), dynamics, validity, "
+                                 "max_abs_x_b, max_abs_theta, max_abs_phi (the roll, --model fullcar), lle (the largest "
+                                 "exponent: twice the time), dynamics, validity, "
                                  "stop forces and fractions; ride: a_w, vdv, dlc_f, dlc_r, travel_rms_f, travel_rms_r "
                                  "(one run of ride.duration s per point, any road; a_w with a dlc also draws the "
                                  "comfort / road-holding carpet); with --controller also control_success, "
@@ -587,6 +588,8 @@ def map_cmd(
     chunk: int = typer.Option(16, "--chunk", help="Chunk side (points): one batched task and one store region."),
     scheduler: str = typer.Option("local", "--scheduler", help="local (in-process, all cores) | processes (a local "
                                   "dask.distributed cluster) | tcp://HOST:PORT (an existing dask scheduler)."),
+    model: str = typer.Option("halfcar", "--model", help="The car: halfcar (4 DOF) or fullcar (7 DOF, [fullcar] "
+                              "keys; passive, no ride quantities; validity per axle from its worse corner)."),
     plot: Optional[Path] = PlotOpt,
     json_: bool = JsonOpt,
 ) -> None:
@@ -597,7 +600,9 @@ def map_cmd(
     Examples: ridechaos map --x road.frequency=1:6:200 --y road.amplitude=0.01:0.1:100 --quantity regime,max_abs_x_b
               --store map.zarr --plot map.png --json;
               ridechaos map --x road.frequency=3:5:40 --y road.amplitude=0.02:0.1:20 --controller pyragas
-              --quantity control_success,regime,force_rms_f --store ctl.zarr --plot ctl.png
+              --quantity control_success,regime,force_rms_f --store ctl.zarr --plot ctl.png;
+              ridechaos map --model fullcar --x road.frequency=1:6:64 --y fullcar.track_phase=0:3.14:16
+              --quantity regime,max_abs_phi --store roll.zarr
     """
     import warnings
 
@@ -605,14 +610,14 @@ def map_cmd(
 
     cfg = load(config, set_)
     ax, ay, qs = parse_axis(x, "--x"), parse_axis(y, "--y"), parse_quantities(quantity)
-    check_request(qs, controller, periods, chunk, scheduler, x=ax, y=ay, transient=transient)  # before any work
+    check_request(qs, controller, periods, chunk, scheduler, x=ax, y=ay, transient=transient, model=model)
     outputs((store, "store", "--store", map_store_bytes(ax, ay, qs)), (plot, "figure", "--plot", FIGURE_BYTES))
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
         with Progress(f"map {ay.values.size} x {ax.values.size}") as bar:
             ds = parameter_map(cfg, ax, ay, quantities=qs, store=store, chunk=chunk, periods=periods,
                                transient=transient, progress=bar, scheduler=scheduler, controller=controller,
-                               command_line=command_line())
+                               command_line=command_line(), model=model)
     info(f"wrote {store}")
     if plot is not None:
         from ..plots import plot_map

@@ -27,6 +27,10 @@ regime and amplitudes are then those of the controlled motion (its second half),
 quantities exist: ``control_success`` (1 when the run completed and its stroboscopic samples converged to
 one point, the ``strobe_converged`` criterion of ``ridechaos control``), ``force_rms_f`` and
 ``force_rms_r`` [N] (the actuator forces over the last quarter).
+
+With ``model="fullcar"`` the points are the passive 7-DOF full car (:mod:`ridechaos.models.fullcar`): the
+quantities are the same, the validity flags and the stop and lift-off quantities of an axle from its worse
+corner (:func:`ridechaos.models.fullcar.axle_view`), and one more exists: ``max_abs_phi`` [rad], the roll.
 """
 
 from __future__ import annotations
@@ -49,15 +53,16 @@ __all__ = ["QUANTITIES", "MapAxis", "parse_axis", "parameter_map"]
 QUANTITIES = ("max_abs_x_b", "max_abs_theta", "period", "converging", "regime", "dynamics", "validity", "lle",
               "max_stop_force_f", "max_stop_force_r", "stop_fraction_f", "stop_fraction_r", "liftoff_fraction_f",
               "liftoff_fraction_r", "control_success", "force_rms_f", "force_rms_r", "a_w", "vdv", "dlc_f", "dlc_r",
-              "travel_rms_f", "travel_rms_r")
+              "travel_rms_f", "travel_rms_r", "max_abs_phi")
 CONTROL_ONLY = ("control_success", "force_rms_f", "force_rms_r")
 #: Ride quantities -> their key of ridechaos.metrics.ride_metrics: one run of ``ride.duration`` seconds of the
 #: configured road per point (any road kind), the figures over (``ride.transient``, ``ride.duration``)
 RIDE = {"a_w": "a_w_seat_m_s2", "vdv": "vdv_seat_m_s1_75", "dlc_f": "dlc_front", "dlc_r": "dlc_rear",
         "travel_rms_f": "travel_rms_front_m", "travel_rms_r": "travel_rms_rear_m"}
 _INT = ("period", "converging", "regime", "dynamics", "validity", "control_success")
-_UNITS = {"lle": "1/s", "max_abs_theta": "rad", "max_abs_x_b": "m", "force_rms_f": "N", "force_rms_r": "N",
-          "max_stop_force_f": "N", "max_stop_force_r": "N", "stop_fraction_f": "1", "stop_fraction_r": "1",
+_UNITS = {"lle": "1/s", "max_abs_theta": "rad", "max_abs_phi": "rad", "max_abs_x_b": "m", "force_rms_f": "N",
+          "force_rms_r": "N", "max_stop_force_f": "N", "max_stop_force_r": "N", "stop_fraction_f": "1",
+          "stop_fraction_r": "1",
           "liftoff_fraction_f": "1", "liftoff_fraction_r": "1", "a_w": "m/s^2", "vdv": "m/s^1.75", "dlc_f": "1",
           "dlc_r": "1", "travel_rms_f": "m", "travel_rms_r": "m"}
 _KEYS = {k.dotted: k for k in SCHEMA}
@@ -114,11 +119,20 @@ def point_quantities(config: Config, res, transient: int) -> dict[str, np.ndarra
     """Every map quantity per member of an (optionally controlled) ensemble result (module docstring)."""
     n = len(res.updates)
     controlled = hasattr(res, "converged")
-    out = {"max_abs_x_b": res.max_abs[:, 0].copy(), "max_abs_theta": res.max_abs[:, 1].copy(),
+    names, max_abs, nonpositive = res.names, res.max_abs, res.nonpositive
+    n_states = 8  # the car's states (a controlled result's samples may hold the controller's after them)
+    if getattr(res, "model", "halfcar") == "fullcar":  # the full car's corners as the half car's axles
+        from ..models.fullcar import axle_view
+
+        names, max_abs, nonpositive = axle_view(names, max_abs, nonpositive)
+        n_states = 14
+        out_phi = max_abs[:, 2].copy()
+    out = {"max_abs_x_b": max_abs[:, 0].copy(), "max_abs_theta": max_abs[:, 1].copy(),
            "period": np.zeros(n, dtype=np.int8), "converging": np.zeros(n, dtype=np.int8),
            "regime": np.zeros(n, dtype=np.int8),
            "lle": res.lle.copy() if getattr(res, "lle", None) is not None else np.full(n, np.nan)}
-    names = res.names
+    if n_states == 14:
+        out["max_abs_phi"] = out_phi
     if controlled:
         out["control_success"] = (res.converged & (res.codes == 0)).astype(np.int8)
         out["force_rms_f"] = res.rms[:, names.index("u_f")].copy()
@@ -127,12 +141,12 @@ def point_quantities(config: Config, res, transient: int) -> dict[str, np.ndarra
     else:
         first = transient
     idx = {nm: k for k, nm in enumerate(names)}
-    n_st = len(names) - (res.nonpositive.shape[1] if res.nonpositive is not None else 0)
+    n_st = len(names) - (nonpositive.shape[1] if nonpositive is not None else 0)
 
     def frac(name, i, on):  # fraction of the window with output `name` > 0 (on) or <= 0 (off)
-        if res.nonpositive is None:
+        if nonpositive is None:
             return math.nan
-        f = res.nonpositive[i, idx[name] - n_st]
+        f = nonpositive[i, idx[name] - n_st]
         return 1.0 - f if on else f
 
     for q in ("max_stop_force_f", "max_stop_force_r", "stop_fraction_f", "stop_fraction_r", "liftoff_fraction_f",
@@ -144,27 +158,27 @@ def point_quantities(config: Config, res, transient: int) -> dict[str, np.ndarra
     for i in range(n):
         if res.codes[i] != 0:
             out["regime"][i] = out["dynamics"][i] = LABELS.index("diverged")
-            for q in ("max_abs_x_b", "max_abs_theta", "force_rms_f", "force_rms_r"):
+            for q in ("max_abs_x_b", "max_abs_theta", "max_abs_phi", "force_rms_f", "force_rms_r"):
                 if q in out:
                     out[q][i] = math.nan
             continue
         for a in ("f", "r"):
-            out[f"max_stop_force_{a}"][i] = max(res.max_abs[i, idx[f"jounce_stop_force_{a}"]],
-                                               res.max_abs[i, idx[f"rebound_stop_force_{a}"]])
+            out[f"max_stop_force_{a}"][i] = max(max_abs[i, idx[f"jounce_stop_force_{a}"]],
+                                               max_abs[i, idx[f"rebound_stop_force_{a}"]])
             out[f"stop_fraction_{a}"][i] = frac(f"jounce_stop_force_{a}", i, True) + \
                 frac(f"rebound_stop_force_{a}", i, True)
             out[f"liftoff_fraction_{a}"][i] = frac(f"tire_force_{a}", i, False)
         key = tuple(sorted(res.updates[i].items()))
         if key not in limits:
             limits[key] = validity.Limits.from_config(config.replace(res.updates[i]))
-        flags = validity.check(limits[key], dict(zip(names, res.max_abs[i])),
+        flags = validity.check(limits[key], dict(zip(names, max_abs[i])),
                                {"front": out["liftoff_fraction_f"][i], "rear": out["liftoff_fraction_r"][i]})
         out["validity"][i] = validity.flag_bits(flags)
         s = res.strobe[i, first:]
         lam = out["lle"][i]
         band = (lam - LLE_RESOLUTION, lam + LLE_RESOLUTION) if np.isfinite(lam) else None
         try:  # against the motion's amplitude, not the samples'; with the exponent when it was mapped
-            c = classify_samples(s, scale=res.max_abs[i, :8], lyapunov_band=band, zero_one_if_needed=True)
+            c = classify_samples(s, scale=max_abs[i, :n_states], lyapunov_band=band, zero_one_if_needed=True)
             out["period"][i] = c.period
             out["converging"][i] = int(c.converging)
             out["dynamics"][i] = LABELS.index(c.label)
@@ -232,7 +246,8 @@ def _controlled_ride(cfg: Config, controller: str, transient: int, periods: int)
     return m
 
 
-def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient, controller=None, command_line=None):
+def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient, controller=None, command_line=None,
+              model="halfcar"):
     import xarray as xr
 
     shape = (y.values.size, x.values.size)
@@ -259,7 +274,7 @@ def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient, co
                                     "y": ("y", y.values, {"key": y.key, "units": y.units})},
                       attrs={"config_digest": config.digest(), "x_key": x.key, "y_key": y.key,
                              "quantities": ",".join(quantities), "periods": periods, "transient_periods": transient,
-                             "controller": controller or "none",
+                             "controller": controller or "none", "model": model,
                              "ensemble_kernel": _kernel_description(config, controller),
                              **provenance(command_line, config),
                              "config_toml": config.to_toml()})
@@ -291,9 +306,13 @@ def map_store_bytes(x: MapAxis, y: MapAxis, quantities) -> float:
 
 def check_request(quantities, controller: str | None, periods: int, chunk: int = 1,
                   scheduler: str | None = None, *, x: MapAxis | None = None, y: MapAxis | None = None,
-                  transient: int = 0) -> str | None:
-    """Validate a map request (quantities against the controller, chunk, scheduler; with the axes, the
-    memory the grid and one chunk need); returns the controller (None for the passive car)."""
+                  transient: int = 0, model: str = "halfcar") -> str | None:
+    """Validate a map request (quantities against the controller and the model, chunk, scheduler; with the
+    axes, the memory the grid and one chunk need); returns the controller (None for the passive car)."""
+    from ..analysis.ensemble import MODELS
+
+    if model not in MODELS:
+        raise ConfigError(f"--model: expected one of {', '.join(MODELS)}, got {model!r}")
     if x is not None and y is not None and x.key == y.key:
         raise ConfigError("--y: the two axes must vary different keys")
     if len(set(quantities)) != len(tuple(quantities)):
@@ -311,6 +330,14 @@ def check_request(quantities, controller: str | None, periods: int, chunk: int =
             raise ConfigError(f"--quantity: {q!r} is not one of {', '.join(QUANTITIES)}")
     if controller == "passive":
         controller = None
+    if model == "fullcar" and controller not in (None, "passive"):
+        raise ConfigError("--controller: the full-car map is of the passive car (the full car's closed loops run "
+                          "in ridechaos robustness)")
+    if model != "fullcar" and "max_abs_phi" in quantities:
+        raise ConfigError("--quantity: max_abs_phi (the roll) needs --model fullcar")
+    if model == "fullcar" and any(q in RIDE for q in quantities):
+        raise ConfigError(f"--quantity: the ride quantities ({', '.join(RIDE)}) are the half car's; not with "
+                          "--model fullcar")
     if controller is None and any(q in CONTROL_ONLY for q in quantities):
         raise ConfigError(f"--quantity: {', '.join(CONTROL_ONLY)} need --controller")
     if controller is not None:
@@ -334,7 +361,8 @@ def check_request(quantities, controller: str | None, periods: int, chunk: int =
         check_memory(float(ny) * nx * per, f"--x/--y: a grid of {ny} x {nx} points", "use fewer points per axis")
         members = min(chunk, ny) * min(chunk, nx)
         if controller is None:
-            _check_ensemble_memory(members, transient + periods + 1, 2 * (8 + 8) + 16)
+            n = 14 if model == "fullcar" else 8
+            _check_ensemble_memory(members, transient + periods + 1, 2 * (n + n) + 16)
         else:
             _check_ensemble_memory(members, transient + periods + 1, 2 * 20 + 8)
     return controller
@@ -380,13 +408,14 @@ def map_summary(ds, quantities, controller: str | None, store) -> dict:
 def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime", "max_abs_x_b"),
                   store: str | Path, chunk: int = 16, periods: int = 100, transient: int = 100,
                   progress=None, max_chunks: int | None = None, scheduler: str | None = None,
-                  controller: str | None = None, command_line: list[str] | None = None):
+                  controller: str | None = None, command_line: list[str] | None = None, model: str = "halfcar"):
     """Compute (or resume) the map into the Zarr ``store``; returns the opened dataset.  ``scheduler``:
     None / ``local`` (in-process, the ensembles use all cores), ``processes`` (a local dask.distributed
     cluster) or ``tcp://HOST:PORT`` (an existing dask.distributed scheduler; the store must be reachable from
     the workers).  ``max_chunks`` stops after that many computed chunks (an interruption, for tests).
     ``controller``: map the closed loop of that controller (module docstring); None or ``passive`` for
-    the passive car.
+    the passive car.  ``model``: the half car (``halfcar``) or the passive 7-DOF full car (``fullcar``: its
+    validity and stop quantities per axle from the axle's worse corner, :func:`ridechaos.models.fullcar.axle_view`).
 
     Faults.  One process writes a store at a time (a lock file ``.NAME.lock`` beside it names the owner; a
     second one is refused, a stale lock taken over).  Each chunk's values are written first, then its
@@ -397,11 +426,11 @@ def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime
     failed write stops the map with :class:`ridechaos.outputs.OutputFailed`, the chunks written kept."""
     from ..outputs import exclusive
 
-    controller = check_request(quantities, controller, periods, chunk, scheduler)
+    controller = check_request(quantities, controller, periods, chunk, scheduler, model=model)
     store = Path(store)
     with exclusive(store.parent / f".{store.name}.lock", f"the map store {store}", "--store"):
         return _parameter_map(config, x, y, tuple(quantities), store, chunk, periods, transient, progress,
-                              max_chunks, scheduler, controller, command_line)
+                              max_chunks, scheduler, controller, command_line, model)
 
 
 #: times a chunk is submitted before the map gives up on it (dask itself retries a task whose worker died
@@ -475,7 +504,7 @@ def _verified_done(store: Path, old, quantities, chunk: int) -> np.ndarray:
 
 
 def _parameter_map(config, x, y, quantities, store, chunk, periods, transient, progress, max_chunks, scheduler,
-                   controller, command_line):
+                   controller, command_line, model="halfcar"):
     import sys
     import warnings
 
@@ -483,7 +512,7 @@ def _parameter_map(config, x, y, quantities, store, chunk, periods, transient, p
 
     from ..outputs import OutputFailed
 
-    tmpl = _template(config, x, y, quantities, periods, transient, controller, command_line)
+    tmpl = _template(config, x, y, quantities, periods, transient, controller, command_line, model)
     if store.exists():
         try:
             with warnings.catch_warnings():
@@ -495,13 +524,14 @@ def _parameter_map(config, x, y, quantities, store, chunk, periods, transient, p
             same = (old.attrs.get("config_digest") == tmpl.attrs["config_digest"]
                     and old.attrs.get("quantities") == tmpl.attrs["quantities"]
                     and old.attrs.get("controller", "none") == tmpl.attrs["controller"]
+                    and old.attrs.get("model", "halfcar") == model
                     and old.attrs.get("periods") == periods and old.attrs.get("transient_periods") == transient
                     and old.sizes.get("x") == x.values.size and old.sizes.get("y") == y.values.size
                     and np.array_equal(old["x"].values, x.values) and np.array_equal(old["y"].values, y.values))
         except Exception:  # noqa: BLE001 - its axes cannot be read
             raise ConfigError(f"--store: {store} exists but its axes cannot be read; remove it") from None
         if not same:
-            raise ConfigError(f"--store: {store} holds a different map (configuration, axes or quantities); "
+            raise ConfigError(f"--store: {store} holds a different map (configuration, model, axes or quantities); "
                               "remove it or choose another store")
         enc = old["done"].encoding.get("chunks") or old["done"].encoding.get("preferred_chunks", {}).get("y")
         stored_chunk = int(old.attrs.get("chunk", enc[0] if isinstance(enc, (tuple, list)) else (enc or chunk)))
@@ -538,7 +568,7 @@ def _parameter_map(config, x, y, quantities, store, chunk, periods, transient, p
     ny, nx = done.shape
     blocks = _blocks(ny, nx, chunk)
     args = (config.as_dict(), x.key, x.values, y.key, y.values, tuple(quantities), str(store), periods, transient,
-            controller)
+            controller, model)
     run_chunks(_compute_chunk, args, blocks, done, store, scheduler, progress, max_chunks)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
@@ -580,8 +610,8 @@ def run_chunks(task, args, blocks, done, store, scheduler, progress, max_chunks=
     return len(blocks) - n_done
 
 
-def _compute_chunk(values, xkey, xvals, ykey, yvals, quantities, store, periods, transient, controller, sy,
-                   sx, cy=None, cx=None) -> None:
+def _compute_chunk(values, xkey, xvals, ykey, yvals, quantities, store, periods, transient, controller, model,
+                   sy, sx, cy=None, cx=None) -> None:
     """One task: the chunk's ensemble and its region writes, values, then ``done``, then the digest (run
     in-process or on a dask worker)."""
     import warnings
@@ -594,7 +624,8 @@ def _compute_chunk(values, xkey, xvals, ykey, yvals, quantities, store, periods,
     qs = {}
     if any(q not in RIDE for q in quantities):
         if controller is None:
-            res = ensemble(config, ups, periods=transient + periods, lle_periods=periods if "lle" in quantities else 0)
+            res = ensemble(config, ups, periods=transient + periods, lle_periods=periods if "lle" in quantities else 0,
+                           model=model)
         else:
             res = controlled_ensemble(config, controller, ups, on_periods=transient, periods=periods)
         qs = point_quantities(config, res, transient)

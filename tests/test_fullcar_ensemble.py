@@ -1,0 +1,146 @@
+"""The full car's ensembles: the scalar reference kernel against single full-car runs, the lanes against the
+scalar kernel (the issue 24 contract), the symmetric full car against the half car, and the packing."""
+
+import numpy as np
+import pytest
+
+import ridechaos as rc
+from ridechaos.analysis.classify import LABELS
+from ridechaos.analysis.ensemble import _pack_sine_members, ensemble, grid_updates, pack_arrays, pack_members
+from ridechaos.config import ConfigError
+from ridechaos.integrate.observers import Recorder
+from ridechaos.integrate.rk import integrate_fixed
+from ridechaos.integrate.tableau import RK4
+from ridechaos.models import fullcar as fc
+from ridechaos.studies.maps import point_quantities
+
+#: a left/right phase, so that the car rolls and the four corners differ
+CFG = rc.default_config().replace({"fullcar.track_phase": 0.7})
+EXACT = CFG.replace({"solver.ensemble": "exact"})
+REGULAR = [i for i, name in enumerate(LABELS) if name.startswith("periodic") or name in ("quasi-periodic",
+                                                                                           "unresolved")]
+
+
+def test_the_full_car_members_are_packed_as_from_config_packs_them():
+    """Both packing paths give FullCar.from_config's p bit for bit, the right track's shift (a fraction of each
+    member's period) included."""
+    ups = grid_updates({"road.frequency": [1.5, 3.0, 4.2], "road.amplitude": [0.02, 0.08]})
+    assert _pack_sine_members(CFG, ups, "fullcar") is not None
+    P, RP, tag, T = pack_arrays(CFG, ups, "fullcar")
+    ps, roads = pack_members(CFG, ups + [{"vehicle.mb": 700.0}], "fullcar")
+    for i, u in enumerate(ups + [{"vehicle.mb": 700.0}]):
+        ref = fc.FullCar.from_config(CFG.replace(u))
+        np.testing.assert_array_equal(ps[i], ref.p)
+        np.testing.assert_array_equal(roads[i].data, ref.road.data)
+        if i < len(ups):
+            np.testing.assert_array_equal(P[i], ref.p)
+            assert T[i] == ref.road.period
+    assert len({float(p[fc.Q_SHIFT]) for p in ps[:len(ups)]}) == 3  # one shift per frequency
+    with pytest.raises(ConfigError, match="--model"):
+        ensemble(CFG, ups, periods=2, model="quartercar")
+
+
+def test_the_full_car_ensemble_equals_single_full_car_runs():
+    """The scalar reference kernel (solver.ensemble = exact) runs each member as the full car's own passive
+    system (FullCar.system, corner forces 0) runs alone: the stroboscopic samples and the window statistics of
+    the states and of the 24 corner outputs bit for bit."""
+    ups = [{"road.frequency": 2.0}, {"road.frequency": 4.0, "stops.enabled": True}]
+    periods = 12
+    res = ensemble(EXACT, ups, periods=periods, model="fullcar")
+    assert res.kernel == "exact" and res.model == "fullcar" and res.strobe.shape == (2, periods + 1, 14)
+    assert res.names == fc.STATE_NAMES + fc.OUTPUT_NAMES and len(fc.OUTPUT_NAMES) == 24
+    for i, u in enumerate(ups):
+        car = fc.FullCar.from_config(EXACT.replace(u))
+        T = car.road.period
+        spp = EXACT.solver.steps_per_period
+        n = periods * spp
+        rec = Recorder(n_states=14, n_monitor=24, strobe_t0=0.0, strobe_period=T, strobe_count=periods + 1,
+                       window=(0.75 * n * (T / spp), n * (T / spp)), bound=EXACT.solver.divergence_bound)
+        assert integrate_fixed(car.system(), rec.state, RK4, np.zeros(14), 0.0, T / spp, n).success
+        np.testing.assert_array_equal(res.strobe[i], rec.strobe()[1])
+        st = rec.window_stats()
+        np.testing.assert_array_equal(res.max_abs[i], st["max_abs"])
+        np.testing.assert_array_equal(res.rms[i], st["rms"])
+    on = res.max_abs[1, res.names.index("jounce_stop_force_fl")]
+    assert on > 0 and res.max_abs[0, res.names.index("jounce_stop_force_fl")] == 0  # stops only where enabled
+
+
+def test_full_car_lanes_match_the_scalar_kernel():
+    """The contract of tests/test_lanes.py on the rolling full car: 1-6 Hz x 0.01-0.1 m (8 x 4), 60 periods and
+    exponents over 30 more.  The same codes and regimes; on every regular member the stroboscopic samples to
+    1e-12 relative per state, the window statistics to 1e-11, the exponents to 1e-4 relative (measured
+    2026-12-24: at most 1e-13 on the samples)."""
+    ups = grid_updates({"road.frequency": np.linspace(1.0, 6.0, 8), "road.amplitude": np.linspace(0.01, 0.1, 4)})
+    a = ensemble(CFG, ups, periods=60, lle_periods=30, model="fullcar")
+    b = ensemble(EXACT, ups, periods=60, lle_periods=30, model="fullcar")
+    assert a.kernel.startswith("lanes=") and b.kernel == "exact"
+    assert np.array_equal(a.codes, b.codes)
+    qa, qb = point_quantities(CFG, a, 30), point_quantities(CFG, b, 30)
+    assert np.array_equal(qa["regime"], qb["regime"])
+    regular = np.isin(qb["regime"], REGULAR)
+    assert regular.sum() >= 0.6 * len(ups)
+    assert np.array_equal(qa["validity"][regular], qb["validity"][regular])
+    scale = np.maximum(np.nanmax(np.abs(b.strobe), axis=1), 1e-300)
+    err = (np.nanmax(np.abs(a.strobe - b.strobe), axis=1) / scale).max(axis=1)
+    assert err[regular].max() <= 1e-12, err[regular].max()
+    for q in ("max_abs", "rms"):
+        x, y = getattr(a, q)[regular], getattr(b, q)[regular]
+        assert np.all(np.abs(x - y) <= 1e-11 * np.abs(y) + 1e-12 * np.nanmax(np.abs(y), axis=0)), q
+    np.testing.assert_allclose(a.lle[regular], b.lle[regular], rtol=1e-4, atol=1e-6)
+
+
+def test_the_symmetric_full_car_ensemble_is_the_half_car():
+    """Equal tracks (fullcar.track_phase 0): no roll, the left and right corners alike, and heave, pitch and
+    the wheels equal the half car's ensemble to 1e-10 (the single-run reduction of tests/test_fullcar.py), in
+    lanes; the map's quantities from the corners (the axle's worse corner, forces doubled) give the half car's
+    regime and validity flags."""
+    cfg = rc.default_config()
+    ups = grid_updates({"road.frequency": [1.2, 2.5, 4.2, 5.5], "road.amplitude": [0.03, 0.08]})
+    f = ensemble(cfg, ups, periods=60, model="fullcar")
+    h = ensemble(cfg, ups, periods=60)
+    assert f.kernel == h.kernel and f.kernel.startswith("lanes=")
+    assert np.all(f.strobe[:, :, 2] == 0.0) and np.all(f.strobe[:, :, 3] == f.strobe[:, :, 4])
+    idx = [0, 1, 3, 5, 7, 8, 10, 12]  # x_b, theta, x_fl, x_rl and their rates
+    assert np.nanmax(np.abs(f.strobe[:, :, idx] - h.strobe)) < 1e-10
+    qf, qh = point_quantities(cfg, f, 30), point_quantities(cfg, h, 30)
+    for q in ("regime", "validity"):
+        np.testing.assert_array_equal(qf[q], qh[q])
+    for q in ("liftoff_fraction_f", "liftoff_fraction_r", "max_stop_force_f"):
+        np.testing.assert_allclose(qf[q], qh[q], atol=1e-3 if "fraction" in q else 1e-6)
+    assert {LABELS[i] for i in qh["regime"]} >= {"periodic-1", "non-physical"}  # both kinds of point compared
+
+
+@pytest.mark.filterwarnings("ignore:Consolidated metadata")
+def test_the_full_car_map(tmp_path, capsys):
+    """`ridechaos map --model fullcar`: the store's values are the full car's ensemble (its roll among them), the
+    store names its model and is not resumed as another model's map; the combinations the full car does not
+    have are one-line errors with exit code 2."""
+    import xarray as xr
+
+    from ridechaos.cli import main
+
+    store = tmp_path / "roll.zarr"
+    x, y = "road.frequency=2:4:3", "fullcar.track_phase=0:1.5:2"
+    args = ["map", "--model", "fullcar", "--x", x, "--y", y, "--quantity", "regime,max_abs_phi,max_abs_x_b",
+            "--periods", "16", "--transient", "16", "--chunk", "2", "--set", "solver.steps_per_period=100"]
+    assert main([*args, "--store", str(store)]) == 0
+    ds = xr.open_zarr(store)
+    assert ds.attrs["model"] == "fullcar"
+    cfg = rc.default_config().replace({"solver.steps_per_period": 100})
+    ups = [{"fullcar.track_phase": b, "road.frequency": a} for b in (0.0, 1.5) for a in (2.0, 3.0, 4.0)]
+    res = ensemble(cfg, ups, periods=32, model="fullcar")
+    np.testing.assert_array_equal(ds["max_abs_phi"].values.ravel(), res.max_abs[:, 2])
+    np.testing.assert_array_equal(ds["max_abs_x_b"].values.ravel(), res.max_abs[:, 0])
+    assert np.all(ds["max_abs_phi"].values[0] == 0.0) and np.all(ds["max_abs_phi"].values[1] > 1e-3)
+    capsys.readouterr()
+    half = [a for a in args if a not in ("--model", "fullcar")]
+    half[half.index("regime,max_abs_phi,max_abs_x_b")] = "regime,max_abs_x_b"
+    assert main([*half, "--store", str(store)]) == 2  # the half car's map in the full car's store
+    assert "different map" in capsys.readouterr().err
+    other = tmp_path / "o.zarr"
+    for bad in (["--quantity", "max_abs_phi"], ["--model", "fullcar", "--quantity", "a_w"],
+                ["--model", "fullcar", "--controller", "pyragas"], ["--model", "quartercar"]):
+        assert main(["map", "--x", x, "--y", y, "--store", str(other), *bad]) == 2, bad
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error:") and len(err.splitlines()) == 1
+    assert not other.exists()
