@@ -4,7 +4,8 @@ Runs, each as a subprocess writing JSON: bench_rk4.py (W1: one trajectory agains
 and scipy), bench_analysis.py (W2: the up/down sweep against the C loop for the same steps; W5: the largest
 exponent against a plain run), bench_ensemble.py (W3: 1024 members, all cores, against C with OpenMP and a
 plain numba prange loop), bench_controlled_ensemble.py (W3c: the same members under Pyragas, the lanes against
-an optimised scalar C loop with delay), bench_control.py (W4: the delay loop against the ODE kernel, a hand-written C
+an optimised scalar C loop with delay), bench_fullcar_ensemble.py (W3f: 512 rolling full cars in lanes against an
+optimised scalar C full car with OpenMP), bench_control.py (W4: the delay loop against the ODE kernel, a hand-written C
 loop with delay and jitcdde), bench_ride.py (``ridechaos ride``: 13 speeds x 8 realisations x 60 s);
 bench_curves.py (a 200-point period-doubling curve against the branch over the same range), bench_basins.py
 --side 64 (a basin slice against the lane ensemble of the same members; 128 and 512 by hand);
@@ -49,6 +50,7 @@ def main() -> int:
         ana = _run("bench_analysis.py", d / "analysis.json")
         ens = _run("bench_ensemble.py", d / "ensemble.json")
         cen = _run("bench_controlled_ensemble.py", d / "controlled.json")
+        fce = _run("bench_fullcar_ensemble.py", d / "fullcar.json")
         ctl = _run("bench_control.py", d / "control.json")
         rd = _run("bench_ride.py", d / "ride.json")
         cur = _run("bench_curves.py", d / "curves.json")
@@ -127,6 +129,14 @@ def main() -> int:
             if name in by:
                 rows.append((label, lanes["best_s"], name, by[name]["best_s"], "-", None))
         rows.append(("W3c vs ridechaos exact", lanes["best_s"], "ridechaos exact", by["ridechaos exact"]["best_s"],
+                     "-", None))
+    if fce:
+        by = {r["name"]: r for r in fce["results"]}
+        lanes = by["ridechaos full car"]
+        rate = lanes["steps_per_s"] / 1e6
+        rows.append((f"W3f full-car ensemble ({rate:.1f} M steps/s)", lanes["best_s"], "optimised C, OpenMP",
+                     by["optimised C, OpenMP"]["best_s"], "-", None))
+        rows.append(("W3f vs ridechaos exact", lanes["best_s"], "ridechaos exact", by["ridechaos full car exact"]["best_s"],
                      "-", None))
     if ctl:
         rows.append(("W4 Pyragas delay loop (80k steps)", ctl["pyragas_rk4_s"], "ODE kernel", ctl["passive_rk4_s"],
