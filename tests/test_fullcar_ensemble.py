@@ -144,3 +144,13 @@ def test_the_full_car_map(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert err.startswith("error:") and len(err.splitlines()) == 1
     assert not other.exists()
+
+
+def test_the_roll_is_a_validity_limit():
+    """The full car's roll beyond validity.theta_max is flagged ``roll`` (the half car has no phi channel)."""
+    from ridechaos import validity
+
+    lim = validity.Limits.from_config(CFG)
+    assert [f.name for f in validity.check(lim, {"theta": 0.1, "phi": 0.5}, {})] == ["roll"]
+    assert validity.check(lim, {"theta": 0.1, "phi": 0.2}, {}) == []
+    assert validity.bits_names(validity.flag_bits(["roll", "pitch"])) == ["pitch", "roll"]

@@ -21,6 +21,11 @@ A motion over its statistics window is *valid* when none of these holds ([validi
     a bilateral tire in tension at any time (the wheel would leave the road; the law is not valid there).
 ``tire-load``
     a tire load above ``tire_load_factor`` x its static load (m_w g + |F_s|), the same load factor.
+``roll``
+    the full car (:mod:`ridechaos.models.fullcar`): max |phi| > ``theta_max``, the pitch's limit on body
+    angles.  Passenger cars roll 3-7 degrees per g of lateral acceleration (Gillespie, *Fundamentals of
+    Vehicle Dynamics*, 1992, ch. 8), so 0.35 rad (20 degrees) is far past anything a car on its wheels
+    reaches; beyond it the body would be on its stops or tipping.
 
 Every command that labels a motion (``simulate``, ``sweep``, ``classify``, ``map``, the report) calls
 :func:`check` with the window's max |.| per channel and the tires' lift-off fractions, and writes the flag
@@ -38,7 +43,7 @@ from .config import Config
 __all__ = ["FLAG_NAMES", "Flag", "Limits", "check", "flag_bits", "bits_names"]
 
 #: The flags, in the order of their bits in :func:`flag_bits` (bit i = 2**i).
-FLAG_NAMES = ("pitch", "travel", "bottoming", "lift-off", "tire-tension", "tire-load")
+FLAG_NAMES = ("pitch", "travel", "bottoming", "lift-off", "tire-tension", "tire-load", "roll")
 _AXLES = (("front", "f"), ("rear", "r"))
 
 
@@ -87,7 +92,7 @@ def check(limits: Limits | Config, max_abs: Mapping[str, float], liftoff: Mappin
     Parameters
     ----------
     limits : Limits or Config
-    max_abs : mapping channel name -> max |.| over the window, in SI units: ``theta``,
+    max_abs : mapping channel name -> max |.| over the window, in SI units: ``theta``, ``phi`` (the full car),
         ``suspension_deflection_f/_r``, ``tire_force_f/_r``, ``jounce_stop_force_f/_r``,
         ``rebound_stop_force_f/_r``; a channel that is absent or NaN is not checked.
     liftoff : mapping ``front``/``rear`` -> fraction of the window with tire force <= 0 (bilateral: < 0).
@@ -104,6 +109,10 @@ def check(limits: Limits | Config, max_abs: Mapping[str, float], liftoff: Mappin
     th = get("theta")
     if th > L.theta_max:
         out.append(Flag("pitch", f"max |theta| = {th:.4g} rad > validity.theta_max = {L.theta_max:g}"))
+    ph = get("phi")
+    if ph > L.theta_max:
+        out.append(Flag("roll", f"max |phi| = {ph:.4g} rad > validity.theta_max = {L.theta_max:g} (the body "
+                                "angles' limit)"))
     for side, s in _AXLES:
         d = get(f"suspension_deflection_{s}")
         if d > L.travel:
