@@ -60,7 +60,10 @@ def test_warmup_all_leaves_nothing_to_compile_for_control_and_map(tmp_path):
     for args in (["control", "--controller", "pyragas", "--json"],
                  ["control", "--controller", "fuzzy-sliding-delayed", "--no-lle", "--json"],
                  ["map", "--x", "road.frequency=3:4:3", "--y", "road.amplitude=0.05:0.08:3", "--periods", "16",
-                  "--store", str(tmp_path / "m.zarr"), "--json"]):
+                  "--store", str(tmp_path / "m.zarr"), "--json"],
+                 ["map", "--model", "fullcar", "--x", "road.frequency=3:4:3", "--y", "fullcar.track_phase=0:1:3",
+                  "--periods", "16", "--quantity", "regime,max_abs_phi,lle", "--store", str(tmp_path / "f.zarr"),
+                  "--json"]):
         r = _run(args, cache)
         assert r.returncode in (0, 1), r.stderr
         assert "compiling" not in r.stderr, (args, r.stderr)

@@ -154,3 +154,22 @@ def test_the_roll_is_a_validity_limit():
     assert [f.name for f in validity.check(lim, {"theta": 0.1, "phi": 0.5}, {})] == ["roll"]
     assert validity.check(lim, {"theta": 0.1, "phi": 0.2}, {}) == []
     assert validity.bits_names(validity.flag_bits(["roll", "pitch"])) == ["pitch", "roll"]
+
+
+def test_a_member_does_not_depend_on_its_block():
+    """A member's numbers are its own, whatever its block-mates do: 16 rolling full cars on their stops (one
+    lane block), one of them rolling beyond the lanes' small-angle sincos range (0.78 rad), each run alone
+    gives bit for bit what it gives in the block (before 2026-12-24 such a member switched its whole block to
+    the other sincos form, which rounds otherwise, and a chaotic block-mate's run changed: 0.55 rad of roll
+    alone, 22.9 rad in a map's chunk)."""
+    from ridechaos.integrate.vecmath import SINCOS_NEAR_ARG
+
+    cfg = rc.default_config().replace({"stops.enabled": True})
+    ups = [{"fullcar.track_phase": 0.4, "road.frequency": f} for f in np.linspace(3.0, 3.75, 16)]
+    block = ensemble(cfg, ups, periods=100, model="fullcar")
+    assert block.kernel.startswith("lanes=")
+    assert np.nanmax(np.abs(block.strobe[:, :, 2])) > SINCOS_NEAR_ARG  # a lane takes the reduced form
+    for i, u in enumerate(ups):
+        alone = ensemble(cfg, [u], periods=100, model="fullcar")
+        np.testing.assert_array_equal(alone.strobe[0], block.strobe[i])
+        np.testing.assert_array_equal(alone.max_abs[0], block.max_abs[i])

@@ -186,7 +186,9 @@ def _reduced_loop(x, s, c):
 
 def test_the_lanes_block_form_skips_the_reduction_only_where_every_lane_is_near_zero():
     """sincos_rows (the lanes' pitch): a block of 16 lanes whose arguments are all below SINCOS_NEAR_ARG gets
-    the near-zero kernels, any other block the reduced form in every lane (sincos_reduced's values, bit for bit).
+    the near-zero kernels; in any other block a lane beyond the bound gets sincos_reduced's values and a lane
+    below it the near-zero kernels' values it gets in a near block, bit for bit (a lane's values never depend
+    on its block-mates).
     The near blocks are within 1 ulp of sincos_near (the vector loop contracts its FMAs otherwise: measured
     1 ulp on 2 % of the sines), 2 ulp of numpy and glibc and 1 ulp of the correctly rounded value (mpmath);
     NaN in a near block stays NaN there without touching its neighbours; an infinite argument sends its block
@@ -206,7 +208,15 @@ def test_the_lanes_block_form_skips_the_reduction_only_where_every_lane_is_near_
     _reduced_loop(x, rs, rc)
     fin = np.isfinite(x)
     far, inner = ~all_near & fin, all_near & fin
-    assert np.array_equal(s[far], rs[far]) and np.array_equal(c[far], rc[far])
+    big = fin & (np.abs(x) >= SINCOS_NEAR_ARG)
+    assert np.array_equal(s[big], rs[big]) and np.array_equal(c[big], rc[big])
+    mates = far & ~big  # near arguments in a block with a far one: their values as in a near block
+    assert mates.sum() > 1000
+    m = x[mates]
+    pad = np.concatenate([m, np.full(-m.size % L, 0.1)])
+    ms, mc = np.empty_like(pad), np.empty_like(pad)
+    _rows_in_blocks(pad, L, ms, mc)
+    assert np.array_equal(s[mates], ms[:m.size]) and np.array_equal(c[mates], mc[:m.size])
     assert np.count_nonzero(s[inner] != rs[inner]) + np.count_nonzero(c[inner] != rc[inner]) > 0  # not reduced
     ns, nc = _near(x[inner])
     assert _ulps(s[inner], ns).max() <= 1.0 and _ulps(c[inner], nc).max() <= 1.0
@@ -219,4 +229,4 @@ def test_the_lanes_block_form_skips_the_reduction_only_where_every_lane_is_near_
     ref_c = np.array([float(mpmath.cos(mpmath.mpf(v))) for v in x[pick]])
     assert _ulps(s[pick], ref_s).max() <= 1.0 and _ulps(c[pick], ref_c).max() <= 1.0
     assert np.isnan(s[-L - 1]) and np.isnan(c[-L - 1]) and np.isnan(s[-1]) and np.isnan(c[-1])
-    assert _ulps(s[-2 * L], _near(x[-2 * L:-2 * L + 1])[0][0]) <= 1.0 and s[-L] == rs[-L]
+    assert _ulps(s[-2 * L], _near(x[-2 * L:-2 * L + 1])[0][0]) <= 1.0 and s[-L] == s[-2 * L]  # 0.1 beside inf

@@ -122,7 +122,10 @@ def warmup_runs() -> dict[str, list[list[str]]]:
                  "--transient", "1", "--store", "OUT/m.zarr", "--quantity", "regime,max_abs_x_b,lle"],
                 ["map", "--x", "road.frequency=3:4:2", "--y", "road.amplitude=0.05:0.08:2", "--periods", "16",
                  "--transient", "1", "--store", "OUT/c.zarr", "--controller", "pyragas",
-                 "--quantity", "control_success,regime"]],
+                 "--quantity", "control_success,regime"],
+                ["map", "--model", "fullcar", "--x", "road.frequency=3:4:2", "--y", "road.amplitude=0.05:0.08:2",
+                 "--periods", "16", "--transient", "1", "--store", "OUT/f.zarr", "--quantity",
+                 "regime,max_abs_phi,lle"]],
     }
 
 

@@ -150,16 +150,24 @@ def _all_near(L, a, row):
 def sincos_rows(L, a, row, out, rs, rc):
     """out[rs, l], out[rc, l] = sin, cos of a[row, l] for the lanes l < L of a block (SIMD lanes,
     :mod:`ridechaos.integrate.lanes`): :func:`sincos_small` when every lane's argument is below
-    SINCOS_NEAR_ARG (a block's pitch angles, nearly always), else :func:`sincos_reduced`: one test per block
-    and one straight-line vector loop per case (a select inside one loop would compute both).  Out of line: one
-    call per block and stage (the values go through memory either way), compiled once instead of in every
-    inlined right-hand side (2-3 s less compile per lane kernel)."""
+    SINCOS_NEAR_ARG (a block's pitch angles, nearly always), else, lane by lane by a select, the small form
+    below SINCOS_NEAR_ARG and :func:`sincos_reduced` above: one test per block and one straight-line vector
+    loop per case.  The two forms round differently (Estrin's against Horner's order), so a lane takes the
+    form of its own argument in either case: its values never depend on the other lanes of its block (a
+    member beyond 0.78 rad, a body rolling over, no longer changes the rounding of its block-mates).  Out of
+    line: one call per block and stage (the values go through memory either way), compiled once instead of in
+    every inlined right-hand side (2-3 s less compile per lane kernel)."""
     if _all_near(L, a, row):
         for l in range(L):
             out[rs, l], out[rc, l] = sincos_small(a[row, l])
-    else:
+    else:  # each lane the form its own argument takes, so that its values do not depend on its block's others
         for l in range(L):
-            out[rs, l], out[rc, l] = sincos_reduced(a[row, l])
+            x = a[row, l]
+            s1, c1 = sincos_small(x)
+            s2, c2 = sincos_reduced(x)
+            near = abs(x) < SINCOS_NEAR_ARG
+            out[rs, l] = s1 if near else s2
+            out[rc, l] = c1 if near else c2
 
 
 @njit(inline="always", fastmath={"contract"})
