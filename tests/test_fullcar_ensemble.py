@@ -173,3 +173,83 @@ def test_a_member_does_not_depend_on_its_block():
         alone = ensemble(cfg, [u], periods=100, model="fullcar")
         np.testing.assert_array_equal(alone.strobe[0], block.strobe[i])
         np.testing.assert_array_equal(alone.max_abs[0], block.max_abs[i])
+
+
+def test_the_lane_equations_are_the_scalar_ones_at_any_state():
+    """The lane form's right-hand side and outputs (models/fullcar.py) against the scalar rhs_free and
+    outputs_free at 48 random states around the equilibrium: large pitch and roll (up to 1.2 rad, beyond the
+    lanes' small-angle sincos), corners deep on their bump and rebound stops and tires off the road, the
+    stops on and off, a left/right phase.  Every derivative and output to 1e-12 relative to its row's scale
+    (they round otherwise: FMA, reciprocals, the inline sincos)."""
+    import numba
+
+    from ridechaos.integrate.lanes import lane_width
+
+    @numba.njit
+    def lanes_eval(sysl, t, y, F, k, o):
+        L = y.shape[1]
+        fc.forcing_lanes(L, t, sysl, F)
+        fc.rhs_lanes(L, t, y, F, sysl, k)
+        fc.outputs_lanes(L, t, y, F, sysl, o)
+
+    @numba.njit
+    def scalar_eval(system, t, y, k, o):
+        for l in range(y.shape[1]):
+            yl = y[:, l].copy()
+            kl = np.empty(14)
+            ol = np.empty(24)
+            fc.rhs_free(t[l], yl, system, kl)
+            fc.outputs_free(t[l], yl, system, ol)
+            k[:, l] = kl
+            o[:, l] = ol
+
+    L = lane_width()
+    rng = np.random.default_rng(7)
+    for stops in (True, False):
+        cfg = CFG.replace({"stops.enabled": stops, "road.frequency": 3.3})
+        car = fc.FullCar.from_config(cfg)
+        for _ in range(48 // L):
+            y = np.empty((14, L))
+            y[0] = rng.uniform(-0.25, 0.25, L)  # heave: the corners into and beyond both stops' clearances
+            y[1] = rng.uniform(-1.2, 1.2, L)
+            y[2] = rng.uniform(-1.2, 1.2, L)
+            y[3:7] = rng.uniform(-0.15, 0.15, (4, L))  # wheels: tires compressed or off the road
+            y[7:] = rng.uniform(-2.0, 2.0, (7, L))
+            t = rng.uniform(0.0, 5.0, L)
+            Q = np.ascontiguousarray(fc.pack_lanes(np.repeat(car.p[None], L, axis=0)).T)
+            RQ = np.ascontiguousarray(np.repeat(car.road.data[None], L, axis=0).T)
+            sysl = (fc.FREE.tag, Q, (car.road.rp[0], RQ))
+            F, k, o = np.empty((fc.N_LANE_FORCING, L)), np.empty((14, L)), np.empty((24, L))
+            lanes_eval(sysl, t, np.ascontiguousarray(y), F, k, o)
+            ks, os_ = np.empty((14, L)), np.empty((24, L))
+            scalar_eval((fc.FREE.tag, car.p, (car.road.rp[0], car.road.data.copy())), t, np.ascontiguousarray(y),
+                        ks, os_)
+            for got, ref in ((k, ks), (o, os_)):
+                scale = np.max(np.abs(ref), axis=1, keepdims=True) + 1e-300
+                assert np.all(np.abs(got - ref) <= 1e-12 * scale), np.max(np.abs(got - ref) / scale)
+            if stops:  # the cases reached: stops pushing both ways, tires off, large angles
+                assert np.any(os_[16:20] > 0) and np.any(os_[20:24] > 0) and np.any(os_[8:12] == 0)
+                assert np.any(np.abs(y[2]) > 0.78)
+            else:
+                assert np.all(os_[16:24] == 0) and np.all(o[16:24] == 0)
+
+
+def test_the_symmetric_full_car_on_its_stops_is_the_half_car_on_its_stops():
+    """With the stops, equal tracks: the corners' stop forces doubled and their times on the stops
+    (fullcar.axle_view) are the half car's axles' on every member whose motion is regular (the chaotic ones
+    part by rounding), and the flags the same; the car works on its stops there (4.2 Hz, 0.08 m: the paper's
+    point, periodic-2 on the stops, docs/paper-notes.md)."""
+    cfg = rc.default_config().replace({"stops.enabled": True})
+    ups = grid_updates({"road.frequency": [3.8, 4.2, 4.6], "road.amplitude": [0.06, 0.08]})
+    f = ensemble(cfg, ups, periods=60, model="fullcar")
+    h = ensemble(cfg, ups, periods=60)
+    qf, qh = point_quantities(cfg, f, 30), point_quantities(cfg, h, 30)
+    regular = np.isin(qh["regime"], REGULAR)
+    assert regular.sum() >= 4
+    for q in ("regime", "validity"):
+        np.testing.assert_array_equal(qf[q][regular], qh[q][regular])
+    for a in ("f", "r"):
+        np.testing.assert_allclose(qf[f"max_stop_force_{a}"][regular], qh[f"max_stop_force_{a}"][regular],
+                                   rtol=1e-6, atol=1e-3)
+        np.testing.assert_allclose(qf[f"stop_fraction_{a}"][regular], qh[f"stop_fraction_{a}"][regular], atol=1e-3)
+    assert np.max(qh["max_stop_force_f"][regular]) > 100.0 and np.max(qh["stop_fraction_f"][regular]) > 0.01

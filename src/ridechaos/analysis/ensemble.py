@@ -330,7 +330,12 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
                         window=(0.0, 1.0), bound=config.solver.divergence_bound)
     duration = nsteps * H
     tag = mdl.system.tag
-    L = ensemble_lanes(config, tag, rtag, RP, float(np.max((nsteps + lle_periods * spp) * H)))
+    reach = (nsteps + lle_periods * spp) * H  # the latest road time [s]; the full car's right track also earlier
+    if model == "fullcar":
+        from ..models.fullcar import Q_SHIFT
+
+        reach = reach + np.abs(P[:, Q_SHIFT])
+    L = ensemble_lanes(config, tag, rtag, RP, float(np.max(reach)))
     if L is None:
         CODES, Y, strobe, mx, rms, nonpos = _ensemble_exact(tag, P, rtag, RP, H, T, nsteps, periods, n_mon,
                                                             template)
