@@ -175,12 +175,18 @@ MODELS = ("halfcar", "fullcar")
 @dataclass(frozen=True)
 class _Model:
     """What the ensembles need of a car: its class (``from_config``), the passive ``(tag, p, rp)`` system, the
-    state and output names."""
+    state and output names, and its parameters that depend on the road (the full car's right-track shift, a
+    fraction of the period): ``road_row(p, cfg, road)`` gives a member's ``p`` for its road (``p`` itself when
+    none depends on it), ``road_rows(P, config, T)`` sets them in the rows P for the periods T (N,) [s], and
+    ``lead(P)`` [s] is how far before the stage time a member reads its road."""
 
     car: type
     system: object
     states: tuple
     outputs: tuple
+    road_row: object = None
+    road_rows: object = None
+    lead: object = None
 
     @property
     def n(self) -> int:
@@ -189,14 +195,16 @@ class _Model:
 
 def model_of(model: str) -> _Model:
     """The ensembles' view of ``model`` (one of :data:`MODELS`); anything else is bad input."""
-    if model == "halfcar":
+    if model == "halfcar":  # nothing of the half car depends on the road
         from ..models.halfcar import PASSIVE, HalfCar
 
-        return _Model(HalfCar, PASSIVE, HalfCar.state_names, HalfCar.output_names)
+        return _Model(HalfCar, PASSIVE, HalfCar.state_names, HalfCar.output_names, lambda p, cfg, road: p,
+                      lambda P, config, T: None, lambda P: 0.0)
     if model == "fullcar":
         from ..models.fullcar import FREE, FullCar
 
-        return _Model(FullCar, FREE, FullCar.state_names, FullCar.output_names)
+        return _Model(FullCar, FREE, FullCar.state_names, FullCar.output_names, FullCar.road_row,
+                      FullCar.road_rows, FullCar.road_lead)
     raise ConfigError(f"--model: expected one of {', '.join(MODELS)}, got {model!r}")
 
 
@@ -210,7 +218,8 @@ def pack_members(config: Config, updates: list[dict], model: str = "halfcar") ->
     ``(ps, roads)``."""
     from ..roads import make_road
 
-    car = model_of(model).car
+    mdl = model_of(model)
+    car = mdl.car
     nominal = None
     ps, roads = [], []
     for u in updates:
@@ -218,13 +227,7 @@ def pack_members(config: Config, updates: list[dict], model: str = "halfcar") ->
         if all(k.startswith("road.") for k in u):
             nominal = car.from_config(config) if nominal is None else nominal
             road = make_road(cfg)
-            p = nominal.p
-            if model == "fullcar":
-                from ..models.fullcar import Q_SHIFT, track_shift
-
-                p = p.copy()
-                p[Q_SHIFT] = track_shift(cfg, road)
-            ps.append(p)
+            ps.append(mdl.road_row(nominal.p, cfg, road))
             roads.append(road)
         else:
             m = car.from_config(cfg)
@@ -281,7 +284,8 @@ def _pack_sine_members(config: Config, updates: list[dict], model: str = "halfca
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 return None
             checked[(k, v)] = config.replace({k: v}).as_dict()[k]  # raises the member's ConfigError
-    nominal = model_of(model).car.from_config(config)
+    mdl = model_of(model)
+    nominal = mdl.car.from_config(config)
     base = nominal.road.data
     N = len(updates)
     cols = {}
@@ -298,10 +302,7 @@ def _pack_sine_members(config: Config, updates: list[dict], model: str = "halfca
     RP[:, 3] = [trig[a][1] for a in phase.tolist()]
     P = np.repeat(nominal.p[None, :], N, axis=0)  # writable for any N (a broadcast of one is not)
     T = 1.0 / f  # the sine road's period, as make_road forms it
-    if model == "fullcar":  # the right track's shift, as track_shift forms it
-        from ..models.fullcar import Q_SHIFT
-
-        P[:, Q_SHIFT] = config.fullcar.track_phase / (2 * math.pi) * T
+    mdl.road_rows(P, config, T)
     return P, RP, make_road(config).rp[0], T
 
 
@@ -330,11 +331,7 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
                         window=(0.0, 1.0), bound=config.solver.divergence_bound)
     duration = nsteps * H
     tag = mdl.system.tag
-    reach = (nsteps + lle_periods * spp) * H  # the latest road time [s]; the full car's right track also earlier
-    if model == "fullcar":
-        from ..models.fullcar import Q_SHIFT
-
-        reach = reach + np.abs(P[:, Q_SHIFT])
+    reach = (nsteps + lle_periods * spp) * H + mdl.lead(P)  # the farthest road time from 0 [s]
     L = ensemble_lanes(config, tag, rtag, RP, float(np.max(reach)))
     if L is None:
         CODES, Y, strobe, mx, rms, nonpos = _ensemble_exact(tag, P, rtag, RP, H, T, nsteps, periods, n_mon,

@@ -435,6 +435,24 @@ class FullCar:
         """The tuple the kernels integrate, with constant corner forces u (4,) [N] (default 0)."""
         return (PASSIVE.tag, self.p, self.road.rp, np.zeros(4) if u is None else np.asarray(u, dtype=float))
 
+    @staticmethod
+    def road_row(p: np.ndarray, cfg: Config, road: Road) -> np.ndarray:
+        """A copy of the packed ``p`` with the right-track shift of ``cfg`` on ``road`` (:func:`track_shift`)."""
+        q = p.copy()
+        q[Q_SHIFT] = track_shift(cfg, road)
+        return q
+
+    @staticmethod
+    def road_rows(P: np.ndarray, cfg: Config, T: np.ndarray) -> None:
+        """The right-track shifts of members of periods T (N,) [s] into their rows P (N, Q_SIZE), as
+        :func:`track_shift` forms them (bit for bit)."""
+        P[:, Q_SHIFT] = cfg.fullcar.track_phase / (2 * math.pi) * T
+
+    @staticmethod
+    def road_lead(P: np.ndarray) -> np.ndarray:
+        """How far before the stage time [s] each member (rows P) reads its road: the right track's shift."""
+        return np.abs(P[:, Q_SHIFT])
+
     def free_system(self) -> tuple:
         """The passive tuple of the ensembles, ``(FREE.tag, p, rp)``: what :func:`rhs_free` integrates."""
         return (FREE.tag, self.p, self.road.rp)

@@ -120,19 +120,18 @@ def point_quantities(config: Config, res, transient: int) -> dict[str, np.ndarra
     n = len(res.updates)
     controlled = hasattr(res, "converged")
     names, max_abs, nonpositive = res.names, res.max_abs, res.nonpositive
-    n_states = 8  # the car's states (a controlled result's samples may hold the controller's after them)
-    if getattr(res, "model", "halfcar") == "fullcar":  # the full car's corners as the half car's axles
+    fullcar = getattr(res, "model", "halfcar") == "fullcar"
+    if fullcar:  # the full car's corners as the half car's axles
         from ..models.fullcar import axle_view
 
         names, max_abs, nonpositive = axle_view(names, max_abs, nonpositive)
-        n_states = 14
-        out_phi = max_abs[:, 2].copy()
+    n_states = 14 if fullcar else 8  # the car's (a controlled result's samples hold the controller's after them)
     out = {"max_abs_x_b": max_abs[:, 0].copy(), "max_abs_theta": max_abs[:, 1].copy(),
            "period": np.zeros(n, dtype=np.int8), "converging": np.zeros(n, dtype=np.int8),
            "regime": np.zeros(n, dtype=np.int8),
            "lle": res.lle.copy() if getattr(res, "lle", None) is not None else np.full(n, np.nan)}
-    if n_states == 14:
-        out["max_abs_phi"] = out_phi
+    if fullcar:
+        out["max_abs_phi"] = max_abs[:, 2].copy()
     if controlled:
         out["control_success"] = (res.converged & (res.codes == 0)).astype(np.int8)
         out["force_rms_f"] = res.rms[:, names.index("u_f")].copy()
