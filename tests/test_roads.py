@@ -34,6 +34,29 @@ def test_sine_road_matches_definition(cfg):
     assert road.period == pytest.approx(1 / cfg.road.frequency)
 
 
+def test_sine_road_cache_keeps_two_times_and_their_exact_values(cfg):
+    """The packed sine road caches its last two times (the full car asks for t and t - shift in turn, RK4 for
+    each stage time twice): an interleaved sequence, as the full car's RK4 steps ask for it, gives bit for bit
+    the values of a fresh road per time, and after two new times both are held, the newer first."""
+    road = make_road(cfg)
+    h, shift = 1e-3, 0.137
+    seq = []
+    for j in range(50):  # one RK4 step: stages at t, t + h/2 (twice), t + h; each on both tracks
+        t = j * h
+        for s in (t, t + h / 2, t + h / 2, t + h):
+            seq += [s, s - shift]
+    got = road.evaluate(np.array(seq))
+    fresh = np.vstack([make_road(cfg).evaluate(s) for s in seq])
+    assert np.array_equal(got, fresh)
+    d = road.rp[1]
+    assert (d[4], d[7]) == (seq[-1], seq[-2])
+    np.testing.assert_array_equal(d[5:7], [math.sin(d[1] * seq[-1]), math.cos(d[1] * seq[-1])])
+    np.testing.assert_array_equal(d[8:10], [math.sin(d[1] * seq[-2]), math.cos(d[1] * seq[-2])])
+    before = d.copy()
+    again = road.evaluate(np.array([seq[-2], seq[-1]]))  # both cached: the entries stay as they are
+    assert np.array_equal(again, fresh[-2:]) and np.array_equal(d, before)
+
+
 def test_wavelength_road_delays_rear_by_wheelbase(cfg):
     c = cfg.replace({"road.kind": "wavelength", "road.speed": 12.0, "road.wavelength": 3.339})
     road = make_road(c)

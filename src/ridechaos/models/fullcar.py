@@ -64,12 +64,9 @@ Q_BF, Q_BR, Q_IX, Q_SHIFT, Q_SIZE = range(hc.P_SIZE, hc.P_SIZE + 5)
 
 
 @njit(inline="always")
-def _corner(p, y, fr_idx, left, zr, dzr):
-    """Suspension force F (tension +), tire force N (up +) at one corner; fr_idx 0 front, 1 rear."""
-    sth = math.sin(y[1])
-    cth = math.cos(y[1])
-    sph = math.sin(y[2])
-    cph = math.cos(y[2])
+def _corner(p, y, fr_idx, left, zr, dzr, sth, cth, sph, cph):
+    """Suspension force F (tension +), tire force N (up +) at one corner; fr_idx 0 front, 1 rear; sth, cth,
+    sph, cph the sine and cosine of the pitch y[1] and of the roll y[2]."""
     s = 1.0 if left else -1.0
     if fr_idx == 0:
         l = p[hc.P_LF]
@@ -101,7 +98,9 @@ def rhs_actuated(t, y, p, rp, u, out):
     """dy/dt of the full car with corner forces u = (u_fl, u_fr, u_rl, u_rr) [N]."""
     zfL, zrL, dzfL, dzrL = road_eval(t, rp)
     zfR, zrR, dzfR, dzrR = road_eval(t - p[Q_SHIFT], rp)
+    sth = math.sin(y[1])
     cth = math.cos(y[1])
+    sph = math.sin(y[2])
     cph = math.cos(y[2])
     g = p[hc.P_G]
     fz = 0.0
@@ -120,7 +119,7 @@ def rhs_actuated(t, y, p, rp, u, out):
         else:
             zr_, dz_ = (zrL, dzrL) if left else (zrR, dzrR)
             mw = 0.5 * p[hc.P_MR]
-        F, N, l, sb, X, V = _corner(p, y, fr_idx, left, zr_, dz_)
+        F, N, l, sb, X, V = _corner(p, y, fr_idx, left, zr_, dz_, sth, cth, sph, cph)
         a = F - u[c]
         fz -= a
         my += a * l * cth
@@ -136,6 +135,10 @@ def outputs_actuated(t, y, p, rp, u, out):
     """The derived channels :data:`OUTPUT_NAMES` at (t, y) with corner forces u (4,) [N] into out (24,)."""
     zfL, zrL, dzfL, dzrL = road_eval(t, rp)
     zfR, zrR, dzfR, dzrR = road_eval(t - p[Q_SHIFT], rp)
+    sth = math.sin(y[1])
+    cth = math.cos(y[1])
+    sph = math.sin(y[2])
+    cph = math.cos(y[2])
     for c in range(4):
         fr_idx = 0 if c < 2 else 1
         left = c % 2 == 0
@@ -145,7 +148,7 @@ def outputs_actuated(t, y, p, rp, u, out):
         else:
             zr_, dz_ = (zrL, dzrL) if left else (zrR, dzrR)
             xs = p[hc.P_XSR]
-        F, N, l, sb, X, V = _corner(p, y, fr_idx, left, zr_, dz_)
+        F, N, l, sb, X, V = _corner(p, y, fr_idx, left, zr_, dz_, sth, cth, sph, cph)
         out[c] = zr_
         out[4 + c] = u[c]
         out[8 + c] = N

@@ -3,8 +3,10 @@
 X_fd = A sin(omega t), X_rd = A sin(omega t + alpha).  ``sine``: omega = 2 pi f (``road.frequency``), alpha =
 ``road.phase``.  ``wavelength``: omega = 2 pi v / lambda and the rear wheel sees the front profile delayed
 by the wheelbase, alpha = -omega (l_f + l_r) / v.  The packed data ``(A, omega, cos alpha, sin alpha,
-t_last, sin, cos)`` caches its last evaluation: RK4's stages 2 and 3 ask for the same time, which then
-costs no sin or cos (so a packed road is private to one run at a time).
+t_1, sin_1, cos_1, t_2, sin_2, cos_2)`` caches its last two evaluations: RK4's stages 2 and 3 ask for the same
+time, and a step starts where the last one ended, which then costs no sin or cos; the second entry keeps the
+full car's two tracks (t and t - shift, :mod:`ridechaos.models.fullcar`) from evicting each other.  So a packed
+road is private to one run at a time.
 """
 
 from __future__ import annotations
@@ -30,12 +32,18 @@ def evaluate(t, rp):
     d = rp[1]
     amp = d[0]
     omega = d[1]
-    if t == d[4]:  # the same stage time again (RK4 stages 2 and 3): reuse sin, cos
+    if t == d[4]:  # a time seen last (RK4 stages 2 and 3, a step's start): reuse sin, cos
         s = d[5]
         c = d[6]
+    elif t == d[7]:  # the time seen before it (the full car's other track)
+        s = d[8]
+        c = d[9]
     else:
         s = math.sin(omega * t)
         c = math.cos(omega * t)
+        d[7] = d[4]
+        d[8] = d[5]
+        d[9] = d[6]
         d[4] = t
         d[5] = s
         d[6] = c
@@ -50,7 +58,7 @@ SINE = register_road("sine", evaluate)
 @njit(inline="always", fastmath=CONTRACT)
 def evaluate_lanes(L, t, rl, F):
     """:func:`evaluate` in SIMD lanes: F[0:4, l] at the lane times t[l], ``rl = (tag, RQ)`` with the packed data
-    as rows RQ (7, L); the inline sincos (ridechaos.integrate.lanes)."""
+    as rows RQ (10, L); the inline sincos (ridechaos.integrate.lanes)."""
     d = rl[1]
     for l in range(L):
         amp = d[0, l]
@@ -88,18 +96,22 @@ def evaluate_registers(t, rp):
 register_road_registers(SINE, evaluate_registers)
 
 
+#: The two cache entries (t, sin, cos) of a new packed road: no time seen.
+_EMPTY_CACHE = (math.nan, 0.0, 0.0, math.nan, 0.0, 0.0)
+
+
 def make(cfg) -> Road:
     r = cfg.road
     if r.kind == "sine":
         omega = 2 * math.pi * r.frequency
-        d = np.array([r.amplitude, omega, math.cos(r.phase), math.sin(r.phase), math.nan, 0.0, 0.0])
+        d = np.array([r.amplitude, omega, math.cos(r.phase), math.sin(r.phase), *_EMPTY_CACHE])
         return Road("sine", (SINE.tag, d), 1.0 / r.frequency,
                     f"sine A={r.amplitude:g} m f={r.frequency:g} Hz alpha={r.phase:g} rad")
     wheelbase = cfg.vehicle.lf + cfg.vehicle.lr
     f = frequency_from_speed(r.speed, r.wavelength)
     omega = 2 * math.pi * f
     alpha = -omega * wheelbase / r.speed
-    d = np.array([r.amplitude, omega, math.cos(alpha), math.sin(alpha), math.nan, 0.0, 0.0])
+    d = np.array([r.amplitude, omega, math.cos(alpha), math.sin(alpha), *_EMPTY_CACHE])
     return Road("wavelength", (SINE.tag, d), 1.0 / f,
                 f"sinusoidal road lambda={r.wavelength:g} m at v={r.speed:g} m/s (f={f:g} Hz), "
                 f"rear delay {wheelbase / r.speed:g} s")
