@@ -233,6 +233,18 @@ def test_interrupted_basins_store_resumes(tmp_path):
     with pytest.raises(rc.ConfigError, match="different slice"):
         basins_study(cfg.replace({"road.frequency": 4.0}), ax, ay, store=tmp_path / "a.zarr", **kw)
     assert main(["basins", "--x", "x_b=-0.3:0.3:8", "--y", "v_b=-3:3:8", "--store", str(tmp_path / "a.zarr")]) == 2
+    # a store of other code (its code_digest) is resumed only with mixed_code, which records the mix
+    import zarr
+
+    assert basins_study(cfg, ax, ay, store=tmp_path / "c.zarr", max_chunks=1, **kw) is None
+    group = zarr.open_group(str(tmp_path / "c.zarr"), mode="r+")
+    group.attrs["code_digest"] = "other"
+    zarr.consolidate_metadata(str(tmp_path / "c.zarr"))
+    with pytest.raises(rc.ConfigError, match="--store: .* was computed by other code .code_digest other against"):
+        basins_study(cfg, ax, ay, store=tmp_path / "c.zarr", **kw)
+    mixed = basins_study(cfg, ax, ay, store=tmp_path / "c.zarr", mixed_code=True, **kw)
+    assert np.array_equal(full.labels, mixed.labels)
+    assert zarr.open_group(str(tmp_path / "c.zarr"), mode="r").attrs["mixed_code"].startswith("code_digest ")
 
 
 def test_global_continuation_follows_the_duffing_attractors_through_the_hysteresis():

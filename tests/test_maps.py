@@ -56,6 +56,47 @@ def test_interrupted_map_resumes_to_the_same_store(tmp_path):
                       periods=40, transient=20)
 
 
+def test_a_store_of_other_code_is_resumed_only_when_told_and_the_mix_is_recorded(tmp_path, capsys):
+    """A store whose chunks other code computed (another code_digest: an upgrade or a local edit; another
+    ensemble_kernel: another lane count or instruction set) is refused on resume with a one-line error naming
+    what differs, exit 2, the store untouched; --mixed-code resumes it and appends the resuming code to its
+    mixed_code attribute."""
+    import zarr
+
+    import ridechaos.io as rio
+
+    store = tmp_path / "m.zarr"
+    _map(store, max_chunks=2)
+    for key in ("code_digest", "ensemble_kernel"):
+        group = zarr.open_group(str(store), mode="r+")
+        true = group.attrs[key]
+        group.attrs[key] = "other"
+        zarr.consolidate_metadata(str(store))
+        args = ["map", "--x", X, "--y", Y, "--quantity", "regime,max_abs_x_b,period", "--store", str(store),
+                "--chunk", "2", "--periods", "40", "--transient", "20"]
+        assert main(args) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--store" in err[0] and f"{key} other against" in err[0], err
+        assert 0 < zarr.open_group(str(store), mode="r")["done"][...].mean() < 1  # nothing computed
+        group = zarr.open_group(str(store), mode="r+")
+        group.attrs[key] = true
+        zarr.consolidate_metadata(str(store))
+    group = zarr.open_group(str(store), mode="r+")
+    group.attrs["code_digest"] = "other"
+    zarr.consolidate_metadata(str(store))
+    ds = _map(store, mixed_code=True)
+    assert ds["done"].values.all()
+    assert ds.attrs["mixed_code"] == f"code_digest {rio.CODE_DIGEST}, ensemble_kernel {ds.attrs['ensemble_kernel']}"
+    assert "resuming chunks of other code" in capsys.readouterr().err
+    # a dask worker running other code refuses its chunk (the task carries the map's code digest)
+    from ridechaos.studies.maps import _compute_chunk
+
+    with pytest.raises(rc.ConfigError, match="--scheduler: the worker on .* runs other ridechaos code"):
+        _compute_chunk(rc.default_config().as_dict(), "road.frequency", np.array([4.0]), "road.amplitude",
+                       np.array([0.08]), ("regime",), str(tmp_path / "w.zarr"), 40, 20, None, "halfcar", "other",
+                       slice(0, 1), slice(0, 1))
+
+
 def test_cli_map_bad_input(tmp_path, capsys):
     assert main(["map", "--x", "road.frequency=1:6", "--y", Y, "--store", str(tmp_path / "m.zarr")]) == 2
     assert main(["map", "--x", "road.nope=1:6:3", "--y", Y, "--store", str(tmp_path / "m.zarr")]) == 2

@@ -590,6 +590,8 @@ def map_cmd(
                                   "dask.distributed cluster) | tcp://HOST:PORT (an existing dask scheduler)."),
     model: str = typer.Option("halfcar", "--model", help="The car: halfcar (4 DOF) or fullcar (7 DOF, [fullcar] "
                               "keys; passive, no ride quantities; validity per axle from its worse corner)."),
+    mixed_code: bool = typer.Option(False, "--mixed-code", help="Resume a store that another ridechaos (or "
+                                    "kernel) computed; the mix is recorded in the store's mixed_code attribute."),
     plot: Optional[Path] = PlotOpt,
     json_: bool = JsonOpt,
 ) -> None:
@@ -617,7 +619,7 @@ def map_cmd(
         with Progress(f"map {ay.values.size} x {ax.values.size}") as bar:
             ds = parameter_map(cfg, ax, ay, quantities=qs, store=store, chunk=chunk, periods=periods,
                                transient=transient, progress=bar, scheduler=scheduler, controller=controller,
-                               command_line=command_line(), model=model)
+                               command_line=command_line(), model=model, mixed_code=mixed_code)
     info(f"wrote {store}")
     if plot is not None:
         from ..plots import plot_map
@@ -686,6 +688,8 @@ def basins_cmd(
                                                              "lifting the front wheel)."),
     margin_phases: int = typer.Option(8, "--margin-phases", help="Road phases of the margin."),
     margin_max: float = typer.Option(0.1, "--margin-max", help="Largest perturbation tried [state units]."),
+    mixed_code: bool = typer.Option(False, "--mixed-code", help="Resume a store that another ridechaos computed "
+                                    "(recorded in its mixed_code attribute)."),
     out: Optional[Path] = OutOpt,
     plot: Optional[Path] = PlotOpt,
     json_: bool = JsonOpt,
@@ -740,7 +744,8 @@ def basins_cmd(
         with Progress(f"basins {ay.values.size} x {ax.values.size}") as bar:
             res = basins_study(cfg, ax, ay, store=store, chunk=chunk, transient=transient, record=record, base=base,
                                scheduler=scheduler, progress=bar, box=box, cell=cell,
-                               stability_samples=stability_samples, margin=mg, command_line=command_line())
+                               stability_samples=stability_samples, margin=mg, command_line=command_line(),
+                               mixed_code=mixed_code)
     info(f"wrote {store}")
     if out is not None:
         save_netcdf(res.to_dataset(), out)

@@ -19,7 +19,8 @@ import numpy as np
 
 from ..config import Config, ConfigError
 from ..analysis.basins import SliceAxis
-from .maps import _blocks, _chunk_digest, _verified_done, parse_range, run_chunks
+from ..io import CODE_DIGEST, provenance
+from .maps import _blocks, _check_same_code, _chunk_digest, _verified_done, parse_range, run_chunks
 
 __all__ = ["basins_study", "parse_slice_axis"]
 
@@ -69,13 +70,19 @@ def _template(config, xaxis, yaxis, transient, record, base, command_line):
                "states": ",".join(STATE_NAMES), "channels": ",".join(STATE_NAMES + OUTPUT_NAMES),
                "outputs": ",".join(OUTPUT_NAMES),
                "transient_periods": transient, "record_periods": record, "base": base,
-               "command_line": " ".join(command_line or [])})
+               **provenance(command_line or [], config)})
     return ds
 
 
-def _compute_chunk(values, xname, xvals, yname, yvals, transient, record, base, store, sy, sx, cy=None,
+def _compute_chunk(values, xname, xvals, yname, yvals, transient, record, base, store, code, sy, sx, cy=None,
                    cx=None) -> None:
-    """One task: the chunk's members, written values, then done, then the digest."""
+    """One task: the chunk's members, written values, then done, then the digest; ``code`` the study's
+    :data:`ridechaos.io.CODE_DIGEST` (a dask worker running other code refuses the chunk)."""
+    if code != CODE_DIGEST:
+        import socket
+
+        raise ConfigError(f"--scheduler: the worker on {socket.gethostname()} runs other ridechaos code "
+                          f"(code_digest {CODE_DIGEST}, the study's {code}); install the same version on every worker")
     import xarray as xr
 
     from ..analysis.basins import SliceAxis, integrate_members, start_states
@@ -101,7 +108,7 @@ def _compute_chunk(values, xname, xvals, yname, yvals, transient, record, base, 
 
 
 def _fill(store: Path, config, xaxis, yaxis, transient, record, base, chunk, scheduler, progress, max_chunks,
-          command_line):
+          command_line, mixed_code=False):
     import xarray as xr
 
     from ..outputs import OutputFailed
@@ -121,6 +128,7 @@ def _fill(store: Path, config, xaxis, yaxis, transient, record, base, chunk, sch
         if not same:
             raise ConfigError(f"--store: {store} holds a different slice (configuration, axes or run lengths); "
                               "remove it or choose another store")
+        _check_same_code(store, old.attrs, tmpl.attrs, mixed_code)
         chunk = int(old.attrs.get("chunk", chunk))
         done = _verified_done(store, old, _VARS, chunk)
     else:
@@ -137,7 +145,7 @@ def _fill(store: Path, config, xaxis, yaxis, transient, record, base, chunk, sch
             raise OutputFailed(f"could not create the basin store {store} ({exc.strerror or exc})") from None
         done = np.zeros((ny, nx), dtype=bool)
     args = (config.as_dict(), xaxis.name, xaxis.values, yaxis.name, yaxis.values, transient, record, base,
-            str(store))
+            str(store), CODE_DIGEST)
     return run_chunks(_compute_chunk, args, _blocks(*done.shape, chunk), done, store, scheduler, progress,
                       max_chunks)  # chunks still missing (max_chunks)
 
@@ -145,11 +153,12 @@ def _fill(store: Path, config, xaxis, yaxis, transient, record, base, chunk, sch
 def basins_study(config: Config, xaxis, yaxis, *, store, chunk: int = 32, transient: int = 200, record: int = 32,
                  base: str = "rest", scheduler: str | None = None, progress=None, max_chunks: int | None = None,
                  box: int = 5, cell: float = 0.02, stability_samples: int = 0, margin: dict | None = None,
-                 command_line=None):
+                 command_line=None, mixed_code: bool = False):
     """The basins of the car on a slice (:mod:`ridechaos.analysis.basins`), its runs in the resumable ``store``;
     returns a :class:`~ridechaos.analysis.basins.BasinSlice`, or None when ``max_chunks`` stopped it first.
     ``stability_samples`` > 0 adds basin stability, ``margin`` (keyword arguments of
-    :func:`~ridechaos.analysis.basins.disturbance_margin`) the disturbance margin."""
+    :func:`~ridechaos.analysis.basins.disturbance_margin`) the disturbance margin.  A store computed by other code
+    (its ``code_digest``) is resumed only with ``mixed_code`` (:func:`ridechaos.studies.maps._check_same_code`)."""
     import xarray as xr
 
     from ..analysis.basins import _check_runs, analyse, basin_stability, disturbance_margin, small_orbit
@@ -168,7 +177,7 @@ def basins_study(config: Config, xaxis, yaxis, *, store, chunk: int = 32, transi
             warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
         missing = _fill(store, config, xaxis, yaxis, transient, record, base, chunk, scheduler, progress, max_chunks,
-                        command_line)
+                        command_line, mixed_code)
     if missing:
         return None
     with warnings.catch_warnings():

@@ -5,7 +5,7 @@ The grid (y, x) is cut into chunks; each chunk is one :func:`ridechaos.analysis.
 flags written with its values.  Rerunning with the same store computes only the chunks not done; as
 every member is deterministic, an interrupted and resumed map equals an uninterrupted one value for value.
 The store records the configuration digest, the axes and the quantities, and refuses to resume a
-different map.
+different map, or one that other code computed (``code_digest``, ``ensemble_kernel``) unless told to mix.
 
 Quantities: ``max_abs_x_b`` [m], ``max_abs_theta`` [rad] (over the last quarter of the run), ``lle``
 [1/s] (the largest Lyapunov exponent, two-trajectory method, over ``periods`` more periods with the twin),
@@ -43,7 +43,7 @@ import numpy as np
 
 from .. import registry, validity
 from ..config import Config, ConfigError, SCHEMA
-from ..io import provenance
+from ..io import CODE_DIGEST, provenance
 from ..analysis.classify import LABELS, classify_samples
 from ..analysis.ensemble import ensemble
 from ..control.ensemble import controlled_ensemble
@@ -407,7 +407,8 @@ def map_summary(ds, quantities, controller: str | None, store) -> dict:
 def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime", "max_abs_x_b"),
                   store: str | Path, chunk: int = 16, periods: int = 100, transient: int = 100,
                   progress=None, max_chunks: int | None = None, scheduler: str | None = None,
-                  controller: str | None = None, command_line: list[str] | None = None, model: str = "halfcar"):
+                  controller: str | None = None, command_line: list[str] | None = None, model: str = "halfcar",
+                  mixed_code: bool = False):
     """Compute (or resume) the map into the Zarr ``store``; returns the opened dataset.  ``scheduler``:
     None / ``local`` (in-process, the ensembles use all cores), ``processes`` (a local dask.distributed
     cluster) or ``tcp://HOST:PORT`` (an existing dask.distributed scheduler; the store must be reachable from
@@ -415,6 +416,8 @@ def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime
     ``controller``: map the closed loop of that controller (module docstring); None or ``passive`` for
     the passive car.  ``model``: the half car (``halfcar``) or the passive 7-DOF full car (``fullcar``: its
     validity and stop quantities per axle from the axle's worse corner, :func:`ridechaos.models.fullcar.axle_view`).
+    A store computed by other code (its ``code_digest`` or ``ensemble_kernel``) is not resumed unless
+    ``mixed_code`` (:func:`_check_same_code`).
 
     Faults.  One process writes a store at a time (a lock file ``.NAME.lock`` beside it names the owner; a
     second one is refused, a stale lock taken over).  Each chunk's values are written first, then its
@@ -429,7 +432,7 @@ def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime
     store = Path(store)
     with exclusive(store.parent / f".{store.name}.lock", f"the map store {store}", "--store"):
         return _parameter_map(config, x, y, tuple(quantities), store, chunk, periods, transient, progress,
-                              max_chunks, scheduler, controller, command_line, model)
+                              max_chunks, scheduler, controller, command_line, model, mixed_code)
 
 
 #: times a chunk is submitted before the map gives up on it (dask itself retries a task whose worker died
@@ -502,8 +505,45 @@ def _verified_done(store: Path, old, quantities, chunk: int) -> np.ndarray:
     return done
 
 
+#: What a resumed store's code must match: the package's source digest and the ensembles' kernel.
+_CODE_KEYS = ("code_digest", "ensemble_kernel")
+
+
+def _check_same_code(store: Path, old: dict, new: dict, mixed_code: bool) -> None:
+    """Refuse to resume a store whose chunks other code computed (another ridechaos version or a local edit:
+    :data:`ridechaos.io.CODE_DIGEST`; another kernel, lane count or instruction set: ``ensemble_kernel``).  The
+    lanes round otherwise than the reference and a code change may move a chaotic member's last bits, so the
+    resumed map would mix chunks whose values no single run gives.  ``mixed_code``: resume anyway and append the
+    resuming code to the store's ``mixed_code`` attribute, so that the mix is on record."""
+    import sys
+    import warnings
+
+    keys = [k for k in _CODE_KEYS if k in new]
+    differ = [f"{k} {old.get(k, 'unrecorded')} against {new[k]}" for k in keys if old.get(k) != new[k]]
+    if not differ:
+        return
+    if not mixed_code:
+        raise ConfigError(f"--store: {store} was computed by other code ({'; '.join(differ)}); resuming would mix "
+                          "its chunks with this code's: remove it, choose another store, or pass --mixed-code")
+    import zarr
+
+    entry = ", ".join(f"{k} {new[k]}" for k in keys)
+    try:
+        group = zarr.open_group(str(store), mode="r+")
+        group.attrs["mixed_code"] = "; ".join(filter(None, (group.attrs.get("mixed_code", ""), entry)))
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
+            zarr.consolidate_metadata(str(store))
+    except OSError as exc:
+        from ..outputs import OutputFailed
+
+        raise OutputFailed(f"could not update the map store {store} ({exc.strerror or exc})") from None
+    print(f"note: {store}: resuming chunks of other code ({'; '.join(differ)}), recorded in its mixed_code "
+          "attribute", file=sys.stderr)
+
+
 def _parameter_map(config, x, y, quantities, store, chunk, periods, transient, progress, max_chunks, scheduler,
-                   controller, command_line, model="halfcar"):
+                   controller, command_line, model="halfcar", mixed_code=False):
     import sys
     import warnings
 
@@ -532,6 +572,7 @@ def _parameter_map(config, x, y, quantities, store, chunk, periods, transient, p
         if not same:
             raise ConfigError(f"--store: {store} holds a different map (configuration, model, axes or quantities); "
                               "remove it or choose another store")
+        _check_same_code(store, old.attrs, tmpl.attrs, mixed_code)
         enc = old["done"].encoding.get("chunks") or old["done"].encoding.get("preferred_chunks", {}).get("y")
         stored_chunk = int(old.attrs.get("chunk", enc[0] if isinstance(enc, (tuple, list)) else (enc or chunk)))
         if stored_chunk != chunk:
@@ -567,7 +608,7 @@ def _parameter_map(config, x, y, quantities, store, chunk, periods, transient, p
     ny, nx = done.shape
     blocks = _blocks(ny, nx, chunk)
     args = (config.as_dict(), x.key, x.values, y.key, y.values, tuple(quantities), str(store), periods, transient,
-            controller, model)
+            controller, model, tmpl.attrs["code_digest"])
     run_chunks(_compute_chunk, args, blocks, done, store, scheduler, progress, max_chunks)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
@@ -610,13 +651,19 @@ def run_chunks(task, args, blocks, done, store, scheduler, progress, max_chunks=
 
 
 def _compute_chunk(values, xkey, xvals, ykey, yvals, quantities, store, periods, transient, controller, model,
-                   sy, sx, cy=None, cx=None) -> None:
+                   code, sy, sx, cy=None, cx=None) -> None:
     """One task: the chunk's ensemble and its region writes, values, then ``done``, then the digest (run
-    in-process or on a dask worker)."""
+    in-process or on a dask worker).  ``code``: the map's :data:`ridechaos.io.CODE_DIGEST`; a worker running
+    other code refuses the chunk."""
     import warnings
 
     import xarray as xr
 
+    if code != CODE_DIGEST:
+        import socket
+
+        raise ConfigError(f"--scheduler: the worker on {socket.gethostname()} runs other ridechaos code "
+                          f"(code_digest {CODE_DIGEST}, the map's {code}); install the same version on every worker")
     config = Config(values)
     yy, xx = np.meshgrid(yvals[sy], xvals[sx], indexing="ij")
     ups = [{ykey: float(a), xkey: float(b)} for a, b in zip(yy.ravel(), xx.ravel())]
