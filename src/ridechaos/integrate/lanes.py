@@ -244,7 +244,11 @@ def lane_tag(L: int, delay: bool = False) -> np.ndarray:
 
 @njit(inline="always", fastmath=CONTRACT)
 def _times(L, T0, H, step, t, tm, t1):
-    """Stage times of step ``step`` as the scalar kernel forms them: t0 + i h, t + h/2, t0 + (i + 1) h."""
+    """Stage times of step ``step`` as the scalar kernel forms them: t0 + i h, t + h/2, t0 + (i + 1) h.  The
+    kernels pass the lane count as the run-time value ``Lr`` to this and the other per-lane bookkeeping loops
+    (:func:`_zero`, :func:`_verdict`, the active flags, the window test) for the reason :func:`_rk4_lanes`
+    gives: with the constant, LLVM unrolls them into scalar code (32 lanes x a few operations per step on
+    AVX-512)."""
     for l in range(L):
         t[l] = T0[l] + step * H[l]
         tm[l] = t[l] + 0.5 * H[l]
@@ -521,21 +525,21 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
         if delay and hist[3][0] == 0:  # the initial point (history_start)
             _push(L, hist, t, y, k1)
         for step in range(last):
-            _times(L, T0, H, step, t, tm, t1)
+            _times(Lr, T0, H, step, t, tm, t1)
             forcing_lanes_of(L, sysl, tm, fm)
             forcing_lanes_of(L, sysl, t1, f1)
             if step == 0 and n_strobe > 0:  # the initial state, kept below if the first step succeeds
                 for m in range(n):
                     for l in range(L):
                         y0[m, l] = y[m, l]
-            _zero(L, tm, w)
+            _zero(Lr, tm, w)
             _rk4_lanes(L, Lr, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1, act, nbound, tm, w)
-            _verdict(L, tm, w, bound, act, code, ok)
+            _verdict(Lr, tm, w, bound, act, code, ok)
             if step == 0 and n_strobe > 0:  # the first sample, as the scalar recorder takes it: after a good step
                 for m in range(n):
                     for l in range(L):
                         STROBE[blk, 0, m, l] = y0[m, l] if ok[l] != 0.0 else STROBE[blk, 0, m, l]
-            for l in range(L):
+            for l in range(Lr):
                 act[l] = ok[l]
             rhs_lanes_of(L, sysl, t1, y, f1, k1)
             if delay:  # the accepted point and its derivative (the next step's first stage), as DELAY pushes it
@@ -546,7 +550,7 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
                     for l in range(L):
                         STROBE[blk, s, m, l] = y[m, l] if ok[l] != 0.0 else STROBE[blk, s, m, l]
             if step + 1 >= win_lo:
-                for l in range(L):
+                for l in range(Lr):
                     inwin = ok[l] != 0.0 and W0[l] + _GRID_EPS * H[l] < t1[l] and t1[l] <= W1[l] + _GRID_EPS * H[l]
                     w[l] = H[l] if inwin else 0.0
                     wtime[l] += w[l]
@@ -564,7 +568,7 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
                             smax[n + m, l] = _store_max(smax[n + m, l], a if w[l] > 0.0 else 0.0)
                             ssq[n + m, l] += (w[l] * v) * v if w[l] > 0.0 else 0.0
                             nonpos[m, l] += w[l] if (w[l] > 0.0 and v <= 0.0) else 0.0
-            for l in range(L):
+            for l in range(Lr):
                 act[l] = act[l] if step + 1 < ns[l] else 0.0
         if delay:
             _copy_ring(L, hist[0], hist[1], hist[2], HT[blk], HY[blk], HD[blk])
@@ -619,14 +623,14 @@ def _pairs_lanes(ltag, stag, QB, rtag, RQB, b, Y, Y2, HB, T0B, NB, every, cap, s
         rhs_lanes_of(L, sysl, t, y, f1, k1)
         rhs_lanes_of(L, sysl, t, z, f1, j1)
         for step in range(last):
-            _times(L, T0, H, step, t, tm, t1)
+            _times(Lr, T0, H, step, t, tm, t1)
             forcing_lanes_of(L, sysl, tm, fm)
             forcing_lanes_of(L, sysl, t1, f1)
-            _zero(L, tm, t)
+            _zero(Lr, tm, t)
             _rk4_lanes(L, Lr, sysl, tm, t1, H, b, y, k1, k2, k3, k4, yt, fm, f1, act, n, tm, t)
             _rk4_lanes(L, Lr, sysl, tm, t1, H, b, z, j1, j2, j3, j4, zt, fm, f1, act, 0, tm, t)  # the bound: y only
-            _verdict(L, tm, t, bound, act, code, ok)
-            for l in range(L):
+            _verdict(Lr, tm, t, bound, act, code, ok)
+            for l in range(Lr):
                 act[l] = ok[l]
             if (step + 1) % every == 0:
                 for l in range(L):  # the pair's rescaling (lyapunov._renormalise, MODE_PAIR)
@@ -646,7 +650,7 @@ def _pairs_lanes(ltag, stag, QB, rtag, RQB, b, Y, Y2, HB, T0B, NB, every, cap, s
                             count[l] += 1
             rhs_lanes_of(L, sysl, t1, y, f1, k1)
             rhs_lanes_of(L, sysl, t1, z, f1, j1)
-            for l in range(L):
+            for l in range(Lr):
                 act[l] = act[l] if step + 1 < ns[l] else 0.0
         for l in range(L):
             CODES[blk, l] = code[l]
