@@ -5,10 +5,10 @@ scalar-double and other instructions and the hottest 256-byte windows; ``--show 
 windows' instructions with their samples (the code's addresses change from run to run).  This is how the lanes' scalar loops were found (docs/performance.md, "The
 lanes' element-wise loops vectorised"); it needs no hardware counters (this VM has none), only ``perf`` and
 ``objdump`` on the PATH.  Workloads: ``w3`` (bench_ensemble's lane ensemble), ``w3c`` (the Pyragas controlled
-ensemble in lanes), ``control`` (one default run of the paper's controller, fuzzy-sliding-delayed, on the scalar
+ensemble in lanes), ``w4`` (bench_control's Pyragas loop in registers, 20 runs at a time), ``control`` (one default run of the paper's controller, fuzzy-sliding-delayed, on the scalar
 loop kernel).
 
-Run: python benchmarks/profile_jit.py [--workload w3|w3c|control] [--seconds 8] [--top 20] [--show 0]
+Run: python benchmarks/profile_jit.py [--workload w3|w3c|w4|control] [--seconds 8] [--top 20] [--show 0]
 """
 
 from __future__ import annotations
@@ -42,6 +42,25 @@ def _workload(name: str, ready: Path, dump: Path) -> None:
 
         def run(u, p):
             simulate_controlled(cfg, "fuzzy-sliding-delayed")
+        sample = None
+    elif name == "w4":  # bench_control's W4 on the register loop: Pyragas, 200 periods x 400 steps, 20 runs
+        from ridechaos.control.closedloop import closed_loop
+        from ridechaos.control.history import delay_observer, history_start
+        from ridechaos.integrate.observers import Recorder
+        from ridechaos.integrate.registers import integrate_registers
+        from ridechaos.integrate.tableau import RK4
+
+        c4 = cfg.replace({"nonlinear.tire_contact": "bilateral", "road.frequency": 2.5, "road.amplitude": 0.08,
+                          "control.on_periods": 0})
+
+        def run(u, p):
+            for _ in range(20 if p > 5 else 1):
+                loop = closed_loop(c4, "pyragas")
+                y = np.zeros(loop.n)
+                history_start(loop.H, 0.0, y, loop.derivative(0.0, y))
+                loop.cp[0] = 1.0
+                obs = delay_observer(loop.H, Recorder(n_states=loop.n).state)
+                integrate_registers(loop.system, obs, RK4, y, 0.0, loop.h, 200 * 400)
         sample = None
     else:
         run = (lambda u, p: ensemble(cfg, u, periods=p)) if name == "w3" else \
@@ -80,7 +99,7 @@ def _instructions(lo: int, path: str) -> dict[int, str]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--workload", choices=("w3", "w3c", "control"), default="w3")
+    ap.add_argument("--workload", choices=("w3", "w3c", "w4", "control"), default="w3")
     ap.add_argument("--seconds", type=float, default=8.0, help="how long perf samples")
     ap.add_argument("--top", type=int, default=20)
     ap.add_argument("--show", type=int, default=0, help="print the instructions of the N hottest windows")

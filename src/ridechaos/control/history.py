@@ -80,9 +80,10 @@ def make_history(n: int, tau_max: float, h: float, hconst: np.ndarray, *, unifor
                    np.ascontiguousarray(hconst, dtype=np.float64), np.zeros((nbuf, n_aux)), np.zeros(max(n_aux, 1)))
 
 
-@njit
+@njit(inline="always")
 def hist_push(H, t, y, d):
-    """Append the point (t, y, d = y'(t))."""
+    """Append the point (t, y, d = y'(t)).  Inlined: a call passes the history's seven arrays field by field
+    (66 words on the stack), which cost the delay loop in registers 7 % of its time (sampled, W4)."""
     tb, yb, db, meta = H.t, H.y, H.dy, H.meta
     count = int(meta[M_COUNT])
     i = count & (int(meta[M_NBUF]) - 1)  # nbuf is a power of two
