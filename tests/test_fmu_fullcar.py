@@ -4,6 +4,7 @@ kernel (``integrate_fixed`` of ``FullCar.system``) on runs that roll, lift off a
 forces and the road as inputs, communication steps of 1 and 5 RK4 steps, the outputs against the model's corner
 laws, and libcosim as a second importer."""
 
+import math
 import platform
 import shutil
 
@@ -147,7 +148,7 @@ def test_fullcar_fmu_outputs_are_the_models_corner_laws(tmp_path):
     for i in range(tf.size):
         for c, (fr_idx, is_left) in enumerate(((0, True), (0, False), (1, True), (1, False))):
             rd = left[i] if is_left else right[i]
-            trig = np.sin(y[i, 1]), np.cos(y[i, 1]), np.sin(y[i, 2]), np.cos(y[i, 2])
+            trig = math.sin(y[i, 1]), math.cos(y[i, 1]), math.sin(y[i, 2]), math.cos(y[i, 2])
             F, N, l, sb, X, V = _corner(p, y[i], fr_idx, is_left, rd[fr_idx], rd[2 + fr_idx], *trig)
             xs = p[hc.P_XSF if fr_idx == 0 else hc.P_XSR]
             want[f"suspension_deflection_{CORNERS[c]}"][i] = X - xs

@@ -58,43 +58,47 @@ def test_interrupted_map_resumes_to_the_same_store(tmp_path):
 
 def test_a_store_of_other_code_is_resumed_only_when_told_and_the_mix_is_recorded(tmp_path, capsys):
     """A store whose chunks other code computed (another code_digest: an upgrade or a local edit; another
-    ensemble_kernel: another lane count or instruction set) is refused on resume with a one-line error naming
-    what differs, exit 2, the store untouched; --mixed-code resumes it and appends the resuming code to its
-    mixed_code attribute."""
+    ensemble_kernel: another lane count or instruction set; another numba_version) is refused on resume with a
+    one-line error naming what differs, exit 2, the store untouched; --mixed-code resumes it to the values of an
+    uninterrupted map and appends the resuming code to its mixed_code attribute, once; a finished store is read
+    whatever code made it; a dask worker running other code refuses its chunk."""
     import zarr
 
-    import ridechaos.io as rio
+    from ridechaos.studies.maps import _CODE_KEYS, _compute_chunk, code_attrs
+
+    def set_attr(key, value):
+        group = zarr.open_group(str(store), mode="r+")
+        group.attrs[key] = value
+        zarr.consolidate_metadata(str(store))
 
     store = tmp_path / "m.zarr"
     _map(store, max_chunks=2)
-    for key in ("code_digest", "ensemble_kernel"):
-        group = zarr.open_group(str(store), mode="r+")
-        true = group.attrs[key]
-        group.attrs[key] = "other"
-        zarr.consolidate_metadata(str(store))
-        args = ["map", "--x", X, "--y", Y, "--quantity", "regime,max_abs_x_b,period", "--store", str(store),
-                "--chunk", "2", "--periods", "40", "--transient", "20"]
+    args = ["map", "--x", X, "--y", Y, "--quantity", "regime,max_abs_x_b,period", "--store", str(store),
+            "--chunk", "2", "--periods", "40", "--transient", "20"]
+    for key in _CODE_KEYS:
+        true = dict(zarr.open_group(str(store), mode="r").attrs)[key]
+        set_attr(key, "other")
+        before = dict(zarr.open_group(str(store), mode="r").attrs)
         assert main(args) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "--store" in err[0] and f"{key} other against" in err[0], err
-        assert 0 < zarr.open_group(str(store), mode="r")["done"][...].mean() < 1  # nothing computed
-        group = zarr.open_group(str(store), mode="r+")
-        group.attrs[key] = true
-        zarr.consolidate_metadata(str(store))
-    group = zarr.open_group(str(store), mode="r+")
-    group.attrs["code_digest"] = "other"
-    zarr.consolidate_metadata(str(store))
+        group = zarr.open_group(str(store), mode="r")
+        assert 0 < group["done"][...].mean() < 1 and dict(group.attrs) == before  # nothing computed or recorded
+        set_attr(key, true)
+    set_attr("code_digest", "other")
     ds = _map(store, mixed_code=True)
-    assert ds["done"].values.all()
-    assert ds.attrs["mixed_code"] == f"code_digest {rio.CODE_DIGEST}, ensemble_kernel {ds.attrs['ensemble_kernel']}"
+    whole = _map(tmp_path / "whole.zarr")
+    for v in ("regime", "max_abs_x_b", "period", "done"):
+        assert np.array_equal(ds[v].values, whole[v].values, equal_nan=True)
+    attrs = code_attrs(ds.attrs["ensemble_kernel"])
+    assert ds.attrs["mixed_code"] == ", ".join(f"{k} {attrs[k]}" for k in _CODE_KEYS)
     assert "resuming chunks of other code" in capsys.readouterr().err
-    # a dask worker running other code refuses its chunk (the task carries the map's code digest)
-    from ridechaos.studies.maps import _compute_chunk
-
-    with pytest.raises(rc.ConfigError, match="--scheduler: the worker on .* runs other ridechaos code"):
+    assert _map(store)["done"].values.all()  # finished: read as it is, whatever code made it
+    assert "mixed_code" in zarr.open_group(str(store), mode="r").attrs and "other code" not in capsys.readouterr().err
+    with pytest.raises(rc.ConfigError, match="--scheduler: the worker on .* runs other code .code_digest"):
         _compute_chunk(rc.default_config().as_dict(), "road.frequency", np.array([4.0]), "road.amplitude",
-                       np.array([0.08]), ("regime",), str(tmp_path / "w.zarr"), 40, 20, None, "halfcar", "other",
-                       slice(0, 1), slice(0, 1))
+                       np.array([0.08]), ("regime",), str(tmp_path / "w.zarr"), 40, 20, None, "halfcar",
+                       dict(attrs, code_digest="other"), slice(0, 1), slice(0, 1))
 
 
 def test_cli_map_bad_input(tmp_path, capsys):

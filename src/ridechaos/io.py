@@ -66,9 +66,10 @@ CODE_DIGEST = code_digest()
 #: The provenance attributes of every output: package version, source digest, command line, configuration
 #: hash and text.
 PROVENANCE_KEYS = ("ridechaos_version", "code_digest", "command_line", "config_digest", "config_toml")
-#: Provenance some outputs add: a map's ensemble kernel (the SIMD lanes, their count and instruction set, or
-#: the scalar reference).
-OPTIONAL_PROVENANCE_KEYS = ("ensemble_kernel",)
+#: Provenance some outputs add: a map's or basin slice's ensemble kernel (the SIMD lanes, their count and
+#: instruction set, or the scalar reference), the numba version that compiled it, and the code of any other
+#: ridechaos that resumed the store (``mixed_code``).
+OPTIONAL_PROVENANCE_KEYS = ("ensemble_kernel", "numba_version", "mixed_code")
 
 
 def provenance(command_line: list[str] | None = None, config=None) -> dict[str, str]:

@@ -19,8 +19,9 @@ import numpy as np
 
 from ..config import Config, ConfigError
 from ..analysis.basins import SliceAxis
-from ..io import CODE_DIGEST, provenance
-from .maps import _blocks, _check_same_code, _chunk_digest, _verified_done, parse_range, run_chunks
+from ..io import provenance
+from .maps import (_CODE_KEYS, _blocks, _check_same_code, _chunk_digest, _verified_done, check_worker_code,
+                   code_attrs, parse_range, run_chunks)
 
 __all__ = ["basins_study", "parse_slice_axis"]
 
@@ -51,6 +52,13 @@ def _problem_and_base(config: Config, base: str):
     return problem, None, (lambda steps: orbit_states(problem, orb.x0, steps))
 
 
+def _kernel(config) -> str:
+    """The kernel the slice's members run on (:attr:`ridechaos.analysis.basins.CarProblem.kernel`)."""
+    from ..analysis.basins import CarProblem
+
+    return CarProblem(config).kernel
+
+
 def _template(config, xaxis, yaxis, transient, record, base, command_line):
     import xarray as xr
 
@@ -70,25 +78,21 @@ def _template(config, xaxis, yaxis, transient, record, base, command_line):
                "states": ",".join(STATE_NAMES), "channels": ",".join(STATE_NAMES + OUTPUT_NAMES),
                "outputs": ",".join(OUTPUT_NAMES),
                "transient_periods": transient, "record_periods": record, "base": base,
-               **provenance(command_line or [], config)})
+               **provenance(command_line or [], config), **code_attrs(_kernel(config))})
     return ds
 
 
 def _compute_chunk(values, xname, xvals, yname, yvals, transient, record, base, store, code, sy, sx, cy=None,
                    cx=None) -> None:
-    """One task: the chunk's members, written values, then done, then the digest; ``code`` the study's
-    :data:`ridechaos.io.CODE_DIGEST` (a dask worker running other code refuses the chunk)."""
-    if code != CODE_DIGEST:
-        import socket
-
-        raise ConfigError(f"--scheduler: the worker on {socket.gethostname()} runs other ridechaos code "
-                          f"(code_digest {CODE_DIGEST}, the study's {code}); install the same version on every worker")
+    """One task: the chunk's members, written values, then done, then the digest; ``code`` the store's
+    :func:`~ridechaos.studies.maps.code_attrs` (a dask worker running other code refuses the chunk)."""
     import xarray as xr
 
     from ..analysis.basins import SliceAxis, integrate_members, start_states
 
     config = Config(values)
     problem, fixed, orbit = _problem_and_base(config, base)
+    check_worker_code(code, problem.kernel)
     xa, ya = SliceAxis(xname, np.asarray(xvals)[sx]), SliceAxis(yname, np.asarray(yvals)[sy])
     Y0, S0 = start_states(problem, xa, ya, fixed, orbit)
     S, codes, mx, nonpos = integrate_members(problem, Y0, S0, transient, record)
@@ -128,9 +132,10 @@ def _fill(store: Path, config, xaxis, yaxis, transient, record, base, chunk, sch
         if not same:
             raise ConfigError(f"--store: {store} holds a different slice (configuration, axes or run lengths); "
                               "remove it or choose another store")
-        _check_same_code(store, old.attrs, tmpl.attrs, mixed_code)
         chunk = int(old.attrs.get("chunk", chunk))
         done = _verified_done(store, old, _VARS, chunk)
+        if not done.all():
+            _check_same_code(store, old.attrs, tmpl.attrs, mixed_code)
     else:
         ny, nx = yaxis.values.size, xaxis.values.size
         tmpl["chunk_digest"] = (("chunk_y", "chunk_x"), np.zeros((-(-ny // chunk), -(-nx // chunk)), np.int64))
@@ -145,7 +150,7 @@ def _fill(store: Path, config, xaxis, yaxis, transient, record, base, chunk, sch
             raise OutputFailed(f"could not create the basin store {store} ({exc.strerror or exc})") from None
         done = np.zeros((ny, nx), dtype=bool)
     args = (config.as_dict(), xaxis.name, xaxis.values, yaxis.name, yaxis.values, transient, record, base,
-            str(store), CODE_DIGEST)
+            str(store), {k: tmpl.attrs[k] for k in _CODE_KEYS})
     return run_chunks(_compute_chunk, args, _blocks(*done.shape, chunk), done, store, scheduler, progress,
                       max_chunks)  # chunks still missing (max_chunks)
 

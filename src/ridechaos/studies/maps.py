@@ -274,8 +274,8 @@ def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient, co
                       attrs={"config_digest": config.digest(), "x_key": x.key, "y_key": y.key,
                              "quantities": ",".join(quantities), "periods": periods, "transient_periods": transient,
                              "controller": controller or "none", "model": model,
-                             "ensemble_kernel": _kernel_description(config, controller),
                              **provenance(command_line, config),
+                             **code_attrs(_kernel_description(config, controller)),
                              "config_toml": config.to_toml()})
 
 
@@ -505,8 +505,28 @@ def _verified_done(store: Path, old, quantities, chunk: int) -> np.ndarray:
     return done
 
 
-#: What a resumed store's code must match: the package's source digest and the ensembles' kernel.
-_CODE_KEYS = ("code_digest", "ensemble_kernel")
+#: What a resumed store's code must match: the package's source digest, the ensembles' kernel (lanes, instruction
+#: set, or the scalar reference) and the compiler (numba's version: it may move a chaotic member's last bits).
+_CODE_KEYS = ("code_digest", "ensemble_kernel", "numba_version")
+
+
+def code_attrs(kernel: str) -> dict[str, str]:
+    """The store attributes :func:`_check_same_code` compares, for ensembles on ``kernel``."""
+    import numba
+
+    return {"code_digest": CODE_DIGEST, "ensemble_kernel": kernel, "numba_version": numba.__version__}
+
+
+def check_worker_code(code: dict, kernel: str) -> None:
+    """On a worker: refuse a task whose store's code (:func:`code_attrs` of the driver) is not this process's,
+    so that a cluster of other versions, compilers or instruction sets does not fill one store."""
+    mine = code_attrs(kernel)
+    differ = [f"{k} {mine[k]}, the store's {code.get(k)}" for k in _CODE_KEYS if code.get(k) != mine[k]]
+    if differ:
+        import socket
+
+        raise ConfigError(f"--scheduler: the worker on {socket.gethostname()} runs other code ({'; '.join(differ)}); "
+                          "install the same ridechaos and numba on machines of one instruction set")
 
 
 def _check_same_code(store: Path, old: dict, new: dict, mixed_code: bool) -> None:
@@ -514,7 +534,8 @@ def _check_same_code(store: Path, old: dict, new: dict, mixed_code: bool) -> Non
     :data:`ridechaos.io.CODE_DIGEST`; another kernel, lane count or instruction set: ``ensemble_kernel``).  The
     lanes round otherwise than the reference and a code change may move a chaotic member's last bits, so the
     resumed map would mix chunks whose values no single run gives.  ``mixed_code``: resume anyway and append the
-    resuming code to the store's ``mixed_code`` attribute, so that the mix is on record."""
+    resuming code to the store's ``mixed_code`` attribute (once), so that the mix is on record.  Called only
+    when chunks remain to be computed: a finished store is read whatever code made it."""
     import sys
     import warnings
 
@@ -530,14 +551,17 @@ def _check_same_code(store: Path, old: dict, new: dict, mixed_code: bool) -> Non
     entry = ", ".join(f"{k} {new[k]}" for k in keys)
     try:
         group = zarr.open_group(str(store), mode="r+")
-        group.attrs["mixed_code"] = "; ".join(filter(None, (group.attrs.get("mixed_code", ""), entry)))
+        before = group.attrs.get("mixed_code", "")
+        if entry in before.split("; "):
+            return
+        group.attrs["mixed_code"] = "; ".join(filter(None, (before, entry)))
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
             zarr.consolidate_metadata(str(store))
     except OSError as exc:
         from ..outputs import OutputFailed
 
-        raise OutputFailed(f"could not update the map store {store} ({exc.strerror or exc})") from None
+        raise OutputFailed(f"could not update the store {store} ({exc.strerror or exc})") from None
     print(f"note: {store}: resuming chunks of other code ({'; '.join(differ)}), recorded in its mixed_code "
           "attribute", file=sys.stderr)
 
@@ -572,13 +596,14 @@ def _parameter_map(config, x, y, quantities, store, chunk, periods, transient, p
         if not same:
             raise ConfigError(f"--store: {store} holds a different map (configuration, model, axes or quantities); "
                               "remove it or choose another store")
-        _check_same_code(store, old.attrs, tmpl.attrs, mixed_code)
         enc = old["done"].encoding.get("chunks") or old["done"].encoding.get("preferred_chunks", {}).get("y")
         stored_chunk = int(old.attrs.get("chunk", enc[0] if isinstance(enc, (tuple, list)) else (enc or chunk)))
         if stored_chunk != chunk:
             print(f"note: {store} was made with --chunk {stored_chunk}; resuming with it", file=sys.stderr)
             chunk = stored_chunk
         done = _verified_done(store, old, quantities, chunk)
+        if not done.all():
+            _check_same_code(store, old.attrs, tmpl.attrs, mixed_code)
         if "chunk_digest" not in old.variables:  # a store of an older ridechaos: give it the digests now
             ny, nx = done.shape
             blocks0 = _blocks(ny, nx, chunk)
@@ -608,7 +633,7 @@ def _parameter_map(config, x, y, quantities, store, chunk, periods, transient, p
     ny, nx = done.shape
     blocks = _blocks(ny, nx, chunk)
     args = (config.as_dict(), x.key, x.values, y.key, y.values, tuple(quantities), str(store), periods, transient,
-            controller, model, tmpl.attrs["code_digest"])
+            controller, model, {k: tmpl.attrs[k] for k in _CODE_KEYS})
     run_chunks(_compute_chunk, args, blocks, done, store, scheduler, progress, max_chunks)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
@@ -653,18 +678,14 @@ def run_chunks(task, args, blocks, done, store, scheduler, progress, max_chunks=
 def _compute_chunk(values, xkey, xvals, ykey, yvals, quantities, store, periods, transient, controller, model,
                    code, sy, sx, cy=None, cx=None) -> None:
     """One task: the chunk's ensemble and its region writes, values, then ``done``, then the digest (run
-    in-process or on a dask worker).  ``code``: the map's :data:`ridechaos.io.CODE_DIGEST`; a worker running
-    other code refuses the chunk."""
+    in-process or on a dask worker).  ``code``: the store's :func:`code_attrs`; a worker running other code
+    refuses the chunk (:func:`check_worker_code`)."""
     import warnings
 
     import xarray as xr
 
-    if code != CODE_DIGEST:
-        import socket
-
-        raise ConfigError(f"--scheduler: the worker on {socket.gethostname()} runs other ridechaos code "
-                          f"(code_digest {CODE_DIGEST}, the map's {code}); install the same version on every worker")
     config = Config(values)
+    check_worker_code(code, _kernel_description(config, controller))
     yy, xx = np.meshgrid(yvals[sy], xvals[sx], indexing="ij")
     ups = [{ykey: float(a), xkey: float(b)} for a, b in zip(yy.ravel(), xx.ravel())]
     qs = {}
