@@ -101,6 +101,24 @@ def test_iso8608_band_power_follows_the_class_psd():
     np.testing.assert_allclose((zp - zm) / 2e-5, dz[::997], rtol=1e-5, atol=1e-7)
 
 
+def test_iso8608_road_uses_libm_so_a_seeded_road_is_the_same_on_every_machine():
+    """numpy's vector power and log differ from libm in the last bit on AVX-512 machines (14 of 200 PSD
+    values measured), which made a seeded ISO 8608 road, and every run on it, depend on the instruction set
+    (the golden digests of simulate_iso8608 failed there). The PSD and the band edges are libm's, element by
+    element: bit for bit math.pow and math.log10, and the edges within 1 ulp-ish of numpy.geomspace."""
+    from ridechaos.roads import ISO8608_N0, ISO8608_WAVINESS, _geomspace
+
+    n = np.geomspace(0.011, 2.83, 200)
+    want = np.array([ISO8608_GD0["C"] * math.pow(x / ISO8608_N0, -ISO8608_WAVINESS) for x in n])
+    assert np.array_equal(iso8608_psd(n, "C"), want)
+    assert iso8608_psd(np.array([[0.1, 0.2]]), "A").shape == (1, 2)
+    e = _geomspace(0.011, 2.83, 201)
+    y = np.linspace(math.log10(0.011), math.log10(2.83), 201)
+    assert e[0] == 0.011 and e[-1] == 2.83
+    assert np.array_equal(e[1:-1], [math.pow(10.0, v) for v in y[1:-1]])
+    np.testing.assert_allclose(e, np.geomspace(0.011, 2.83, 201), rtol=4.5e-16, atol=0)
+
+
 def test_iso8608_classes_scale_by_four():
     assert [ISO8608_GD0[c] / 16e-6 for c in "ABCDEFGH"] == [1, 4, 16, 64, 256, 1024, 4096, 16384]
     assert iso8608_psd(np.array([0.2]), "A")[0] == pytest.approx(16e-6 / 4)

@@ -63,8 +63,24 @@ def speed_from_frequency(frequency_hz: float, wavelength_m: float) -> float:
 
 
 def iso8608_psd(n: np.ndarray, road_class: str) -> np.ndarray:
-    """One-sided displacement PSD Gd(n) [m^3] of an ISO 8608 class at spatial frequency ``n`` [cycles/m]."""
-    return ISO8608_GD0[road_class] * (np.asarray(n, dtype=float) / ISO8608_N0) ** (-ISO8608_WAVINESS)
+    """One-sided displacement PSD Gd(n) [m^3] of an ISO 8608 class at spatial frequency ``n`` [cycles/m].
+
+    The power is libm's (``math.pow``), element by element: numpy's own vector ``power`` and ``log`` differ
+    from it in the last bit on machines with AVX-512 (measured: 14 of 200 values), which made a seeded road,
+    and so every run on it, depend on the machine's instruction set."""
+    n = np.asarray(n, dtype=float)
+    g0 = ISO8608_GD0[road_class]
+    return np.array([g0 * math.pow(x / ISO8608_N0, -ISO8608_WAVINESS) for x in n.ravel().tolist()]).reshape(n.shape)
+
+
+def _geomspace(start: float, stop: float, num: int) -> np.ndarray:
+    """``numpy.geomspace(start, stop, num)`` for 0 < start < stop, its formula (10 ** linspace of the decimal
+    logarithms, the ends exact) with libm's log10 and pow, so that the result is the same on every machine
+    (:func:`iso8608_psd`)."""
+    e = np.array([math.pow(10.0, v) for v in np.linspace(math.log10(start), math.log10(stop), num).tolist()])
+    e[0] = start
+    e[-1] = stop
+    return e
 
 
 @dataclass(frozen=True)
@@ -127,7 +143,7 @@ def iso8608_profile(road_class: str, s: np.ndarray, *, seed: int, n_min: float, 
     the variance in each band equals Gd(n_i) dn_i.  Log spacing keeps the
     profile aperiodic.
     """
-    edges = np.geomspace(n_min, n_max, n_waves + 1)
+    edges = _geomspace(n_min, n_max, n_waves + 1)  # libm's, not numpy's vector functions: the same on every CPU
     n_i = np.sqrt(edges[:-1] * edges[1:])
     dn = np.diff(edges)
     amp = np.sqrt(2.0 * iso8608_psd(n_i, road_class) * dn)
