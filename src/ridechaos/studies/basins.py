@@ -162,8 +162,9 @@ def basins_study(config: Config, xaxis, yaxis, *, store, chunk: int = 32, transi
     """The basins of the car on a slice (:mod:`ridechaos.analysis.basins`), its runs in the resumable ``store``;
     returns a :class:`~ridechaos.analysis.basins.BasinSlice`, or None when ``max_chunks`` stopped it first.
     ``stability_samples`` > 0 adds basin stability, ``margin`` (keyword arguments of
-    :func:`~ridechaos.analysis.basins.disturbance_margin`) the disturbance margin.  A store computed by other code
-    (its ``code_digest``) is resumed only with ``mixed_code`` (:func:`ridechaos.studies.maps._check_same_code`)."""
+    :func:`~ridechaos.analysis.basins.disturbance_margin`) the disturbance margin.  A store with chunks left that
+    other code computed (its ``code_digest``, ``ensemble_kernel`` or ``numba_version``) is resumed only with
+    ``mixed_code`` (:func:`ridechaos.studies.maps._check_same_code`)."""
     import xarray as xr
 
     from ..analysis.basins import _check_runs, analyse, basin_stability, disturbance_margin, small_orbit

@@ -5,7 +5,8 @@ The grid (y, x) is cut into chunks; each chunk is one :func:`ridechaos.analysis.
 flags written with its values.  Rerunning with the same store computes only the chunks not done; as
 every member is deterministic, an interrupted and resumed map equals an uninterrupted one value for value.
 The store records the configuration digest, the axes and the quantities, and refuses to resume a
-different map, or one that other code computed (``code_digest``, ``ensemble_kernel``) unless told to mix.
+different map, or one that other code computed (``code_digest``, ``ensemble_kernel``, ``numba_version``)
+unless told to mix.
 
 Quantities: ``max_abs_x_b`` [m], ``max_abs_theta`` [rad] (over the last quarter of the run), ``lle``
 [1/s] (the largest Lyapunov exponent, two-trajectory method, over ``periods`` more periods with the twin),
@@ -416,8 +417,8 @@ def parameter_map(config: Config, x: MapAxis, y: MapAxis, *, quantities=("regime
     ``controller``: map the closed loop of that controller (module docstring); None or ``passive`` for
     the passive car.  ``model``: the half car (``halfcar``) or the passive 7-DOF full car (``fullcar``: its
     validity and stop quantities per axle from the axle's worse corner, :func:`ridechaos.models.fullcar.axle_view`).
-    A store computed by other code (its ``code_digest`` or ``ensemble_kernel``) is not resumed unless
-    ``mixed_code`` (:func:`_check_same_code`).
+    A store with chunks left that other code computed (its ``code_digest``, ``ensemble_kernel`` or
+    ``numba_version``) is not resumed unless ``mixed_code`` (:func:`_check_same_code`).
 
     Faults.  One process writes a store at a time (a lock file ``.NAME.lock`` beside it names the owner; a
     second one is refused, a stale lock taken over).  Each chunk's values are written first, then its
@@ -531,7 +532,8 @@ def check_worker_code(code: dict, kernel: str) -> None:
 
 def _check_same_code(store: Path, old: dict, new: dict, mixed_code: bool) -> None:
     """Refuse to resume a store whose chunks other code computed (another ridechaos version or a local edit:
-    :data:`ridechaos.io.CODE_DIGEST`; another kernel, lane count or instruction set: ``ensemble_kernel``).  The
+    :data:`ridechaos.io.CODE_DIGEST`; another kernel, lane count or instruction set: ``ensemble_kernel``; another
+    compiler: ``numba_version``).  The
     lanes round otherwise than the reference and a code change may move a chaotic member's last bits, so the
     resumed map would mix chunks whose values no single run gives.  ``mixed_code``: resume anyway and append the
     resuming code to the store's ``mixed_code`` attribute (once), so that the mix is on record.  Called only
