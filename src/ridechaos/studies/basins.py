@@ -52,14 +52,7 @@ def _problem_and_base(config: Config, base: str):
     return problem, None, (lambda steps: orbit_states(problem, orb.x0, steps))
 
 
-def _kernel(config) -> str:
-    """The kernel the slice's members run on (:attr:`ridechaos.analysis.basins.CarProblem.kernel`)."""
-    from ..analysis.basins import CarProblem
-
-    return CarProblem(config).kernel
-
-
-def _template(config, xaxis, yaxis, transient, record, base, command_line):
+def _template(config, xaxis, yaxis, transient, record, base, command_line, kernel):
     import xarray as xr
 
     from ..models.halfcar import OUTPUT_NAMES, STATE_NAMES
@@ -78,7 +71,7 @@ def _template(config, xaxis, yaxis, transient, record, base, command_line):
                "states": ",".join(STATE_NAMES), "channels": ",".join(STATE_NAMES + OUTPUT_NAMES),
                "outputs": ",".join(OUTPUT_NAMES),
                "transient_periods": transient, "record_periods": record, "base": base,
-               **provenance(command_line or [], config), **code_attrs(_kernel(config))})
+               **provenance(command_line or [], config), **code_attrs(kernel)})
     return ds
 
 
@@ -112,12 +105,12 @@ def _compute_chunk(values, xname, xvals, yname, yvals, transient, record, base, 
 
 
 def _fill(store: Path, config, xaxis, yaxis, transient, record, base, chunk, scheduler, progress, max_chunks,
-          command_line, mixed_code=False):
+          command_line, kernel, mixed_code=False):
     import xarray as xr
 
     from ..outputs import OutputFailed
 
-    tmpl = _template(config, xaxis, yaxis, transient, record, base, command_line)
+    tmpl = _template(config, xaxis, yaxis, transient, record, base, command_line, kernel)
     if store.exists():
         try:
             with warnings.catch_warnings():
@@ -183,7 +176,7 @@ def basins_study(config: Config, xaxis, yaxis, *, store, chunk: int = 32, transi
             warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*Consolidated metadata.*")
         missing = _fill(store, config, xaxis, yaxis, transient, record, base, chunk, scheduler, progress, max_chunks,
-                        command_line, mixed_code)
+                        command_line, problem.kernel, mixed_code)
     if missing:
         return None
     with warnings.catch_warnings():

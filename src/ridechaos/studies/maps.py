@@ -541,8 +541,7 @@ def _check_same_code(store: Path, old: dict, new: dict, mixed_code: bool) -> Non
     import sys
     import warnings
 
-    keys = [k for k in _CODE_KEYS if k in new]
-    differ = [f"{k} {old.get(k, 'unrecorded')} against {new[k]}" for k in keys if old.get(k) != new[k]]
+    differ = [f"{k} {old.get(k, 'unrecorded')} against {new[k]}" for k in _CODE_KEYS if old.get(k) != new[k]]
     if not differ:
         return
     if not mixed_code:
@@ -550,7 +549,7 @@ def _check_same_code(store: Path, old: dict, new: dict, mixed_code: bool) -> Non
                           "its chunks with this code's: remove it, choose another store, or pass --mixed-code")
     import zarr
 
-    entry = ", ".join(f"{k} {new[k]}" for k in keys)
+    entry = ", ".join(f"{k} {new[k]}" for k in _CODE_KEYS)
     try:
         group = zarr.open_group(str(store), mode="r+")
         before = group.attrs.get("mixed_code", "")
