@@ -86,9 +86,16 @@ def main() -> int:
     parser.add_argument("--json", type=Path)
     parser.add_argument("--side", type=int, default=32)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--controller", default="pyragas", choices=("pyragas", "skyhook", "groundhook", "lqr"))
+    parser.add_argument("--controller", default="pyragas", choices=("pyragas", "skyhook", "groundhook", "lqr",
+                                                                    "sliding-delayed", "fuzzy-sliding-delayed"))
+    parser.add_argument("--fuzzy-lanes", action="store_true",
+                        help="run the fuzzy-tuned law in lanes (sliding_delayed.FUZZY_IN_LANES; off by default)")
     args = parser.parse_args()
     ctl = args.controller
+    if args.fuzzy_lanes:
+        from ridechaos.control import sliding_delayed
+
+        sliding_delayed.FUZZY_IN_LANES = True
     import numba
 
     import bench_rk4

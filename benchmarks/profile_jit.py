@@ -5,10 +5,10 @@ scalar-double and other instructions and the hottest 256-byte windows; ``--show 
 windows' instructions with their samples (the code's addresses change from run to run).  This is how the lanes' scalar loops were found (docs/performance.md, "The
 lanes' element-wise loops vectorised"); it needs no hardware counters (this VM has none), only ``perf`` and
 ``objdump`` on the PATH.  Workloads: ``w3`` (bench_ensemble's lane ensemble), ``w3c`` (the Pyragas controlled
-ensemble in lanes), ``w4`` (bench_control's Pyragas loop in registers, 20 runs at a time), ``control`` (one default run of the paper's controller, fuzzy-sliding-delayed, on the scalar
+ensemble in lanes), ``w3s``, ``w3fs`` (sliding-delayed and fuzzy-sliding-delayed in lanes), ``w4`` (bench_control's Pyragas loop in registers, 20 runs at a time), ``control`` (one default run of the paper's controller, fuzzy-sliding-delayed, on the scalar
 loop kernel).
 
-Run: python benchmarks/profile_jit.py [--workload w3|w3c|w4|control] [--seconds 8] [--top 20] [--show 0]
+Run: python benchmarks/profile_jit.py [--workload w3|w3c|w3s|w3fs|w4|control] [--seconds 8] [--top 20] [--show 0]
 """
 
 from __future__ import annotations
@@ -63,9 +63,15 @@ def _workload(name: str, ready: Path, dump: Path) -> None:
                 integrate_registers(loop.system, obs, RK4, y, 0.0, loop.h, 200 * 400)
         sample = None
     else:
+        law = {"w3c": "pyragas", "w3s": "sliding-delayed", "w3fs": "fuzzy-sliding-delayed"}.get(name)
         run = (lambda u, p: ensemble(cfg, u, periods=p)) if name == "w3" else \
-            (lambda u, p: controlled_ensemble(cfg, "pyragas", u, on_periods=1, periods=p - 1))
+            (lambda u, p: controlled_ensemble(cfg, law, u, on_periods=1, periods=p - 1))
         sample = ups[:2]
+        if name == "w3fs":  # the paper's controller in lanes (off by default: FUZZY_IN_LANES), 64 members
+            from ridechaos.control import sliding_delayed
+
+            sliding_delayed.FUZZY_IN_LANES = True
+            ups = ups[:64]
     run(sample, 5)  # warm-up (the controlled ensemble needs >= 4 controlled periods)
     ready.write_text(str(os.getpid()))
     t, runs = time.perf_counter(), 0
@@ -99,7 +105,7 @@ def _instructions(lo: int, path: str) -> dict[int, str]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--workload", choices=("w3", "w3c", "w4", "control"), default="w3")
+    ap.add_argument("--workload", choices=("w3", "w3c", "w3s", "w3fs", "w4", "control"), default="w3")
     ap.add_argument("--seconds", type=float, default=8.0, help="how long perf samples")
     ap.add_argument("--top", type=int, default=20)
     ap.add_argument("--show", type=int, default=0, help="print the instructions of the N hottest windows")

@@ -354,6 +354,46 @@ def test_the_state_feedback_laws_in_lanes_match_the_scalar_loop(controller, extr
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("controller", ["sliding-delayed", "fuzzy-sliding-delayed"])
+def test_the_sliding_laws_in_lanes_match_the_scalar_loop(controller, monkeypatch):
+    """The sliding-mode delayed feedback in lanes (control/sliding_lanes.py: four own states, the nominal car's
+    model terms with the road at t - tau, the delayed switching term from the history's auxiliary channels,
+    the switch-on offsets, the fuzzy tuner) on 14 members, 2.0-6.0 Hz, 0.02-0.08 m, one on its stops (the plant's
+    and the nominal car's) and one saturating: the same status and convergence verdicts as the scalar loop;
+    on the members whose uncontrolled motion is regular, the stroboscopic samples over both stretches within
+    ``tol`` relative to each state's largest value, and the window statistics of the states and outputs within
+    1e-10 relative plus 1e-12 of each channel's largest value.  ``tol``: 1e-12 (the lanes' contract) for the
+    fuzzy-tuned law; 1e-11 for the fixed-gain law, whose K sign(S) switches by the full gain wherever S is
+    near zero, so that the ulp differences of the lanes grow further under control (measured on these
+    members: 9e-14 to 2.3e-12, its uncontrolled stretch within 7e-14; the fuzzy law 5e-14 to 7e-13 on a
+    32-member grid).  The fuzzy-tuned law runs in lanes only when switched on (sliding_delayed.FUZZY_IN_LANES):
+    its lane form is correct but slower."""
+    from ridechaos.control import sliding_delayed
+    from ridechaos.control.ensemble import controlled_ensemble
+
+    monkeypatch.setattr(sliding_delayed, "FUZZY_IN_LANES", True)
+    ups = grid_updates({"road.frequency": [2.0, 3.0, 3.6, 4.4, 6.0], "road.amplitude": [0.02, 0.08]})
+    ups += [{"road.frequency": 3.2, "stops.enabled": True, "road.amplitude": 0.1},
+            {"road.frequency": 3.2, "control.force_limit": 300.0},
+            {"road.frequency": 2.5, "road.amplitude": 0.05}, {"road.frequency": 5.0, "road.amplitude": 0.05}]
+    a = controlled_ensemble(LANES, controller, ups, on_periods=20, periods=40)
+    b = controlled_ensemble(EXACT, controller, ups, on_periods=20, periods=40)
+    assert a.kernel.startswith("lanes=") and b.kernel == "exact"
+    assert np.array_equal(a.codes, b.codes) and np.array_equal(a.converged, b.converged)
+    assert np.all(a.codes == 0)
+    passive = ensemble(EXACT, ups, periods=100)
+    regular = np.isin(point_quantities(CFG, passive, 50)["regime"], REGULAR)
+    assert regular.sum() >= 4
+    err = _relative_error(a.strobe, b.strobe)
+    tol = 1e-11 if controller == "sliding-delayed" else 1e-12
+    assert err[regular].max() <= tol, f"lanes vs scalar loop on a regular member: {err[regular].max():.3g}"
+    for name in ("max_abs", "rms"):
+        x, y = getattr(a, name)[regular], getattr(b, name)[regular]
+        scale = np.nanmax(np.abs(y), axis=0)
+        assert np.all(np.abs(x - y) <= 1e-10 * np.abs(y) + 1e-12 * scale), name
+
+
+@pytest.mark.slow
 def test_controlled_lanes_are_independent_of_block_and_threads():
     """A member of a controlled lane ensemble gives the same bits in another block or lane and on one thread."""
     import numba
@@ -382,8 +422,8 @@ def test_controlled_kernel_choice():
     from ridechaos.control.closedloop import closed_loop
     from ridechaos.studies.maps import _kernel_description
 
-    assert plugin.get("pyragas").lanes is not None and plugin.get("sliding-delayed").lanes is None
-    assert plugin.get("skyhook").lanes is not None and plugin.get("fuzzy-sliding-delayed").lanes is None
+    assert plugin.get("pyragas").lanes is not None and plugin.get("sliding-delayed").lanes is not None
+    assert plugin.get("skyhook").lanes is not None and plugin.get("fuzzy-sliding-delayed").lanes is not None
     assert plugin.get("passive").lanes is not None and plugin.get("sliding").lanes is None
     lp = [closed_loop(CFG, "pyragas")]
     RP, rtag = lp[0].model.road.data[None], lp[0].model.road.rp[0]
@@ -393,8 +433,11 @@ def test_controlled_kernel_choice():
     assert _loop_lanes(LANES, lp, 8, RP, rtag, 1e9) is None  # beyond the lanes' sincos
     lagged = LANES.replace({"control.actuator_bandwidth": 20.0})
     assert _kernel_description(LANES, "pyragas").startswith("lanes=")
-    for cfg, ctl in ((lagged, "pyragas"), (LANES, "sliding-delayed"), (EXACT, "pyragas"),
-                     (LANES.replace({"control.history": "constant"}), "pyragas")):
+    assert _kernel_description(LANES, "sliding-delayed").startswith("lanes=")
+    # the fuzzy-tuned laws' lane form is slower than the scalar kernel: not chosen (sliding_delayed.FUZZY_IN_LANES)
+    for cfg, ctl in ((lagged, "pyragas"), (LANES, "fuzzy-sliding-delayed"), (LANES, "fuzzy-sliding-ni"),
+                     (EXACT, "pyragas"), (LANES.replace({"control.history": "constant"}), "pyragas"),
+                     (lagged, "sliding-delayed"), (LANES, "sliding")):
         assert _kernel_description(cfg, ctl) == "exact"
 
 

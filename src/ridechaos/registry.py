@@ -24,7 +24,7 @@ _ROOT = Path(__file__).resolve().parent
 #: Checks a declared key may name (``config.Key.check``); ``"at_least N"`` for integers.
 KEY_CHECKS = ("positive", "nonnegative", "unit_interval", "tolerance")
 #: Hooks a controller may declare (functions of its module; docs/howto/extend.md).
-CONTROLLER_HOOKS = ("switch_on", "per_period", "design", "lane_law", "register_law")
+CONTROLLER_HOOKS = ("switch_on", "per_period", "design", "lane_law", "lane_system", "register_law")
 #: Report studies a controller may join.
 REPORT_LISTS = ("comparison", "robustness", "stops")
 #: The optional metrics a controller may declare: ``gain_bound_eq13``, the paper's switching-gain bound (13) along
@@ -55,7 +55,8 @@ class ControllerDecl:
         Of :data:`CONTROLLER_HOOKS`: ``switch_on(cp, y, y_delayed)`` at t_on, ``per_period(cp, design, x)``
         between periods (the run loop then holds its input over each period), ``design(config)``,
         ``lane_law(l, y, F, Q, sth, cth)``: the law in SIMD lanes for controlled ensembles
-        (:mod:`ridechaos.control.lane_loop`), ``register_law(system, y, yd, sd, cd, sth, cth, variant)``:
+        (:mod:`ridechaos.control.lane_loop`), ``lane_system(system) -> LaneSpec``: a lane form of its own
+        (states, auxiliary history: :mod:`ridechaos.control.sliding_lanes`), ``register_law(system, y, yd, sd, cd, sth, cth, variant)``:
         the law on values for one run in registers (:mod:`ridechaos.control.register_loop`; ``variant`` from the
         module's optional ``register_variant(cp)``).
     keeps_force_history : bool

@@ -239,7 +239,10 @@ def _loop_lanes(config: Config, loops, n: int, RP, rtag, t_end: float) -> int | 
     from ..integrate.lanes import lane_width, road_lanes_valid
 
     ctl = plugin.get(loops[0].controller)
-    if config.solver.ensemble != "lanes" or ctl.lanes is None or n != 8:
+    if config.solver.ensemble != "lanes" or ctl.lanes is None or n != ctl.lanes.n_states:
+        return None
+    accepts = getattr(ctl.module, "lane_accepts", None)  # a controller whose lane form is not (yet) the faster one
+    if accepts is not None and not accepts(config):
         return None
     if any(lp.history_constant is not None for lp in loops) or not road_lanes_valid(rtag, RP, t_end):
         return None
@@ -250,16 +253,20 @@ def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep
     """:func:`controlled_ensemble` in SIMD lanes (:mod:`ridechaos.control.lane_loop`): the two stretches are two
     lane-kernel calls sharing each member's delay history (:class:`ridechaos.integrate.lanes.LaneHistory`), the
     switch-on sets the members' ``cp[C_ACTIVE]`` between them."""
-    from .common import C_ACTIVE, CL_OUTPUT_NAMES
+    from . import plugin
+    from .common import C_ACTIVE, C_TAU, CL_OUTPUT_NAMES
     from .history import M_NBUF
-    from ..integrate.lanes import LaneHistory, provenance, run_ensemble
+    from ..integrate.lanes import LaneHistory, history_read, provenance, run_ensemble
     from ..metrics import strobe_converged_many
     from ..models.halfcar import STATE_NAMES
 
     N = P.shape[0]
+    ctl = plugin.get(loops[0].controller)
+    n = ctl.lanes.n_states
     nbuf = int(max(lp.H.meta[M_NBUF] for lp in loops))
-    hist = LaneHistory.empty(Hstep, 8, nbuf, L, np.stack([lp.H.hconst for lp in loops]))
-    X = np.concatenate([P, CP], axis=1)
+    hist = LaneHistory.empty(Hstep, n, nbuf, L, np.stack([lp.H.hconst for lp in loops]), n_aux=ctl.lanes.n_aux)
+    NP = np.stack([lp.system.pn for lp in loops])
+    X = np.concatenate([P, CP, NP], axis=1)  # the lane forms' pack takes [p, cp, pn]
     n_on, n_ctrl = on_periods * spp, periods * spp
     bound = config.solver.divergence_bound
     off = np.inf, np.inf
@@ -267,17 +274,24 @@ def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep
     one = run_ensemble(tag, X, rtag, RP, Hstep, n_on, every=spp, n_strobe=on_periods + 1, window=off, bound=bound,
                        nbound=8, lanes=L, history=hist)
     codes = one["codes"]
-    X[:, P.shape[1] + C_ACTIVE] = 1.0  # the switch-on at t_on = n_on h on each member's grid
     t_on = n_on * Hstep
+    c0 = P.shape[1]
+    if "switch_on" in ctl.decl.hooks:  # the law's hook, on the delayed state its lanes read at t_on
+        yd = history_read(hist, t_on, X[:, c0 + C_TAU], N)
+        for i in range(N):
+            if codes[i] == 0:
+                ctl.switch_on(X[i, c0:c0 + CP.shape[1]], one["y"][i], yd[i])
+    X[:, c0 + C_ACTIVE] = 1.0  # the switch-on at t_on = n_on h on each member's grid
     two = run_ensemble(tag, X, rtag, RP, Hstep, np.where(codes == 0, n_ctrl, 0), every=spp, n_strobe=periods + 1,
                        window=(t_on + 0.75 * n_ctrl * Hstep, t_on + n_ctrl * Hstep), bound=bound, y0=one["y"],
                        t0=t_on, nbound=8, lanes=L, history=hist)
     codes = np.where(codes == 0, two["codes"], codes)
-    strobe = np.concatenate([one["strobe"], two["strobe"][:, 1:]], axis=1)
+    strobe = np.concatenate([one["strobe"], two["strobe"][:, 1:]], axis=1)[:, :, :8]
     span = two["time"][:, None]
+    keep = list(range(8)) + list(range(n, n + len(CL_OUTPUT_NAMES)))  # the car's states and the outputs
     with np.errstate(invalid="ignore", divide="ignore"):
-        mx = np.where(span > 0, two["max_abs"], np.nan)
-        rms = np.where(span > 0, np.sqrt(two["sumsq"] / span), np.nan)
+        mx = np.where(span > 0, two["max_abs"][:, keep], np.nan)
+        rms = np.where(span > 0, np.sqrt(two["sumsq"][:, keep] / span), np.nan)
         nonpos = np.where(span > 0, two["nonpositive"] / span, np.nan)
     tol = config.control.settle_tolerance
     conv = (codes == 0) & strobe_converged_many(strobe[:, on_periods:], tol)

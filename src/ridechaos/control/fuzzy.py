@@ -176,57 +176,9 @@ def infer(x1, x2, F, off, extra):
         return math.nan
     x1 = min(max(x1, 0.0), 1.0)
     x2 = min(max(x2, 0.0), 1.0)
-    m1_0 = _tri(x1, F[off + 0], F[off + 1], F[off + 2])
-    m1_1 = _tri(x1, F[off + 3], F[off + 4], F[off + 5])
-    m1_2 = _tri(x1, F[off + 6], F[off + 7], F[off + 8])
-    m2_0 = _tri(x2, F[off + 9], F[off + 10], F[off + 11])
-    m2_1 = _tri(x2, F[off + 12], F[off + 13], F[off + 14])
-    m2_2 = _tri(x2, F[off + 15], F[off + 16], F[off + 17])
-    # strength of each output label: max over its rules of min(m1_i, m2_j)
-    w0 = 0.0
-    w1 = 0.0
-    w2 = 0.0
-    w3 = 0.0
-    w4 = 0.0
-    for i in range(3):
-        a = m1_0 if i == 0 else (m1_1 if i == 1 else m1_2)
-        for j in range(3):
-            b = m2_0 if j == 0 else (m2_1 if j == 1 else m2_2)
-            w = min(a, b)
-            r = int(F[off + F_RULES + 3 * i + j])
-            if r == 0:
-                w0 = max(w0, w)
-            elif r == 1:
-                w1 = max(w1, w)
-            elif r == 2:
-                w2 = max(w2, w)
-            elif r == 3:
-                w3 = max(w3, w)
-            else:
-                w4 = max(w4, w)
+    w0, w1, w2, w3, w4 = strengths(x1, x2, F, off)
     n = int(F[off + F_N])
     o = off + F_OUT
-    # the corners of the clipped triangles, where a term reaches its rule strength, in order
-    ne = 0
-    for q in range(5):
-        wq = w0 if q == 0 else (w1 if q == 1 else (w2 if q == 2 else (w3 if q == 3 else w4)))
-        a = F[o + 3 * q]
-        b = F[o + 3 * q + 1]
-        c = F[o + 3 * q + 2]
-        if 0.0 < wq < 1.0:
-            if b > a:
-                extra[ne] = a + wq * (b - a)
-                ne += 1
-            if c > b:
-                extra[ne] = c - wq * (c - b)
-                ne += 1
-    for i in range(1, ne):  # insertion sort of at most 10 values
-        v = extra[i]
-        j = i - 1
-        while j >= 0 and extra[j] > v:
-            extra[j + 1] = extra[j]
-            j -= 1
-        extra[j + 1] = v
     # the grid, over the active terms' supports only (y_k = 0 exactly elsewhere): y_k and k y_k into the
     # scratch (a loop LLVM vectorises: slices, no wrap-around index), then their sums in four fixed partial
     # sums by k mod 4 (the same bits on every machine, and as over the whole grid: the skipped terms are 0)
@@ -272,9 +224,78 @@ def infer(x1, x2, F, off, extra):
     for k in range(m, kend):
         a0 += ys[k]
         b0 += ks[k]
+    return centroid(F, off, w0, w1, w2, w3, w4, a0, a1, a2, a3, b0, b1, b2, b3, extra)
+
+
+@njit(inline="always")
+def strengths(x1, x2, F, off):
+    """The five output labels' rule strengths for inputs x1, x2 in [0, 1] (min of the two memberships, max over
+    a label's rules)."""
+    m1_0 = _tri(x1, F[off + 0], F[off + 1], F[off + 2])
+    m1_1 = _tri(x1, F[off + 3], F[off + 4], F[off + 5])
+    m1_2 = _tri(x1, F[off + 6], F[off + 7], F[off + 8])
+    m2_0 = _tri(x2, F[off + 9], F[off + 10], F[off + 11])
+    m2_1 = _tri(x2, F[off + 12], F[off + 13], F[off + 14])
+    m2_2 = _tri(x2, F[off + 15], F[off + 16], F[off + 17])
+    w0 = 0.0
+    w1 = 0.0
+    w2 = 0.0
+    w3 = 0.0
+    w4 = 0.0
+    for i in range(3):
+        a = m1_0 if i == 0 else (m1_1 if i == 1 else m1_2)
+        for j in range(3):
+            b = m2_0 if j == 0 else (m2_1 if j == 1 else m2_2)
+            w = min(a, b)
+            r = F[off + F_RULES + 3 * i + j]
+            w0 = max(w0, w) if r == 0.0 else w0
+            w1 = max(w1, w) if r == 1.0 else w1
+            w2 = max(w2, w) if r == 2.0 else w2
+            w3 = max(w3, w) if r == 3.0 else w3
+            w4 = max(w4, w) if not (r == 0.0 or r == 1.0 or r == 2.0 or r == 3.0) else w4
+    return w0, w1, w2, w3, w4
+
+
+@njit(inline="always")
+def grid_value(F, off, n, k, w0, w1, w2, w3, w4):
+    """The aggregated set at the universe's sample k: max_q min(w_q, mu_q(u_k)), from the packed table."""
+    tab = off + F_TABLE + k
+    return max(max(max(min(w0, F[tab]), min(w1, F[tab + n])), max(min(w2, F[tab + 2 * n]), min(w3, F[tab + 3 * n]))),
+               min(w4, F[tab + 4 * n]))
+
+
+@njit
+def centroid(F, off, w0, w1, w2, w3, w4, a0, a1, a2, a3, b0, b1, b2, b3, extra):
+    """The centroid from the grid's partial sums a_r = sum y_k, b_r = sum k y_k over k = r mod 4 (the last
+    n mod 4 samples in a_0, b_0) and the rule strengths: the trapezoid area and first moment of the grid, each
+    grid interval that holds corners of the clipped terms re-integrated through them (:func:`infer`).
+    ``extra``: scratch of 10 values."""
+    n = int(F[off + F_N])
+    o = off + F_OUT
+    # the corners of the clipped triangles, where a term reaches its rule strength, in order
+    ne = 0
+    for q in range(5):
+        wq = w0 if q == 0 else (w1 if q == 1 else (w2 if q == 2 else (w3 if q == 3 else w4)))
+        a = F[o + 3 * q]
+        b = F[o + 3 * q + 1]
+        c = F[o + 3 * q + 2]
+        if 0.0 < wq < 1.0:
+            if b > a:
+                extra[ne] = a + wq * (b - a)
+                ne += 1
+            if c > b:
+                extra[ne] = c - wq * (c - b)
+                ne += 1
+    for i in range(1, ne):  # insertion sort of at most 10 values
+        v = extra[i]
+        j = i - 1
+        while j >= 0 and extra[j] > v:
+            extra[j + 1] = extra[j]
+            j -= 1
+        extra[j + 1] = v
     du = 1.0 / (n - 1)
-    y0 = ys[0] if klo == 0 else 0.0
-    yn = ys[n - 1] if kend == n else 0.0
+    y0 = grid_value(F, off, n, 0, w0, w1, w2, w3, w4)
+    yn = grid_value(F, off, n, n - 1, w0, w1, w2, w3, w4)
     area = du * (((a0 + a1) + (a2 + a3)) - 0.5 * (y0 + yn))
     moment = du * du * (((b0 + b1) + (b2 + b3)) + y0 / 6.0 - (3.0 * n - 2.0) / 6.0 * yn)
     # the corners: the chord over each grid interval that holds some replaced by the polyline through them
@@ -290,11 +311,11 @@ def infer(x1, x2, F, off, extra):
         if u == ul:  # a corner on a sample
             e += 1
             continue
-        yl = ys[j]
+        yl = grid_value(F, off, n, j, w0, w1, w2, w3, w4)
         last = j + 1 == n  # beyond the last sample (its rounding below 1): no chord to replace
         ur = 2.0 if last else (j + 1) * du
         if not last:
-            yr = ys[j + 1]
+            yr = grid_value(F, off, n, j + 1, w0, w1, w2, w3, w4)
             d = ur - ul
             area -= 0.5 * d * (yl + yr)
             moment -= d / 6.0 * (ul * (2.0 * yl + yr) + ur * (yl + 2.0 * yr))

@@ -9,12 +9,13 @@ z' = (S - z) / tau_f, dS/dt ~ (S - z) / tau_f, integrated with the plant.
 from __future__ import annotations
 
 from . import sliding_delayed
-from .sliding_delayed import MODE_FUZZY, law, switch_on  # noqa: F401  (the shared law and hook)
+from .sliding_delayed import MODE_FUZZY, lane_system, law, switch_on  # noqa: F401  (the shared law and hooks)
+from .sliding_delayed import fuzzy_lane_accepts as lane_accepts  # noqa: F401
 
 CONTROLLER = {
     "name": "fuzzy-sliding-delayed", "order": 30, "road_free": True,
     "doc": "the paper's controller: sliding-mode delayed feedback with a fuzzy-tuned switching gain",
-    "hooks": ["switch_on"], "keeps_force_history": True, "fullcar": True,
+    "hooks": ["switch_on", "lane_system"], "keeps_force_history": True, "fullcar": True,
     "report": ["comparison", "robustness", "stops"], "metrics": ["gain_bound_eq13"], "compile_s": 20,
     "states": [["error_integral_heave", "m s"], ["error_integral_pitch", "rad s"], ["sdot_filter_heave", "m/s"],
                ["sdot_filter_pitch", "rad/s"]],

@@ -20,12 +20,13 @@ large, small near the orbit), which keeps the paper's low chattering.
 from __future__ import annotations
 
 from . import sliding_delayed
-from .sliding_delayed import MODE_FUZZY, law, switch_on  # noqa: F401  (the shared law and hook)
+from .sliding_delayed import MODE_FUZZY, lane_system, law, switch_on  # noqa: F401  (the shared law and hooks)
+from .sliding_delayed import fuzzy_lane_accepts as lane_accepts  # noqa: F401
 
 CONTROLLER = {
     "name": "fuzzy-sliding-ni", "order": 80, "road_free": True,
     "doc": "the paper's law made non-invasive: no offsets, a washed-out integral, a boundary layer",
-    "hooks": ["switch_on"], "keeps_force_history": True, "fullcar": True,
+    "hooks": ["switch_on", "lane_system"], "keeps_force_history": True, "fullcar": True,
     "report": ["comparison", "robustness", "stops"], "metrics": ["gain_bound_eq13"], "compile_s": 20,
     "states": [["error_integral_heave", "m s"], ["error_integral_pitch", "rad s"], ["sdot_filter_heave", "m/s"],
                ["sdot_filter_pitch", "rad/s"]],

@@ -44,8 +44,9 @@ _O_ACCEL = 10  # CL_OUTPUT_NAMES: body_acceleration
 
 
 def pack_loop(X: np.ndarray) -> np.ndarray:
-    """Lane rows of members' [p, cp] (N, P_SIZE + len(cp)): the car's lane rows, then cp."""
-    return np.concatenate([pack_lanes(X[:, :P_SIZE]), X[:, P_SIZE:]], axis=1)
+    """Lane rows of members' [p, cp, pn] (N, 2 P_SIZE + len(cp)): the car's lane rows, then cp (a lane law reads
+    no nominal car)."""
+    return np.concatenate([pack_lanes(X[:, :P_SIZE]), X[:, P_SIZE:X.shape[1] - P_SIZE]], axis=1)
 
 
 @njit(inline="always", fastmath=CONTRACT)

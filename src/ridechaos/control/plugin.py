@@ -78,9 +78,11 @@ def _load(name: str) -> Controller:
             raise TypeError(f"{decl.module}: declares controller {name!r} but defines no {fn}()")
     system = closed_loop_system(mod.__name__.rsplit(".", 1)[1], mod.law, len(decl.states))
     hooks = {h: getattr(mod, h) if h in decl.hooks else None
-             for h in ("switch_on", "per_period", "design", "lane_law", "register_law")}
+             for h in ("switch_on", "per_period", "design", "lane_law", "lane_system", "register_law")}
     lanes = None
-    if hooks["lane_law"] is not None:
+    if hooks["lane_system"] is not None:  # a lane form of its own (states, auxiliary history: sliding_lanes)
+        lanes = hooks["lane_system"](system)
+    elif hooks["lane_law"] is not None:
         from .lane_loop import closed_loop_lanes
 
         lanes = closed_loop_lanes(system, hooks["lane_law"], getattr(mod, "LANE_READS_DELAY", True),

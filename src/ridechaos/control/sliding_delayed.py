@@ -48,7 +48,7 @@ from .history import hist_aux_eval, hist_eval
 CONTROLLER = {
     "name": "sliding-delayed", "order": 20, "road_free": True,
     "doc": "sliding-mode delayed feedback, fixed switching gain (Salarieh & Alasty 2009)",
-    "hooks": ["switch_on"], "keeps_force_history": True, "fullcar": True, "report": ["comparison", "stops"],
+    "hooks": ["switch_on", "lane_system"], "keeps_force_history": True, "fullcar": True, "report": ["comparison", "stops"],
     "metrics": ["gain_bound_eq13"], "compile_s": 20,
     # the error integrals e^_1 (heave, pitch) and the dS/dt filter states (heave, pitch)
     "states": [["error_integral_heave", "m s"], ["error_integral_pitch", "rad s"], ["sdot_filter_heave", "m/s"],
@@ -214,6 +214,26 @@ def fuzzy_tables(config) -> tuple:
 
 def fuzzy_system(config) -> np.ndarray:
     return fuzzy.pack(*fuzzy_tables(config))
+
+
+#: Whether the fuzzy-tuned laws run their controlled ensembles in lanes.  Off: their lane form is correct (within
+#: 1e-12 of the scalar loop, tests/test_lanes.py) but slower than the scalar kernel (64 members x 200 periods:
+#: 10.7 s against 5.0-6.6 s, docs/performance.md), its centroid and grid passes not yet vectorised as they should
+#: be; the tests switch it on.
+FUZZY_IN_LANES = False
+
+
+def fuzzy_lane_accepts(config) -> bool:
+    """The fuzzy controllers' ``lane_accepts``: whether their controlled ensembles run in lanes
+    (:data:`FUZZY_IN_LANES`)."""
+    return FUZZY_IN_LANES
+
+
+def lane_system(system):
+    """The closed loop in SIMD lanes (:mod:`ridechaos.control.sliding_lanes`), imported on first use."""
+    from .sliding_lanes import lane_system as register
+
+    return register(system)
 
 
 def switch_on(cp: np.ndarray, y: np.ndarray, y_delayed: np.ndarray) -> None:

@@ -59,7 +59,7 @@ from .._jit import OVERLOAD_OPTIONS, njit
 from .plugins import RoadSpec, SystemSpec, _lookup
 from .rk import STATUS_DEGENERATE, STATUS_DIVERGED, STATUS_NONFINITE
 
-__all__ = ["LaneSpec", "LaneHistory", "hist_eval_lanes", "register_lanes", "register_road_lanes", "lanes_of", "has_road_lanes", "road_lanes_valid", "road_lanes_of", "cpu_info",
+__all__ = ["LaneSpec", "LaneHistory", "hist_eval_lanes", "hist_aux_eval_lanes", "history_read", "register_lanes", "register_road_lanes", "lanes_of", "has_road_lanes", "road_lanes_valid", "road_lanes_of", "cpu_info",
            "lane_width", "run_ensemble", "run_pairs", "CONTRACT", "MAX_LANES"]
 
 #: The fast-math flags of the lane code: FMA contraction only.
@@ -91,13 +91,21 @@ class LaneSpec:
     pack: object
     #: reads a delay history (the fourth element of its lane tuple, :class:`LaneHistory`)
     delay: bool = False
+    #: channels the history keeps at every point besides the state (a law's own past terms), and the function
+    #: ``aux(L, t, y, F, sysl, a)`` that forms them (n_aux, L) at an accepted point (:func:`hist_aux_eval_lanes`)
+    n_aux: int = 0
+    aux: object = None
 
 
 def register_lanes(system: SystemSpec, n_states: int, n_forcing: int, forcing, rhs, outputs, pack, *,
-                   delay: bool = False) -> LaneSpec:
+                   delay: bool = False, n_aux: int = 0, aux=None) -> LaneSpec:
     """Register the lane form of ``system`` (module docstring); its lane tuples start with ``system.tag``;
-    ``delay``: it reads a :class:`LaneHistory`."""
-    spec = LaneSpec(system.name, n_states, n_forcing, system.n_outputs, forcing, rhs, outputs, pack, delay)
+    ``delay``: it reads a :class:`LaneHistory`; ``n_aux``, ``aux``: the channels its history keeps
+    (:class:`LaneSpec`)."""
+    if (n_aux > 0) != (aux is not None) or (n_aux > 0 and not delay):
+        raise ValueError(f"{system.name}: auxiliary channels need their function and a delay history")
+    spec = LaneSpec(system.name, n_states, n_forcing, system.n_outputs, forcing, rhs, outputs, pack, delay, n_aux,
+                    aux)
     _LANES[system.tag.dtype.names[0]] = spec
     return spec
 
@@ -140,6 +148,10 @@ def outputs_lanes_of(L, sysl, t, y, F, o):
     raise NotImplementedError("compiled code only")
 
 
+def aux_lanes_of(L, sysl, t, y, F, a):
+    raise NotImplementedError("compiled code only")
+
+
 def road_lanes_of(L, rl, t, F):
     """The road ``rl`` at the lane times ``t`` into F[0:4] (compiled code only)."""
     raise NotImplementedError("compiled code only")
@@ -171,6 +183,20 @@ def _outputs_lanes_of(L, sysl, t, y, F, o):
 
     def impl(L, sysl, t, y, F, o):
         fn(L, t, y, F, sysl, o)
+
+    return impl
+
+
+@overload(aux_lanes_of, **OVERLOAD_OPTIONS)
+def _aux_lanes_of(L, sysl, t, y, F, a):
+    fn = _lookup(_LANES, sysl, "lane form of a system").aux
+    if fn is None:
+        def impl(L, sysl, t, y, F, a):
+            pass
+        return impl
+
+    def impl(L, sysl, t, y, F, a):
+        fn(L, t, y, F, sysl, a)
 
     return impl
 
@@ -442,7 +468,7 @@ def hist_eval_lanes(L, hist, t, tau, F, row0, nd):
     lanes stepping on it) the read is :func:`_grid_read_lanes`: no step search, no division."""
     if _grid_read_lanes(L, hist, t, tau, F, row0, nd):
         return
-    HT, HY, HD, cnt, T0h, invh, hc, jf = hist
+    HT, HY, HD, cnt, T0h, invh, hc, jf = hist[0], hist[1], hist[2], hist[3], hist[4], hist[5], hist[6], hist[7]
     nbuf = HT.shape[0]
     mask = nbuf - 1
     c = cnt[0]
@@ -480,9 +506,38 @@ def hist_eval_lanes(L, hist, t, tau, F, row0, nd):
             F[row0 + m, l] = hc[m, l] if before else (HY[0, m, l] if c == 1 else v)
 
 
+@njit(inline="always", fastmath=CONTRACT)
+def hist_aux_eval_lanes(L, hist, t, tau, F, row0, na):
+    """The history's auxiliary channels m < na at t - tau of every lane into F[row0 + m]: linear between the
+    stored points, 0 before the first point and while fewer than two are stored
+    (:func:`ridechaos.control.history.hist_aux_eval` lane by lane: the same step index, weight and operations,
+    so the same values for the same ring)."""
+    HT, cnt, T0h, invh, HA = hist[0], hist[3], hist[4], hist[5], hist[8]
+    nbuf = HT.shape[0]
+    mask = nbuf - 1
+    c = cnt[0]
+    if c < 2:
+        for m in range(na):
+            for l in range(L):
+                F[row0 + m, l] = 0.0
+        return
+    first = max(0, c - nbuf)
+    last = c - 1
+    for l in range(L):
+        s = t[l] - tau[l]
+        before = s < T0h[l]
+        j = min(max(int(max(s - T0h[l], 0.0) * invh[l]), first), last - 1)
+        i0 = j & mask
+        i1 = (j + 1) & mask
+        th = (s - HT[i0, l]) / (HT[i1, l] - HT[i0, l])
+        for m in range(na):
+            a0 = HA[i0, m, l]
+            F[row0 + m, l] = 0.0 if before else a0 + th * (HA[i1, m, l] - a0)
+
+
 @njit(parallel=True, fastmath=CONTRACT)
 def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strobe, win_lo, W0B, W1B, bound, nbound,
-                    n_forcing, HT, HY, HD, HCNT, HT0, HINV, HC, STROBE, SMAX, SSQ, NONPOS, WTIME, CODES):
+                    n_forcing, HT, HY, HD, HCNT, HT0, HINV, HC, HA, STROBE, SMAX, SSQ, NONPOS, WTIME, CODES):
     L = lane_count(ltag)
     Lr = Y.shape[2]  # = L, a value the compiler cannot see (_rk4_lanes)
     nblocks = Y.shape[0]
@@ -497,10 +552,12 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
         # the block's history, copied into the kernel's own arrays (which LLVM knows alias nothing, so that the
         # ring's reads vectorise) and back at the end, and the read's scratch (each lane's step index)
         nbuf = HT.shape[1]
+        na = HA.shape[2]
         hist = (np.empty((nbuf, L)), np.empty((nbuf, n, L)), np.empty((nbuf, n, L)), HCNT[blk].copy(),
-                HT0[blk].copy(), HINV[blk].copy(), HC[blk].copy(), np.empty(L))
+                HT0[blk].copy(), HINV[blk].copy(), HC[blk].copy(), np.empty(L), HA[blk].copy())
         if delay:
             _copy_ring(L, HT[blk], HY[blk], HD[blk], hist[0], hist[1], hist[2])
+        aux = np.empty((na, L))
         sysl = (stag, Q, (rtag, R), hist)
         y = np.empty((n, L))
         _load(L, Y, blk, y)
@@ -543,6 +600,12 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
                 act[l] = ok[l]
             rhs_lanes_of(L, sysl, t1, y, f1, k1)
             if delay:  # the accepted point and its derivative (the next step's first stage), as DELAY pushes it
+                if na > 0:  # its auxiliary channels into the point's slot (the delay observer's outputs)
+                    aux_lanes_of(L, sysl, t1, y, f1, aux)
+                    ia = hist[3][0] & (nbuf - 1)
+                    for m in range(na):
+                        for l in range(Lr):
+                            hist[8][ia, m, l] = aux[m, l]
                 _push(L, hist, t1, y, k1)
             if every > 0 and (step + 1) % every == 0 and (step + 1) // every < n_strobe:
                 s = (step + 1) // every
@@ -572,6 +635,7 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
                 act[l] = act[l] if step + 1 < ns[l] else 0.0
         if delay:
             _copy_ring(L, hist[0], hist[1], hist[2], HT[blk], HY[blk], HD[blk])
+            HA[blk] = hist[8]
             HCNT[blk, 0] = hist[3][0]
             for l in range(L):
                 HT0[blk, l] = hist[4][l]
@@ -585,6 +649,32 @@ def _ensemble_lanes(ltag, stag, QB, rtag, RQB, b, Y, HB, T0B, NB, every, n_strob
                 SSQ[blk, m, l] = ssq[m, l]
             for m in range(nm):
                 NONPOS[blk, m, l] = nonpos[m, l]
+
+
+@njit(fastmath=CONTRACT)
+def _history_read(ltag, T, TAU, HT, HY, HD, HCNT, HT0, HINV, HC, HA, OUT):
+    L = lane_count(ltag)
+    for blk in range(T.shape[0]):
+        hist = (HT[blk].copy(), HY[blk].copy(), HD[blk].copy(), HCNT[blk].copy(), HT0[blk].copy(), HINV[blk].copy(),
+                HC[blk].copy(), np.empty(L), HA[blk].copy())
+        F = np.empty((8, L))
+        hist_eval_lanes(L, hist, T[blk].copy(), TAU[blk].copy(), F, 0, 8)
+        for m in range(8):
+            for l in range(L):
+                OUT[blk, m, l] = F[m, l]
+
+
+def history_read(history: "LaneHistory", t, tau, N: int) -> np.ndarray:
+    """The first 8 states (the car's) of N members' lane history at t - tau, t, tau (N,) [s], by the read the
+    lane kernels make (:func:`hist_eval_lanes`, block by block): what a law reads at its stage time t, to the
+    bit (a switch-on's offsets)."""
+    L = history.t.shape[2]
+    nb = history.t.shape[0]
+    OUT = np.zeros((nb, 8, L))
+    _history_read(lane_tag(L, True), _to_blocks(np.broadcast_to(np.asarray(t, dtype=float), (N,)), L),
+                  _to_blocks(np.broadcast_to(np.asarray(tau, dtype=float), (N,)), L), history.t, history.y,
+                  history.dy, history.count, history.t0, history.invh, history.hconst, history.aux, OUT)
+    return _from_blocks(OUT, N)
 
 
 @njit(parallel=True, fastmath=CONTRACT)
@@ -737,12 +827,15 @@ class LaneHistory:
     t0: np.ndarray
     invh: np.ndarray
     hconst: np.ndarray
+    aux: np.ndarray
 
     @classmethod
-    def empty(cls, H: np.ndarray, n: int, nbuf: int, lanes: int, hconst: np.ndarray | None = None) -> "LaneHistory":
+    def empty(cls, H: np.ndarray, n: int, nbuf: int, lanes: int, hconst: np.ndarray | None = None,
+              n_aux: int = 0) -> "LaneHistory":
         """An empty history for members with steps H (N,) [s], n states, a ring of ``nbuf`` points (a power of
         two, :func:`ridechaos.control.history.make_history`) and the constant history ``hconst`` (N, n;
-        default 0); ``nbuf = 0``: none (a system without delay)."""
+        default 0); ``nbuf = 0``: none (a system without delay); ``n_aux`` auxiliary channels per point
+        (``aux`` (nb, nbuf, n_aux, L), 0 until written, as the scalar history's)."""
         if nbuf and nbuf & (nbuf - 1):
             raise ValueError(f"the history ring must hold a power of two points, not {nbuf}")
         H = np.asarray(H, dtype=float)
@@ -751,7 +844,7 @@ class LaneHistory:
         hc = np.zeros((N, n)) if hconst is None else np.asarray(hconst, dtype=float)
         return cls(np.zeros((nb, nbuf, lanes)), np.zeros((nb, nbuf, n, lanes)), np.zeros((nb, nbuf, n, lanes)),
                    np.zeros((nb, 1), dtype=np.int64), np.zeros((nb, lanes)), _to_blocks(1.0 / H, lanes),
-                   _to_blocks(hc, lanes))
+                   _to_blocks(hc, lanes), np.zeros((nb, nbuf, int(n_aux), lanes)))
 
 
 def _spec_for(system_tag, road_tag) -> LaneSpec:
@@ -786,8 +879,10 @@ def run_ensemble(system_tag, P, road_tag, RP, H, nsteps, *, every: int, n_strobe
         raise ValueError(f"{spec.name}: a delay system runs with its history, a system without delay without one")
     if history is None:
         history = LaneHistory.empty(np.ones(N), n, 0, L)
-    if history.t.shape[2] != L or history.t.shape[0] != -(-N // L) or history.y.shape[2] != n:
-        raise ValueError("the lane history was made for another lane count, member count or state size")
+    if (history.t.shape[2] != L or history.t.shape[0] != -(-N // L) or history.y.shape[2] != n
+            or history.aux.shape[2] != spec.n_aux):
+        raise ValueError("the lane history was made for another lane count, member count, state size or "
+                         "auxiliary channels")
     QB = _to_blocks(spec.pack(P), L)
     RQB = _to_blocks(RP, L)
     nb = QB.shape[0]
@@ -808,7 +903,7 @@ def run_ensemble(system_tag, P, road_tag, RP, H, nsteps, *, every: int, n_strobe
     _ensemble_lanes(lane_tag(L, spec.delay), system_tag, QB, road_tag, RQB, RK4.b, Y, _to_blocks(H, L), _to_blocks(T0, L),
                     _to_blocks(NS, L, fill=0), int(every), int(n_strobe), win_lo, _to_blocks(W0, L),
                     _to_blocks(W1, L), float(bound), n if nbound is None else int(nbound), spec.n_forcing, history.t,
-                    history.y, history.dy, history.count, history.t0, history.invh, history.hconst, STROBE, SMAX, SSQ,
+                    history.y, history.dy, history.count, history.t0, history.invh, history.hconst, history.aux, STROBE, SMAX, SSQ,
                     NONPOS, WTIME, CODES)
     strobe = np.moveaxis(STROBE, -1, 1).reshape(nb * L, max(n_strobe, 0), n)[:N]
     return {"codes": _from_blocks(CODES, N), "y": _from_blocks(Y, N), "strobe": strobe,

@@ -636,23 +636,30 @@ def forcing_lanes(L, t, sysl, F):
 
 
 @njit(inline="always", fastmath=CONTRACT)
-def car_forces_lane(l, y, F, Q, sth, cth):
+def car_forces_at(l, y, ys, F, fs, Q, q, sth, cth):
     """Lane l's suspension forces F_f, F_r (without the stops), contact forces N_f, N_r [N] and deflection rates
-    V_f, V_r [m/s] (:func:`_forces_full`) for the road F[0:4] and sin, cos of the pitch: a per-lane body, inlined
-    into a lane loop."""
-    lf = Q[P_LF, l]
-    lr = Q[P_LR, l]
-    xf = Q[P_XSF, l] + y[0, l] - y[2, l] - lf * sth
-    xr = Q[P_XSR, l] + y[0, l] - y[3, l] + lr * sth
-    vf = y[4, l] - y[6, l] - lf * cth * y[5, l]
-    vr = y[4, l] - y[7, l] + lr * cth * y[5, l]
-    ff = (Q[P_KF2, l] + Q[P_KF2C, l] * xf * xf) * xf + (Q[P_CF2, l] + Q[P_CF2C, l] * vf * vf) * vf
-    fr = (Q[P_KR2, l] + Q[P_KR2C, l] * xr * xr) * xr + (Q[P_CR2, l] + Q[P_CR2C, l] * vr * vr) * vr
-    zetf = Q[P_ZSF, l] + y[2, l] - F[0, l]
-    zetr = Q[P_ZSR, l] + y[3, l] - F[1, l]
-    nf = -((Q[P_KF1, l] + Q[P_KF1C, l] * zetf * zetf) * zetf + Q[P_CF1, l] * (y[6, l] - F[2, l]))
-    nr = -((Q[P_KR1, l] + Q[P_KR1C, l] * zetr * zetr) * zetr + Q[P_CR1, l] * (y[7, l] - F[3, l]))
-    return ff, fr, max(nf, Q[P_NMIN, l]), max(nr, Q[P_NMIN, l]), vf, vr
+    V_f, V_r [m/s] (:func:`_forces_full`) for the state y[ys:ys + 8, l], the road F[fs:fs + 4, l], the parameter
+    rows Q[q:q + P_SIZE, l] and sin, cos of the pitch: a per-lane body, inlined into a lane loop (the offsets
+    are constants there; a closed loop's model terms read the delayed state and the nominal car this way)."""
+    lf = Q[q + P_LF, l]
+    lr = Q[q + P_LR, l]
+    xf = Q[q + P_XSF, l] + y[ys, l] - y[ys + 2, l] - lf * sth
+    xr = Q[q + P_XSR, l] + y[ys, l] - y[ys + 3, l] + lr * sth
+    vf = y[ys + 4, l] - y[ys + 6, l] - lf * cth * y[ys + 5, l]
+    vr = y[ys + 4, l] - y[ys + 7, l] + lr * cth * y[ys + 5, l]
+    ff = (Q[q + P_KF2, l] + Q[q + P_KF2C, l] * xf * xf) * xf + (Q[q + P_CF2, l] + Q[q + P_CF2C, l] * vf * vf) * vf
+    fr = (Q[q + P_KR2, l] + Q[q + P_KR2C, l] * xr * xr) * xr + (Q[q + P_CR2, l] + Q[q + P_CR2C, l] * vr * vr) * vr
+    zetf = Q[q + P_ZSF, l] + y[ys + 2, l] - F[fs, l]
+    zetr = Q[q + P_ZSR, l] + y[ys + 3, l] - F[fs + 1, l]
+    nf = -((Q[q + P_KF1, l] + Q[q + P_KF1C, l] * zetf * zetf) * zetf + Q[q + P_CF1, l] * (y[ys + 6, l] - F[fs + 2, l]))
+    nr = -((Q[q + P_KR1, l] + Q[q + P_KR1C, l] * zetr * zetr) * zetr + Q[q + P_CR1, l] * (y[ys + 7, l] - F[fs + 3, l]))
+    return ff, fr, max(nf, Q[q + P_NMIN, l]), max(nr, Q[q + P_NMIN, l]), vf, vr
+
+
+@njit(inline="always", fastmath=CONTRACT)
+def car_forces_lane(l, y, F, Q, sth, cth):
+    """:func:`car_forces_at` of the state y[0:8], the road F[0:4] and the car's own rows Q[0:P_SIZE]."""
+    return car_forces_at(l, y, 0, F, 0, Q, 0, sth, cth)
 
 
 @njit(inline="always", fastmath=CONTRACT)

@@ -291,7 +291,10 @@ def _kernel_description(config: Config, controller) -> str:
         from ..control import plugin
 
         c = config.control
-        if plugin.get(controller).lanes is None or c.actuator_bandwidth > 0 or c.history == "constant":
+        ctl = plugin.get(controller)
+        accepts = getattr(ctl.module, "lane_accepts", None)
+        if (ctl.lanes is None or c.actuator_bandwidth > 0 or c.history == "constant"
+                or (accepts is not None and not accepts(config))):
             return "exact"
     from ..integrate.lanes import lane_width, provenance as lanes_provenance
 
