@@ -67,9 +67,9 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     runs them (each member's controller designed on its own configuration).  Both stretches are one
     parallel call over the members; only the switch-on (a few vector operations per member) runs in
     Python.  The scalar kernel (``solver.ensemble = "exact"``) gives a member the stroboscopic samples
-    simulate_controlled gives, bit for bit (tests/test_ensemble.py); a controller with a lane law runs in SIMD
+    simulate_controlled gives, bit for bit (tests/test_ensemble.py); a controller with a lane form runs in SIMD
     lanes by default (:func:`_controlled_lanes`: within 1e-12 of those on a member the control stabilises,
-    tests/test_lanes.py)."""
+    2.3e-12 measured for the fixed-gain sliding law's sign switching; tests/test_lanes.py)."""
     from . import plugin
     from .closedloop import closed_loop
     from .common import CL_OUTPUT_NAMES, N_CL_OUTPUTS
@@ -250,9 +250,10 @@ def _loop_lanes(config: Config, loops, n: int, RP, rtag, t_end: float) -> int | 
 
 
 def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep, spp, on_periods, periods, L):
-    """:func:`controlled_ensemble` in SIMD lanes (:mod:`ridechaos.control.lane_loop`): the two stretches are two
-    lane-kernel calls sharing each member's delay history (:class:`ridechaos.integrate.lanes.LaneHistory`), the
-    switch-on sets the members' ``cp[C_ACTIVE]`` between them."""
+    """:func:`controlled_ensemble` in SIMD lanes (:mod:`ridechaos.control.lane_loop`,
+    :mod:`ridechaos.control.sliding_lanes`): the two stretches are two lane-kernel calls sharing each member's
+    delay history (:class:`ridechaos.integrate.lanes.LaneHistory`); between them the switch-on: the
+    controller's ``switch_on`` hook on the delayed state the lanes read at t_on, and ``cp[C_ACTIVE]``."""
     from . import plugin
     from .common import C_ACTIVE, C_TAU, CL_OUTPUT_NAMES
     from .history import M_NBUF

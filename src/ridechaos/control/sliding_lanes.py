@@ -39,7 +39,7 @@ from ..models.halfcar import (L_IJ, L_IMB, P_G, P_J, P_LF, P_LR, P_MB, P_SIZE, P
 from . import fuzzy
 from .common import C_ACTIVE, C_FMAX, C_TAU, O_AUX, O_STOPS, O_UCMD
 from .lane_loop import _O_ACCEL, _stop_outputs_loop
-from .sliding_delayed import (CP_ALPHA, CP_EON, CP_FUZZY, CP_K, CP_KMIN, CP_MODE, CP_MODEL, CP_PHI, CP_SDREF,
+from .sliding_layout import (CP_ALPHA, CP_EON, CP_FUZZY, CP_K, CP_KMIN, CP_MODE, CP_MODEL, CP_PHI, CP_SDREF,
                               CP_SREF, CP_TAUF, CP_UDELAY, CP_WASH, MODE_FUZZY, MODE_LAYER)
 
 __all__ = ["lane_system", "pack", "N_STATES", "N_FORCING"]
