@@ -375,12 +375,22 @@ def test_the_sliding_laws_in_lanes_match_the_scalar_loop(controller, monkeypatch
     ups = grid_updates({"road.frequency": [2.0, 3.0, 3.6, 4.4, 6.0], "road.amplitude": [0.02, 0.08]})
     ups += [{"road.frequency": 3.2, "stops.enabled": True, "road.amplitude": 0.1},
             {"road.frequency": 3.2, "control.force_limit": 300.0},
-            {"road.frequency": 2.5, "road.amplitude": 0.05}, {"road.frequency": 5.0, "road.amplitude": 0.05}]
+            {"road.frequency": 2.5, "road.amplitude": 0.05}, {"road.frequency": 5.0, "road.amplitude": 0.05},
+            {"road.frequency": 3.0, "road.amplitude": 0.05, "control.boundary_layer_heave": 0.05,
+             "control.boundary_layer_pitch": 0.05},  # sat(S / phi) for the fixed-gain law (the fuzzy one: none)
+            {"road.frequency": 3.0, "road.amplitude": 0.05, "control.delayed_switching": 0.0}]  # the printed law
     a = controlled_ensemble(LANES, controller, ups, on_periods=20, periods=40)
     b = controlled_ensemble(EXACT, controller, ups, on_periods=20, periods=40)
     assert a.kernel.startswith("lanes=") and b.kernel == "exact"
     assert np.array_equal(a.codes, b.codes) and np.array_equal(a.converged, b.converged)
     assert np.all(a.codes == 0)
+    # the stops and the saturation are reached (so those branches are exercised), in both kernels
+    names = list(a.names)
+    stop_rows = [names.index(k) for k in names if k.endswith("stop_force_f") or k.endswith("stop_force_r")]
+    for r in (a, b):
+        assert r.max_abs[10, stop_rows].max() > 0.0 and r.max_abs[:10, stop_rows].max() == 0.0
+        assert r.max_abs[11, names.index("u_f")] == pytest.approx(300.0, rel=1e-12)
+        assert r.max_abs[11, names.index("u_cmd_f")] > 300.0
     passive = ensemble(EXACT, ups, periods=100)
     regular = np.isin(point_quantities(CFG, passive, 50)["regime"], REGULAR)
     assert regular.sum() >= 4

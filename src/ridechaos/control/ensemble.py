@@ -233,8 +233,9 @@ def _road_members(config: Config, controller: str, updates: list[dict]):
 
 def _loop_lanes(config: Config, loops, n: int, RP, rtag, t_end: float) -> int | None:
     """The lane count for these loops, or None for the scalar kernel: ``solver.ensemble = "lanes"``, the
-    controller has a lane law, the loop has no states beyond the car's (no actuator lag), the history before the
-    switch-on is the uncontrolled run, and the road's lane form is accurate up to ``t_end`` [s]."""
+    controller has a lane form whose state size the loop has (so no actuator lag's two states), its module's
+    optional ``lane_accepts(config)`` is true, the history before the switch-on is the uncontrolled run, and the
+    road's lane form is accurate up to ``t_end`` [s]."""
     from . import plugin
     from ..integrate.lanes import lane_width, road_lanes_valid
 

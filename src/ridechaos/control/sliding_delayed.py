@@ -207,8 +207,8 @@ def fuzzy_system(config) -> np.ndarray:
 
 #: Whether the fuzzy-tuned laws run their controlled ensembles in lanes.  Off: their lane form is correct (within
 #: 1e-12 of the scalar loop, tests/test_lanes.py) but slower than the scalar kernel (64 members x 200 periods:
-#: 10.7 s against 5.0-6.6 s, docs/performance.md), its centroid and grid passes not yet vectorised as they should
-#: be; the tests switch it on.
+#: 10.7 s against 5.0-6.6 s, docs/performance.md), its centroid and grid passes not yet vectorised; the tests
+#: switch it on.
 FUZZY_IN_LANES = False
 
 

@@ -62,10 +62,11 @@ def pack(X: np.ndarray) -> np.ndarray:
     return np.concatenate([pack_lanes(P), pack_lanes(PN), CP], axis=1)
 
 
-# The passes are compiled out of line, once each, and stay calls: ``forceinline=False`` is explicit because numba
-# hands a callee that leaves it unset its first caller's flag, and the lane kernel's dispatchers are
-# always-inlined, so LLVM would splice every pass into every stage of the kernel (its compile took 2.5 minutes
-# so).  A call per block and stage costs nothing beside 32 lanes' work.
+# The vector passes (forcing, right-hand side, aux, outputs) are inlined into the lane kernel, as numba hands a
+# callee that leaves ``forceinline`` unset its caller's flag: compiled apart they would see run-time row
+# strides, and their lane loops then need more overlap checks than LLVM makes (5x slower, measured).  Only the
+# per-lane scalar pass (_gain_pass: the nominal car's stops, the fuzzy inference) says ``forceinline=False`` and
+# stays a call: inlined with the stop law and the inference into the kernel's seven right-hand-side and output sites, the kernel took 159 s to compile.
 
 
 @njit(_nrt=False, fastmath=CONTRACT)
@@ -205,7 +206,8 @@ def _fuzzy_grid(L, F, Q):
 @njit(_nrt=False, forceinline=False)
 def _gain_pass(L, y, F, Q):
     """Pass 2, lane by lane: the nominal car's stop forces added to its model terms, and the fuzzy gain
-    K = K_min + (K_max - K_min) infer(|S| / S_ref, |dS/dt| / Sdot_ref) (the scalar law's operations)."""
+    K = K_min + (K_max - K_min) infer(|S| / S_ref, |dS/dt| / Sdot_ref) (the scalar law's operations).  Out of
+    line (module comment above)."""
     for l in range(L):
         if Q[LQ_NOM + P_STOPS, l] != 0.0:
             p = Q[LQ_NOM:, l]

@@ -510,8 +510,8 @@ def hist_eval_lanes(L, hist, t, tau, F, row0, nd):
 def hist_aux_eval_lanes(L, hist, t, tau, F, row0, na):
     """The history's auxiliary channels m < na at t - tau of every lane into F[row0 + m]: linear between the
     stored points, 0 before the first point and while fewer than two are stored
-    (:func:`ridechaos.control.history.hist_aux_eval` lane by lane: the same step index, weight and operations,
-    so the same values for the same ring)."""
+    (:func:`ridechaos.control.history.hist_aux_eval` lane by lane: the same step index and weight; the
+    interpolation a_0 + theta (a_1 - a_0) may be one FMA here, so the same values to an ulp)."""
     HT, cnt, T0h, invh, HA = hist[0], hist[3], hist[4], hist[5], hist[8]
     nbuf = HT.shape[0]
     mask = nbuf - 1
