@@ -28,7 +28,11 @@ rounding); the lanes must equal the exact kernel's convergence verdicts and stat
 ``--controller skyhook``, ``groundhook`` or ``lqr`` (lane laws without a delay read) runs the same members under that law,
 the lanes against the exact kernel (the C peer is Pyragas's only).
 
+``--on-periods 100 --periods 100`` runs a controlled map's stretches (its default transient): before the
+switch-on the lane forms skip the law's terms (the delayed read, the sliding laws' model terms and fuzzy gain).
+
 Run: python benchmarks/bench_controlled_ensemble.py [--json FILE] [--side 32] [--repeats 3] [--controller pyragas]
+[--on-periods 1] [--periods 99]
 """
 
 from __future__ import annotations
@@ -82,20 +86,20 @@ def compile_simd(near: bool = False) -> ctypes.CDLL:
 
 
 def main() -> int:
+    global ON, PERIODS
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path)
     parser.add_argument("--side", type=int, default=32)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--controller", default="pyragas", choices=("pyragas", "skyhook", "groundhook", "lqr",
-                                                                    "sliding-delayed", "fuzzy-sliding-delayed"))
-    parser.add_argument("--fuzzy-lanes", action="store_true",
-                        help="run the fuzzy-tuned law in lanes (sliding_delayed.FUZZY_IN_LANES; off by default)")
+                                                                    "sliding-delayed", "fuzzy-sliding-delayed",
+                                                                    "fuzzy-sliding-ni"))
+    parser.add_argument("--on-periods", type=int, default=1,
+                        help="uncontrolled periods before the switch-on (a controlled map's transient: 100)")
+    parser.add_argument("--periods", type=int, default=99, help="controlled periods")
     args = parser.parse_args()
+    ON, PERIODS = args.on_periods, args.periods
     ctl = args.controller
-    if args.fuzzy_lanes:
-        from ridechaos.control import sliding_delayed
-
-        sliding_delayed.FUZZY_IN_LANES = True
     import numba
 
     import bench_rk4
@@ -178,7 +182,8 @@ def main() -> int:
     if ctl == "pyragas":
         print("  target (issue 24): ridechaos lanes >= 4x the optimised scalar C")
     if args.json:
-        args.json.write_text(json.dumps({"controller": ctl, "steps": steps, "threads": numba.get_num_threads(),
+        args.json.write_text(json.dumps({"controller": ctl, "on_periods": ON, "periods": PERIODS, "steps": steps,
+                                         "threads": numba.get_num_threads(),
                                          "kernel": kernel, "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                                          "controlled": int(ref.converged.sum()), "results": rows}, indent=2))
     if bad:

@@ -67,10 +67,7 @@ def _workload(name: str, ready: Path, dump: Path) -> None:
         run = (lambda u, p: ensemble(cfg, u, periods=p)) if name == "w3" else \
             (lambda u, p: controlled_ensemble(cfg, law, u, on_periods=1, periods=p - 1))
         sample = ups[:2]
-        if name == "w3fs":  # the paper's controller in lanes (off by default: FUZZY_IN_LANES), 64 members
-            from ridechaos.control import sliding_delayed
-
-            sliding_delayed.FUZZY_IN_LANES = True
+        if name == "w3fs":  # the paper's controller in lanes, 64 members
             ups = ups[:64]
     run(sample, 5)  # warm-up (the controlled ensemble needs >= 4 controlled periods)
     ready.write_text(str(os.getpid()))

@@ -354,27 +354,26 @@ def test_the_state_feedback_laws_in_lanes_match_the_scalar_loop(controller, extr
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("controller", ["sliding-delayed", "fuzzy-sliding-delayed"])
-def test_the_sliding_laws_in_lanes_match_the_scalar_loop(controller, monkeypatch):
+@pytest.mark.parametrize("controller", ["sliding-delayed", "fuzzy-sliding-delayed", "fuzzy-sliding-ni"])
+def test_the_sliding_laws_in_lanes_match_the_scalar_loop(controller):
     """The sliding-mode delayed feedback in lanes (control/sliding_lanes.py: four own states, the nominal car's
     model terms with the road at t - tau, the delayed switching term from the history's auxiliary channels,
     the switch-on offsets, the fuzzy tuner) on 14 members, 2.0-6.0 Hz, 0.02-0.08 m, one on its stops (the plant's
-    and the nominal car's) and one saturating: the same status and convergence verdicts as the scalar loop;
+    and the nominal car's) and one saturating (300 N; 1 N for the non-invasive law, whose forces are a few N): the
+    same status and convergence verdicts as the scalar loop;
     on the members whose uncontrolled motion is regular, the stroboscopic samples over both stretches within
     ``tol`` relative to each state's largest value, and the window statistics of the states and outputs within
     1e-10 relative plus 1e-12 of each channel's largest value.  ``tol``: 1e-12 (the lanes' contract) for the
     fuzzy-tuned law; 1e-11 for the fixed-gain law, whose K sign(S) switches by the full gain wherever S is
     near zero, so that the ulp differences of the lanes grow further under control (measured on these
     members: 9e-14 to 2.3e-12, its uncontrolled stretch within 7e-14; the fuzzy law 5e-14 to 7e-13 on a
-    32-member grid).  The fuzzy-tuned law runs in lanes only when switched on (sliding_delayed.FUZZY_IN_LANES):
-    its lane form is correct but slower."""
-    from ridechaos.control import sliding_delayed
+    32-member grid; fuzzy-sliding-ni, the paper's law made non-invasive, 2e-14 to 1.9e-13, 2026-12-25)."""
     from ridechaos.control.ensemble import controlled_ensemble
 
-    monkeypatch.setattr(sliding_delayed, "FUZZY_IN_LANES", True)
+    limit = 1.0 if controller == "fuzzy-sliding-ni" else 300.0  # [N]: the non-invasive law's forces are a few N
     ups = grid_updates({"road.frequency": [2.0, 3.0, 3.6, 4.4, 6.0], "road.amplitude": [0.02, 0.08]})
     ups += [{"road.frequency": 3.2, "stops.enabled": True, "road.amplitude": 0.1},
-            {"road.frequency": 3.2, "control.force_limit": 300.0},
+            {"road.frequency": 3.2, "control.force_limit": limit},
             {"road.frequency": 2.5, "road.amplitude": 0.05}, {"road.frequency": 5.0, "road.amplitude": 0.05},
             {"road.frequency": 3.0, "road.amplitude": 0.05, "control.boundary_layer_heave": 0.05,
              "control.boundary_layer_pitch": 0.05},  # sat(S / phi) for the fixed-gain law (the fuzzy one: none)
@@ -389,8 +388,8 @@ def test_the_sliding_laws_in_lanes_match_the_scalar_loop(controller, monkeypatch
     stop_rows = [names.index(k) for k in names if k.endswith("stop_force_f") or k.endswith("stop_force_r")]
     for r in (a, b):
         assert r.max_abs[10, stop_rows].max() > 0.0 and r.max_abs[:10, stop_rows].max() == 0.0
-        assert r.max_abs[11, names.index("u_f")] == pytest.approx(300.0, rel=1e-12)
-        assert r.max_abs[11, names.index("u_cmd_f")] > 300.0
+        assert r.max_abs[11, names.index("u_f")] == pytest.approx(limit, rel=1e-12)
+        assert r.max_abs[11, names.index("u_cmd_f")] > limit
     passive = ensemble(EXACT, ups, periods=100)
     regular = np.isin(point_quantities(CFG, passive, 50)["regime"], REGULAR)
     assert regular.sum() >= 4
@@ -401,6 +400,54 @@ def test_the_sliding_laws_in_lanes_match_the_scalar_loop(controller, monkeypatch
         x, y = getattr(a, name)[regular], getattr(b, name)[regular]
         scale = np.nanmax(np.abs(y), axis=0)
         assert np.all(np.abs(x - y) <= 1e-10 * np.abs(y) + 1e-12 * scale), name
+
+
+def test_the_fuzzy_gain_in_lanes_is_the_scalar_inference_bit_for_bit():
+    """The fuzzy-tuned sliding laws' gain pass in lanes (control/sliding_lanes.py: the rule strengths, the grid
+    sums, the centroid), both ways of reading the fuzzy system: once for a block whose members share it, and
+    lane by lane otherwise.  On 32 lanes with inputs from 0 to 1.5 times S_ref (clipped at 1), an exact zero
+    and a NaN, each lane's gain is K_min + (K_max - K_min) fuzzy.infer(...) of the scalar law, bit for bit, and
+    NaN stays NaN; a member whose output terms differ makes its block read lane by lane (pack's flag)."""
+    import numba
+
+    from ridechaos.control import fuzzy
+    from ridechaos.control import sliding_lanes as sl
+    from ridechaos.control.closedloop import closed_loop
+    from ridechaos.control.sliding_layout import CP_FUZZY, CP_K, CP_KMIN, CP_SDREF, CP_SREF
+
+    @numba.njit
+    def gain(L, y, F, Q):
+        sl._fuzzy_grid(L, F, Q)
+        sl._gain_pass(L, y, F, Q)
+
+    L = 32
+    other = {"control.fuzzy_output_mf": "0 0 0.3; 0.05 0.3 0.55; 0.3 0.5 0.7; 0.45 0.7 0.95; 0.7 1 1"}
+    loops = [closed_loop(CFG.replace({"road.frequency": 2.0 + 0.1 * i} | (other if i == 5 else {})),
+                         "fuzzy-sliding-delayed") for i in range(L)]
+    X = np.concatenate([np.stack([getattr(lp.system, f) for lp in loops]) for f in ("p", "cp", "pn")], axis=1)
+    Qm = sl.pack(X)
+    assert Qm[:, -1].tolist() == [0.0 if i == 5 else 1.0 for i in range(L)]
+    rng = np.random.default_rng(7)
+    for shared in (True, False):
+        keep = [i for i in range(L) if i != 5] + [0] if shared else list(range(L))
+        Q = np.ascontiguousarray(Qm[keep].T)
+        cps = [loops[i].cp for i in keep]
+        F = np.zeros((sl.N_FORCING, L))
+        for c in range(2):
+            F[sl.F_S + c] = rng.uniform(-1.5, 1.5, L) * Q[sl.LQ_CP + CP_SREF + c]
+            F[sl.F_SDOT + c] = rng.uniform(-1.5, 1.5, L) * Q[sl.LQ_CP + CP_SDREF + c]
+        F[sl.F_S, 3] = 0.0
+        F[sl.F_SDOT + 1, 4] = np.nan
+        gain(L, np.zeros((sl.N_STATES, L)), F, Q)
+        for l, cp in enumerate(cps):
+            for c in range(2):
+                x1 = abs(F[sl.F_S + c, l]) / cp[CP_SREF + c]
+                x2 = abs(F[sl.F_SDOT + c, l]) / cp[CP_SDREF + c]
+                out = fuzzy.infer(x1, x2, cp.copy(), CP_FUZZY, np.zeros(10))
+                want = cp[CP_KMIN + c] + (cp[CP_K + c] - cp[CP_KMIN + c]) * out
+                got = F[sl.F_K + c, l]
+                assert (np.isnan(want) and np.isnan(got)) or got == want, (shared, l, c, got, want)
+        assert np.isnan(F[sl.F_K + 1, 4]) and not np.isnan(F[sl.F_K, 4])
 
 
 @pytest.mark.slow
@@ -424,9 +471,10 @@ def test_controlled_lanes_are_independent_of_block_and_threads():
         np.testing.assert_array_equal(getattr(got, k)[back], getattr(ref, k), err_msg=k)
 
 
-def test_controlled_kernel_choice():
+def test_controlled_kernel_choice(monkeypatch):
     """Which controlled loops run in lanes: a controller with a lane law, no actuator lag, the uncontrolled run as
-    history; others fall back to the scalar loop, and a map says which."""
+    history, its module's optional lane_accepts(config) true; others fall back to the scalar loop, and a map says
+    which."""
     from ridechaos.control import plugin
     from ridechaos.control.ensemble import _loop_lanes
     from ridechaos.control.closedloop import closed_loop
@@ -443,12 +491,19 @@ def test_controlled_kernel_choice():
     assert _loop_lanes(LANES, lp, 8, RP, rtag, 1e9) is None  # beyond the lanes' sincos
     lagged = LANES.replace({"control.actuator_bandwidth": 20.0})
     assert _kernel_description(LANES, "pyragas").startswith("lanes=")
-    assert _kernel_description(LANES, "sliding-delayed").startswith("lanes=")
-    # the fuzzy-tuned laws' lane form is slower than the scalar kernel: not chosen (sliding_delayed.FUZZY_IN_LANES)
-    for cfg, ctl in ((lagged, "pyragas"), (LANES, "fuzzy-sliding-delayed"), (LANES, "fuzzy-sliding-ni"),
-                     (EXACT, "pyragas"), (LANES.replace({"control.history": "constant"}), "pyragas"),
-                     (lagged, "sliding-delayed"), (LANES, "sliding")):
+    for ctl in ("sliding-delayed", "fuzzy-sliding-delayed", "fuzzy-sliding-ni"):
+        assert _kernel_description(LANES, ctl).startswith("lanes=")
+    for cfg, ctl in ((lagged, "pyragas"), (EXACT, "pyragas"), (LANES.replace({"control.history": "constant"}),
+                                                                 "pyragas"), (lagged, "sliding-delayed"),
+                     (EXACT, "fuzzy-sliding-delayed"), (LANES, "sliding")):
         assert _kernel_description(cfg, ctl) == "exact"
+    ni = [closed_loop(CFG, "fuzzy-sliding-ni")]
+    assert _loop_lanes(LANES, ni, ni[0].n, RP, rtag, 10.0) == lanes.lane_width()
+    # a module's lane_accepts(config) keeps the scalar loop where its lane form is not the faster one
+    monkeypatch.setattr(plugin.get("fuzzy-sliding-ni").module, "lane_accepts", lambda config: False, raising=False)
+    assert _kernel_description(LANES, "fuzzy-sliding-ni") == "exact"
+    assert _kernel_description(LANES, "fuzzy-sliding-delayed").startswith("lanes=")
+    assert _loop_lanes(LANES, ni, ni[0].n, RP, rtag, 10.0) is None
 
 
 def _ring(L, nbuf, count, n, h, rng):

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from . import sliding_delayed
 from .sliding_delayed import MODE_FUZZY, lane_system, law, switch_on  # noqa: F401  (the shared law and hooks)
-from .sliding_delayed import fuzzy_lane_accepts as lane_accepts  # noqa: F401
 
 CONTROLLER = {
     "name": "fuzzy-sliding-delayed", "order": 30, "road_free": True,

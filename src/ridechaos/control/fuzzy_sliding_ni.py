@@ -21,7 +21,6 @@ from __future__ import annotations
 
 from . import sliding_delayed
 from .sliding_delayed import MODE_FUZZY, lane_system, law, switch_on  # noqa: F401  (the shared law and hooks)
-from .sliding_delayed import fuzzy_lane_accepts as lane_accepts  # noqa: F401
 
 CONTROLLER = {
     "name": "fuzzy-sliding-ni", "order": 80, "road_free": True,

@@ -76,6 +76,18 @@ def _always(L, Q):
     return True
 
 
+@njit(inline="always")
+def any_switched_on(L, Q, row):
+    """True if a lane of the block has its law switched on (Q[row] the law's ``C_ACTIVE`` row).  Before that the
+    law's forces are 0 (:func:`_forces_in`) whatever its terms, as the scalar laws return at once, so the passes
+    that only feed the law (the delayed read, the sliding laws' model terms and fuzzy gain) are skipped: an
+    uncontrolled stretch costs what the passive car does, the same values."""
+    on = False
+    for l in range(L):
+        on = on or Q[row, l] != 0.0
+    return on
+
+
 def closed_loop_lanes(system, lane_law, reads_delay: bool = True, delayed_pitch=None):
     """Register the lane form of the closed loop ``system`` (:func:`ridechaos.control.common.closed_loop_system`)
     of a controller whose per-lane law is ``lane_law`` (module docstring).  ``reads_delay`` False (a law that
@@ -88,8 +100,8 @@ def closed_loop_lanes(system, lane_law, reads_delay: bool = True, delayed_pitch=
     @njit(inline="always", fastmath=CONTRACT)
     def forcing(L, t, sysl, F):
         road_lanes_of(L, sysl[2], t, F)
-        if reads_delay:
-            Q = sysl[1]
+        Q = sysl[1]
+        if reads_delay and any_switched_on(L, Q, LQ_CP + C_ACTIVE):
             hist_eval_lanes(L, sysl[3], t, Q[LQ_CP + C_TAU], F, 4, 8)
             if needs_pitch(L, Q):
                 sincos_rows(L, F, 5, F, 12, 13)

@@ -205,19 +205,6 @@ def fuzzy_system(config) -> np.ndarray:
     return fuzzy.pack(*fuzzy_tables(config))
 
 
-#: Whether the fuzzy-tuned laws run their controlled ensembles in lanes.  Off: their lane form is correct (within
-#: 1e-12 of the scalar loop, tests/test_lanes.py) but slower than the scalar kernel (64 members x 200 periods:
-#: 10.7 s against 5.0-6.6 s, docs/performance.md), its centroid and grid passes not yet vectorised; the tests
-#: switch it on.
-FUZZY_IN_LANES = False
-
-
-def fuzzy_lane_accepts(config) -> bool:
-    """The fuzzy controllers' ``lane_accepts``: whether their controlled ensembles run in lanes
-    (:data:`FUZZY_IN_LANES`)."""
-    return FUZZY_IN_LANES
-
-
 def lane_system(system):
     """The closed loop in SIMD lanes (:mod:`ridechaos.control.sliding_lanes`), imported on first use."""
     from .sliding_lanes import lane_system as register

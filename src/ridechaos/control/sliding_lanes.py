@@ -11,9 +11,14 @@ The law is :func:`ridechaos.control.sliding_delayed.law` lane by lane, with what
 * the delayed switching term K~ sign(S~) / a_3, read from the history's auxiliary channels (linear between
   points, :func:`ridechaos.integrate.lanes.hist_aux_eval_lanes`), which the kernel stores at every accepted
   point (:func:`aux`), as the scalar delay observer stores the loop's outputs;
-* the fuzzy tuner's Mamdani inference (:func:`ridechaos.control.fuzzy.infer`, its scalar code lane by lane:
-  branches, a sort and a search do not vectorise) and the nominal car's bump stops, in one out-of-line pass
-  taken only by a block with a fuzzy lane or a nominal car with stops.
+* the fuzzy tuner's Mamdani inference (:func:`ridechaos.control.fuzzy.infer`): the rule strengths and the grid
+  sums as vector loops over the lanes (in a block whose members share one fuzzy system, :func:`pack`'s last
+  row, its values read once for the block), the centroid's corners lane by lane (branches, a sort and a
+  search do not vectorise) with the nominal car's bump stops, in one out-of-line pass taken only by a block
+  with a fuzzy lane or a nominal car with stops.
+
+Before the switch-on in every lane of a block, only the road, the pitch's sincos and the car are computed
+(the law's forces are 0 then, as the scalar law returns at once).
 
 The right-hand side is three passes over the lanes: the model terms, S and dS/dt (a vector loop); the fuzzy
 gains and the nominal stops (per lane, out of line); the law, the actuator and the car (a vector loop).  Lane
@@ -38,7 +43,7 @@ from ..models.halfcar import (L_IJ, L_IMB, P_G, P_J, P_LF, P_LR, P_MB, P_SIZE, P
                               car_forces_lane, car_lane, pack_lanes, stop_pass_lanes, stop_value, stops_in_lanes)
 from . import fuzzy
 from .common import C_ACTIVE, C_FMAX, C_TAU, O_AUX, O_STOPS, O_UCMD
-from .lane_loop import _O_ACCEL, _stop_outputs_loop
+from .lane_loop import _O_ACCEL, _stop_outputs_loop, any_switched_on
 from .sliding_layout import (CP_ALPHA, CP_EON, CP_FUZZY, CP_K, CP_KMIN, CP_MODE, CP_MODEL, CP_PHI, CP_SDREF,
                               CP_SREF, CP_TAUF, CP_UDELAY, CP_WASH, MODE_FUZZY, MODE_LAYER)
 
@@ -57,9 +62,15 @@ N_FORCING = F_A + 16
 
 
 def pack(X: np.ndarray) -> np.ndarray:
-    """Lane rows of members' [p, cp, pn] (N, 2 P_SIZE + len(cp)): the plant's lane rows, the nominal car's, cp."""
+    """Lane rows of members' [p, cp, pn] (N, 2 P_SIZE + len(cp)): the plant's lane rows, the nominal car's, cp,
+    and last a flag: 1 where the member's fuzzy system (its triangles, rules and tables; not the scalar
+    inference's scratch) is the first member's, bit for bit.  A block whose lanes all have it reads one
+    system for the whole block (:func:`_fuzzy_channel`)."""
     P, CP, PN = X[:, :P_SIZE], X[:, P_SIZE:X.shape[1] - P_SIZE], X[:, X.shape[1] - P_SIZE:]
-    return np.concatenate([pack_lanes(P), pack_lanes(PN), CP], axis=1)
+    n = int(CP[0, CP_FUZZY + fuzzy.F_N])
+    fz = CP[:, CP_FUZZY:CP_FUZZY + fuzzy.F_TABLE + 6 * n]
+    shared = np.all(fz.view(np.int64) == fz[:1].view(np.int64), axis=1)
+    return np.concatenate([pack_lanes(P), pack_lanes(PN), CP, shared[:, None].astype(float)], axis=1)
 
 
 # The vector passes (forcing, right-hand side, aux, outputs) are inlined into the lane kernel, as numba hands a
@@ -72,6 +83,8 @@ def pack(X: np.ndarray) -> np.ndarray:
 @njit(_nrt=False, fastmath=CONTRACT)
 def _forcing_pass(L, t, Q, rl, hist, F):
     road_lanes_of(L, rl, t, F)
+    if not any_switched_on(L, Q, LQ_CP + C_ACTIVE):
+        return
     tau = Q[LQ_CP + C_TAU]
     hist_eval_lanes(L, hist, t, tau, F, F_YD, 8)
     sincos_rows(L, F, F_YD + 1, F, F_SD, F_CD)
@@ -100,8 +113,8 @@ def _nominal(l, y, ys, F, fs, Q, sth, cth):
 
 @njit(inline="always", fastmath=CONTRACT)
 def _surface(L, y, F, Q):
-    """Pass 1: the model terms, S and dS/dt of each channel, the fixed gains (module docstring)."""
-    sincos_rows(L, y, 1, F, F_STH, F_CTH)
+    """Pass 1: the model terms, S and dS/dt of each channel, the fixed gains (module docstring); the pitch's
+    sine and cosine in F[F_STH], F[F_CTH] already there (:func:`_prepare`)."""
     for l in range(L):
         fh, fp = _nominal(l, y, 0, F, 0, Q, F[F_STH, l], F[F_CTH, l])
         fhd, fpd = _nominal(l, F, F_YD, F, F_RD, Q, F[F_SD, l], F[F_CD, l])
@@ -152,16 +165,127 @@ def _sample(F, w, Q, tab, n, k, l):
 
 
 @njit(inline="always")
+def _shared(L, Q):
+    """True if every lane of the block has the first member's fuzzy system (:func:`pack`'s last row)."""
+    last = Q.shape[0] - 1
+    on = True
+    for l in range(L):
+        on = on and Q[last, l] == 1.0
+    return on
+
+
+@njit(inline="always")
+def _tri_select(x, a, b, c):
+    """:func:`fuzzy._tri` by selects (both slopes computed, the branch's value chosen): the same values."""
+    rise = (x - a) / (b - a)
+    fall = (c - x) / (c - b)
+    v = rise if x < b else fall
+    v = 1.0 if x == b else v
+    return 0.0 if (x < a or x > c) else v
+
+
+@njit(inline="always")
+def _strengths_shared(F, Q, c, w):
+    """:func:`fuzzy.strengths` of channel c in every lane into F[w:w + 5], the block's one system (lane 0's
+    triangles and rules, read once): a vector loop over the lanes, the same operations."""
+    off = LQ_CP + CP_FUZZY
+    a10, b10, c10 = Q[off, 0], Q[off + 1, 0], Q[off + 2, 0]
+    a11, b11, c11 = Q[off + 3, 0], Q[off + 4, 0], Q[off + 5, 0]
+    a12, b12, c12 = Q[off + 6, 0], Q[off + 7, 0], Q[off + 8, 0]
+    a20, b20, c20 = Q[off + 9, 0], Q[off + 10, 0], Q[off + 11, 0]
+    a21, b21, c21 = Q[off + 12, 0], Q[off + 13, 0], Q[off + 14, 0]
+    a22, b22, c22 = Q[off + 15, 0], Q[off + 16, 0], Q[off + 17, 0]
+    ru = off + fuzzy.F_RULES
+    r00, r01, r02 = Q[ru, 0], Q[ru + 1, 0], Q[ru + 2, 0]
+    r10, r11, r12 = Q[ru + 3, 0], Q[ru + 4, 0], Q[ru + 5, 0]
+    r20, r21, r22 = Q[ru + 6, 0], Q[ru + 7, 0], Q[ru + 8, 0]
+    S, SD = F[F_S + c], F[F_SDOT + c]
+    SR, SDR = Q[LQ_CP + CP_SREF + c], Q[LQ_CP + CP_SDREF + c]
+    W0, W1, W2, W3, W4 = F[w], F[w + 1], F[w + 2], F[w + 3], F[w + 4]
+    for l in range(F.shape[1]):  # to the lane count as a run-time value (the loop vectoriser takes it)
+        x1 = min(max(abs(S[l]) / SR[l], 0.0), 1.0)
+        x2 = min(max(abs(SD[l]) / SDR[l], 0.0), 1.0)
+        m10, m11, m12 = _tri_select(x1, a10, b10, c10), _tri_select(x1, a11, b11, c11), _tri_select(x1, a12, b12, c12)
+        m20, m21, m22 = _tri_select(x2, a20, b20, c20), _tri_select(x2, a21, b21, c21), _tri_select(x2, a22, b22, c22)
+        w0 = w1 = w2 = w3 = w4 = 0.0
+        for i in range(3):
+            a = m10 if i == 0 else (m11 if i == 1 else m12)
+            for j in range(3):
+                b = m20 if j == 0 else (m21 if j == 1 else m22)
+                r = ((r00 if j == 0 else (r01 if j == 1 else r02)) if i == 0 else
+                     ((r10 if j == 0 else (r11 if j == 1 else r12)) if i == 1 else
+                      (r20 if j == 0 else (r21 if j == 1 else r22))))
+                v = min(a, b)
+                w0 = max(w0, v) if r == 0.0 else w0
+                w1 = max(w1, v) if r == 1.0 else w1
+                w2 = max(w2, v) if r == 2.0 else w2
+                w3 = max(w3, v) if r == 3.0 else w3
+                w4 = max(w4, v) if not (r == 0.0 or r == 1.0 or r == 2.0 or r == 3.0) else w4
+        W0[l] = w0
+        W1[l] = w1
+        W2[l] = w2
+        W3[l] = w3
+        W4[l] = w4
+
+
+@njit(inline="always")
+def _grid_shared(F, Q, c, w, a):
+    """The grid sums of channel c with the block's one system: each sample's five table values read once for
+    the whole block, a vector loop over the lanes per sample, over the union of the lanes' active supports
+    only (elsewhere every y_k is exactly 0, so the sums are the same bits); partial sum k mod 4 as in
+    :func:`fuzzy.infer`."""
+    off = LQ_CP + CP_FUZZY
+    n = int(Q[off + fuzzy.F_N, 0])
+    tab = off + fuzzy.F_TABLE
+    ramp = tab + 5 * n
+    m4 = n - n % 4
+    o = off + fuzzy.F_OUT
+    for r in range(8):
+        R = F[a + r]
+        for l in range(F.shape[1]):
+            R[l] = 0.0
+    lo = 2.0
+    hi = -1.0
+    for q in range(5):
+        Wq = F[w + q]
+        on = False
+        for l in range(F.shape[1]):
+            on = on or Wq[l] > 0.0
+        if on:
+            lo = min(lo, Q[o + 3 * q, 0])
+            hi = max(hi, Q[o + 3 * q + 2, 0])
+    if hi < lo:  # no rule fires in any lane
+        return
+    klo = max(int(lo * (n - 1)) - 1, 0)
+    kend = min(int(hi * (n - 1)) + 2, n)
+    W0, W1, W2, W3, W4 = F[w], F[w + 1], F[w + 2], F[w + 3], F[w + 4]
+    for k in range(klo, kend):
+        j = k & 3 if k < m4 else 0
+        t0, t1, t2 = Q[tab + k, 0], Q[tab + n + k, 0], Q[tab + 2 * n + k, 0]
+        t3, t4, rk = Q[tab + 3 * n + k, 0], Q[tab + 4 * n + k, 0], Q[ramp + k, 0]
+        A = F[a + j]
+        B = F[a + 4 + j]
+        for l in range(F.shape[1]):
+            y = max(max(max(min(W0[l], t0), min(W1[l], t1)), max(min(W2[l], t2), min(W3[l], t3))), min(W4[l], t4))
+            A[l] += y
+            B[l] += rk * y
+
+
+@njit(inline="always")
 def _fuzzy_channel(L, F, Q, c):
     """:func:`_fuzzy_grid` of channel c (a constant at each call: every row below is a fixed offset, which lets
     the lane loops vectorise without run-time overlap checks)."""
+    w = F_W + 5 * c
+    a = F_A + 8 * c
+    if _shared(L, Q):
+        _strengths_shared(F, Q, c, w)
+        _grid_shared(F, Q, c, w, a)
+        return
     off = LQ_CP + CP_FUZZY
     n = int(Q[off + fuzzy.F_N, 0])  # the universe is one size for the whole ensemble (the loops' shapes agree)
     tab = off + fuzzy.F_TABLE
     ramp = tab + 5 * n
     m4 = n - n % 4
-    w = F_W + 5 * c
-    a = F_A + 8 * c
     for l in range(L):
         x1, x2 = _inputs(l, c, F, Q)
         w0, w1, w2, w3, w4 = fuzzy.strengths(min(max(x1, 0.0), 1.0), min(max(x2, 0.0), 1.0), Q[:, l], off)
@@ -225,6 +349,8 @@ def _gain_pass(L, y, F, Q):
                 F[r + 1, l] += (sf * p[P_LF] - sr * p[P_LR]) * cth * p[L_IJ]
         if Q[LQ_CP + CP_MODE, l] == MODE_FUZZY:  # the centroid from the grid sums (_fuzzy_grid)
             cp = Q[LQ_CP:, l]
+            last = Q.shape[0] - 1
+            fzs = Q[LQ_CP:, 0] if Q[last, l] == 1.0 and Q[last, 0] == 1.0 else cp  # one system: read lane 0's
             for c in range(2):
                 x1, x2 = _inputs(l, c, F, Q)
                 w = F_W + 5 * c
@@ -235,7 +361,7 @@ def _gain_pass(L, y, F, Q):
                         and F[w + 4, l] == 0.0:
                     out = 0.0  # no rule fires
                 else:
-                    out = fuzzy.centroid(cp, CP_FUZZY, F[w, l], F[w + 1, l], F[w + 2, l], F[w + 3, l], F[w + 4, l],
+                    out = fuzzy.centroid(fzs, CP_FUZZY, F[w, l], F[w + 1, l], F[w + 2, l], F[w + 3, l], F[w + 4, l],
                                          F[a, l], F[a + 1, l], F[a + 2, l], F[a + 3, l], F[a + 4, l], F[a + 5, l],
                                          F[a + 6, l], F[a + 7, l], F[F_X:F_X + 10, l])
                 kmin = cp[CP_KMIN + c]
@@ -294,6 +420,10 @@ def _law(l, y, F, Q):
 
 @njit(inline="always", fastmath=CONTRACT)
 def _prepare(L, y, F, Q):
+    """The pitch's sine and cosine; once the law is on in a lane of the block, its terms (passes 1 and 2)."""
+    sincos_rows(L, y, 1, F, F_STH, F_CTH)
+    if not any_switched_on(L, Q, LQ_CP + C_ACTIVE):
+        return
     _surface(L, y, F, Q)
     if _any_fuzzy(L, Q):
         _fuzzy_grid(L, F, Q)
