@@ -402,6 +402,46 @@ def test_the_sliding_laws_in_lanes_match_the_scalar_loop(controller):
         assert np.all(np.abs(x - y) <= 1e-10 * np.abs(y) + 1e-12 * scale), name
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["sliding-delayed", "fuzzy-sliding-delayed"])
+def test_the_sliding_laws_in_lanes_drive_perturbed_plants(controller):
+    """The sliding laws' model terms are the nominal car's (its lane rows after the plant's), not the plant's: on
+    plants that differ from the design (controlled_ensemble's ``plants``: body mass and pitch inertia + 8 %, and
+    three random plants with every vehicle and tire parameter within +-8 %, robustness.random_plants), the lanes
+    give the scalar loop's codes and convergence verdicts, and on the members whose uncontrolled plant is
+    regular its stroboscopic samples within the tolerances of the test above; a member of the scalar loop is
+    simulate_controlled(..., plant=...) bit for bit; and the plants matter (the samples move by more than
+    1e-6 of a state's range against the nominal plants').  Measured 2026-12-25 (AVX-512, 32 lanes): 1.1e-12
+    (sliding-delayed), 6.2e-13 (fuzzy); with the nominal rows replaced by the plant's, 0.18 and other verdicts."""
+    from ridechaos.control.closedloop import simulate_controlled
+    from ridechaos.control.ensemble import controlled_ensemble
+    from ridechaos.control.robustness import PERTURBED_KEYS
+
+    ups = grid_updates({"road.frequency": [2.5, 3.0, 3.6, 4.4], "road.amplitude": [0.03, 0.08]})
+    mass = {"vehicle.mb": CFG.vehicle.mb * 1.08, "vehicle.J": CFG.vehicle.J * 1.08}
+    rows = np.random.default_rng(11).uniform(0.92, 1.08, size=(len(ups), len(PERTURBED_KEYS)))
+    plants = [mass if i % 2 == 0 else {k: CFG[k] * f for k, f in zip(PERTURBED_KEYS, rows[i])}
+              for i in range(len(ups))]
+    a = controlled_ensemble(LANES, controller, ups, on_periods=20, periods=40, plants=plants)
+    b = controlled_ensemble(EXACT, controller, ups, on_periods=20, periods=40, plants=plants)
+    assert a.kernel.startswith("lanes=") and b.kernel == "exact" and a.plants == plants
+    assert np.array_equal(a.codes, b.codes) and np.array_equal(a.converged, b.converged) and np.all(a.codes == 0)
+    passive = ensemble(EXACT, [u | q for u, q in zip(ups, plants)], periods=100)
+    regular = np.isin(point_quantities(CFG, passive, 50)["regime"], REGULAR)
+    assert regular.sum() >= 3
+    err = _relative_error(a.strobe, b.strobe)
+    tol = 1e-11 if controller == "sliding-delayed" else 1e-12
+    assert err[regular].max() <= tol, f"lanes vs scalar loop on a regular member: {err[regular].max():.3g}"
+    i = 1
+    run = simulate_controlled(CFG.replace(ups[i]), controller, plant=CFG.replace(ups[i] | plants[i]), on_periods=20,
+                              periods=40)
+    assert np.array_equal(run.strobe_y[:, :8], b.strobe[i])
+    nominal = controlled_ensemble(LANES, controller, ups, on_periods=20, periods=40)
+    assert np.all(_relative_error(nominal.strobe, a.strobe) > 1e-6)
+    with pytest.raises(rc.ConfigError, match="plants: one per member"):
+        controlled_ensemble(LANES, controller, ups, on_periods=20, periods=40, plants=plants[:2])
+
+
 def test_the_fuzzy_gain_in_lanes_is_the_scalar_inference_bit_for_bit():
     """The fuzzy-tuned sliding laws' gain pass in lanes (control/sliding_lanes.py: the rule strengths, the grid
     sums, the centroid), both ways of reading the fuzzy system: once for a block whose members share it, and

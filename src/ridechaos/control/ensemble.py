@@ -58,10 +58,12 @@ class ControlledEnsembleResult(MemberStatus):
     nonpositive: np.ndarray | None = None
     #: which kernel ran: "exact" (the scalar reference) or the lanes, their width and instruction set
     kernel: str = "exact"
+    #: per member, the plant's own updates (:func:`controlled_ensemble`'s ``plants``), or None
+    plants: list | None = None
 
 
 def controlled_ensemble(config: Config, controller: str, updates: list[dict], *, on_periods: int = 100,
-                        periods: int = 100) -> ControlledEnsembleResult:
+                        periods: int = 100, plants: list[dict] | None = None) -> ControlledEnsembleResult:
     """The closed loop of ``controller`` for every ``config.replace(u)``: ``on_periods`` forcing periods
     uncontrolled, the switch-on, ``periods`` controlled, as :func:`ridechaos.control.closedloop.simulate_controlled`
     runs them (each member's controller designed on its own configuration).  Both stretches are one
@@ -69,7 +71,11 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     Python.  The scalar kernel (``solver.ensemble = "exact"``) gives a member the stroboscopic samples
     simulate_controlled gives, bit for bit (tests/test_ensemble.py); a controller with a lane form runs in SIMD
     lanes by default (:func:`_controlled_lanes`: within 1e-12 of those on a member the control stabilises,
-    2.3e-12 measured for the fixed-gain sliding law's sign switching; tests/test_lanes.py)."""
+    2.3e-12 measured for the fixed-gain sliding law's sign switching; tests/test_lanes.py).
+    ``plants``: per member, updates of the plant alone: the controller is designed on ``config.replace(u)`` and
+    drives the car of ``config.replace(u | plants[i])``, as ``simulate_controlled(..., plant=...)`` runs it (a
+    robustness Monte Carlo, or the +8 % mass case, as one ensemble; the members are then assembled one by
+    one)."""
     from . import plugin
     from .closedloop import closed_loop
     from .common import CL_OUTPUT_NAMES, N_CL_OUTPUTS
@@ -88,12 +94,18 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
         raise ConfigError("the ensemble is empty")
     _check_ensemble_memory(len(updates), on_periods + periods + 1, 2 * 20 + 8)
     _check_steps((on_periods + periods) * config.solver.steps_per_period)
-    fast = _road_members(config, controller, updates)
+    if plants is not None and len(plants) != len(updates):
+        raise ConfigError(f"plants: one per member, got {len(plants)} for {len(updates)} members")
+    fast = _road_members(config, controller, updates) if plants is None else None
     Hs = None
     if fast is not None:
         loops, P, CP, W, NP, RP, rtag, Hstep, T, Hs = fast
-    else:
+    elif plants is None:
         loops = [closed_loop(config.replace(u), controller) for u in updates]
+    else:
+        loops = [closed_loop(config.replace(u), controller, plant=config.replace({**u, **q}))
+                 for u, q in zip(updates, plants)]
+    if fast is None:
         if any(lp.model.road.period is None or not isinstance(lp.model.road.data, np.ndarray) for lp in loops):
             raise ConfigError("road.kind: controlled ensembles need a periodic road (sine or wavelength)")
         shapes = {(lp.n, lp.cp.shape, lp.model.road.data.shape, lp.model.road.rp[0].dtype,
@@ -113,8 +125,10 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
         raise ConfigError("solver.steps_per_period: every member must take the same steps per period")
     L = _loop_lanes(config, loops, n, RP, rtag, float(np.max((on_periods + periods) * spp * Hstep)))
     if L is not None:
-        return _controlled_lanes(config, controller, list(updates), loops, P, CP, RP, rtag, Hstep, spp, on_periods,
-                                 periods, L)
+        res = _controlled_lanes(config, controller, list(updates), loops, P, CP, RP, rtag, Hstep, spp, on_periods,
+                                periods, L)
+        res.plants = None if plants is None else list(plants)
+        return res
     if Hs is None:
         Hs = [np.ascontiguousarray(np.stack([getattr(lp.H, f) for lp in loops])) for f in History._fields]
     Y = np.zeros((N, n))
@@ -166,7 +180,7 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
             nonpos[i] = st["nonpositive_time"][:n_mon] / st["time"]
         conv[i] = codes[i] == 0 and strobe_converged(ys[on_periods:, :8], tol)[0]
     return ControlledEnsembleResult(list(updates), controller, codes, strobe, mx, rms, STATE_NAMES + CL_OUTPUT_NAMES,
-                                    on_periods, periods, conv, nonpos)
+                                    on_periods, periods, conv, nonpos, plants=None if plants is None else list(plants))
 
 
 def _road_members(config: Config, controller: str, updates: list[dict]):

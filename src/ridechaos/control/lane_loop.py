@@ -61,6 +61,25 @@ def _forces_in(l, Q, u_f, u_r):
     return u_f, u_r, a_f, a_r
 
 
+@njit(inline="always", fastmath=CONTRACT)
+def car_outputs_lane(l, y, F, Q, sth, cth, a_f, a_r, o):
+    """The car's closed-loop channels o[0:11, l] (:data:`ridechaos.control.common.CL_OUTPUT_NAMES`: the road's
+    heights, the applied forces a_f, a_r [N], the tire forces, the suspension deflections and rates, the body's
+    acceleration) of lane l, for sin, cos of its pitch; the stops' share is added apart."""
+    ff, fr, nf, nr, vf, vr = car_forces_lane(l, y, F, Q, sth, cth)
+    o[0, l] = F[0, l]
+    o[1, l] = F[1, l]
+    o[2, l] = a_f
+    o[3, l] = a_r
+    o[4, l] = nf
+    o[5, l] = nr
+    o[6, l] = y[0, l] - y[2, l] - Q[P_LF, l] * sth
+    o[7, l] = y[0, l] - y[3, l] + Q[P_LR, l] * sth
+    o[8, l] = vf
+    o[9, l] = vr
+    o[_O_ACCEL, l] = -((ff - a_f) + (fr - a_r)) * Q[L_IMB, l] - Q[P_G, l]
+
+
 @njit(_nrt=False, fastmath=CONTRACT)
 def _stop_outputs_loop(L, y, Q, o):
     """The stop forces into o[O_STOPS:O_STOPS + 4] and their share of the body acceleration (the signed stop
@@ -136,18 +155,7 @@ def closed_loop_lanes(system, lane_law, reads_delay: bool = True, delayed_pitch=
             sth = o[6, l]
             cth = o[7, l]
             u_f, u_r, a_f, a_r = control(l, y, F, Q, sth, cth)
-            ff, fr, nf, nr, vf, vr = car_forces_lane(l, y, F, Q, sth, cth)
-            o[0, l] = F[0, l]
-            o[1, l] = F[1, l]
-            o[2, l] = a_f
-            o[3, l] = a_r
-            o[4, l] = nf
-            o[5, l] = nr
-            o[6, l] = y[0, l] - y[2, l] - Q[P_LF, l] * sth
-            o[7, l] = y[0, l] - y[3, l] + Q[P_LR, l] * sth
-            o[8, l] = vf
-            o[9, l] = vr
-            o[_O_ACCEL, l] = -((ff - a_f) + (fr - a_r)) * Q[L_IMB, l] - Q[P_G, l]
+            car_outputs_lane(l, y, F, Q, sth, cth, a_f, a_r, o)
             for m in range(11, O_UCMD):  # the sliding laws' channels: none in a lane law
                 o[m, l] = 0.0
             o[O_UCMD, l] = u_f

@@ -40,10 +40,10 @@ from .._jit import njit
 from ..integrate.lanes import (CONTRACT, hist_aux_eval_lanes, hist_eval_lanes, register_lanes, road_lanes_of)
 from ..integrate.vecmath import sincos_rows
 from ..models.halfcar import (L_IJ, L_IMB, P_G, P_J, P_LF, P_LR, P_MB, P_SIZE, P_STOPS, car_forces_at,
-                              car_forces_lane, car_lane, pack_lanes, stop_pass_lanes, stop_value, stops_in_lanes)
+                              car_lane, pack_lanes, stop_pass_lanes, stop_value, stops_in_lanes)
 from . import fuzzy
 from .common import C_ACTIVE, C_FMAX, C_TAU, O_AUX, O_STOPS, O_UCMD
-from .lane_loop import _O_ACCEL, _stop_outputs_loop, any_switched_on
+from .lane_loop import _stop_outputs_loop, any_switched_on, car_outputs_lane
 from .sliding_layout import (CP_ALPHA, CP_EON, CP_FUZZY, CP_K, CP_KMIN, CP_MODE, CP_MODEL, CP_PHI, CP_SDREF,
                               CP_SREF, CP_TAUF, CP_UDELAY, CP_WASH, MODE_FUZZY, MODE_LAYER)
 
@@ -470,20 +470,7 @@ def _outputs_pass(L, y, F, Q, o):
     _prepare(L, y, F, Q)
     for l in range(L):
         uf, ur, af, ar, dz0, dz1, dz2, dz3, S0, S1, K0, K1, w0, w1 = _law(l, y, F, Q)
-        sth = F[F_STH, l]
-        cth = F[F_CTH, l]
-        ff, fr, nf, nr, vf, vr = car_forces_lane(l, y, F, Q, sth, cth)
-        o[0, l] = F[0, l]
-        o[1, l] = F[1, l]
-        o[2, l] = af
-        o[3, l] = ar
-        o[4, l] = nf
-        o[5, l] = nr
-        o[6, l] = y[0, l] - y[2, l] - Q[P_LF, l] * sth
-        o[7, l] = y[0, l] - y[3, l] + Q[P_LR, l] * sth
-        o[8, l] = vf
-        o[9, l] = vr
-        o[_O_ACCEL, l] = -((ff - af) + (fr - ar)) * Q[L_IMB, l] - Q[P_G, l]
+        car_outputs_lane(l, y, F, Q, F[F_STH, l], F[F_CTH, l], af, ar, o)
         o[O_AUX, l] = S0
         o[O_AUX + 1, l] = S1
         o[O_AUX + 2, l] = K0
