@@ -154,9 +154,10 @@ def sincos_rows(L, a, row, out, rs, rc):
     below SINCOS_NEAR_ARG and :func:`sincos_reduced` above: one test per block and one straight-line vector
     loop per case.  The two forms round differently (Estrin's against Horner's order), so a lane takes the
     form of its own argument in either case: its values never depend on the other lanes of its block (a
-    member beyond 0.78 rad, a body rolling over, no longer changes the rounding of its block-mates).  Out of
-    line: one call per block and stage (the values go through memory either way), compiled once instead of in
-    every inlined right-hand side (2-3 s less compile per lane kernel)."""
+    member beyond 0.78 rad, a body rolling over, no longer changes the rounding of its block-mates).  It leaves
+    ``forceinline`` unset, so numba inlines it into the always-inlined lane passes that call it (no call to it
+    in the passive lane kernel's code, checked 2026-12-25); compiled apart its loops would see run-time row
+    strides and might not vectorise (docs/performance.md, the sliding laws in lanes)."""
     if _all_near(L, a, row):
         for l in range(L):
             out[rs, l], out[rc, l] = sincos_small(a[row, l])

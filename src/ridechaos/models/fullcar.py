@@ -291,7 +291,8 @@ def _stop_corners(y, p):
 
 @njit(_nrt=False, fastmath=CONTRACT)
 def stop_pass_lanes(L, y, Q, k):
-    """The stop forces' share of the accelerations, lane by lane (out of line, as the half car's)."""
+    """The stop forces' share of the accelerations, lane by lane (inlined into the lane kernels, as the half
+    car's: it leaves ``forceinline`` unset)."""
     for l in range(L):
         if Q[hc.P_STOPS, l] != 0.0:
             p = Q[:, l]
@@ -344,7 +345,8 @@ def outputs_lanes(L, t, y, F, sysl, o):
 
 @njit(_nrt=False)
 def _stop_outputs_lanes(L, y, Q, o):
-    """The stop force magnitudes (:func:`outputs_actuated`) lane by lane (out of line)."""
+    """The stop force magnitudes (:func:`outputs_actuated`) lane by lane (inlined into the lane kernels, as the
+    half car's)."""
     for l in range(L):
         if Q[hc.P_STOPS, l] != 0.0:
             s0, s1, s2, s3, cth, cph = _stop_corners(y[:, l], Q[:, l])

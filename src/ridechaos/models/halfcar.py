@@ -705,8 +705,10 @@ def rhs_lanes(L, t, y, F, sysl, k):
 
 @njit(_nrt=False, fastmath=CONTRACT)
 def stop_pass_lanes(L, y, Q, k):
-    """The stop forces' share of the accelerations, lane by lane (out of line: the stop law branches, so this
-    pass does not vectorise, and keeping it out of the kernels' inlined code keeps their compile time down)."""
+    """The stop forces' share of the accelerations, lane by lane (the stop law branches: this pass does not
+    vectorise, and a block without stops skips it).  Inlined into the lane kernels all the same: it leaves
+    ``forceinline`` unset, so numba gives it its always-inlined caller's flag (no call to it in the passive
+    lane kernel's code, checked 2026-12-25)."""
     for l in range(L):
         if Q[P_STOPS, l] != 0.0:
             p = Q[:, l]
@@ -748,7 +750,7 @@ def outputs_lanes(L, t, y, F, sysl, o):
 
 @njit(_nrt=False)
 def _stop_outputs_lanes(L, y, Q, o):
-    """:func:`stop_outputs` lane by lane (out of line, as :func:`stop_pass_lanes`)."""
+    """:func:`stop_outputs` lane by lane (inlined into the kernels, as :func:`stop_pass_lanes`)."""
     for l in range(L):
         stop_outputs(y[:, l], Q[:, l], o[:, l], 8)
 
