@@ -410,8 +410,8 @@ def test_the_sliding_laws_in_lanes_drive_perturbed_plants(controller):
     three random plants with every vehicle and tire parameter within +-8 %, robustness.random_plants), the lanes
     give the scalar loop's codes and convergence verdicts, and on the members whose uncontrolled plant is
     regular its stroboscopic samples within the tolerances of the test above; a member of the scalar loop is
-    simulate_controlled(..., plant=...) bit for bit; and the plants matter (the samples move by more than
-    1e-6 of a state's range against the nominal plants').  Measured 2026-12-25 (AVX-512, 32 lanes): 1.1e-12
+    simulate_controlled(..., plant=...) bit for bit; and the plants reach the closed loop (its samples move by
+    more than 1e-6 of a state's range against the nominal plants').  Measured 2026-12-25 (AVX-512, 32 lanes): 1.1e-12
     (sliding-delayed), 6.2e-13 (fuzzy); with the nominal rows replaced by the plant's, 0.18 and other verdicts."""
     from ridechaos.control.closedloop import simulate_controlled
     from ridechaos.control.ensemble import controlled_ensemble
@@ -437,7 +437,7 @@ def test_the_sliding_laws_in_lanes_drive_perturbed_plants(controller):
                               periods=40)
     assert np.array_equal(run.strobe_y[:, :8], b.strobe[i])
     nominal = controlled_ensemble(LANES, controller, ups, on_periods=20, periods=40)
-    assert np.all(_relative_error(nominal.strobe, a.strobe) > 1e-6)
+    assert np.all(_relative_error(nominal.strobe[:, 20:], a.strobe[:, 20:]) > 1e-6)  # the controlled stretch
     with pytest.raises(rc.ConfigError, match="plants: one per member"):
         controlled_ensemble(LANES, controller, ups, on_periods=20, periods=40, plants=plants[:2])
 
@@ -445,9 +445,13 @@ def test_the_sliding_laws_in_lanes_drive_perturbed_plants(controller):
 def test_the_fuzzy_gain_in_lanes_is_the_scalar_inference_bit_for_bit():
     """The fuzzy-tuned sliding laws' gain pass in lanes (control/sliding_lanes.py: the rule strengths, the grid
     sums, the centroid), both ways of reading the fuzzy system: once for a block whose members share it, and
-    lane by lane otherwise.  On 32 lanes with inputs from 0 to 1.5 times S_ref (clipped at 1), an exact zero
-    and a NaN, each lane's gain is K_min + (K_max - K_min) fuzzy.infer(...) of the scalar law, bit for bit, and
-    NaN stays NaN; a member whose output terms differ makes its block read lane by lane (pack's flag)."""
+    lane by lane otherwise.  Each lane's gain is K_min + (K_max - K_min) fuzzy.infer(...) of the scalar law,
+    bit for bit, and NaN stays NaN, on 32 lanes with inputs:
+    - from 0 to 1.5 times S_ref (clipped at 1), an exact zero and a NaN;
+    - all below 0.1 or all above 0.9 of S_ref, so that the block's union of active supports is narrower than
+      the universe at one end (the summed range is checked to be narrowed);
+    - the same with output terms whose feet fall between the samples, on a universe of 103 samples (n mod 4 = 3).
+    A member whose output terms differ makes its block read lane by lane (pack's flag)."""
     import numba
 
     from ridechaos.control import fuzzy
@@ -460,34 +464,59 @@ def test_the_fuzzy_gain_in_lanes_is_the_scalar_inference_bit_for_bit():
         sl._fuzzy_grid(L, F, Q)
         sl._gain_pass(L, y, F, Q)
 
+    def support(cp, x1, x2):
+        """The union of the active output terms' supports over the lanes, as samples [k_lo, k_hi]."""
+        n = int(cp[CP_FUZZY + fuzzy.F_N])
+        o = CP_FUZZY + fuzzy.F_OUT
+        lo, hi = 2.0, -1.0
+        for a, b in zip(x1, x2):
+            w = fuzzy.strengths(min(max(a, 0.0), 1.0), min(max(b, 0.0), 1.0), cp, CP_FUZZY)
+            for q in range(5):
+                if w[q] > 0.0:
+                    lo, hi = min(lo, cp[o + 3 * q]), max(hi, cp[o + 3 * q + 2])
+        return lo * (n - 1), hi * (n - 1), n
+
     L = 32
     other = {"control.fuzzy_output_mf": "0 0 0.3; 0.05 0.3 0.55; 0.3 0.5 0.7; 0.45 0.7 0.95; 0.7 1 1"}
-    loops = [closed_loop(CFG.replace({"road.frequency": 2.0 + 0.1 * i} | (other if i == 5 else {})),
-                         "fuzzy-sliding-delayed") for i in range(L)]
-    X = np.concatenate([np.stack([getattr(lp.system, f) for lp in loops]) for f in ("p", "cp", "pn")], axis=1)
-    Qm = sl.pack(X)
-    assert Qm[:, -1].tolist() == [0.0 if i == 5 else 1.0 for i in range(L)]
+    odd = {"control.fuzzy_universe": 103,
+           "control.fuzzy_output_mf": "0 0 0.251; 0.053 0.3 0.553; 0.31 0.5 0.703; 0.449 0.7 0.951; 0.747 1 1"}
     rng = np.random.default_rng(7)
-    for shared in (True, False):
-        keep = [i for i in range(L) if i != 5] + [0] if shared else list(range(L))
-        Q = np.ascontiguousarray(Qm[keep].T)
-        cps = [loops[i].cp for i in keep]
-        F = np.zeros((sl.N_FORCING, L))
-        for c in range(2):
-            F[sl.F_S + c] = rng.uniform(-1.5, 1.5, L) * Q[sl.LQ_CP + CP_SREF + c]
-            F[sl.F_SDOT + c] = rng.uniform(-1.5, 1.5, L) * Q[sl.LQ_CP + CP_SDREF + c]
-        F[sl.F_S, 3] = 0.0
-        F[sl.F_SDOT + 1, 4] = np.nan
-        gain(L, np.zeros((sl.N_STATES, L)), F, Q)
-        for l, cp in enumerate(cps):
+    narrowed = set()
+    for base, bands in (({}, [(0.0, 1.5), (0.0, 0.1), (0.9, 1.5)]), (odd, [(0.0, 1.5), (0.0, 0.1), (0.9, 1.5)])):
+        loops = [closed_loop(CFG.replace({"road.frequency": 2.0 + 0.1 * i} | base | (other if i == 5 else {})),
+                             "fuzzy-sliding-delayed") for i in range(L)]
+        X = np.concatenate([np.stack([getattr(lp.system, f) for lp in loops]) for f in ("p", "cp", "pn")], axis=1)
+        Qm = sl.pack(X)
+        assert Qm[:, -1].tolist() == [0.0 if i == 5 else 1.0 for i in range(L)]
+        for (lo, hi), shared in [(band, sh) for band in bands for sh in (True, False)]:
+            keep = [i for i in range(L) if i != 5] + [0] if shared else list(range(L))
+            Q = np.ascontiguousarray(Qm[keep].T)
+            cps = [loops[i].cp for i in keep]
+            F = np.zeros((sl.N_FORCING, L))
             for c in range(2):
-                x1 = abs(F[sl.F_S + c, l]) / cp[CP_SREF + c]
-                x2 = abs(F[sl.F_SDOT + c, l]) / cp[CP_SDREF + c]
-                out = fuzzy.infer(x1, x2, cp.copy(), CP_FUZZY, np.zeros(10))
-                want = cp[CP_KMIN + c] + (cp[CP_K + c] - cp[CP_KMIN + c]) * out
-                got = F[sl.F_K + c, l]
-                assert (np.isnan(want) and np.isnan(got)) or got == want, (shared, l, c, got, want)
-        assert np.isnan(F[sl.F_K + 1, 4]) and not np.isnan(F[sl.F_K, 4])
+                sign = rng.choice([-1.0, 1.0], size=(2, L))
+                F[sl.F_S + c] = sign[0] * rng.uniform(lo, hi, L) * Q[sl.LQ_CP + CP_SREF + c]
+                F[sl.F_SDOT + c] = sign[1] * rng.uniform(lo, hi, L) * Q[sl.LQ_CP + CP_SDREF + c]
+            if hi > 1.0 and lo == 0.0:
+                F[sl.F_S, 3] = 0.0
+                F[sl.F_SDOT + 1, 4] = np.nan
+            gain(L, np.zeros((sl.N_STATES, L)), F, Q)
+            for c in range(2):
+                x1 = np.abs(F[sl.F_S + c]) / Q[sl.LQ_CP + CP_SREF + c]
+                x2 = np.abs(F[sl.F_SDOT + c]) / Q[sl.LQ_CP + CP_SDREF + c]
+                if shared and not np.isnan(x2).any():
+                    klo, khi, n = support(cps[0], x1, x2)
+                    if klo > 2.0 or khi < n - 3.0:
+                        narrowed.add((n, lo))
+                for l, cp in enumerate(cps):
+                    out = fuzzy.infer(x1[l], x2[l], cp.copy(), CP_FUZZY, np.zeros(10))
+                    want = cp[CP_KMIN + c] + (cp[CP_K + c] - cp[CP_KMIN + c]) * out
+                    got = F[sl.F_K + c, l]
+                    assert (np.isnan(want) and np.isnan(got)) or got == want, (base, lo, shared, l, c, got, want)
+            if hi > 1.0 and lo == 0.0:
+                assert np.isnan(F[sl.F_K + 1, 4]) and not np.isnan(F[sl.F_K, 4])
+    # the narrowed sums were exercised at both ends and on both universes
+    assert {(101, 0.0), (101, 0.9), (103, 0.0), (103, 0.9)} <= narrowed, narrowed
 
 
 @pytest.mark.slow

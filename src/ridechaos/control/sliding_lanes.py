@@ -28,7 +28,8 @@ rows Q: the plant's :func:`ridechaos.models.halfcar.pack_lanes` rows, the nomina
 scratch (21 on), rewritten by every call.
 
 Accuracy: the lanes round as the other lane forms do (FMA, reciprocal masses, the inline sincos); the switch-on
-offsets e(t_on) are taken from the lane history by the same read the law makes (:func:`switch_on_lanes`), so
+offsets e(t_on) are taken from the lane history by the same read the law makes
+(:func:`ridechaos.integrate.lanes.history_read`, then the law's ``switch_on`` hook), so
 S(t_on) = 0 exactly, as in the scalar loop.
 """
 
@@ -320,9 +321,11 @@ def _fuzzy_channel(L, F, Q, c):
 @njit(inline="always")
 def _fuzzy_grid(L, F, Q):
     """The fuzzy tuner's inference up to its grid sums, both channels, as vector loops over the lanes: the rule
-    strengths (:func:`fuzzy.strengths`) and the partial sums of y_k and k y_k over the whole output universe
-    (:func:`fuzzy.infer` sums over the active terms' supports only; the other samples are exactly 0, so the sums
-    are the same bits).  No FMA contraction (``fastmath`` off): the scalar inference's operations."""
+    strengths (:func:`fuzzy.strengths`) and the partial sums of y_k and k y_k, over the whole output universe
+    lane by lane, or over the union of the lanes' active supports in a block with one system
+    (:func:`_grid_shared`).  :func:`fuzzy.infer` sums over each lane's own active supports; the other samples
+    are exactly 0, so the sums are the same bits.  No FMA contraction (``fastmath`` off): the scalar
+    inference's operations."""
     _fuzzy_channel(L, F, Q, 0)
     _fuzzy_channel(L, F, Q, 1)
 
