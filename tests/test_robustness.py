@@ -64,6 +64,54 @@ def test_cases_on_threads_give_the_results_of_one_thread():
     assert seen == [(i, 5) for i in range(1, 6)]
 
 
+def test_the_monte_carlo_as_one_ensemble_gives_the_full_runs_verdicts(tmp_path, capsys):
+    """``robustness(..., ensemble=True)`` (``--ensemble``): the Monte Carlo plants as one controlled ensemble, in
+    lanes for Pyragas.  Per case the full runs' verdicts (success, completed, already periodic), and the
+    stroboscopic settling time computed from the full run's own stroboscopic samples (the lanes' samples are
+    within 1e-12 of the scalar loop's, tests/test_lanes.py, so k T agrees exactly unless an error sits within
+    1e-12 of the tolerance); the plants differ in it, so a Monte Carlo that drove the nominal car would fail.
+    The nominal and mass cases are full runs either way; the ensemble's unmeasured values say why."""
+    from ridechaos.control.closedloop import simulate_controlled
+    from ridechaos.control.robustness import ENSEMBLE_UNMEASURED, strobe_settling
+
+    cfg = rc.default_config().replace(CHAOTIC | {"control.on_periods": 40, "control.periods": 80,
+                                                 "robustness.spread": 0.25})
+    runs = robustness(cfg, "pyragas", samples=5, fullcar=False)
+    ens = robustness(cfg, "pyragas", samples=5, fullcar=False, ensemble=True)
+    assert ens.mode == "ensemble" and ens.kernel.startswith("lanes=") and runs.mode == "runs"
+    assert ens.nominal == runs.nominal and ens.mass == runs.mass
+    keys = ("success", "run_completed", "uncontrolled_periodic", "status")
+    assert [{k: c[k] for k in keys} for c in ens.cases] == [{k: c[k] for k in keys} for c in runs.cases]
+    tol = cfg.control.settle_tolerance
+    _, plants = random_plants(cfg, 5, 0.25, cfg.robustness.seed)
+    want = []
+    for plant in plants:
+        run = simulate_controlled(cfg, "pyragas", plant=plant)
+        want.append(strobe_settling(run.strobe_y[run.strobe_t >= run.t_on - 1e-12, 0], tol, run.T))
+    got = [c["settling_time_strobe_s"] for c in ens.cases]
+    assert got == want and len(set(want)) > 1, (got, want)
+    for c, r in zip(ens.cases, runs.cases):  # the per-step settling time is never before the sampled one
+        if c["success"]:
+            assert r["settling_time_s"] >= c["settling_time_strobe_s"] - 1.0 / cfg.road.frequency
+            assert c["undefined"]["settling_time_s"] == ENSEMBLE_UNMEASURED
+            assert 0.0 <= c["force_rms_last_quarter_n"]["front"] < r["force_rms_n"]["front"]
+    s = ens.summary()
+    assert s["mode"] == "ensemble" and s["settling_time_strobe_s"]["median"] > 0
+    assert s["settling_time_s"] is None and s["undefined"]["settling_time_s"] == ENSEMBLE_UNMEASURED
+    ds = ens.to_dataset()
+    assert ds.attrs["monte_carlo_mode"] == "ensemble"
+    assert np.array_equal(ds["settling_time_strobe_s"].values, np.array(got), equal_nan=True)
+    # the command line: --ensemble, and the combinations it refuses (one line, exit 2)
+    assert main(["robustness", "--controller", "pyragas", "-n", "3", "--ensemble", "--set", "control.on_periods=40",
+                 "--set", "control.periods=80", "--set", "road.frequency=4.2", "--no-fullcar", "--json", "-q"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["mode"] == "ensemble" and len(out["cases"]) == 3 and out["kernel"].startswith("lanes=")
+    assert main(["robustness", "-n", "2", "--ensemble", "--lle", "--no-fullcar"]) == 2
+    assert main(["robustness", "-n", "2", "--ensemble", "--set", "control.on_phase=1.0", "--no-fullcar"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "--lle" in err[0] and "on_phase" in err[1]
+
+
 @pytest.mark.slow
 def test_paper_mass_test_fuzzy_controller_still_removes_the_chaos():
     """The source paper's robustness test: body mass and pitch inertia +8 % in the plant, the fuzzy sliding

@@ -243,6 +243,9 @@ def robustness_cmd(
                              "exponent per case (about 3x the time)."),
     fullcar: bool = typer.Option(True, "--fullcar/--no-fullcar", help="Also drive the 7-DOF full car at the "
                                  "track phases robustness.fullcar_phases (unmodeled dynamics)."),
+    ensemble: bool = typer.Option(False, "--ensemble/--runs", help="Run the Monte Carlo plants as one controlled "
+                                  "ensemble (SIMD lanes where the controller has a lane form): the same verdicts, "
+                                  "a stroboscopic settling time, no power."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="NetCDF file of the per-case factors and verdicts."),
     plant: Optional[Path] = typer.Option(None, "--plant", help="An external co-simulation FMU as the plant (fmpy); "
                                          "its parameters are scaled in the FMU."),
@@ -257,9 +260,14 @@ def robustness_cmd(
     With --plant the plant is an external FMU (its parameters scaled in it, the same factors for the same seed);
     the full car's track phases do not apply.
 
+    With --ensemble the Monte Carlo plants run as one controlled ensemble, in SIMD lanes where the controller has
+    a lane form: the full runs' verdicts, a settling time at the stroboscopic resolution and the forces' RMS over
+    the last quarter; no per-step settling time, power or --lle.  The nominal and +8 % mass cases stay full runs.
+
     Examples: ridechaos robustness --controller fuzzy-sliding-delayed --json
               ridechaos robustness --controller pyragas -n 50 --set robustness.spread=0.2 --out mc.nc
               ridechaos robustness --controller pyragas --plant car.fmu -n 20 --set road.frequency=4.2
+              ridechaos robustness --controller fuzzy-sliding-delayed -n 1000 --ensemble --no-fullcar
     """
     from ..control.robustness import robustness
     from ..studies.sizes import robustness_bytes
@@ -274,13 +282,19 @@ def robustness_cmd(
 
         if lle:
             raise ConfigError("--lle: not with --plant (the exponent needs the model's own loop)")
+        if ensemble:
+            raise ConfigError("--ensemble: not with --plant (an FMU plant runs case by case)")
         mapping = read_plant_map(plant_map) if plant_map is not None else None
+    if ensemble and plant is None:
+        from ..control.robustness import check_ensemble
+
+        check_ensemble(cfg, lle)
     files(out, None, robustness_bytes(cfg, samples))  # robustness() refuses a negative --samples
     with Progress(f"{name}: nominal, mass x{cfg.robustness.mass_factor:g}, Monte Carlo") as bar:
         if plant is not None:
             res = robustness_plant(cfg, name, plant, mapping, samples=samples, progress=bar)
         else:
-            res = robustness(cfg, name, samples=samples, lle=lle, fullcar=fullcar, progress=bar)
+            res = robustness(cfg, name, samples=samples, lle=lle, fullcar=fullcar, progress=bar, ensemble=ensemble)
     write(res, out, None, None)
     if json_:
         json_out(res.summary())

@@ -14,6 +14,17 @@ Lyapunov exponent).  Each case also records whether its *uncontrolled* part was 
 * unmodeled dynamics: the same controller, one copy per side, on the 7-DOF full car
   (:mod:`ridechaos.control.fullcar_loop`) at each left/right track phase of
   ``robustness.fullcar_phases``; success when the full car's stroboscopic samples converge.
+
+With ``ensemble=True`` (``ridechaos robustness --ensemble``) the Monte Carlo plants run as one controlled
+ensemble (:func:`ridechaos.control.ensemble.controlled_ensemble` with ``plants``, in SIMD lanes for a controller
+with a lane form) instead of one full run each.  Its verdicts are the full runs' (the same stroboscopic samples:
+bit for bit on the scalar kernel, within 1e-12 in lanes); it measures no per-step settling time and no power.
+Per case it gives instead a settling time at the stroboscopic resolution, ``settling_time_strobe_s`` =
+k T, k the first controlled period from which the heave's period error |x_b(t + T) - x_b(t)| at the sampled
+instants t = t_on + j T (j >= k) stays <= ``control.settle_tolerance`` (the full run's ``settling_time_s``
+tests the same error at every output step, so it can be later by up to the error's excursions between
+samples), and the actuator forces' RMS over the last quarter of the controlled stretch
+(``force_rms_last_quarter_n``).  The nominal and the +8 % mass cases stay full runs.
 """
 
 from __future__ import annotations
@@ -103,6 +114,10 @@ class RobustnessResult:
     #: an external plant FMU (``robustness --plant``), and the configuration keys scaled in it
     plant: str = ""
     perturbed: list = field(default_factory=list)
+    #: how the Monte Carlo ran: "runs" (a full run per plant) or "ensemble" (one controlled ensemble)
+    mode: str = "runs"
+    #: the ensemble's kernel ("exact" or the lanes, their width and instruction set); "" for "runs"
+    kernel: str = ""
 
     @property
     def success_rate(self) -> float:
@@ -126,9 +141,12 @@ class RobustnessResult:
         if not self.cases:
             lines.append("  Monte Carlo: no plants (--samples 0)")
         else:
-            lines.append(f"  Monte Carlo: {len(self.cases)} plants (+-{self.spread:.0%}, seed {self.seed}): success "
+            how = f", one ensemble ({self.kernel})" if self.mode == "ensemble" else ""
+            lines.append(f"  Monte Carlo: {len(self.cases)} plants (+-{self.spread:.0%}, seed {self.seed}{how}): success "
                          f"rate {s['success_rate']:.1%}; already periodic without control: "
                          f"{s['uncontrolled_periodic_fraction'] or 0:.1%}")
+            if self.mode == "ensemble" and s["settling_time_strobe_s"] is not None:
+                lines.append(f"  Monte Carlo settling (stroboscopic, median): {s['settling_time_strobe_s']['median']:.2f} s")
         return "\n".join(lines)
 
     def summary(self) -> dict:
@@ -141,15 +159,23 @@ class RobustnessResult:
                 else None
 
         plant = {"plant_fmu": self.plant, "perturbed_keys": self.perturbed} if self.plant else {}
-        return {"controller": self.controller, "success_rate": self.success_rate, "samples": len(self.cases),
+        undefined = {k: "no case removed the chaos with a defined value" for k, v in
+                     (("settling_time_s", q(st)), ("power_paper_eq14_w_front", q(pf))) if v is None}
+        extra = {}
+        if self.mode == "ensemble":
+            sst = np.array([c["settling_time_strobe_s"] for c in self.cases if c["success"]], dtype=float)
+            extra = {"settling_time_strobe_s": q(sst), "kernel": self.kernel}
+            undefined = {k: ENSEMBLE_UNMEASURED for k in ("settling_time_s", "power_paper_eq14_w_front")}
+            if extra["settling_time_strobe_s"] is None:
+                undefined["settling_time_strobe_s"] = "no case removed the chaos"
+        return {"controller": self.controller, "mode": self.mode, **extra, "success_rate": self.success_rate,
+                "samples": len(self.cases),
                 "spread": self.spread, "seed": self.seed, "nominal": self.nominal,
                 "mass_factor": self.mass_factor, "mass_perturbed": self.mass,
                 "uncontrolled_periodic_fraction": float(np.mean([c["uncontrolled_periodic"] for c in self.cases]))
                 if self.cases else None,
                 "settling_time_s": q(st), "power_paper_eq14_w_front": q(pf), "fullcar": self.fullcar,
-                "cases": self.cases, **plant,
-                "undefined": {k: "no case removed the chaos with a defined value" for k, v in
-                              (("settling_time_s", q(st)), ("power_paper_eq14_w_front", q(pf))) if v is None}}
+                "cases": self.cases, **plant, "undefined": undefined}
 
     def to_dataset(self):
         import json
@@ -170,13 +196,83 @@ class RobustnessResult:
         for side in ("front", "rear"):
             data[f"power_paper_eq14_{side}"] = ("case", np.array(
                 [c["power_paper_eq14_w"].get(side, math.nan) for c in self.cases], float),
-                {"units": "W", "ancillary_variables": "failed"})
+                {"units": "W", "ancillary_variables": "failed"} | (
+                    {"nan_meaning": ENSEMBLE_UNMEASURED} if self.mode == "ensemble" else {}))
+        if self.mode == "ensemble":
+            data["settling_time_strobe_s"] = ("case", np.array([c["settling_time_strobe_s"] for c in self.cases], float),
+                                              {"units": "s", "ancillary_variables": "failed",
+                                               "long_name": "settling time at the stroboscopic resolution (k T)",
+                                               "nan_meaning": "the samples never settled, or the run failed"})
+            for j, side in enumerate(("front", "rear")):
+                data[f"force_rms_last_quarter_{side}"] = ("case", np.array(
+                    [c["force_rms_last_quarter_n"].get(side, math.nan) for c in self.cases], float),
+                    {"units": "N", "ancillary_variables": "failed",
+                     "long_name": "actuator force RMS over the last quarter of the controlled stretch"})
         return xr.Dataset(data, coords={"case": np.arange(n), "parameter": list(PERTURBED_KEYS)},
                           attrs={"controller": self.controller, "success_rate": self.success_rate,
                                  "spread": self.spread, "seed": self.seed, "mass_factor": self.mass_factor,
                                  "plant_fmu": self.plant, "perturbed_keys": " ".join(self.perturbed),
+                                 "monte_carlo_mode": self.mode, "ensemble_kernel": self.kernel,
                                  "nominal_json": json.dumps(self.nominal, default=float),
                                  "mass_perturbed_json": json.dumps(self.mass, default=float)})
+
+
+#: why an ensemble Monte Carlo case has no settling time or power
+ENSEMBLE_UNMEASURED = ("not measured by the ensemble Monte Carlo (robustness --ensemble): it keeps stroboscopic "
+                       "samples and last-quarter statistics only; see settling_time_strobe_s")
+
+
+def strobe_settling(x: np.ndarray, tol: float, period: float) -> float:
+    """The settling time at the stroboscopic resolution [s]: k T for the first k from which every period error
+    |x_j+1 - x_j| (j >= k) of the controlled samples ``x`` (m,) [m], x_0 at the switch-on, is <= tol [m]; NaN when
+    the last error is above tol (or NaN)."""
+    inc = np.abs(np.diff(x))
+    if inc.size == 0 or not inc[-1] <= tol:
+        return math.nan
+    bad = np.nonzero(~(inc <= tol))[0]
+    return float((bad[-1] + 1 if bad.size else 0) * period)
+
+
+def check_ensemble(config: Config, lle: bool) -> None:
+    """ConfigError where the ensemble Monte Carlo does not apply: with ``lle``, or a switch-on inside a period."""
+    if lle:
+        raise ConfigError("--lle: not with --ensemble (the ensemble estimates no exponent)")
+    if config.control.on_phase != 0.0:
+        raise ConfigError("--ensemble: needs control.on_phase = 0 (the ensemble switches on at a period's start)")
+
+
+def _ensemble_cases(config: Config, name: str, plants: list[dict]) -> tuple[list[dict], str]:
+    """The Monte Carlo's cases as one controlled ensemble (module docstring): their verdicts and the kernel."""
+    from .ensemble import controlled_ensemble
+    from ..integrate.rk import _message
+
+    c = config.control
+    res = controlled_ensemble(config, name, [{}] * len(plants), on_periods=c.on_periods, periods=c.periods,
+                              plants=plants)
+    T = 1.0 / config.road.frequency
+    iu = [res.names.index(k) for k in ("u_f", "u_r")]
+    tol = c.settle_tolerance
+    cases = []
+    for i, code in enumerate(res.codes):
+        ok = bool(code == 0)
+        pre = res.strobe[i, :c.on_periods]
+        q = last_quarter(pre.shape[0])
+        inc = np.max(np.abs(np.diff(pre[-q:], axis=0)), axis=1) if pre.shape[0] > q else np.array([math.inf])
+        out = {"success": bool(res.converged[i]), "run_completed": ok, "status": _message(int(code)),
+               "uncontrolled_periodic": bool(inc.max() <= tol),
+               "settling_time_s": math.nan, "power_paper_eq14_w": {}, "force_rms_n": {},
+               "settling_time_strobe_s": strobe_settling(res.strobe[i, c.on_periods:, 0], tol, T) if ok else math.nan,
+               "force_rms_last_quarter_n": {s: float(res.rms[i, j]) for s, j in zip(("front", "rear"), iu)} if ok
+               else {}, "largest_lyapunov_exponent": None}
+        undefined = {k: ENSEMBLE_UNMEASURED for k in ("settling_time_s", "power_paper_eq14_w", "force_rms_n")}
+        undefined["largest_lyapunov_exponent"] = "not estimated by the ensemble Monte Carlo (no --lle with --ensemble)"
+        if not ok:
+            undefined |= {k: f"the run failed: {out['status']}" for k in ("settling_time_strobe_s",
+                                                                          "force_rms_last_quarter_n")}
+        elif not math.isfinite(out["settling_time_strobe_s"]):
+            undefined["settling_time_strobe_s"] = "the stroboscopic samples never settled"
+        cases.append(out | {"undefined": undefined})
+    return cases, res.kernel
 
 
 def _in_threads(fn, items, workers: int, done):
@@ -207,11 +303,12 @@ def _in_threads(fn, items, workers: int, done):
 
 def robustness(config: Config, controller: str | None = None, *, samples: int | None = None,
                spread: float | None = None, seed: int | None = None, mass_factor: float | None = None,
-               lle: bool = False, fullcar: bool = True, progress=None, workers: int | None = None) -> RobustnessResult:
+               lle: bool = False, fullcar: bool = True, progress=None, workers: int | None = None,
+               ensemble: bool = False) -> RobustnessResult:
     """Run ``controller`` (default ``control.kind``) on the nominal plant, the +8 % mass plant and
     ``samples`` random plants; ``progress(done, total)`` is called after each run.  The cases run on
     ``workers`` threads (default: numba's thread count, ``NUMBA_NUM_THREADS``), the same results for any
-    count."""
+    count.  ``ensemble``: the random plants as one controlled ensemble (module docstring; not with ``lle``)."""
     from .closedloop import closed_loop_lle, simulate_controlled
 
     r = config.robustness
@@ -227,6 +324,8 @@ def robustness(config: Config, controller: str | None = None, *, samples: int | 
         raise ConfigError(f"robustness.fullcar_phases: expected numbers [rad], got {r.fullcar_phases!r}") from None
     if not plugin.get(name).decl.fullcar:
         phases = []
+    if ensemble:
+        check_ensemble(config, lle)
     total = samples + 2 + len(phases)
     if workers is None:
         import numba
@@ -249,9 +348,20 @@ def robustness(config: Config, controller: str | None = None, *, samples: int | 
         passive = simulate_fullcar_controlled(config, "passive", plant=config.replace({"fullcar.track_phase": ph}))
         return fr.summary() | {"track_phase_rad": ph, "uncontrolled_periodic": passive.chaos_removed}
 
-    res = _in_threads(case, [None, mass_perturbed(config, mass_factor)] + plants, workers, done)
+    kernel = ""
+    if ensemble:
+        res = _in_threads(case, [None, mass_perturbed(config, mass_factor)], workers, done)
+        cases = []
+        if samples:
+            updates = [{k: config[k] * f for k, f in zip(PERTURBED_KEYS, row)} for row in factors]
+            cases, kernel = _ensemble_cases(config, name, updates)
+            count[0] += samples - 1
+            done()
+    else:
+        res = _in_threads(case, [None, mass_perturbed(config, mass_factor)] + plants, workers, done)
+        cases = [r[0] for r in res[2:]]
     out = [r[0] for r in res]
     metrics = [r[1] for r in res]
     full = _in_threads(fullcar_case, phases, workers, done)
-    return RobustnessResult(name, out[0], out[1], mass_factor, out[2:], factors, spread, seed, metrics[0], metrics[1],
-                            full)
+    return RobustnessResult(name, out[0], out[1], mass_factor, cases, factors, spread, seed, metrics[0], metrics[1],
+                            full, mode="ensemble" if ensemble else "runs", kernel=kernel)
