@@ -100,7 +100,21 @@ def test_the_monte_carlo_as_one_ensemble_gives_the_full_runs_verdicts(tmp_path, 
     assert s["settling_time_s"] is None and s["undefined"]["settling_time_s"] == ENSEMBLE_UNMEASURED
     ds = ens.to_dataset()
     assert ds.attrs["monte_carlo_mode"] == "ensemble"
+    assert ds["settling_time_s"].attrs["nan_meaning"] == ENSEMBLE_UNMEASURED
+    assert runs.to_dataset()["settling_time_s"].attrs["nan_meaning"] != ENSEMBLE_UNMEASURED
     assert np.array_equal(ds["settling_time_strobe_s"].values, np.array(got), equal_nan=True)
+    # in chunks (the progress after each), the same cases
+    import ridechaos.control.robustness as rob
+
+    seen = []
+    rob.ENSEMBLE_CHUNK, chunk = 2, rob.ENSEMBLE_CHUNK
+    try:
+        parts = robustness(cfg, "pyragas", samples=5, fullcar=False, ensemble=True,
+                           progress=lambda d, t: seen.append((d, t)))
+    finally:
+        rob.ENSEMBLE_CHUNK = chunk
+    assert json.dumps(parts.cases, default=str) == json.dumps(ens.cases, default=str)
+    assert seen == [(1, 7), (2, 7), (4, 7), (6, 7), (7, 7)]
     # the command line: --ensemble, and the combinations it refuses (one line, exit 2)
     assert main(["robustness", "--controller", "pyragas", "-n", "3", "--ensemble", "--set", "control.on_periods=40",
                  "--set", "control.periods=80", "--set", "road.frequency=4.2", "--no-fullcar", "--json", "-q"]) == 0

@@ -191,8 +191,9 @@ class RobustnessResult:
                            {"long_name": "the controlled run failed (1)"}),
                 "settling_time_s": ("case", np.array([c["settling_time_s"] for c in self.cases], float),
                                     {"units": "s", "ancillary_variables": "failed",
-                                     "nan_meaning": "the case never settled (period error above "
-                                                    "control.settle_tolerance to the end), or its run failed"})}
+                                     "nan_meaning": ENSEMBLE_UNMEASURED if self.mode == "ensemble" else
+                                     "the case never settled (period error above control.settle_tolerance to "
+                                     "the end), or its run failed"})}
         for side in ("front", "rear"):
             data[f"power_paper_eq14_{side}"] = ("case", np.array(
                 [c["power_paper_eq14_w"].get(side, math.nan) for c in self.cases], float),
@@ -216,6 +217,9 @@ class RobustnessResult:
                                  "nominal_json": json.dumps(self.nominal, default=float),
                                  "mass_perturbed_json": json.dumps(self.mass, default=float)})
 
+
+#: plants per controlled-ensemble call of the ensemble Monte Carlo (the progress is reported after each)
+ENSEMBLE_CHUNK = 256
 
 #: why an ensemble Monte Carlo case has no settling time or power
 ENSEMBLE_UNMEASURED = ("not measured by the ensemble Monte Carlo (robustness --ensemble): it keeps stroboscopic "
@@ -352,10 +356,11 @@ def robustness(config: Config, controller: str | None = None, *, samples: int | 
     if ensemble:
         res = _in_threads(case, [None, mass_perturbed(config, mass_factor)], workers, done)
         cases = []
-        if samples:
-            updates = [{k: config[k] * f for k, f in zip(PERTURBED_KEYS, row)} for row in factors]
-            cases, kernel = _ensemble_cases(config, name, updates)
-            count[0] += samples - 1
+        updates = [{k: config[k] * f for k, f in zip(PERTURBED_KEYS, row)} for row in factors]
+        for i0 in range(0, samples, ENSEMBLE_CHUNK):  # a member does not depend on its block (tests/test_lanes.py)
+            part, kernel = _ensemble_cases(config, name, updates[i0:i0 + ENSEMBLE_CHUNK])
+            cases += part
+            count[0] += len(part) - 1
             done()
     else:
         res = _in_threads(case, [None, mass_perturbed(config, mass_factor)] + plants, workers, done)
