@@ -94,6 +94,30 @@ def test_controlled_ensemble_members_equal_simulate_controlled(controller):
         assert bool(res.converged[i]) == run.metrics["strobe_converged"]
 
 
+def test_ogy_runs_in_the_controlled_ensemble_as_in_simulate_controlled():
+    """OGY sets its held forces once per period from the stroboscopic state: the ensemble runs its controlled
+    stretch period by period (a kernel call each, the decisions in between), so a member has exactly the
+    stroboscopic samples and the per-period decisions of simulate_controlled, including a member whose plant
+    differs (+8 % mass) and one whose force bound keeps the control waiting (ogy_force_max)."""
+    from ridechaos.control.ensemble import controlled_ensemble
+    from ridechaos.control.closedloop import simulate_controlled
+    from ridechaos.control.robustness import mass_perturbed
+
+    cfg = EXACT.replace({"road.frequency": 4.2})
+    ups = [{}, {}, {"control.ogy_force_max": 50.0}]
+    plants = [{}, {"vehicle.mb": cfg.vehicle.mb * 1.08, "vehicle.J": cfg.vehicle.J * 1.08}, {}]
+    res = controlled_ensemble(cfg, "ogy", ups, on_periods=10, periods=30, plants=plants)
+    assert res.kernel == "exact" and res.active.shape == (3, 30)
+    for i, (u, q) in enumerate(zip(ups, plants)):
+        plant = mass_perturbed(cfg) if q else None
+        run = simulate_controlled(cfg.replace(u), "ogy", on_periods=10, periods=30, plant=plant)
+        assert np.array_equal(run.strobe_y[:, :8], res.strobe[i]), i
+        assert res.active[i].mean() == run.metrics["ogy_active_fraction"]
+        assert bool(res.converged[i]) == run.metrics["strobe_converged"]
+    assert res.active[0].any() and not np.array_equal(res.strobe[0], res.strobe[1])
+    assert res.active[2].mean() < res.active[0].mean()  # a smaller force bound waits longer
+
+
 @pytest.mark.parametrize("extra,freqs", [({}, [2.0, 4.2, 5.5]),
                                          ({"control.tau": 0.2, "control.force_limit": 800.0}, [4.0, 4.2, 4.5]),
                                          ({"control.history": "constant", "control.actuator_bandwidth": 5.0},
@@ -173,8 +197,6 @@ def test_controlled_ensemble_bad_input():
     from ridechaos.control.ensemble import controlled_ensemble
 
     cfg = rc.default_config()
-    with pytest.raises(ConfigError, match="--controller"):
-        controlled_ensemble(cfg, "ogy", [{}])
     with pytest.raises(ConfigError, match="--controller"):
         controlled_ensemble(cfg, "nonesuch", [{}])
     with pytest.raises(ConfigError, match="empty"):

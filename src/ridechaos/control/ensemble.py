@@ -29,12 +29,15 @@ __all__ = ["ControlledEnsembleResult", "controlled_ensemble"]
 
 @njit(parallel=True, cache=True)
 def _loop_ensemble_kernel(tag, P, rtag, RP, CP, TB, YB, DB, META, HC, AUX, AUXO, W, NP, dtag, OBS, otag, IP, FP, A, b, c,
-                          Pm, Y, T0, H, nsteps, WORK, CODES):
+                          Pm, Y, T0, H, NSTEPS, WORK, CODES):
     for i in prange(P.shape[0]):
+        if NSTEPS[i] == 0:  # a member that stopped earlier (the per-period loop)
+            continue
         hist = History(TB[i], YB[i], DB[i], META[i], HC[i], AUX[i], AUXO[i])
         system = LoopSystem(tag, P[i], (rtag, RP[i]), CP[i], hist, W[i], NP[i])
         ostate = (dtag, hist, (otag, IP[i], FP[i]), OBS[i])
-        code, steps, t_end = fixed_kernel(system, ostate, A, b, c, Pm, Y[i], T0[i], H[i], nsteps, WORK[i], 0, False)
+        code, steps, t_end = fixed_kernel(system, ostate, A, b, c, Pm, Y[i], T0[i], H[i], NSTEPS[i], WORK[i], 0,
+                                          False)
         CODES[i] = code
 
 
@@ -60,6 +63,8 @@ class ControlledEnsembleResult(MemberStatus):
     kernel: str = "exact"
     #: per member, the plant's own updates (:func:`controlled_ensemble`'s ``plants``), or None
     plants: list | None = None
+    #: a controller that sets its input once per period (OGY): (N, periods) 1 where it was active, else None
+    active: np.ndarray | None = None
 
 
 def controlled_ensemble(config: Config, controller: str, updates: list[dict], *, on_periods: int = 100,
@@ -75,7 +80,10 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     ``plants``: per member, updates of the plant alone: the controller is designed on ``config.replace(u)`` and
     drives the car of ``config.replace(u | plants[i])``, as ``simulate_controlled(..., plant=...)`` runs it (a
     robustness Monte Carlo, or the +8 % mass case, as one ensemble; the members are then assembled one by
-    one)."""
+    one).  A controller that sets its input once per period (OGY's held forces, its ``per_period`` hook) runs on
+    the scalar kernel with the controlled stretch period by period: a kernel call per period over the live
+    members, the decisions between them (each member's design on its nominal configuration), as
+    simulate_controlled runs it, bit for bit; ``active`` holds the decisions."""
     from . import plugin
     from .closedloop import closed_loop
     from .common import CL_OUTPUT_NAMES, N_CL_OUTPUTS
@@ -84,9 +92,7 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
 
     if config.solver.method != "rk4":
         raise ConfigError("solver.method: ensembles run the fixed-step rk4 kernel")
-    if controller is not None and plugin.get(controller).per_period is not None:
-        raise ConfigError(f"--controller: {controller} sets its input once per period, which the batched "
-                          "kernel does not do; run it with ridechaos control")
+    per_period = plugin.get(controller).per_period if controller is not None else None
     if on_periods < 1 or periods < 4:
         raise ConfigError(f"--periods: need >= 1 uncontrolled and >= 4 controlled periods, got {on_periods}, "
                           f"{periods}")
@@ -123,7 +129,8 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     spp = config.solver.steps_per_period
     if any(round(t / h) != spp for t, h in zip(T, Hstep)):
         raise ConfigError("solver.steps_per_period: every member must take the same steps per period")
-    L = _loop_lanes(config, loops, n, RP, rtag, float(np.max((on_periods + periods) * spp * Hstep)))
+    L = None if per_period is not None else _loop_lanes(config, loops, n, RP, rtag,
+                                                         float(np.max((on_periods + periods) * spp * Hstep)))
     if L is not None:
         res = _controlled_lanes(config, controller, list(updates), loops, P, CP, RP, rtag, Hstep, spp, on_periods,
                                 periods, L)
@@ -151,15 +158,31 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     def run(t0, nsteps):
         c = np.zeros(N, dtype=np.int64)
         _loop_ensemble_kernel(tag, P, rtag, RP, CP, *Hs, W, NP, DELAY.tag, OBS, template.state[0], IP, FP, RK4.A, RK4.b,
-                              RK4.c, RK4.P, Y, t0, Hstep, nsteps, WORK, c)
+                              RK4.c, RK4.P, Y, t0, Hstep, np.asarray(nsteps, dtype=np.int64), WORK, c)
         return c
 
-    codes[:] = run(np.zeros(N), n_on)
+    codes[:] = run(np.zeros(N), np.full(N, n_on))
     t_on = n_on * Hstep  # each member's switch-on on its own step grid
     for i, lp in enumerate(loops):
         if codes[i] == 0:
             lp.switch_on(float(t_on[i]), Y[i])
-    c2 = run(t_on, n_ctrl)
+    active = None
+    if per_period is None:
+        c2 = run(t_on, np.full(N, n_ctrl))
+    else:  # the input set from the stroboscopic state and held over each period, as simulate_controlled does
+        design = plugin.get(controller).design
+        designs = [design(config.replace(u)) for u in updates]  # on the nominal car (cached per configuration)
+        active = np.zeros((N, periods), dtype=np.int8)
+        c2 = np.zeros(N, dtype=np.int64)
+        t_next = t_on.copy()
+        for k in range(periods):
+            live = (codes == 0) & (c2 == 0)
+            if not live.any():
+                break
+            for i in np.nonzero(live)[0]:
+                active[i, k] = per_period(loops[i].cp, designs[i], Y[i])
+            c2 = np.where(live, run(t_next, np.where(live, spp, 0)), c2)
+            t_next += spp * Hstep
     codes = np.where(codes == 0, c2, codes)
     strobe = np.full((N, on_periods + periods + 1, 8), np.nan)
     mx = np.full((N, 8 + n_mon), np.nan)
@@ -180,7 +203,8 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
             nonpos[i] = st["nonpositive_time"][:n_mon] / st["time"]
         conv[i] = codes[i] == 0 and strobe_converged(ys[on_periods:, :8], tol)[0]
     return ControlledEnsembleResult(list(updates), controller, codes, strobe, mx, rms, STATE_NAMES + CL_OUTPUT_NAMES,
-                                    on_periods, periods, conv, nonpos, plants=None if plants is None else list(plants))
+                                    on_periods, periods, conv, nonpos, plants=None if plants is None else list(plants),
+                                    active=active)
 
 
 def _road_members(config: Config, controller: str, updates: list[dict]):

@@ -56,7 +56,9 @@ def _sample(theta, h, y0, y1, K, P, fp, off):
 
 @njit
 def _record_samples(ip, fp, system, t0, h, y0, y1, K, P):
-    """Trajectory and stroboscopic samples falling in (t0, t0 + h] (out of line: rare or costly)."""
+    """Trajectory and stroboscopic samples falling in (t0, t0 + h], taken only in the steps that have some.  It
+    leaves ``forceinline`` unset, so numba compiles it with :func:`record`'s always-inline flag: it is inlined
+    into the kernels, behind the branch (no call to it in simulate's fixed kernel, checked 2026-12-25)."""
     n = ip[I_N]
     nm = ip[I_NM]
     nxt = math.inf
@@ -135,9 +137,9 @@ def record(ostate, system, t0, h, y0, y1, K, P):
     """The general observer plug-in (module docstring); returns 0 or a stop code.
 
     ``ostate = (tag, ip, fp)``: all switches, counters and buffers live in one
-    int64 and one float64 array.  The per-step path is a few comparisons, so
-    that it inlines into the kernel; sampling and statistics run out of line
-    only in the steps that need them.
+    int64 and one float64 array.  The per-step path is a few comparisons;
+    sampling and statistics run behind branches, only in the steps that need
+    them (inlined too: :func:`_record_samples`).
     """
     ip = ostate[1]
     fp = ostate[2]

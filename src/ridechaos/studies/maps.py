@@ -347,8 +347,9 @@ def check_request(quantities, controller: str | None, periods: int, chunk: int =
         from ..control import plugin
 
         if plugin.get(controller).per_period is not None:
-            raise ConfigError(f"--controller: {controller} sets its input once per period, which the batched "
-                              "kernel does not do; run it with ridechaos control")
+            raise ConfigError(f"--controller: {controller} sets its input once per period from its own design at "
+                              "each point (a target orbit that not every point has); map it point by point with "
+                              "ridechaos control, or run its robustness as one ensemble (robustness --ensemble)")
         if "lle" in quantities:
             raise ConfigError("--quantity: lle is not mapped with a controller (the closed loop is a delay "
                               "equation; use control_success, or ridechaos control for its exponent)")
