@@ -64,6 +64,32 @@ def test_cases_on_threads_give_the_results_of_one_thread():
     assert seen == [(i, 5) for i in range(1, 6)]
 
 
+def test_the_success_correlation_names_the_parameter_that_decides():
+    """sensitivity(): Pearson's r of each factor with the 0/1 success (numpy's corrcoef as the oracle), largest
+    |r| first, printed beyond 2/sqrt(n); a synthetic Monte Carlo whose success is decided by one factor, with
+    another weakly involved, puts those two first and the others below the chance level."""
+    from ridechaos.control.robustness import RobustnessResult
+
+    rng = np.random.default_rng(5)
+    n, m = 400, len(PERTURBED_KEYS)
+    f = rng.uniform(0.9, 1.1, size=(n, m))
+    f[:, 3] = 1.0  # a key the Monte Carlo did not scale
+    ok = (f[:, 0] + 0.3 * f[:, 1] + 0.02 * rng.normal(size=n)) < 1.3
+    cases = [{"success": bool(o), "uncontrolled_periodic": False, "settling_time_s": 1.0,
+              "power_paper_eq14_w": {}, "run_completed": True} for o in ok]
+    nominal = {"success": True, "settling_time_s": 1.0, "run_completed": True}
+    res = RobustnessResult("pyragas", nominal, nominal, 1.08, cases, f, 0.1, 5)
+    sens = res.sensitivity()
+    assert list(sens)[:2] == [PERTURBED_KEYS[0], PERTURBED_KEYS[1]] and PERTURBED_KEYS[3] not in sens
+    assert sens[PERTURBED_KEYS[0]] == pytest.approx(np.corrcoef(f[:, 0], ok)[0, 1], rel=1e-12) and sens[
+        PERTURBED_KEYS[0]] < -0.8
+    lim = res.summary()["success_correlation_threshold"]
+    assert lim == pytest.approx(0.1) and all(abs(r) < 2.5 * lim for k, r in list(sens.items())[2:])
+    assert f"{PERTURBED_KEYS[0]} (r = -" in res.text()
+    few = RobustnessResult("pyragas", nominal, nominal, 1.08, cases[:5], f[:5], 0.1, 5)
+    assert few.sensitivity() is None and "success_correlation" in few.summary()["undefined"]
+
+
 def test_the_monte_carlo_as_one_ensemble_gives_the_full_runs_verdicts(tmp_path, capsys):
     """``robustness(..., ensemble=True)`` (``--ensemble``): the Monte Carlo plants as one controlled ensemble, in
     lanes for Pyragas.  Per case the full runs' verdicts (success, completed, already periodic), and the

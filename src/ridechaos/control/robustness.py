@@ -145,9 +145,31 @@ class RobustnessResult:
             lines.append(f"  Monte Carlo: {len(self.cases)} plants (+-{self.spread:.0%}, seed {self.seed}{how}): success "
                          f"rate {s['success_rate']:.1%}; already periodic without control: "
                          f"{s['uncontrolled_periodic_fraction'] or 0:.1%}")
+            sens = s["success_correlation"]
+            if sens is not None:
+                lim = s["success_correlation_threshold"]
+                top = [f"{k} (r = {r:+.2f})" for k, r in sens.items() if abs(r) > lim][:3]
+                lines.append(f"  Monte Carlo success goes with: {', '.join(top)}" if top else
+                             f"  Monte Carlo success: no parameter's factor correlates beyond 2/sqrt(n) = {lim:.2f}")
             if self.mode == "ensemble" and s["settling_time_strobe_s"] is not None:
                 lines.append(f"  Monte Carlo settling (stroboscopic, median): {s['settling_time_strobe_s']['median']:.2f} s")
         return "\n".join(lines)
+
+    def sensitivity(self) -> dict | None:
+        """Which parameters the success goes with: per scaled parameter, Pearson's r between its factor and the
+        0/1 success (the point-biserial correlation), largest |r| first; r < 0: plants with a larger factor fail
+        more often.  For r = 0 and n cases, |r| exceeds about 2 / sqrt(n) by chance in 5 % of draws
+        (:meth:`summary`'s ``success_correlation_threshold``).  None below 10 cases, or when every case (or
+        none) succeeded."""
+        ok = np.array([c["success"] for c in self.cases], dtype=float)
+        if ok.size < 10 or ok.min() == ok.max():
+            return None
+        r = {}
+        for j, k in enumerate(PERTURBED_KEYS):
+            x = self.factors[:, j]
+            if np.ptp(x) > 0:
+                r[k] = float(np.corrcoef(x, ok)[0, 1])
+        return dict(sorted(r.items(), key=lambda kv: -abs(kv[1])))
 
     def summary(self) -> dict:
         st = np.array([c["settling_time_s"] for c in self.cases if c["success"]], dtype=float)
@@ -168,8 +190,13 @@ class RobustnessResult:
             undefined = {k: ENSEMBLE_UNMEASURED for k in ("settling_time_s", "power_paper_eq14_w_front")}
             if extra["settling_time_strobe_s"] is None:
                 undefined["settling_time_strobe_s"] = "no case removed the chaos"
+        sens = self.sensitivity()
+        if sens is None:
+            undefined["success_correlation"] = ("fewer than 10 Monte Carlo cases" if len(self.cases) < 10 else
+                                                "every case or none removed the chaos")
         return {"controller": self.controller, "mode": self.mode, **extra, "success_rate": self.success_rate,
-                "samples": len(self.cases),
+                "samples": len(self.cases), "success_correlation": sens,
+                "success_correlation_threshold": 2.0 / math.sqrt(len(self.cases)) if self.cases else None,
                 "spread": self.spread, "seed": self.seed, "nominal": self.nominal,
                 "mass_factor": self.mass_factor, "mass_perturbed": self.mass,
                 "uncontrolled_periodic_fraction": float(np.mean([c["uncontrolled_periodic"] for c in self.cases]))
@@ -214,6 +241,7 @@ class RobustnessResult:
                                  "spread": self.spread, "seed": self.seed, "mass_factor": self.mass_factor,
                                  "plant_fmu": self.plant, "perturbed_keys": " ".join(self.perturbed),
                                  "monte_carlo_mode": self.mode, "ensemble_kernel": self.kernel,
+                                 "success_correlation_json": json.dumps(self.sensitivity()),
                                  "nominal_json": json.dumps(self.nominal, default=float),
                                  "mass_perturbed_json": json.dumps(self.mass, default=float)})
 
