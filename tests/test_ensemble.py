@@ -112,7 +112,7 @@ def test_ogy_runs_in_the_controlled_ensemble_as_in_simulate_controlled():
         plant = mass_perturbed(cfg) if q else None
         run = simulate_controlled(cfg.replace(u), "ogy", on_periods=10, periods=30, plant=plant)
         assert np.array_equal(run.strobe_y[:, :8], res.strobe[i]), i
-        assert res.active[i].mean() == run.metrics["ogy_active_fraction"]
+        assert (res.active[i] >= 0).all() and res.active[i].mean() == run.metrics["ogy_active_fraction"]
         assert bool(res.converged[i]) == run.metrics["strobe_converged"]
     assert res.active[0].any() and not np.array_equal(res.strobe[0], res.strobe[1])
     assert res.active[2].mean() < res.active[0].mean()  # a smaller force bound waits longer

@@ -98,7 +98,7 @@ def test_the_monte_carlo_as_one_ensemble_gives_the_full_runs_verdicts(tmp_path, 
     1e-12 of the tolerance); the plants differ in it, so a Monte Carlo that drove the nominal car would fail.
     The nominal and mass cases are full runs either way; the ensemble's unmeasured values say why."""
     from ridechaos.control.closedloop import simulate_controlled
-    from ridechaos.control.robustness import ENSEMBLE_UNMEASURED, strobe_settling
+    from ridechaos.control.robustness import ENSEMBLE_NO_SETTLING, strobe_settling
 
     cfg = rc.default_config().replace(CHAOTIC | {"control.on_periods": 40, "control.periods": 80,
                                                  "robustness.spread": 0.25})
@@ -119,16 +119,32 @@ def test_the_monte_carlo_as_one_ensemble_gives_the_full_runs_verdicts(tmp_path, 
     for c, r in zip(ens.cases, runs.cases):  # the per-step settling time is never before the sampled one
         if c["success"]:
             assert r["settling_time_s"] >= c["settling_time_strobe_s"] - 1.0 / cfg.road.frequency
-            assert c["undefined"]["settling_time_s"] == ENSEMBLE_UNMEASURED
+            assert c["undefined"]["settling_time_s"] == ENSEMBLE_NO_SETTLING
             assert 0.0 <= c["force_rms_last_quarter_n"]["front"] < r["force_rms_n"]["front"]
     s = ens.summary()
     assert s["mode"] == "ensemble" and s["settling_time_strobe_s"]["median"] > 0
-    assert s["settling_time_s"] is None and s["undefined"]["settling_time_s"] == ENSEMBLE_UNMEASURED
+    assert s["settling_time_s"] is None and s["undefined"]["settling_time_s"] == ENSEMBLE_NO_SETTLING
     ds = ens.to_dataset()
     assert ds.attrs["monte_carlo_mode"] == "ensemble"
-    assert ds["settling_time_s"].attrs["nan_meaning"] == ENSEMBLE_UNMEASURED
-    assert runs.to_dataset()["settling_time_s"].attrs["nan_meaning"] != ENSEMBLE_UNMEASURED
+    assert ds["settling_time_s"].attrs["nan_meaning"] == ENSEMBLE_NO_SETTLING
+    assert runs.to_dataset()["settling_time_s"].attrs["nan_meaning"] != ENSEMBLE_NO_SETTLING
     assert np.array_equal(ds["settling_time_strobe_s"].values, np.array(got), equal_nan=True)
+    # verdicts of both kinds: at 1.2 Hz some plants are periodic without control and Pyragas leaves some
+    # unconverged in 40 periods; with a tight divergence bound every run fails (before the switch-on: no metrics,
+    # not a traceback), with the same status either way
+    for extra, n in (({"road.frequency": 1.2, "control.on_periods": 100, "control.periods": 40,
+                       "robustness.spread": 0.05}, 6),
+                     ({"solver.divergence_bound": 0.5}, 2)):
+        c2 = cfg.replace(extra)
+        a = robustness(c2, "pyragas", samples=n, fullcar=False)
+        b = robustness(c2, "pyragas", samples=n, fullcar=False, ensemble=True)
+        va = [{k: c[k] for k in keys} for c in a.cases]
+        assert va == [{k: c[k] for k in keys} for c in b.cases], extra
+        if n == 6:
+            assert {v["success"] for v in va} == {True, False} == {v["uncontrolled_periodic"] for v in va}
+        else:
+            assert not any(v["run_completed"] for v in va) and not a.completed and not b.completed
+            assert "diverged" in va[0]["status"]
     # in chunks (the progress after each), the same cases
     import ridechaos.control.robustness as rob
 
@@ -148,8 +164,11 @@ def test_the_monte_carlo_as_one_ensemble_gives_the_full_runs_verdicts(tmp_path, 
     assert out["mode"] == "ensemble" and len(out["cases"]) == 3 and out["kernel"].startswith("lanes=")
     assert main(["robustness", "-n", "2", "--ensemble", "--lle", "--no-fullcar"]) == 2
     assert main(["robustness", "-n", "2", "--ensemble", "--set", "control.on_phase=1.0", "--no-fullcar"]) == 2
+    assert main(["robustness", "-n", "2", "--ensemble", "--set", "control.periods=2", "--no-fullcar"]) == 2
+    assert main(["robustness", "-n", "2", "--ensemble", "--set", "road.kind=bump", "--no-fullcar"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 2 and "--lle" in err[0] and "on_phase" in err[1]
+    assert len(err) == 4 and "--lle" in err[0] and "on_phase" in err[1], err
+    assert "control.periods" in err[2] and "road.kind" in err[3], err
 
 
 @pytest.mark.slow

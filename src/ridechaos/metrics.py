@@ -145,7 +145,8 @@ def control_metrics(run, *, nominal=None, cutoff_hz: float = CHATTER_CUTOFF_HZ) 
     t, y = run.t, run.y
     out = {"controller": run.controller, "status": run.status.message, "success": run.success,
            "t_on_s": run.t_on, "forcing_period_s": run.T, "tau_s": run.tau}
-    if t.size < 3:  # the run failed at once: nothing to measure, and the chaos is not removed
+    if t.size < 3 or np.count_nonzero(t >= run.t_on - 1e-12) < 2:
+        # the run failed at once, or before the switch-on: nothing controlled to measure, the chaos not removed
         return explain_undefined(out | {"strobe_converged": False, "chaos_removed": False, "settled": False,
                                         "largest_lyapunov_exponent": None})
     dt = float(t[1] - t[0])

@@ -63,7 +63,8 @@ class ControlledEnsembleResult(MemberStatus):
     kernel: str = "exact"
     #: per member, the plant's own updates (:func:`controlled_ensemble`'s ``plants``), or None
     plants: list | None = None
-    #: a controller that sets its input once per period (OGY): (N, periods) 1 where it was active, else None
+    #: a controller that sets its input once per period (OGY): (N, periods) 1 where it was active, 0 where not,
+    #: -1 for the periods after the member stopped; else None
     active: np.ndarray | None = None
 
 
@@ -92,7 +93,8 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
 
     if config.solver.method != "rk4":
         raise ConfigError("solver.method: ensembles run the fixed-step rk4 kernel")
-    per_period = plugin.get(controller).per_period if controller is not None else None
+    controller = config.control.kind if controller is None else controller
+    per_period = plugin.get(controller).per_period
     if on_periods < 1 or periods < 4:
         raise ConfigError(f"--periods: need >= 1 uncontrolled and >= 4 controlled periods, got {on_periods}, "
                           f"{periods}")
@@ -168,11 +170,11 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
             lp.switch_on(float(t_on[i]), Y[i])
     active = None
     if per_period is None:
-        c2 = run(t_on, np.full(N, n_ctrl))
+        c2 = run(t_on, np.where(codes == 0, n_ctrl, 0))  # a member that failed before stays as it stopped
     else:  # the input set from the stroboscopic state and held over each period, as simulate_controlled does
         design = plugin.get(controller).design
         designs = [design(config.replace(u)) for u in updates]  # on the nominal car (cached per configuration)
-        active = np.zeros((N, periods), dtype=np.int8)
+        active = np.full((N, periods), -1, dtype=np.int8)  # -1: a period not run (the member had stopped)
         c2 = np.zeros(N, dtype=np.int64)
         t_next = t_on.copy()
         for k in range(periods):

@@ -17,8 +17,12 @@ Lyapunov exponent).  Each case also records whether its *uncontrolled* part was 
 
 With ``ensemble=True`` (``ridechaos robustness --ensemble``) the Monte Carlo plants run as one controlled
 ensemble (:func:`ridechaos.control.ensemble.controlled_ensemble` with ``plants``, in SIMD lanes for a controller
-with a lane form) instead of one full run each.  Its verdicts are the full runs' (the same stroboscopic samples:
-bit for bit on the scalar kernel, within 1e-12 in lanes); it measures no per-step settling time and no power.
+with a lane form) instead of one full run each.  Its verdicts are read from the same stroboscopic samples as the
+full runs' by the same criteria; the samples themselves are bit for bit the full runs' only with
+``solver.ensemble = "exact"`` and ``solver.trajectory = "exact"`` (otherwise the lanes and the register kernel
+round differently: 1e-14 to 1e-13 apart where the control stabilises, so a verdict can differ only for a plant
+at the edge of a criterion; none did in 200 plants of Pyragas or of the paper's fuzzy controller).  It measures
+no per-step settling time and no power.
 Per case it gives instead a settling time at the stroboscopic resolution, ``settling_time_strobe_s`` =
 k T, k the first controlled period from which the heave's period error |x_b(t + T) - x_b(t)| at the sampled
 instants t = t_on + j T (j >= k) stays <= ``control.settle_tolerance`` (the full run's ``settling_time_s``
@@ -187,7 +191,7 @@ class RobustnessResult:
         if self.mode == "ensemble":
             sst = np.array([c["settling_time_strobe_s"] for c in self.cases if c["success"]], dtype=float)
             extra = {"settling_time_strobe_s": q(sst), "kernel": self.kernel}
-            undefined = {k: ENSEMBLE_UNMEASURED for k in ("settling_time_s", "power_paper_eq14_w_front")}
+            undefined = {"settling_time_s": ENSEMBLE_NO_SETTLING, "power_paper_eq14_w_front": ENSEMBLE_UNMEASURED}
             if extra["settling_time_strobe_s"] is None:
                 undefined["settling_time_strobe_s"] = "no case removed the chaos"
         sens = self.sensitivity()
@@ -218,7 +222,7 @@ class RobustnessResult:
                            {"long_name": "the controlled run failed (1)"}),
                 "settling_time_s": ("case", np.array([c["settling_time_s"] for c in self.cases], float),
                                     {"units": "s", "ancillary_variables": "failed",
-                                     "nan_meaning": ENSEMBLE_UNMEASURED if self.mode == "ensemble" else
+                                     "nan_meaning": ENSEMBLE_NO_SETTLING if self.mode == "ensemble" else
                                      "the case never settled (period error above control.settle_tolerance to "
                                      "the end), or its run failed"})}
         for side in ("front", "rear"):
@@ -249,9 +253,11 @@ class RobustnessResult:
 #: plants per controlled-ensemble call of the ensemble Monte Carlo (the progress is reported after each)
 ENSEMBLE_CHUNK = 256
 
-#: why an ensemble Monte Carlo case has no settling time or power
+#: why an ensemble Monte Carlo case has no power or force RMS over the controlled stretch
 ENSEMBLE_UNMEASURED = ("not measured by the ensemble Monte Carlo (robustness --ensemble): it keeps stroboscopic "
-                       "samples and last-quarter statistics only; see settling_time_strobe_s")
+                       "samples and last-quarter statistics only")
+#: why it has no per-step settling time
+ENSEMBLE_NO_SETTLING = ENSEMBLE_UNMEASURED + "; settling_time_strobe_s is its settling time at the stroboscopic resolution"
 
 
 def strobe_settling(x: np.ndarray, tol: float, period: float) -> float:
@@ -266,22 +272,35 @@ def strobe_settling(x: np.ndarray, tol: float, period: float) -> float:
 
 
 def check_ensemble(config: Config, lle: bool) -> None:
-    """ConfigError where the ensemble Monte Carlo does not apply: with ``lle``, or a switch-on inside a period."""
+    """ConfigError, before any run, where the ensemble Monte Carlo does not apply: with ``lle``, a switch-on
+    inside a period, another method than rk4, fewer than 1 uncontrolled or 4 controlled periods, a road without
+    a period (what :func:`ridechaos.control.ensemble.controlled_ensemble` refuses)."""
+    from ..models.halfcar import HalfCar
+
+    c = config.control
     if lle:
         raise ConfigError("--lle: not with --ensemble (the ensemble estimates no exponent)")
-    if config.control.on_phase != 0.0:
+    if c.on_phase != 0.0:
         raise ConfigError("--ensemble: needs control.on_phase = 0 (the ensemble switches on at a period's start)")
+    if config.solver.method != "rk4":
+        raise ConfigError(f"solver.method: --ensemble runs the fixed-step rk4 kernel, got {config.solver.method}")
+    if c.on_periods < 1 or c.periods < 4:
+        raise ConfigError(f"control.on_periods, control.periods: --ensemble needs >= 1 and >= 4, got {c.on_periods}, "
+                          f"{c.periods}")
+    if HalfCar.from_config(config).road.period is None:
+        raise ConfigError(f"road.kind: --ensemble needs a periodic road (sine or wavelength), got {config.road.kind}")
 
 
 def _ensemble_cases(config: Config, name: str, plants: list[dict]) -> tuple[list[dict], str]:
     """The Monte Carlo's cases as one controlled ensemble (module docstring): their verdicts and the kernel."""
     from .ensemble import controlled_ensemble
     from ..integrate.rk import _message
+    from ..models.halfcar import HalfCar
 
     c = config.control
     res = controlled_ensemble(config, name, [{}] * len(plants), on_periods=c.on_periods, periods=c.periods,
                               plants=plants)
-    T = 1.0 / config.road.frequency
+    T = HalfCar.from_config(config).road.period  # 1 / road.frequency, or v / wavelength
     iu = [res.names.index(k) for k in ("u_f", "u_r")]
     tol = c.settle_tolerance
     cases = []
@@ -296,7 +315,8 @@ def _ensemble_cases(config: Config, name: str, plants: list[dict]) -> tuple[list
                "settling_time_strobe_s": strobe_settling(res.strobe[i, c.on_periods:, 0], tol, T) if ok else math.nan,
                "force_rms_last_quarter_n": {s: float(res.rms[i, j]) for s, j in zip(("front", "rear"), iu)} if ok
                else {}, "largest_lyapunov_exponent": None}
-        undefined = {k: ENSEMBLE_UNMEASURED for k in ("settling_time_s", "power_paper_eq14_w", "force_rms_n")}
+        undefined = {k: ENSEMBLE_UNMEASURED for k in ("power_paper_eq14_w", "force_rms_n")}
+        undefined["settling_time_s"] = ENSEMBLE_NO_SETTLING
         undefined["largest_lyapunov_exponent"] = "not estimated by the ensemble Monte Carlo (no --lle with --ensemble)"
         if not ok:
             undefined |= {k: f"the run failed: {out['status']}" for k in ("settling_time_strobe_s",

@@ -57,8 +57,9 @@ def _sample(theta, h, y0, y1, K, P, fp, off):
 @njit
 def _record_samples(ip, fp, system, t0, h, y0, y1, K, P):
     """Trajectory and stroboscopic samples falling in (t0, t0 + h], taken only in the steps that have some.  It
-    leaves ``forceinline`` unset, so numba compiles it with :func:`record`'s always-inline flag: it is inlined
-    into the kernels, behind the branch (no call to it in simulate's fixed kernel, checked 2026-12-25)."""
+    leaves ``forceinline`` unset, so numba compiles it with the flag of its caller :func:`record` (whose
+    ``inline="always"`` the package's ``njit`` turns into LLVM's always-inline): it is inlined into the kernels,
+    behind the branch (no call to it in simulate's fixed kernel, checked 2026-12-25)."""
     n = ip[I_N]
     nm = ip[I_NM]
     nxt = math.inf
