@@ -94,6 +94,7 @@ def test_controlled_ensemble_members_equal_simulate_controlled(controller):
         assert bool(res.converged[i]) == run.metrics["strobe_converged"]
 
 
+@pytest.mark.slow  # 29 s cold (OGY's design and its scalar loop compiled); the default suite stays under 10 min
 def test_ogy_runs_in_the_controlled_ensemble_as_in_simulate_controlled():
     """OGY sets its held forces once per period from the stroboscopic state: the ensemble runs its controlled
     stretch period by period (a kernel call each, the decisions in between), so a member has exactly the
