@@ -77,14 +77,20 @@ def study_settings(config: Config, samples=None, spread=None, seed=None, mass_fa
             r.mass_factor if mass_factor is None else float(mass_factor))
 
 
+def _periodic(s: np.ndarray, tol: float) -> bool:
+    """Whether the uncontrolled part's stroboscopic samples s (m, 8) repeat: every increment of their last
+    quarter <= tol [m, rad]."""
+    q = last_quarter(s.shape[0])
+    inc = np.max(np.abs(np.diff(s[-q:], axis=0)), axis=1) if s.shape[0] > q else np.array([math.inf])
+    return bool(inc.max() <= tol)
+
+
 def _verdict(run, lle: float | None) -> dict:
     m = run.metrics
     removed = bool(run.success and m.get("strobe_converged") and (lle is None or lle < 0))
-    s = run.strobe_y[run.strobe_t < run.t_on - 1e-12, :8]
-    q = last_quarter(s.shape[0])
-    inc = np.max(np.abs(np.diff(s[-q:], axis=0)), axis=1) if s.shape[0] > q else np.array([math.inf])
     out = {"success": removed, "run_completed": run.success, "status": run.status.message,
-           "uncontrolled_periodic": bool(inc.max() <= run.config.control.settle_tolerance),
+           "uncontrolled_periodic": _periodic(run.strobe_y[run.strobe_t < run.t_on - 1e-12, :8],
+                                              run.config.control.settle_tolerance),
            "settling_time_s": m.get("settling_time_s", math.nan),
            "power_paper_eq14_w": m.get("power_paper_eq14_w", {}),
            "force_rms_n": m.get("force_rms_n", {}), "largest_lyapunov_exponent": lle}
@@ -306,11 +312,8 @@ def _ensemble_cases(config: Config, name: str, plants: list[dict]) -> tuple[list
     cases = []
     for i, code in enumerate(res.codes):
         ok = bool(code == 0)
-        pre = res.strobe[i, :c.on_periods]
-        q = last_quarter(pre.shape[0])
-        inc = np.max(np.abs(np.diff(pre[-q:], axis=0)), axis=1) if pre.shape[0] > q else np.array([math.inf])
         out = {"success": bool(res.converged[i]), "run_completed": ok, "status": _message(int(code)),
-               "uncontrolled_periodic": bool(inc.max() <= tol),
+               "uncontrolled_periodic": _periodic(res.strobe[i, :c.on_periods], tol),
                "settling_time_s": math.nan, "power_paper_eq14_w": {}, "force_rms_n": {},
                "settling_time_strobe_s": strobe_settling(res.strobe[i, c.on_periods:, 0], tol, T) if ok else math.nan,
                "force_rms_last_quarter_n": {s: float(res.rms[i, j]) for s, j in zip(("front", "rear"), iu)} if ok
