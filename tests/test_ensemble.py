@@ -119,6 +119,29 @@ def test_ogy_runs_in_the_controlled_ensemble_as_in_simulate_controlled():
     assert res.active[2].mean() < res.active[0].mean()  # a smaller force bound waits longer
 
 
+@pytest.mark.slow  # OGY's lane kernel compiles cold (about a minute)
+def test_ogy_in_lanes_makes_the_scalar_paths_decisions():
+    """OGY in SIMD lanes (its lane law reads the held forces from its cp rows; a lane-kernel call per period, the
+    decisions between): the members of the scalar test above get the scalar path's per-period decisions, one by
+    one, and its stroboscopic samples within 1e-12 of each state's largest |.| (the lanes round otherwise: FMA,
+    the inline sincos), its verdicts, status codes and window statistics (1e-10)."""
+    from ridechaos.control.ensemble import controlled_ensemble
+
+    cfg = EXACT.replace({"road.frequency": 4.2})
+    ups = [{}, {}, {"control.ogy_force_max": 50.0}]
+    plants = [{}, {"vehicle.mb": cfg.vehicle.mb * 1.08, "vehicle.J": cfg.vehicle.J * 1.08}, {}]
+    ex = controlled_ensemble(cfg, "ogy", ups, on_periods=10, periods=30, plants=plants)
+    ln = controlled_ensemble(cfg.replace({"solver.ensemble": "lanes"}), "ogy", ups, on_periods=10, periods=30,
+                             plants=plants)
+    assert ex.kernel == "exact" and ln.kernel.startswith("lanes=")
+    assert np.array_equal(ln.active, ex.active) and np.array_equal(ln.codes, ex.codes)
+    assert np.array_equal(ln.converged, ex.converged)
+    scale = np.max(np.abs(ex.strobe), axis=1, keepdims=True)
+    assert np.max(np.abs(ln.strobe - ex.strobe) / scale) < 1e-12
+    assert np.allclose(ln.rms, ex.rms, rtol=1e-10, atol=0) and np.allclose(ln.max_abs, ex.max_abs, rtol=1e-10, atol=0)
+    assert ex.active[0].any() and ex.active[2].mean() < ex.active[0].mean()  # both kinds of decisions occur
+
+
 @pytest.mark.parametrize("extra,freqs", [({}, [2.0, 4.2, 5.5]),
                                          ({"control.tau": 0.2, "control.force_limit": 800.0}, [4.0, 4.2, 4.5]),
                                          ({"control.history": "constant", "control.actuator_bandwidth": 5.0},

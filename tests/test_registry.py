@@ -40,7 +40,7 @@ def test_the_package_declares_every_controller_and_road_without_the_compiler():
     ('{"name": "x", "order": 1, "keys": [("k", "float", 0.0, "", "doc", "sometimes")]}', "check 'sometimes'"),
     ('{"name": "x", "order": int("1")}', "must be a Python literal"),
     ('{"name": "x", "order": 1, "metrics": ["comfort"]}', "metrics must be"),
-    ('{"name": "x", "order": 1, "hooks": ["lane_law", "switch_on"]}', "a lane law has no states"),
+    ('{"name": "x", "order": 1, "hooks": ["lane_law", "switch_on"]}', "a lane law has no states, force history or switch-on"),
     ('{"name": "x", "order": 1, "hooks": ["lane_law"], "states": [["z", "m"]]}', "a lane law has no states"),
 ])
 def test_a_bad_declaration_is_refused_naming_the_file(fake_root, decl, fragment):

@@ -195,11 +195,10 @@ def controllers() -> dict[str, ControllerDecl]:
             raise ValueError(f"{where}: a per_period hook needs the design hook that builds its input")
         if "per_period" in hooks and d.get("fullcar", False):
             raise ValueError(f"{where}: the full-car loop has no per-period hook; declare fullcar false")
-        if "lane_law" in hooks and (d.get("states") or d.get("keeps_force_history") or "switch_on" in hooks
-                                    or "per_period" in hooks):
-            raise ValueError(f"{where}: a lane law has no states, force history, switch-on or per-period hook")
-        # a per-period input is allowed: the single-run driver calls the kernel once per period and the law reads
-        # the held input from cp (OGY); the batched kernels, which run many periods in one call, refuse it above
+        if "lane_law" in hooks and (d.get("states") or d.get("keeps_force_history") or "switch_on" in hooks):
+            raise ValueError(f"{where}: a lane law has no states, force history or switch-on hook")
+        # a per-period input is allowed: the drivers (one run, the scalar and the lane ensembles) call the kernel
+        # once per period and the law reads the held input from cp (OGY)
         if "register_law" in hooks and (d.get("states") or d.get("keeps_force_history") or "switch_on" in hooks):
             raise ValueError(f"{where}: a register law has no states, force history or switch-on hook")
         report = tuple(d.get("report", ()))

@@ -81,10 +81,11 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     ``plants``: per member, updates of the plant alone: the controller is designed on ``config.replace(u)`` and
     drives the car of ``config.replace(u | plants[i])``, as ``simulate_controlled(..., plant=...)`` runs it (a
     robustness Monte Carlo, or the +8 % mass case, as one ensemble; the members are then assembled one by
-    one).  A controller that sets its input once per period (OGY's held forces, its ``per_period`` hook) runs on
-    the scalar kernel with the controlled stretch period by period: a kernel call per period over the live
-    members, the decisions between them (each member's design on its nominal configuration), as
-    simulate_controlled runs it, bit for bit; ``active`` holds the decisions."""
+    one).  A controller that sets its input once per period (OGY's held forces, its ``per_period`` hook) runs
+    its controlled stretch period by period: a kernel call per period over the live members, the decisions
+    between them (each member's design on its nominal configuration), as simulate_controlled runs it (bit for
+    bit on the scalar kernel; in lanes, with a lane law reading the held input from cp, the same decisions
+    where the samples agree: :func:`_per_period_lanes`); ``active`` holds the decisions."""
     from . import plugin
     from .closedloop import closed_loop
     from .common import CL_OUTPUT_NAMES, N_CL_OUTPUTS
@@ -131,8 +132,7 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     spp = config.solver.steps_per_period
     if any(round(t / h) != spp for t, h in zip(T, Hstep)):
         raise ConfigError("solver.steps_per_period: every member must take the same steps per period")
-    L = None if per_period is not None else _loop_lanes(config, loops, n, RP, rtag,
-                                                         float(np.max((on_periods + periods) * spp * Hstep)))
+    L = _loop_lanes(config, loops, n, RP, rtag, float(np.max((on_periods + periods) * spp * Hstep)))
     if L is not None:
         res = _controlled_lanes(config, controller, list(updates), loops, P, CP, RP, rtag, Hstep, spp, on_periods,
                                 periods, L)
@@ -306,6 +306,9 @@ def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep
     ctl = plugin.get(loops[0].controller)
     n = ctl.lanes.n_states
     nbuf = int(max(lp.H.meta[M_NBUF] for lp in loops))
+    if (not getattr(ctl.module, "LANE_READS_DELAY", True) and "switch_on" not in ctl.decl.hooks
+            and ctl.lanes.n_aux == 0):
+        nbuf = 4  # the lanes read nothing back (the kernel copies its ring in and out at every call)
     hist = LaneHistory.empty(Hstep, n, nbuf, L, np.stack([lp.H.hconst for lp in loops]), n_aux=ctl.lanes.n_aux)
     NP = np.stack([lp.system.pn for lp in loops])
     X = np.concatenate([P, CP, NP], axis=1)  # the lane forms' pack takes [p, cp, pn]
@@ -324,9 +327,15 @@ def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep
             if codes[i] == 0:
                 ctl.switch_on(X[i, c0:c0 + CP.shape[1]], one["y"][i], yd[i])
     X[:, c0 + C_ACTIVE] = 1.0  # the switch-on at t_on = n_on h on each member's grid
-    two = run_ensemble(tag, X, rtag, RP, Hstep, np.where(codes == 0, n_ctrl, 0), every=spp, n_strobe=periods + 1,
-                       window=(t_on + 0.75 * n_ctrl * Hstep, t_on + n_ctrl * Hstep), bound=bound, y0=one["y"],
-                       t0=t_on, nbound=8, lanes=L, history=hist)
+    window = (t_on + 0.75 * n_ctrl * Hstep, t_on + n_ctrl * Hstep)
+    active = None
+    if ctl.per_period is None:
+        two = run_ensemble(tag, X, rtag, RP, Hstep, np.where(codes == 0, n_ctrl, 0), every=spp,
+                           n_strobe=periods + 1, window=window, bound=bound, y0=one["y"], t0=t_on, nbound=8, lanes=L,
+                           history=hist)
+    else:
+        two, active = _per_period_lanes(config, ctl, updates, X, c0, CP.shape[1], codes, one["y"], rtag, RP, Hstep,
+                                        spp, periods, t_on, window, bound, L, hist, tag)
     codes = np.where(codes == 0, two["codes"], codes)
     strobe = np.concatenate([one["strobe"], two["strobe"][:, 1:]], axis=1)[:, :, :8]
     span = two["time"][:, None]
@@ -338,4 +347,48 @@ def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep
     tol = config.control.settle_tolerance
     conv = (codes == 0) & strobe_converged_many(strobe[:, on_periods:], tol)
     return ControlledEnsembleResult(updates, controller, codes, strobe, mx, rms, STATE_NAMES + CL_OUTPUT_NAMES,
-                                    on_periods, periods, conv, nonpos, provenance(L))
+                                    on_periods, periods, conv, nonpos, provenance(L), active=active)
+
+
+def _per_period_lanes(config, ctl, updates, X, c0, ncp, codes, y0, rtag, RP, Hstep, spp, periods, t_on, window, bound,
+                      L, hist, tag):
+    """The controlled stretch of a controller that sets its input once per period (OGY) in lanes: a lane-kernel
+    call per period over the live members, each member's ``per_period`` decision on its stroboscopic state
+    between the calls (written into its lane rows of cp; the design on its nominal configuration), as the
+    scalar path and simulate_controlled run it.  Returns the stretch's observers as one
+    :func:`~ridechaos.integrate.lanes.run_ensemble` call gives them (the window statistics summed over the
+    calls, the maxima of their maxima) and ``active`` (N, periods): 1 active, 0 waiting, -1 not run."""
+    from ..integrate.lanes import lanes_of, run_ensemble
+
+    N = X.shape[0]
+    designs = [ctl.design(config.replace(u)) for u in updates]  # on the nominal car (cached per configuration)
+    active = np.full((N, periods), -1, dtype=np.int8)
+    c2 = np.zeros(N, dtype=np.int64)
+    y = np.array(y0, dtype=float)
+    strobe = np.full((N, periods + 1, y.shape[1]), np.nan)
+    strobe[:, 0] = np.where((codes == 0)[:, None], y, np.nan)
+    out = None
+    t_next = np.array(t_on, dtype=float)
+    for k in range(periods):
+        live = (codes == 0) & (c2 == 0)
+        if not live.any():
+            break
+        for i in np.nonzero(live)[0]:
+            active[i, k] = ctl.per_period(X[i, c0:c0 + ncp], designs[i], y[i])
+        r = run_ensemble(tag, X, rtag, RP, Hstep, np.where(live, spp, 0), every=spp, n_strobe=2, window=window,
+                         bound=bound, y0=y, t0=t_next, nbound=8, lanes=L, history=hist)
+        c2 = np.where(live, r["codes"], c2)
+        y = r["y"]
+        strobe[live, k + 1] = r["strobe"][live, 1]
+        if out is None:
+            out = {key: r[key].copy() for key in ("max_abs", "sumsq", "nonpositive", "time")}
+        else:
+            out["max_abs"] = np.maximum(out["max_abs"], r["max_abs"])
+            for key in ("sumsq", "nonpositive", "time"):
+                out[key] += r[key]
+        t_next = t_next + spp * Hstep
+    if out is None:  # no member reached the switch-on
+        m = lanes_of(tag).n_states + lanes_of(tag).n_outputs
+        out = {"max_abs": np.zeros((N, m)), "sumsq": np.zeros((N, m)),
+               "nonpositive": np.zeros((N, lanes_of(tag).n_outputs)), "time": np.zeros(N)}
+    return out | {"codes": c2, "y": y, "strobe": strobe}, active

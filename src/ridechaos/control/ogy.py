@@ -28,12 +28,13 @@ import numpy as np
 
 from .._jit import njit
 from .common import C_ACTIVE, C_OWN, N_CL_OUTPUTS, W_U
+from .lane_loop import LQ_CP
 
 __all__ = ["ogy_gain", "unstable_left_subspace"]
 
 CONTROLLER = {
     "name": "ogy", "order": 70, "doc": "Ott-Grebogi-Yorke: forces held over each period from the stroboscopic map",
-    "hooks": ["per_period", "design", "register_law"], "compile_s": 15,
+    "hooks": ["per_period", "design", "register_law", "lane_law"], "compile_s": 15,
     "keys": [
         ('ogy_force_max', 'float', 5000.0, 'N',
          'ogy: largest held force per actuator; the control waits until the computed one is smaller', 'positive'),
@@ -80,6 +81,14 @@ def register_law(system, y, yd, sd, cd, sth, cth, variant):
     held forces, read from ``cp`` (set between periods by :func:`per_period`, each period a kernel call)."""
     cp = system.cp
     return cp[CP_P], cp[CP_P + 1]
+
+
+@njit(inline="always", fastmath={"contract"})
+def lane_law(l, y, F, Q, sth, cth):
+    """:func:`law` for lane l of a controlled ensemble (:mod:`ridechaos.control.lane_loop`): this period's held
+    forces, the lane rows of ``cp[CP_P:CP_P+2]`` (set between periods by :func:`per_period`, each period a
+    lane-kernel call; :func:`ridechaos.control.ensemble.controlled_ensemble`)."""
+    return Q[LQ_CP + CP_P, l], Q[LQ_CP + CP_P + 1, l]
 
 
 @dataclass
