@@ -120,26 +120,47 @@ def test_ogy_runs_in_the_controlled_ensemble_as_in_simulate_controlled():
 
 
 @pytest.mark.slow  # OGY's lane kernel compiles cold (about a minute)
-def test_ogy_in_lanes_makes_the_scalar_paths_decisions():
+@pytest.mark.parametrize("base,ups,on,periods,kinds", [
+    # the paper's stretches: a member waits 3 periods and is captured, one at 2 Hz switches between waiting and
+    # active before its capture, one waits throughout (its force bound too small): two converge, one does not
+    ({}, [{}, {"road.frequency": 2.0}, {"control.ogy_force_max": 50.0}], 100, 200, "mixed"),
+    # a divergence bound of 3 (m, m/s): a member fails before the switch-on (0.2 m road), one while it waits
+    ({"solver.divergence_bound": 3.0}, [{}, {"road.amplitude": 0.2}, {"control.ogy_force_max": 50.0}], 10, 100,
+     "failures"),
+])
+def test_ogy_in_lanes_makes_the_scalar_paths_decisions(base, ups, on, periods, kinds):
     """OGY in SIMD lanes (its lane law reads the held forces from its cp rows; a lane-kernel call per period, the
-    decisions between): the members of the scalar test above get the scalar path's per-period decisions, one by
-    one, and its stroboscopic samples within 1e-12 of each state's largest |.| (the lanes round otherwise: FMA,
-    the inline sincos), its verdicts, status codes and window statistics (1e-10)."""
+    decisions between): every member gets the scalar path's per-period decisions, status code, verdict and
+    failed samples.  The lanes round otherwise (FMA, the inline sincos), so samples agree as far as the motion
+    lets rounding grow: the first member of each case (captured; regular) within 1e-11 of each state's largest
+    |.| (measured 3e-12 after 100 chaotic uncontrolled periods, 2e-14 after 10), its window statistics within
+    1e-10 relative, and 1e-9 N absolute for the held forces, which tend to 0 (1e-5 N) once captured.  The 2 Hz
+    member's long uncontrolled transient parts by 1e-5 before its switch-on, and its decisions still agree.
+    The cases hold both decisions in one member, captures and a member never captured, and failures before and
+    during the controlled stretch (checked below, so that the comparisons are not empty)."""
+    from ridechaos.control.common import CL_OUTPUT_NAMES
     from ridechaos.control.ensemble import controlled_ensemble
 
-    cfg = EXACT.replace({"road.frequency": 4.2})
-    ups = [{}, {}, {"control.ogy_force_max": 50.0}]
-    plants = [{}, {"vehicle.mb": cfg.vehicle.mb * 1.08, "vehicle.J": cfg.vehicle.J * 1.08}, {}]
-    ex = controlled_ensemble(cfg, "ogy", ups, on_periods=10, periods=30, plants=plants)
-    ln = controlled_ensemble(cfg.replace({"solver.ensemble": "lanes"}), "ogy", ups, on_periods=10, periods=30,
-                             plants=plants)
+    cfg = EXACT.replace({"road.frequency": 4.2, **base})
+    ex = controlled_ensemble(cfg, "ogy", ups, on_periods=on, periods=periods)
+    ln = controlled_ensemble(cfg.replace({"solver.ensemble": "lanes"}), "ogy", ups, on_periods=on, periods=periods)
     assert ex.kernel == "exact" and ln.kernel.startswith("lanes=")
     assert np.array_equal(ln.active, ex.active) and np.array_equal(ln.codes, ex.codes)
     assert np.array_equal(ln.converged, ex.converged)
-    scale = np.max(np.abs(ex.strobe), axis=1, keepdims=True)
-    assert np.max(np.abs(ln.strobe - ex.strobe) / scale) < 1e-12
-    assert np.allclose(ln.rms, ex.rms, rtol=1e-10, atol=0) and np.allclose(ln.max_abs, ex.max_abs, rtol=1e-10, atol=0)
-    assert ex.active[0].any() and ex.active[2].mean() < ex.active[0].mean()  # both kinds of decisions occur
+    assert np.array_equal(np.isnan(ln.strobe), np.isnan(ex.strobe))
+    scale = np.max(np.abs(ex.strobe[0]), axis=0)
+    assert np.max(np.abs(ln.strobe[0] - ex.strobe[0]) / scale) < 1e-11
+    force = np.isin(ex.names, [f"u_{s}" for s in "fr"] + [f"u_cmd_{s}" for s in "fr"])
+    assert force.sum() == 4 and len(ex.names) == 8 + len(CL_OUTPUT_NAMES)
+    for a, b in ((ln.rms[0], ex.rms[0]), (ln.max_abs[0], ex.max_abs[0])):
+        assert np.allclose(a[~force], b[~force], rtol=1e-10, atol=0, equal_nan=True)
+        assert np.allclose(a[force], b[force], rtol=0, atol=1e-9)
+    if kinds == "mixed":  # both decisions within one member, captured and not
+        assert ((ex.active[1] == 0).any() and (ex.active[1] == 1).any() and (ex.active[2] == 0).all())
+        assert ex.converged[0] and ex.converged[1] and not ex.converged[2]
+    else:  # the uncontrolled failure runs no period; the waiting member fails while controlled
+        assert ex.codes[0] == 0 and ex.codes[1] != 0 and ex.codes[2] != 0
+        assert (ex.active[1] == -1).all() and (ex.active[2, 0] == 0) and (ex.active[2] == -1).any()
 
 
 @pytest.mark.parametrize("extra,freqs", [({}, [2.0, 4.2, 5.5]),

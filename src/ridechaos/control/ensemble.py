@@ -306,8 +306,7 @@ def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep
     ctl = plugin.get(loops[0].controller)
     n = ctl.lanes.n_states
     nbuf = int(max(lp.H.meta[M_NBUF] for lp in loops))
-    if (not getattr(ctl.module, "LANE_READS_DELAY", True) and "switch_on" not in ctl.decl.hooks
-            and ctl.lanes.n_aux == 0):
+    if not ctl.lanes.reads_history and "switch_on" not in ctl.decl.hooks:
         nbuf = 4  # the lanes read nothing back (the kernel copies its ring in and out at every call)
     hist = LaneHistory.empty(Hstep, n, nbuf, L, np.stack([lp.H.hconst for lp in loops]), n_aux=ctl.lanes.n_aux)
     NP = np.stack([lp.system.pn for lp in loops])
@@ -357,7 +356,8 @@ def _per_period_lanes(config, ctl, updates, X, c0, ncp, codes, y0, rtag, RP, Hst
     between the calls (written into its lane rows of cp; the design on its nominal configuration), as the
     scalar path and simulate_controlled run it.  Returns the stretch's observers as one
     :func:`~ridechaos.integrate.lanes.run_ensemble` call gives them (the window statistics summed over the
-    calls, the maxima of their maxima) and ``active`` (N, periods): 1 active, 0 waiting, -1 not run."""
+    calls, the maxima of their maxima: those of one call over the stretch to rounding, each call starting at
+    its period's time) and ``active`` (N, periods): 1 active, 0 waiting, -1 not run."""
     from ..integrate.lanes import lanes_of, run_ensemble
 
     N = X.shape[0]

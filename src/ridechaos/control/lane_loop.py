@@ -165,4 +165,5 @@ def closed_loop_lanes(system, lane_law, reads_delay: bool = True, delayed_pitch=
         if stops_in_lanes(L, Q):
             _stop_outputs_loop(L, y, Q, o)
 
-    return register_lanes(system, 8, N_LOOP_FORCING, forcing, rhs, outputs, pack_loop, delay=True)
+    return register_lanes(system, 8, N_LOOP_FORCING, forcing, rhs, outputs, pack_loop, delay=True,
+                          reads_history=reads_delay)

@@ -95,17 +95,22 @@ class LaneSpec:
     #: ``aux(L, t, y, F, sysl, a)`` that forms them (n_aux, L) at an accepted point (:func:`hist_aux_eval_lanes`)
     n_aux: int = 0
     aux: object = None
+    #: whether it reads its history back (False: the ring is only written, as a delay loop whose law reads no
+    #: delayed state keeps it, and a driver may give it the shortest ring)
+    reads_history: bool = True
 
 
 def register_lanes(system: SystemSpec, n_states: int, n_forcing: int, forcing, rhs, outputs, pack, *,
-                   delay: bool = False, n_aux: int = 0, aux=None) -> LaneSpec:
+                   delay: bool = False, n_aux: int = 0, aux=None, reads_history: bool = True) -> LaneSpec:
     """Register the lane form of ``system`` (module docstring); its lane tuples start with ``system.tag``;
-    ``delay``: it reads a :class:`LaneHistory`; ``n_aux``, ``aux``: the channels its history keeps
-    (:class:`LaneSpec`)."""
+    ``delay``: it keeps a :class:`LaneHistory`; ``n_aux``, ``aux``: the channels its history keeps;
+    ``reads_history``: it reads the history back (:class:`LaneSpec`)."""
     if (n_aux > 0) != (aux is not None) or (n_aux > 0 and not delay):
         raise ValueError(f"{system.name}: auxiliary channels need their function and a delay history")
+    if n_aux > 0 and not reads_history:
+        raise ValueError(f"{system.name}: auxiliary channels are kept to be read back")
     spec = LaneSpec(system.name, n_states, n_forcing, system.n_outputs, forcing, rhs, outputs, pack, delay, n_aux,
-                    aux)
+                    aux, bool(reads_history))
     _LANES[system.tag.dtype.names[0]] = spec
     return spec
 
