@@ -39,6 +39,26 @@ def test_ensemble_bad_input():
         ensemble(cfg, [{}], periods=0)
 
 
+@pytest.mark.parametrize("key,value", [("solver.divergence_bound", 0.01), ("solver.steps_per_period", 200),
+                                       ("solver.method", "dopri5"), ("solver.ensemble", "exact")])
+def test_a_members_own_solver_key_is_refused_not_ignored(key, value):
+    """An ensemble runs one solver for all its members (the configuration's), so a member's own solver key would
+    be silently ignored: ensembles, controlled ensembles (members and plants) and maps refuse it, naming it."""
+    from ridechaos.control.ensemble import controlled_ensemble
+    from ridechaos.studies.maps import MapAxis, check_request
+
+    cfg = rc.default_config()
+    with pytest.raises(rc.ConfigError, match=key):
+        ensemble(cfg, [{}, {key: value}])
+    with pytest.raises(rc.ConfigError, match=key):
+        controlled_ensemble(cfg, "pyragas", [{}, {key: value}])
+    with pytest.raises(rc.ConfigError, match=f"{key}: the plants"):
+        controlled_ensemble(cfg, "pyragas", [{}, {}], plants=[{}, {key: value}])
+    axis = MapAxis(key, np.array([value, value]) if not isinstance(value, str) else np.array([1.0, 2.0]))
+    with pytest.raises(rc.ConfigError, match=key):
+        check_request(("regime",), None, 100, x=axis, y=MapAxis("road.amplitude", np.array([0.01, 0.02])))
+
+
 @pytest.mark.parametrize("kernel", ["exact", pytest.param("lanes", marks=pytest.mark.slow)])  # lanes: test_lanes
 def test_ensemble_is_independent_of_the_thread_count(kernel):
     import numba

@@ -94,6 +94,16 @@ def _lle_of(logs: np.ndarray, ok: np.ndarray, span: np.ndarray, band: bool):
     return lle, se
 
 
+def check_member_keys(updates, what: str = "the ensemble's members") -> None:
+    """Refuse a ``solver.*`` key in a member's update: an ensemble runs one solver for all its members (the
+    configuration's method, steps per period, divergence bound and kernels), so a member's own would be
+    ignored."""
+    for u in updates:
+        for k in u:
+            if k.startswith("solver."):
+                raise ConfigError(f"{k}: {what} share one solver; set it in the configuration, not per member")
+
+
 def _check_ensemble_memory(members: int, samples: int, per_sample: int) -> None:
     """Refuse up front an ensemble whose stroboscopic buffers (the recorder's and the result's) would not fit."""
     from ..io import check_memory
@@ -319,6 +329,7 @@ def ensemble(config: Config, updates: list[dict], *, periods: int = 100, lle_per
         raise ConfigError(f"--periods: must be >= 1, got {periods}")
     if not updates:
         raise ConfigError("the ensemble is empty")
+    check_member_keys(updates)
     n = mdl.n
     _check_ensemble_memory(len(updates), periods + 1, 2 * (n + n) + 16)
     _check_steps((periods + lle_periods) * config.solver.steps_per_period)

@@ -16,7 +16,7 @@ import numpy as np
 from numba import prange
 
 from .._jit import njit
-from ..analysis.ensemble import MemberStatus, _check_ensemble_memory, _check_steps
+from ..analysis.ensemble import MemberStatus, _check_ensemble_memory, _check_steps, check_member_keys
 from ..config import Config, ConfigError
 from ..integrate.observers import Recorder
 from ..integrate.rk import fixed_kernel
@@ -101,6 +101,8 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
                           f"{periods}")
     if not updates:
         raise ConfigError("the ensemble is empty")
+    check_member_keys(updates)
+    check_member_keys(plants or (), "the plants")
     _check_ensemble_memory(len(updates), on_periods + periods + 1, 2 * 20 + 8)
     _check_steps((on_periods + periods) * config.solver.steps_per_period)
     if plants is not None and len(plants) != len(updates):

@@ -355,6 +355,10 @@ def check_request(quantities, controller: str | None, periods: int, chunk: int =
                               "equation; use control_success, or ridechaos control for its exponent)")
         if periods < 8:
             raise ConfigError(f"--periods: a controlled map needs >= 8 controlled periods, got {periods}")
+    for axis in (x, y):
+        if axis is not None and axis.key.startswith("solver."):
+            raise ConfigError(f"--x/--y: {axis.key}: a map's points share one solver; set it with --set, not as "
+                              "an axis")
     if x is not None and y is not None:
         from ..io import check_memory
         from ..analysis.ensemble import _check_ensemble_memory
