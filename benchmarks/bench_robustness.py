@@ -5,8 +5,9 @@ controlled ensemble (``--ensemble``: SIMD lanes where the controller has a lane 
 plants of the +-10 % Monte Carlo, no full car, best of ``--repeats`` after a warm-up, the two interleaved.
 
 ``--exact`` adds the ensemble on the scalar kernel (``solver.ensemble = "exact"``) as a third candidate: the
-lanes against it in the same run.  All include the nominal and +8 % mass runs (full runs either way).  Correctness: the two modes' per-case
-verdicts (success, completed, already periodic) must agree (exit 1 otherwise).
+lanes against it in the same run.  All include the nominal and +8 % mass runs (full runs either way).
+Correctness: every ensemble's per-case verdicts (success, completed, already periodic) must agree with the
+full runs' (exit 1 otherwise).
 
 Run: python benchmarks/bench_robustness.py [--controller fuzzy-sliding-delayed] [--samples 200] [--repeats 3]
 [--exact] [--json FILE]
@@ -54,7 +55,8 @@ def main(argv=None) -> int:
            "success_rate": {m: r.success_rate for m, r in res.items()}, "verdicts_agree": same}
     print(f"{a.controller}, {a.samples} plants, {out['threads']} threads, best of {a.repeats}:")
     for m in modes:
-        print(f"  --{m:<9} {best[m]:8.3f} s   success rate {res[m].success_rate:.1%}")
+        label = {"runs": "--runs", "ensemble": "--ensemble", "exact-ens": "--ensemble, exact"}[m]
+        print(f"  {label:<18} {best[m]:8.3f} s   success rate {res[m].success_rate:.1%}")
     print(f"  ensemble / runs speed: {out['speedup']:.2f}x   ({out['kernel']}); per-case verdicts agree: {same}")
     if a.exact:
         print(f"  ensemble / exact ensemble speed: {out['lanes_vs_exact_ensemble']:.2f}x")

@@ -65,7 +65,8 @@ def test_the_full_car_ensemble_equals_single_full_car_runs():
     assert on > 0 and res.max_abs[0, res.names.index("jounce_stop_force_fl")] == 0  # stops only where enabled
 
 
-@pytest.mark.slow  # 73-159 s cold (the full car's lane kernel compiles); the default suite took 619 s cold in a loaded hour
+# 73-159 s cold (its lane and scalar exponent kernels compile); the default suite took 619 s cold in a loaded hour
+@pytest.mark.slow
 def test_full_car_lanes_match_the_scalar_kernel():
     """The contract of tests/test_lanes.py on the rolling full car: 1-6 Hz x 0.01-0.1 m (8 x 4), 60 periods and
     exponents over 30 more.  The same codes and regimes; on every regular member the stroboscopic samples to
