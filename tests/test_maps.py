@@ -112,7 +112,7 @@ def test_cli_map_bad_input(tmp_path, capsys):
     assert main(["map", "--x", X, "--y", Y, "--quantity", "control_success", "--store", str(tmp_path / "m.zarr")]) == 2
     assert main(["map", "--x", X, "--y", Y, "--quantity", "lle", "--controller", "pyragas",
                  "--store", str(tmp_path / "m.zarr")]) == 2
-    assert main(["map", "--x", X, "--y", Y, "--controller", "ogy", "--store", str(tmp_path / "m.zarr")]) == 2
+    assert main(["map", "--x", X, "--y", Y, "--controller", "nonesuch", "--store", str(tmp_path / "m.zarr")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and "--quantity" in err[0] and "--quantity" in err[1] and "--controller" in err[2]
     assert not (tmp_path / "m.zarr").exists()
@@ -138,6 +138,55 @@ def test_controlled_map_is_the_controlled_ensemble(tmp_path):
     assert main(["map", "--x", "road.frequency=4.0,4.2", "--y", "road.amplitude=0.06,0.08", "--quantity",
                  "control_success,force_rms_f,regime", "--store", str(tmp_path / "c.zarr"), "--chunk", "1",
                  "--periods", "60", "--transient", "40", "--controller", "sliding-delayed"]) == 2  # another map
+
+
+def test_a_point_without_a_design_is_marked_no_design_and_the_map_goes_on(tmp_path, monkeypatch):
+    """A controlled map's point whose controller has no design there (DesignError, here made to at 4.2 Hz: a
+    sliding or OGY point without a target orbit) is stored as regime no-design, success 0, NaN force; the
+    chunk it shares and the other points are computed as without it."""
+    from ridechaos.control import closedloop, ensemble
+    from ridechaos.errors import DesignError
+
+    cfg = rc.default_config()
+    monkeypatch.setattr(ensemble, "_road_members", lambda *args: None)  # the per-member loops (a sliding map's)
+    ax, ay = parse_axis("road.frequency=4.0,4.2", "--x"), parse_axis("road.amplitude=0.08", "--y")
+    qs = ("control_success", "force_rms_f", "regime")
+    ref = parameter_map(cfg, ax, ay, quantities=qs, store=tmp_path / "r.zarr", chunk=2, periods=16, transient=3,
+                        controller="pyragas")
+    real = closedloop.closed_loop
+
+    def closed_loop(c, controller, **kw):
+        if c.road.frequency == 4.2:
+            raise DesignError("road.frequency: no period-1 target orbit found (made to fail by the test)")
+        return real(c, controller, **kw)
+
+    monkeypatch.setattr(closedloop, "closed_loop", closed_loop)
+    ds = parameter_map(cfg, ax, ay, quantities=qs, store=tmp_path / "m.zarr", chunk=2, periods=16, transient=3,
+                       controller="pyragas")
+    assert ds["done"].values.all() and LABELS[int(ds["regime"].values[0, 1])] == "no-design"
+    assert ds["control_success"].values[0, 1] == 0 and np.isnan(ds["force_rms_f"].values[0, 1])
+    for q in qs:
+        assert ds[q].values[0, 0] == ref[q].values[0, 0], q
+    assert LABELS[int(ref["regime"].values[0, 1])] != "no-design" and np.isfinite(ref["force_rms_f"].values[0, 1])
+
+
+@pytest.mark.slow  # OGY's design per point and its lane kernel (cold: about a minute)
+def test_an_ogy_map_is_the_controlled_ensemble(tmp_path):
+    """OGY maps like the other controllers (its held forces decided per period at each point, from the
+    point's own design): the map holds the controlled ensemble's verdicts and forces point for point, and OGY
+    captures the paper's chaotic case (4.2 Hz, 0.08 m; 100 + 200 periods, docs/paper-notes.md)."""
+    from ridechaos.control.ensemble import controlled_ensemble
+
+    cfg = rc.default_config()
+    ax, ay = parse_axis("road.frequency=3.8,4.2", "--x"), parse_axis("road.amplitude=0.08", "--y")
+    ds = parameter_map(cfg, ax, ay, quantities=("control_success", "force_rms_f", "regime"),
+                       store=tmp_path / "o.zarr", chunk=2, periods=200, transient=100, controller="ogy")
+    ups = [{"road.amplitude": 0.08, "road.frequency": f} for f in (3.8, 4.2)]
+    ref = controlled_ensemble(cfg, "ogy", ups, on_periods=100, periods=200)
+    assert np.array_equal(ds["control_success"].values.ravel(), ref.converged.astype(np.int8))
+    assert np.array_equal(ds["force_rms_f"].values.ravel(), ref.rms[:, ref.names.index("u_f")], equal_nan=True)
+    assert ds.attrs["controller"] == "ogy" and ds["control_success"].values[0, 1] == 1
+    assert LABELS[int(ds["regime"].values[0, 1])] == "periodic-1"
 
 
 @pytest.mark.slow

@@ -67,8 +67,9 @@ PERIOD_TOL = 2e-3
 K_CHAOS = 0.5
 #: Least fitted decrease of the n-step differences over the window [decades] to call the samples converging.
 CONVERGE_DECADES = 0.5
+#: The regime codes; ``no-design`` marks a controlled map's point whose controller has no design there (not run).
 LABELS = ("periodic-1", "periodic-2", "periodic-3", "periodic-4", "periodic-5", "periodic-6", "periodic-7",
-          "periodic-8", "quasi-periodic", "chaotic", "unresolved", "non-physical", "diverged")
+          "periodic-8", "quasi-periodic", "chaotic", "unresolved", "non-physical", "diverged", "no-design")
 
 
 @dataclass(frozen=True)

@@ -579,7 +579,8 @@ def map_cmd(
                                  "comfort / road-holding carpet); with --controller also control_success, "
                                  "force_rms_f, force_rms_r (no lle)."),
     controller: Optional[str] = typer.Option(None, "--controller", help="Map the closed loop of this controller "
-                                             "(switched on after --transient periods; ogy excepted)."),
+                                             "(switched on after --transient periods; a point without its design, e.g. no target orbit: "
+                                             "regime no-design)."),
     store: Path = typer.Option(..., "--store", help="Zarr store (a folder); an existing one is resumed."),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,

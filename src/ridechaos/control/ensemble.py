@@ -69,7 +69,8 @@ class ControlledEnsembleResult(MemberStatus):
 
 
 def controlled_ensemble(config: Config, controller: str, updates: list[dict], *, on_periods: int = 100,
-                        periods: int = 100, plants: list[dict] | None = None) -> ControlledEnsembleResult:
+                        periods: int = 100, plants: list[dict] | None = None,
+                        undesigned: str = "raise") -> ControlledEnsembleResult:
     """The closed loop of ``controller`` for every ``config.replace(u)``: ``on_periods`` forcing periods
     uncontrolled, the switch-on, ``periods`` controlled, as :func:`ridechaos.control.closedloop.simulate_controlled`
     runs them (each member's controller designed on its own configuration).  Both stretches are one
@@ -85,17 +86,15 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     its controlled stretch period by period: a kernel call per period over the live members, the decisions
     between them (each member's design on its nominal configuration), as simulate_controlled runs it (bit for
     bit on the scalar kernel; in lanes, with a lane law reading the held input from cp, the same decisions
-    where the samples agree: :func:`_per_period_lanes`); ``active`` holds the decisions."""
-    from . import plugin
-    from .closedloop import closed_loop
-    from .common import CL_OUTPUT_NAMES, N_CL_OUTPUTS
-    from .history import DELAY, history_start
-    from ..models.halfcar import STATE_NAMES
-
+    where the samples agree: :func:`_per_period_lanes`); ``active`` holds the decisions.
+    ``undesigned``: what a member whose controller cannot be designed on its configuration gets (its design
+    raised :class:`~ridechaos.errors.DesignError`, e.g. no period-1 target orbit for sliding or OGY):
+    "raise" (the error, before any run) or "flag" (the member is not run; its code
+    :data:`~ridechaos.integrate.rk.STATUS_NO_DESIGN`, its samples and statistics NaN; the others run as
+    without it: a map's point)."""
     if config.solver.method != "rk4":
         raise ConfigError("solver.method: ensembles run the fixed-step rk4 kernel")
     controller = config.control.kind if controller is None else controller
-    per_period = plugin.get(controller).per_period
     if on_periods < 1 or periods < 4:
         raise ConfigError(f"--periods: need >= 1 uncontrolled and >= 4 controlled periods, got {on_periods}, "
                           f"{periods}")
@@ -107,16 +106,88 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     _check_steps((on_periods + periods) * config.solver.steps_per_period)
     if plants is not None and len(plants) != len(updates):
         raise ConfigError(f"plants: one per member, got {len(plants)} for {len(updates)} members")
+    if undesigned not in ("raise", "flag"):
+        raise ValueError(f"undesigned: 'raise' or 'flag', got {undesigned!r}")
     fast = _road_members(config, controller, updates) if plants is None else None
+    if fast is not None:
+        return _run_members(config, controller, updates, None, fast[0], fast, on_periods, periods)
+    loops, missing = _member_loops(config, controller, updates, plants, undesigned == "raise")
+    if not missing:
+        return _run_members(config, controller, updates, plants, loops, None, on_periods, periods)
+    keep = np.array([lp is not None for lp in loops])
+    out = _undesigned_result(config, controller, updates, plants, on_periods, periods)
+    if keep.any():
+        sub = _run_members(config, controller, [u for u, k in zip(updates, keep) if k],
+                           None if plants is None else [q for q, k in zip(plants, keep) if k],
+                           [lp for lp in loops if lp is not None], None, on_periods, periods)
+        for f in ("codes", "strobe", "max_abs", "rms", "converged", "nonpositive", "active"):
+            a = getattr(out, f)
+            if a is not None:
+                a[keep] = getattr(sub, f)
+        out.kernel = sub.kernel
+    return out
+
+
+def _member_loops(config: Config, controller: str, updates: list[dict], plants, strict: bool):
+    """Each member's closed loop, designed on its configuration (``plants``: driving the plant of
+    :func:`controlled_ensemble`), and its ``design`` hook's design where it has one (cached per configuration,
+    for the per-period decisions); a member whose design raises :class:`~ridechaos.errors.DesignError` gets None
+    (``strict``: the error is raised).  (loops, whether a member got None)."""
+    from . import plugin
+    from .closedloop import closed_loop
+    from ..errors import DesignError
+
+    ctl = plugin.get(controller)
+    design = ctl.design if ctl.per_period is not None else None
+    loops, missing = [], False
+    for i, u in enumerate(updates):
+        cfg = config.replace(u)
+        try:
+            plant = None if plants is None else config.replace({**u, **plants[i]})
+            lp = closed_loop(cfg, controller) if plant is None else closed_loop(cfg, controller, plant=plant)
+            if design is not None:
+                design(cfg)
+        except DesignError:
+            if strict:
+                raise
+            lp, missing = None, True
+        loops.append(lp)
+    return loops, missing
+
+
+def _undesigned_result(config: Config, controller: str, updates, plants, on_periods: int,
+                       periods: int) -> ControlledEnsembleResult:
+    """A controlled ensemble's result whose every member is :data:`~ridechaos.integrate.rk.STATUS_NO_DESIGN`:
+    NaN samples and statistics, not converged, no period run."""
+    from . import plugin
+    from .common import CL_OUTPUT_NAMES
+    from ..integrate.rk import STATUS_NO_DESIGN
+    from ..models.halfcar import STATE_NAMES
+
+    N, n_mon = len(updates), len(CL_OUTPUT_NAMES)
+    per_period = plugin.get(controller).per_period is not None
+    return ControlledEnsembleResult(
+        list(updates), controller, np.full(N, STATUS_NO_DESIGN, dtype=np.int64),
+        np.full((N, on_periods + periods + 1, 8), np.nan), np.full((N, 8 + n_mon), np.nan),
+        np.full((N, 8 + n_mon), np.nan), STATE_NAMES + CL_OUTPUT_NAMES, on_periods, periods,
+        np.zeros(N, dtype=bool), np.full((N, n_mon), np.nan), plants=None if plants is None else list(plants),
+        active=np.full((N, periods), -1, dtype=np.int8) if per_period else None)
+
+
+def _run_members(config: Config, controller: str, updates, plants, loops, fast, on_periods: int,
+                 periods: int) -> ControlledEnsembleResult:
+    """:func:`controlled_ensemble` on the members' built ``loops`` (``fast``: :func:`_road_members`'s packed
+    arrays, or None to stack the loops')."""
+    from . import plugin
+    from .common import CL_OUTPUT_NAMES, N_CL_OUTPUTS
+    from .history import DELAY, history_start
+    from ..models.halfcar import STATE_NAMES
+
+    per_period = plugin.get(controller).per_period
     Hs = None
     if fast is not None:
         loops, P, CP, W, NP, RP, rtag, Hstep, T, Hs = fast
-    elif plants is None:
-        loops = [closed_loop(config.replace(u), controller) for u in updates]
     else:
-        loops = [closed_loop(config.replace(u), controller, plant=config.replace({**u, **q}))
-                 for u, q in zip(updates, plants)]
-    if fast is None:
         if any(lp.model.road.period is None or not isinstance(lp.model.road.data, np.ndarray) for lp in loops):
             raise ConfigError("road.kind: controlled ensembles need a periodic road (sine or wavelength)")
         shapes = {(lp.n, lp.cp.shape, lp.model.road.data.shape, lp.model.road.rp[0].dtype,
@@ -174,19 +245,9 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     if per_period is None:
         c2 = run(t_on, np.where(codes == 0, n_ctrl, 0))  # a member that failed before stays as it stopped
     else:  # the input set from the stroboscopic state and held over each period, as simulate_controlled does
-        design = plugin.get(controller).design
-        designs = [design(config.replace(u)) for u in updates]  # on the nominal car (cached per configuration)
-        active = np.full((N, periods), -1, dtype=np.int8)  # -1: a period not run (the member had stopped)
-        c2 = np.zeros(N, dtype=np.int64)
-        t_next = t_on.copy()
-        for k in range(periods):
-            live = (codes == 0) & (c2 == 0)
-            if not live.any():
-                break
-            for i in np.nonzero(live)[0]:
-                active[i, k] = per_period(loops[i].cp, designs[i], Y[i])
-            c2 = np.where(live, run(t_next, np.where(live, spp, 0)), c2)
-            t_next += spp * Hstep
+        c2, active = _period_by_period(config, plugin.get(controller), updates, codes, periods, t_on, spp * Hstep,
+                                       lambda i: loops[i].cp, lambda i: Y[i],
+                                       lambda k, live, t: run(t, np.where(live, spp, 0)))
     codes = np.where(codes == 0, c2, codes)
     strobe = np.full((N, on_periods + periods + 1, 8), np.nan)
     mx = np.full((N, 8 + n_mon), np.nan)
@@ -351,46 +412,57 @@ def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep
                                     on_periods, periods, conv, nonpos, provenance(L), active=active)
 
 
-def _per_period_lanes(config, ctl, updates, X, c0, ncp, codes, y0, rtag, RP, Hstep, spp, periods, t_on, window, bound,
-                      L, hist, tag):
-    """The controlled stretch of a controller that sets its input once per period (OGY) in lanes: a lane-kernel
-    call per period over the live members, each member's ``per_period`` decision on its stroboscopic state
-    between the calls (written into its lane rows of cp; the design on its nominal configuration), as the
-    scalar path and simulate_controlled run it.  Returns the stretch's observers as one
-    :func:`~ridechaos.integrate.lanes.run_ensemble` call gives them (the window statistics summed over the
-    calls, the maxima of their maxima: those of one call over the stretch to rounding, each call starting at
-    its period's time) and ``active`` (N, periods): 1 active, 0 waiting, -1 not run."""
-    from ..integrate.lanes import lanes_of, run_ensemble
-
-    N = X.shape[0]
-    designs = [ctl.design(config.replace(u)) for u in updates]  # on the nominal car (cached per configuration)
+def _period_by_period(config, ctl, updates, codes, periods: int, t_on, T, cp_of, state_of, run_period):
+    """The controlled stretch of a controller that sets its input once per period (its ``per_period`` hook, OGY),
+    as simulate_controlled runs it: before each period, each live member's decision on its stroboscopic state
+    ``state_of(i)`` written into its parameters ``cp_of(i)`` (the design on its nominal configuration), then
+    ``run_period(k, live, t) -> codes`` runs period k from the times t [s] (the live members only).  ``T`` [s]
+    the members' periods (spp steps each, the start times by repeated addition, as the kernels' grids).
+    Returns the stretch's codes and ``active`` (N, periods): 1 active, 0 waiting, -1 not run (stopped)."""
+    N = len(updates)
+    designs = [ctl.design(config.replace(u)) for u in updates]  # cached per configuration
     active = np.full((N, periods), -1, dtype=np.int8)
     c2 = np.zeros(N, dtype=np.int64)
-    y = np.array(y0, dtype=float)
-    strobe = np.full((N, periods + 1, y.shape[1]), np.nan)
-    strobe[:, 0] = np.where((codes == 0)[:, None], y, np.nan)
-    out = None
-    t_next = np.array(t_on, dtype=float)
+    t = np.array(t_on, dtype=float)
     for k in range(periods):
         live = (codes == 0) & (c2 == 0)
         if not live.any():
             break
         for i in np.nonzero(live)[0]:
-            active[i, k] = ctl.per_period(X[i, c0:c0 + ncp], designs[i], y[i])
+            active[i, k] = ctl.per_period(cp_of(i), designs[i], state_of(i))
+        c2 = np.where(live, run_period(k, live, t), c2)
+        t = t + T
+    return c2, active
+
+
+def _per_period_lanes(config, ctl, updates, X, c0, ncp, codes, y0, rtag, RP, Hstep, spp, periods, t_on, window, bound,
+                      L, hist, tag):
+    """:func:`_period_by_period` in lanes: a lane-kernel call per period over the live members, the decisions
+    written into their lane rows of cp between the calls (the lanes re-pack them at each call).  Returns the
+    stretch's observers as one :func:`~ridechaos.integrate.lanes.run_ensemble` call gives them (the window
+    statistics summed over the calls, the maxima of their maxima: those of one call over the stretch to
+    rounding, each call starting at its period's time) and ``active``."""
+    from ..integrate.lanes import lanes_of, run_ensemble
+
+    N = X.shape[0]
+    spec = lanes_of(tag)
+    m = spec.n_states + spec.n_outputs
+    out = {"max_abs": np.zeros((N, m)), "sumsq": np.zeros((N, m)), "nonpositive": np.zeros((N, spec.n_outputs)),
+           "time": np.zeros(N)}
+    state = {"y": np.array(y0, dtype=float)}
+    strobe = np.full((N, periods + 1, state["y"].shape[1]), np.nan)
+    strobe[:, 0] = np.where((codes == 0)[:, None], state["y"], np.nan)
+
+    def run_period(k, live, t):
         r = run_ensemble(tag, X, rtag, RP, Hstep, np.where(live, spp, 0), every=spp, n_strobe=2, window=window,
-                         bound=bound, y0=y, t0=t_next, nbound=8, lanes=L, history=hist)
-        c2 = np.where(live, r["codes"], c2)
-        y = r["y"]
+                         bound=bound, y0=state["y"], t0=t, nbound=8, lanes=L, history=hist)
+        state["y"] = r["y"]
         strobe[live, k + 1] = r["strobe"][live, 1]
-        if out is None:
-            out = {key: r[key].copy() for key in ("max_abs", "sumsq", "nonpositive", "time")}
-        else:
-            out["max_abs"] = np.maximum(out["max_abs"], r["max_abs"])
-            for key in ("sumsq", "nonpositive", "time"):
-                out[key] += r[key]
-        t_next = t_next + spp * Hstep
-    if out is None:  # no member reached the switch-on
-        m = lanes_of(tag).n_states + lanes_of(tag).n_outputs
-        out = {"max_abs": np.zeros((N, m)), "sumsq": np.zeros((N, m)),
-               "nonpositive": np.zeros((N, lanes_of(tag).n_outputs)), "time": np.zeros(N)}
-    return out | {"codes": c2, "y": y, "strobe": strobe}, active
+        out["max_abs"] = np.maximum(out["max_abs"], r["max_abs"])
+        for key in ("sumsq", "nonpositive", "time"):
+            out[key] += r[key]
+        return r["codes"]
+
+    c2, active = _period_by_period(config, ctl, updates, codes, periods, t_on, spp * Hstep,
+                                   lambda i: X[i, c0:c0 + ncp], lambda i: state["y"][i], run_period)
+    return out | {"codes": c2, "y": state["y"], "strobe": strobe}, active

@@ -115,9 +115,9 @@ def target_orbit(config):
     upos = [o for o in find_upos(config, periods_max=1) if o.k == 1]
     orb = upos[0] if upos else find_periodic_orbit(config)
     if not orb.success:
-        from ..config import ConfigError
+        from ..errors import DesignError
 
-        raise ConfigError(f"road.frequency: no period-1 target orbit found for control.kind = sliding "
+        raise DesignError(f"road.frequency: no period-1 target orbit found for control.kind = sliding "
                           f"({orb.message})")
     return orb
 

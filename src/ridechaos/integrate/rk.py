@@ -28,7 +28,7 @@ from .stepsize import make_step_control
 
 __all__ = [
     "STATUS_OK", "STATUS_NONFINITE", "STATUS_STEP_UNDERFLOW", "STATUS_MAX_STEPS", "STATUS_PAUSED",
-    "STATUS_DIVERGED", "STATUS_BUFFER_FULL", "STATUS_DEGENERATE", "STATE_CHANGED",
+    "STATUS_DIVERGED", "STATUS_BUFFER_FULL", "STATUS_DEGENERATE", "STATUS_NO_DESIGN", "STATE_CHANGED",
     "RunStatus", "dense_eval", "fixed_kernel", "adaptive_kernel", "integrate_fixed", "integrate_adaptive",
 ]
 
@@ -45,6 +45,9 @@ STATUS_DIVERGED = 10
 STATUS_BUFFER_FULL = 11
 #: An observer met a degenerate state it cannot continue from (e.g. a tangent vector of zero norm).
 STATUS_DEGENERATE = 12
+#: Not run: the member's controller has no design on its configuration (a controlled ensemble's member whose
+#: design raised :class:`ridechaos.errors.DesignError`, e.g. no period-1 target orbit).
+STATUS_NO_DESIGN = 20
 #: Consecutive rejected steps with a non-finite trial state after which the adaptive kernel gives up.
 MAX_NONFINITE_REJECTIONS = 8
 #: Returned by an observer that modified y1 in place (e.g. re-orthonormalised tangent vectors):
@@ -60,6 +63,7 @@ _MESSAGES = {
     STATUS_DIVERGED: "diverged: a state exceeded solver.divergence_bound",
     STATUS_BUFFER_FULL: "an output buffer is full (more samples than allocated)",
     STATUS_DEGENERATE: "degenerate state: a separation or tangent vector shrank to exactly zero",
+    STATUS_NO_DESIGN: "not run: the controller has no design on this configuration (no target orbit)",
 }
 
 

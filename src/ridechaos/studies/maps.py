@@ -27,7 +27,9 @@ controller on and runs ``periods`` more (:func:`ridechaos.control.ensemble.contr
 regime and amplitudes are then those of the controlled motion (its second half), and three more
 quantities exist: ``control_success`` (1 when the run completed and its stroboscopic samples converged to
 one point, the ``strobe_converged`` criterion of ``ridechaos control``), ``force_rms_f`` and
-``force_rms_r`` [N] (the actuator forces over the last quarter).
+``force_rms_r`` [N] (the actuator forces over the last quarter).  A controller designed per point (the
+target orbit of ``sliding`` and ``ogy``, OGY's linearised map) may have no design at a point: that point is not
+run, its regime ``no-design``, its amplitudes NaN and its success 0; the other points run as without it.
 
 With ``model="fullcar"`` the points are the passive 7-DOF full car (:mod:`ridechaos.models.fullcar`): the
 quantities are the same, the validity flags and the stop and lift-off quantities of an axle from its worse
@@ -48,6 +50,8 @@ from ..io import CODE_DIGEST, provenance
 from ..analysis.classify import LABELS, classify_samples
 from ..analysis.ensemble import ensemble
 from ..control.ensemble import controlled_ensemble
+from ..errors import DesignError
+from ..integrate.rk import STATUS_NO_DESIGN
 
 __all__ = ["QUANTITIES", "MapAxis", "parse_axis", "parameter_map"]
 
@@ -157,7 +161,8 @@ def point_quantities(config: Config, res, transient: int) -> dict[str, np.ndarra
     limits = {}
     for i in range(n):
         if res.codes[i] != 0:
-            out["regime"][i] = out["dynamics"][i] = LABELS.index("diverged")
+            lab = "no-design" if res.codes[i] == STATUS_NO_DESIGN else "diverged"
+            out["regime"][i] = out["dynamics"][i] = LABELS.index(lab)
             for q in ("max_abs_x_b", "max_abs_theta", "max_abs_phi", "force_rms_f", "force_rms_r"):
                 if q in out:
                     out[q][i] = math.nan
@@ -227,7 +232,11 @@ def _controlled_ride(cfg: Config, controller: str, transient: int, periods: int)
     from ..metrics import ride_metrics
     from ..models.halfcar import static_equilibrium
 
-    run = simulate_controlled(cfg, controller, on_periods=transient, periods=periods, output_stride=1, metrics=False)
+    try:
+        run = simulate_controlled(cfg, controller, on_periods=transient, periods=periods, output_stride=1,
+                                  metrics=False)
+    except DesignError:  # no design at this point: no figures (the regime says no-design)
+        return {}
     if not run.success:
         return {}
     t = run.t
@@ -346,10 +355,7 @@ def check_request(quantities, controller: str | None, periods: int, chunk: int =
     if controller is not None:
         from ..control import plugin
 
-        if plugin.get(controller).per_period is not None:
-            raise ConfigError(f"--controller: {controller} sets its input once per period from its own design at "
-                              "each point (a target orbit that not every point has); map it point by point with "
-                              "ridechaos control, or run its robustness as one ensemble (robustness --ensemble)")
+        plugin.get(controller)  # an unknown name: its one-line error
         if "lle" in quantities:
             raise ConfigError("--quantity: lle is not mapped with a controller (the closed loop is a delay "
                               "equation; use control_success, or ridechaos control for its exponent)")
@@ -703,7 +709,8 @@ def _compute_chunk(values, xkey, xvals, ykey, yvals, quantities, store, periods,
             res = ensemble(config, ups, periods=transient + periods, lle_periods=periods if "lle" in quantities else 0,
                            model=model)
         else:
-            res = controlled_ensemble(config, controller, ups, on_periods=transient, periods=periods)
+            res = controlled_ensemble(config, controller, ups, on_periods=transient, periods=periods,
+                                      undesigned="flag")
         qs = point_quantities(config, res, transient)
     if any(q in RIDE for q in quantities):
         qs |= ride_quantities(config, ups, controller, transient=transient, periods=periods)
