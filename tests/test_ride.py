@@ -144,6 +144,22 @@ def test_map_ride_quantities_equal_the_single_runs(tmp_path):
     assert plot_map(ds, tmp_path / "m.png").stat().st_size > 1000
 
 
+def test_map_ride_quantities_do_not_depend_on_the_thread_count():
+    """The ride quantities' points run on threads (their kernels release the GIL): the same figures, bit for
+    bit, on one thread and on two, on the ISO 8608 road and with a controller."""
+    from ridechaos.studies.maps import ride_quantities
+
+    cfg = rc.default_config().replace({"road.kind": "iso8608", "road.iso_class": "C", "road.speed": 15.0,
+                                       "ride.duration": 6.0, "ride.transient": 4.0})
+    ups = [{"vehicle.kf2": k} for k in (15000.0, 22000.0, 30000.0)]
+    one, two = ride_quantities(cfg, ups, workers=1), ride_quantities(cfg, ups, workers=2)
+    assert all(np.isfinite(one[q]).all() and np.array_equal(one[q], two[q]) for q in one)
+    c = rc.default_config().replace({"road.frequency": 4.2})
+    one = ride_quantities(c, ups, "pyragas", transient=10, periods=20, workers=1)
+    two = ride_quantities(c, ups, "pyragas", transient=10, periods=20, workers=2)
+    assert all(np.array_equal(one[q], two[q], equal_nan=True) for q in one) and np.isfinite(one["a_w"]).all()
+
+
 def test_controlled_map_ride_is_the_second_half_of_the_controlled_run(tmp_path):
     """--controller with ride quantities: each point's a_w and rear DLC are those of the closed loop's body
     heave and rear tire over the second half of the controlled stretch (computed here from

@@ -27,7 +27,7 @@ from .._jit import njit
 from ..integrate.plugins import register_system
 from ..models.halfcar import P_LF, P_LR, P_MB, P_J, P_XSF, P_XSR, _forces, rhs_actuated, stop_outputs
 
-__all__ = ["LoopSystem", "closed_loop_system", "CL_OUTPUT_NAMES", "CL_OUTPUT_UNITS", "C_ACTIVE", "C_TAU", "C_FMAX", "C_LAG", "C_OWN", "N_ACTUATOR_STATES",
+__all__ = ["in_threads", "LoopSystem", "closed_loop_system", "CL_OUTPUT_NAMES", "CL_OUTPUT_UNITS", "C_ACTIVE", "C_TAU", "C_FMAX", "C_LAG", "C_OWN", "N_ACTUATOR_STATES",
            "W_SIZE", "W_DZ", "W_FZ", "actuate", "actuate_rhs", "forces_for", "cl_outputs", "nominal_accel"]
 
 C_ACTIVE, C_TAU, C_FMAX, C_LAG, C_OWN = 0, 1, 2, 3, 4
@@ -167,3 +167,36 @@ def closed_loop_system(name: str, law, n_states: int):
                    w[W_UC:W_UC + 2])
 
     return register_system(f"closed_loop_{name}", rhs, outputs=outputs, n_outputs=N_CL_OUTPUTS)
+
+
+def in_threads(fn, items, workers: int | None = None, done=None) -> list:
+    """[fn(x) for x in items] on up to ``workers`` threads (default numba's thread count,
+    ``NUMBA_NUM_THREADS``), in the items' order; ``done()`` after each.  The stepping kernels release the GIL
+    (``nogil``), so the items' integrations and designs overlap; each item has its own arrays, so a result does
+    not depend on the thread count.  An error or an interrupt starts no new item and is raised once the running
+    ones end."""
+    if workers is None:
+        import numba
+
+        workers = numba.get_num_threads()
+    done = done or (lambda: None)
+    if workers <= 1 or len(items) <= 1:
+        out = []
+        for x in items:
+            out.append(fn(x))
+            done()
+        return out
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    with ThreadPoolExecutor(max_workers=min(workers, len(items))) as pool:
+        futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
+        out = [None] * len(items)
+        try:
+            for f in as_completed(futures):
+                out[futures[f]] = f.result()
+                done()
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+    return out

@@ -131,28 +131,33 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
 def _member_loops(config: Config, controller: str, updates: list[dict], plants, strict: bool):
     """Each member's closed loop, designed on its configuration (``plants``: driving the plant of
     :func:`controlled_ensemble`), and its ``design`` hook's design where it has one (cached per configuration,
-    for the per-period decisions); a member whose design raises :class:`~ridechaos.errors.DesignError` gets None
-    (``strict``: the error is raised).  (loops, whether a member got None)."""
+    for the per-period decisions), the members on numba's threads (:func:`~ridechaos.control.common.in_threads`:
+    a target orbit's search and OGY's linearisation integrate without the GIL); a member whose design raises
+    :class:`~ridechaos.errors.DesignError` gets None (``strict``: the error is raised).  (loops, whether a
+    member got None)."""
     from . import plugin
     from .closedloop import closed_loop
+    from .common import in_threads
     from ..errors import DesignError
 
     ctl = plugin.get(controller)
     design = ctl.design if ctl.per_period is not None else None
-    loops, missing = [], False
-    for i, u in enumerate(updates):
-        cfg = config.replace(u)
+
+    def build(i):
+        cfg = config.replace(updates[i])
         try:
-            plant = None if plants is None else config.replace({**u, **plants[i]})
+            plant = None if plants is None else config.replace({**updates[i], **plants[i]})
             lp = closed_loop(cfg, controller) if plant is None else closed_loop(cfg, controller, plant=plant)
             if design is not None:
                 design(cfg)
         except DesignError:
             if strict:
                 raise
-            lp, missing = None, True
-        loops.append(lp)
-    return loops, missing
+            return None
+        return lp
+
+    loops = in_threads(build, list(range(len(updates))))
+    return loops, any(lp is None for lp in loops)
 
 
 def _undesigned_result(config: Config, controller: str, updates, plants, on_periods: int,

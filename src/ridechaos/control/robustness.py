@@ -40,6 +40,7 @@ import numpy as np
 
 from ..config import SCHEMA, Config, ConfigError
 from ..metrics import UNDEFINED_REASONS, last_quarter
+from .common import in_threads
 
 __all__ = ["PERTURBED_KEYS", "RobustnessResult", "mass_perturbed", "random_plants", "robustness"]
 
@@ -330,16 +331,6 @@ def _ensemble_cases(config: Config, name: str, plants: list[dict]) -> tuple[list
     return cases, res.kernel
 
 
-def _in_threads(fn, items, workers: int, done):
-    """[fn(x) for x in items] on up to ``workers`` threads, in the items' order; ``done()`` after each.  The
-    stepping kernels release the GIL (``nogil``), so the cases' integrations overlap; each case has its own
-    arrays, so a result does not depend on the thread count."""
-    if workers <= 1 or len(items) <= 1:
-        out = []
-        for x in items:
-            out.append(fn(x))
-            done()
-        return out
     from concurrent.futures import ThreadPoolExecutor, as_completed
 
     with ThreadPoolExecutor(max_workers=min(workers, len(items))) as pool:
@@ -405,7 +396,7 @@ def robustness(config: Config, controller: str | None = None, *, samples: int | 
 
     kernel = ""
     if ensemble:
-        res = _in_threads(case, [None, mass_perturbed(config, mass_factor)], workers, done)
+        res = in_threads(case, [None, mass_perturbed(config, mass_factor)], workers, done)
         cases = []
         updates = [{k: config[k] * f for k, f in zip(PERTURBED_KEYS, row)} for row in factors]
         for i0 in range(0, samples, ENSEMBLE_CHUNK):  # a member does not depend on its block (tests/test_lanes.py)
@@ -414,10 +405,10 @@ def robustness(config: Config, controller: str | None = None, *, samples: int | 
             count[0] += len(part) - 1
             done()
     else:
-        res = _in_threads(case, [None, mass_perturbed(config, mass_factor)] + plants, workers, done)
+        res = in_threads(case, [None, mass_perturbed(config, mass_factor)] + plants, workers, done)
         cases = [r[0] for r in res[2:]]
     out = [r[0] for r in res]
     metrics = [r[1] for r in res]
-    full = _in_threads(fullcar_case, phases, workers, done)
+    full = in_threads(fullcar_case, phases, workers, done)
     return RobustnessResult(name, out[0], out[1], mass_factor, cases, factors, spread, seed, metrics[0], metrics[1],
                             full, mode="ensemble" if ensemble else "runs", kernel=kernel)

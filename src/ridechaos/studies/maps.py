@@ -194,32 +194,36 @@ def point_quantities(config: Config, res, transient: int) -> dict[str, np.ndarra
 
 
 def ride_quantities(config: Config, updates: list[dict], controller: str | None = None, *, transient: int = 100,
-                    periods: int = 100) -> dict[str, np.ndarray]:
+                    periods: int = 100, workers: int | None = None) -> dict[str, np.ndarray]:
     """The ride quantities (:data:`RIDE`) of each point: one run of ``ride.duration`` s of the configured road,
     the figures over (``ride.transient``, ``ride.duration``) (:meth:`ridechaos.simulation.SimulationResult.ride`);
     with a controller, the closed loop switched on after ``transient`` periods (or ``control.tau`` units on a
     road without a period) and run ``periods`` more, the figures over the second half of the controlled
     stretch (the body heave acceleration for a_w, the seat being the centre of mass there).  NaN where the run
-    failed or the figures are undefined."""
+    failed or the figures are undefined.  The points run on ``workers`` threads (default numba's thread
+    count): the same figures for any count."""
+    from ..control.common import in_threads
     from ..simulation import simulate
 
     out = {q: np.full(len(updates), np.nan) for q in RIDE}
     r = config.ride
-    for i, u in enumerate(updates):
+
+    def point(u):
         cfg = config.replace(u)
         if cfg.road.kind == "iso8608":
             cfg = cfg.replace({"road.length": max(cfg.road.length, cfg.road.speed * r.duration + 10.0)})
         if controller is not None:
-            m = _controlled_ride(cfg, controller, transient, periods)
-        elif registry.road(cfg.road.kind).periodic:  # RK4 on a periodic road runs whole periods
+            return _controlled_ride(cfg, controller, transient, periods)
+        if registry.road(cfg.road.kind).periodic:  # RK4 on a periodic road runs whole periods
             from ..models.halfcar import HalfCar
 
             T = HalfCar.from_config(cfg).road.period
             n = int(math.ceil(r.duration / T))
-            m = simulate(cfg, periods=n, window=(min(r.transient, 0.5 * n * T), n * T)).ride() or {}
-        else:
-            stride = max(1, int(1.0 / (400.0 * cfg.solver.dt)))
-            m = simulate(cfg, duration=r.duration, output_stride=stride, window=(r.transient, r.duration)).ride() or {}
+            return simulate(cfg, periods=n, window=(min(r.transient, 0.5 * n * T), n * T)).ride() or {}
+        stride = max(1, int(1.0 / (400.0 * cfg.solver.dt)))
+        return simulate(cfg, duration=r.duration, output_stride=stride, window=(r.transient, r.duration)).ride() or {}
+
+    for i, m in enumerate(in_threads(point, list(updates), workers)):  # the runs overlap (nogil kernels)
         for q, key in RIDE.items():
             v = m.get(key)
             if isinstance(v, (int, float)) and not isinstance(v, bool):
