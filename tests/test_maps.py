@@ -170,23 +170,43 @@ def test_a_point_without_a_design_is_marked_no_design_and_the_map_goes_on(tmp_pa
     assert LABELS[int(ref["regime"].values[0, 1])] != "no-design" and np.isfinite(ref["force_rms_f"].values[0, 1])
 
 
+def test_a_single_run_without_a_design_is_one_line_exit_2(capsys):
+    """Where a map stores no-design, ``ridechaos control`` stops with one line naming the key, exit 2 (no
+    period-1 target orbit for sliding at 8.5 Hz, 0.1 m: Newton does not converge there, found by a scan of
+    0.5-10 Hz x 0.01-0.3 m on 2026-12-25)."""
+    assert main(["control", "--controller", "sliding", "--set", "road.frequency=8.5", "--set",
+                 "road.amplitude=0.1"]) == 2
+    err = [ln for ln in capsys.readouterr().err.strip().splitlines() if ln.startswith("error")]
+    assert len(err) == 1 and err[0].startswith("error: road.frequency: no period-1 target orbit")
+
+
 @pytest.mark.slow  # OGY's design per point and its lane kernel (cold: about a minute)
 def test_an_ogy_map_is_the_controlled_ensemble(tmp_path):
     """OGY maps like the other controllers (its held forces decided per period at each point, from the
-    point's own design): the map holds the controlled ensemble's verdicts and forces point for point, and OGY
-    captures the paper's chaotic case (4.2 Hz, 0.08 m; 100 + 200 periods, docs/paper-notes.md)."""
+    point's own design): the map holds the controlled ensemble's verdicts and forces point for point, OGY
+    captures the paper's chaotic case (4.2 Hz, 0.08 m; 100 + 200 periods, docs/paper-notes.md), and a point
+    with no period-1 target orbit (8.5 Hz, 0.1 m: Newton does not converge there, found by a scan of
+    0.5-10 Hz x 0.01-0.3 m on 2026-12-25) is stored as no-design while the chunk it shares is computed."""
     from ridechaos.control.ensemble import controlled_ensemble
+    from ridechaos.control.sliding import target_orbit
+    from ridechaos.errors import DesignError
 
     cfg = rc.default_config()
-    ax, ay = parse_axis("road.frequency=3.8,4.2", "--x"), parse_axis("road.amplitude=0.08", "--y")
+    with pytest.raises(DesignError, match="no period-1 target orbit"):
+        target_orbit(cfg.replace({"road.frequency": 8.5, "road.amplitude": 0.1}))
+    ax, ay = parse_axis("road.frequency=4.2,8.5", "--x"), parse_axis("road.amplitude=0.08,0.1", "--y")
     ds = parameter_map(cfg, ax, ay, quantities=("control_success", "force_rms_f", "regime"),
                        store=tmp_path / "o.zarr", chunk=2, periods=200, transient=100, controller="ogy")
-    ups = [{"road.amplitude": 0.08, "road.frequency": f} for f in (3.8, 4.2)]
-    ref = controlled_ensemble(cfg, "ogy", ups, on_periods=100, periods=200)
+    ups = [{"road.amplitude": a, "road.frequency": f} for a in (0.08, 0.1) for f in (4.2, 8.5)]
+    ref = controlled_ensemble(cfg, "ogy", ups, on_periods=100, periods=200, undesigned="flag")
     assert np.array_equal(ds["control_success"].values.ravel(), ref.converged.astype(np.int8))
     assert np.array_equal(ds["force_rms_f"].values.ravel(), ref.rms[:, ref.names.index("u_f")], equal_nan=True)
-    assert ds.attrs["controller"] == "ogy" and ds["control_success"].values[0, 1] == 1
-    assert LABELS[int(ds["regime"].values[0, 1])] == "periodic-1"
+    assert ds.attrs["controller"] == "ogy" and ds["done"].values.all()
+    assert ds["control_success"].values[0, 0] == 1 and LABELS[int(ds["regime"].values[0, 0])] == "periodic-1"
+    assert LABELS[int(ds["regime"].values[1, 1])] == "no-design" and ds["control_success"].values[1, 1] == 0
+    assert [LABELS[int(v)] != "no-design" for v in ds["regime"].values.ravel()] == [True, True, True, False]
+    with pytest.raises(DesignError):  # the ensemble's default: the error, before any run
+        controlled_ensemble(cfg, "ogy", ups, on_periods=100, periods=200)
 
 
 @pytest.mark.slow
