@@ -258,20 +258,25 @@ def test_road_members_run_as_the_per_member_loops(monkeypatch, name, exact):
         assert np.array_equal(a.strobe, b.strobe, equal_nan=True) and np.array_equal(a.rms, b.rms, equal_nan=True)
 
 
-@pytest.mark.parametrize("exact", [True, False])
-def test_a_member_without_a_design_is_flagged_and_the_others_run_as_without_it(monkeypatch, exact):
+@pytest.mark.parametrize("exact,bad,plants", [(True, 1, False), (False, 0, True)])
+def test_a_member_without_a_design_is_flagged_and_the_others_run_as_without_it(monkeypatch, exact, bad, plants):
     """``undesigned="flag"`` (a map's points): a member whose design raises DesignError (here made to, at
-    3 Hz) is not run: STATUS_NO_DESIGN, NaN samples and statistics, not converged; the other members get what
-    they get without it, bit for bit (members are independent, on the scalar kernel and in lanes).  By
-    default the error is raised before any run; with no member designed every member is flagged."""
+    3 Hz; in the middle, or first with perturbed plants) is not run: STATUS_NO_DESIGN, NaN samples and
+    statistics, not converged; the other members get what they get without it, bit for bit (members are
+    independent, on the scalar kernel and in lanes), their plants kept with them.  By default the error is
+    raised before any run (no kernel called); with no member designed every member is flagged."""
     from ridechaos.control import closedloop, ensemble
     from ridechaos.errors import DesignError
     from ridechaos.integrate.rk import STATUS_NO_DESIGN
 
     cfg = EXACT if exact else rc.default_config()
-    ups = [{"road.frequency": 4.2}, {"road.frequency": 3.0}, {"road.frequency": 2.0, "road.amplitude": 0.05}]
+    ups = [{"road.frequency": 4.2}, {"road.frequency": 2.0, "road.amplitude": 0.05}]
+    ups.insert(bad, {"road.frequency": 3.0})
+    pl = [{"vehicle.mb": 1180.0 * f} for f in (1.0, 1.05, 0.95)] if plants else None
+    good = [i for i in range(3) if i != bad]
     monkeypatch.setattr(ensemble, "_road_members", lambda *args: None)  # the per-member loops (a sliding map's)
-    ref = ensemble.controlled_ensemble(cfg, "pyragas", [ups[0], ups[2]], on_periods=3, periods=6)
+    ref = ensemble.controlled_ensemble(cfg, "pyragas", [ups[i] for i in good], on_periods=3, periods=6,
+                                       plants=None if pl is None else [pl[i] for i in good])
     real = closedloop.closed_loop
 
     def closed_loop(c, controller, **kw):
@@ -279,17 +284,24 @@ def test_a_member_without_a_design_is_flagged_and_the_others_run_as_without_it(m
             raise DesignError("road.frequency: no period-1 target orbit found (made to fail by the test)")
         return real(c, controller, **kw)
 
+    def no_run(*args, **kw):
+        raise AssertionError("a kernel ran")
+
     monkeypatch.setattr(closedloop, "closed_loop", closed_loop)
-    with pytest.raises(DesignError, match="made to fail"):
-        ensemble.controlled_ensemble(cfg, "pyragas", ups, on_periods=3, periods=6)
-    res = ensemble.controlled_ensemble(cfg, "pyragas", ups, on_periods=3, periods=6, undesigned="flag")
-    assert res.codes[1] == STATUS_NO_DESIGN and "no design" in res.messages()[1] and not res.converged[1]
-    assert np.isnan(res.strobe[1]).all() and np.isnan(res.max_abs[1]).all() and np.isnan(res.nonpositive[1]).all()
-    assert res.kernel == ref.kernel and np.array_equal(res.codes[[0, 2]], ref.codes) and (ref.codes == 0).all()
+    with monkeypatch.context() as m:
+        m.setattr(ensemble, "_run_members", no_run)
+        with pytest.raises(DesignError, match="made to fail"):
+            ensemble.controlled_ensemble(cfg, "pyragas", ups, on_periods=3, periods=6, plants=pl)
+    res = ensemble.controlled_ensemble(cfg, "pyragas", ups, on_periods=3, periods=6, plants=pl, undesigned="flag")
+    assert res.codes[bad] == STATUS_NO_DESIGN and "no design" in res.messages()[bad] and not res.converged[bad]
+    assert np.isnan(res.strobe[bad]).all() and np.isnan(res.max_abs[bad]).all()
+    assert np.isnan(res.nonpositive[bad]).all() and res.updates == ups and res.plants == pl
+    assert res.kernel == ref.kernel and np.array_equal(res.codes[good], ref.codes) and (ref.codes == 0).all()
     for f in ("strobe", "max_abs", "rms", "nonpositive", "converged"):
-        assert np.array_equal(getattr(res, f)[[0, 2]], getattr(ref, f), equal_nan=True), f
-    none = ensemble.controlled_ensemble(cfg, "pyragas", [ups[1]] * 2, on_periods=3, periods=6, undesigned="flag")
+        assert np.array_equal(getattr(res, f)[good], getattr(ref, f), equal_nan=True), f
+    none = ensemble.controlled_ensemble(cfg, "pyragas", [ups[bad]] * 2, on_periods=3, periods=6, undesigned="flag")
     assert (none.codes == STATUS_NO_DESIGN).all() and none.strobe.shape == (2, 10, 8) and np.isnan(none.rms).all()
+    assert none.kernel.startswith("none")
     with pytest.raises(ValueError, match="undesigned"):
         ensemble.controlled_ensemble(cfg, "pyragas", ups, on_periods=3, periods=6, undesigned="skip")
 

@@ -150,7 +150,7 @@ def test_a_point_without_a_design_is_marked_no_design_and_the_map_goes_on(tmp_pa
     cfg = rc.default_config()
     monkeypatch.setattr(ensemble, "_road_members", lambda *args: None)  # the per-member loops (a sliding map's)
     ax, ay = parse_axis("road.frequency=4.0,4.2", "--x"), parse_axis("road.amplitude=0.08", "--y")
-    qs = ("control_success", "force_rms_f", "regime")
+    qs = ("control_success", "force_rms_f", "regime", "a_w")
     ref = parameter_map(cfg, ax, ay, quantities=qs, store=tmp_path / "r.zarr", chunk=2, periods=16, transient=3,
                         controller="pyragas")
     real = closedloop.closed_loop
@@ -165,9 +165,11 @@ def test_a_point_without_a_design_is_marked_no_design_and_the_map_goes_on(tmp_pa
                        controller="pyragas")
     assert ds["done"].values.all() and LABELS[int(ds["regime"].values[0, 1])] == "no-design"
     assert ds["control_success"].values[0, 1] == 0 and np.isnan(ds["force_rms_f"].values[0, 1])
+    assert np.isnan(ds["a_w"].values[0, 1])  # its ride run is not made either (simulate_controlled's design)
     for q in qs:
         assert ds[q].values[0, 0] == ref[q].values[0, 0], q
     assert LABELS[int(ref["regime"].values[0, 1])] != "no-design" and np.isfinite(ref["force_rms_f"].values[0, 1])
+    assert np.isfinite(ref["a_w"].values).all() and "no-design" in ds["force_rms_f"].attrs["nan_meaning"]
 
 
 def test_a_single_run_without_a_design_is_one_line_exit_2(capsys):

@@ -22,6 +22,18 @@ def _pyplot():
     return plt
 
 
+def regime_colours(plt):
+    """One RGBA row per :data:`ridechaos.analysis.classify.LABELS` code, fixed per label: the first 13 as the maps
+    have drawn them (tab20 sampled evenly over those 13), then a grey for ``no-design``."""
+    import numpy as np
+
+    from .analysis.classify import LABELS
+
+    first = plt.cm.tab20(np.linspace(0, 1, 13))
+    grey = np.array([[0.45, 0.45, 0.45, 1.0]] * (len(LABELS) - 13))
+    return np.vstack([first, grey])
+
+
 def save_figure(fig, path: str | os.PathLike) -> Path:
     """Save atomically; the format follows the file suffix (png, svg, pdf)."""
     fmt = Path(path).suffix.lstrip(".") or "png"
@@ -239,7 +251,7 @@ def plot_curves(study, path: str | os.PathLike, *, over=None) -> Path:
         xs, ys = over["x"].values, over["y"].values
         if over["x"].attrs.get("key") == ky:  # the map's axes the other way round
             v, xs, ys = v.T, ys, xs
-        colours = plt.cm.tab20(np.linspace(0, 1, len(LABELS)))
+        colours = regime_colours(plt)
         ax.pcolormesh(xs, ys, np.where(v >= 0, v, np.nan).astype(float), cmap=ListedColormap(colours),
                       norm=BoundaryNorm(np.arange(-0.5, len(LABELS) + 0.5), len(LABELS)), shading="nearest",
                       alpha=0.55)
@@ -521,7 +533,7 @@ def plot_map(ds, path: str | os.PathLike) -> Path:
                                for k, c in enumerate(combos)], fontsize=7, loc="upper left",
                       bbox_to_anchor=(1.01, 1.0), framealpha=0.8)
         elif q in ("regime", "dynamics"):
-            colours = plt.cm.tab20(np.linspace(0, 1, len(LABELS)))
+            colours = regime_colours(plt)
             cmap = ListedColormap(colours)
             norm = BoundaryNorm(np.arange(-0.5, len(LABELS) + 0.5), cmap.N)
             m = np.where(v >= 0, v, np.nan).astype(float)

@@ -241,12 +241,14 @@ def _car(config: Config):
 
 
 def find_periodic_orbit(config: Config, *, k: int = 1, guess: np.ndarray | None = None,
-                        from_run_periods: int = 200, tol: float = 1e-10) -> PeriodicOrbit:
+                        from_run_periods: int = 200, tol: float = 1e-10,
+                        shooting_fails: bool = True) -> PeriodicOrbit:
     """A period-k orbit of the car: Newton from ``guess``, or from the end of a run of ``from_run_periods``.
 
     Returns an orbit with ``success`` False when Newton does not converge.  Raises :class:`RunFailed` (a
     numerical failure, not bad input) when the flow becomes non-finite or diverges: in the initial run, or
-    from the guess or a Newton iterate (where the map cannot be evaluated).
+    from the guess or a Newton iterate (where the map cannot be evaluated; ``shooting_fails`` False: then an
+    orbit with ``success`` False instead, the search having found none).
     """
     model = _car(config)
     T = model.road.period
@@ -258,7 +260,7 @@ def find_periodic_orbit(config: Config, *, k: int = 1, guess: np.ndarray | None 
             raise RunFailed(f"the initial run failed: {st.message} at t = {st.t_end:.4g} s")
         guess = x
     orb = shoot(model.system, np.asarray(guess, dtype=float), period=T, steps_per_period=spp, k=k, tol=tol)
-    if not orb.success and not math.isfinite(orb.residual):  # shooting met a flow it could not integrate
+    if not orb.success and not math.isfinite(orb.residual) and shooting_fails:  # a flow it could not integrate
         raise RunFailed(f"shooting for a period-{k} orbit failed: {orb.message}")
     return orb
 

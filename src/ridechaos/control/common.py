@@ -188,10 +188,12 @@ def in_threads(fn, items, workers: int | None = None, done=None) -> list:
         return out
     from concurrent.futures import ThreadPoolExecutor, as_completed
 
+    out = [None] * len(items)
+    futures = {}
     with ThreadPoolExecutor(max_workers=min(workers, len(items))) as pool:
-        futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
-        out = [None] * len(items)
         try:
+            for i, x in enumerate(items):
+                futures[pool.submit(fn, x)] = i
             for f in as_completed(futures):
                 out[futures[f]] = f.result()
                 done()

@@ -70,7 +70,7 @@ class ControlledEnsembleResult(MemberStatus):
 
 def controlled_ensemble(config: Config, controller: str, updates: list[dict], *, on_periods: int = 100,
                         periods: int = 100, plants: list[dict] | None = None,
-                        undesigned: str = "raise") -> ControlledEnsembleResult:
+                        undesigned: str = "raise", workers: int | None = None) -> ControlledEnsembleResult:
     """The closed loop of ``controller`` for every ``config.replace(u)``: ``on_periods`` forcing periods
     uncontrolled, the switch-on, ``periods`` controlled, as :func:`ridechaos.control.closedloop.simulate_controlled`
     runs them (each member's controller designed on its own configuration).  Both stretches are one
@@ -88,10 +88,12 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     bit on the scalar kernel; in lanes, with a lane law reading the held input from cp, the same decisions
     where the samples agree: :func:`_per_period_lanes`); ``active`` holds the decisions.
     ``undesigned``: what a member whose controller cannot be designed on its configuration gets (its design
-    raised :class:`~ridechaos.errors.DesignError`, e.g. no period-1 target orbit for sliding or OGY):
+    raised :class:`~ridechaos.errors.DesignError`, e.g. no period-1 target orbit for sliding or OGY, or
+    the car's own run failed in the orbit search, :class:`~ridechaos.analysis.orbits.RunFailed`):
     "raise" (the error, before any run) or "flag" (the member is not run; its code
     :data:`~ridechaos.integrate.rk.STATUS_NO_DESIGN`, its samples and statistics NaN; the others run as
-    without it: a map's point)."""
+    without it: a map's point).  ``workers``: threads building the members' loops and designs (default
+    numba's thread count; the results do not depend on it)."""
     if config.solver.method != "rk4":
         raise ConfigError("solver.method: ensembles run the fixed-step rk4 kernel")
     controller = config.control.kind if controller is None else controller
@@ -111,15 +113,16 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     fast = _road_members(config, controller, updates) if plants is None else None
     if fast is not None:
         return _run_members(config, controller, updates, None, fast[0], fast, on_periods, periods)
-    loops, missing = _member_loops(config, controller, updates, plants, undesigned == "raise")
-    if not missing:
-        return _run_members(config, controller, updates, plants, loops, None, on_periods, periods)
+    loops, designs = _member_loops(config, controller, updates, plants, undesigned == "raise", workers)
     keep = np.array([lp is not None for lp in loops])
+    if keep.all():
+        return _run_members(config, controller, updates, plants, loops, None, on_periods, periods, designs)
     out = _undesigned_result(config, controller, updates, plants, on_periods, periods)
     if keep.any():
         sub = _run_members(config, controller, [u for u, k in zip(updates, keep) if k],
                            None if plants is None else [q for q, k in zip(plants, keep) if k],
-                           [lp for lp in loops if lp is not None], None, on_periods, periods)
+                           [lp for lp in loops if lp is not None], None, on_periods, periods,
+                           None if designs is None else [d for d, k in zip(designs, keep) if k])
         for f in ("codes", "strobe", "max_abs", "rms", "converged", "nonpositive", "active"):
             a = getattr(out, f)
             if a is not None:
@@ -128,16 +131,19 @@ def controlled_ensemble(config: Config, controller: str, updates: list[dict], *,
     return out
 
 
-def _member_loops(config: Config, controller: str, updates: list[dict], plants, strict: bool):
+def _member_loops(config: Config, controller: str, updates: list[dict], plants, strict: bool,
+                  workers: int | None = None):
     """Each member's closed loop, designed on its configuration (``plants``: driving the plant of
-    :func:`controlled_ensemble`), and its ``design`` hook's design where it has one (cached per configuration,
-    for the per-period decisions), the members on numba's threads (:func:`~ridechaos.control.common.in_threads`:
-    a target orbit's search and OGY's linearisation integrate without the GIL); a member whose design raises
-    :class:`~ridechaos.errors.DesignError` gets None (``strict``: the error is raised).  (loops, whether a
-    member got None)."""
+    :func:`controlled_ensemble`), and its ``design`` hook's design for the per-period decisions where it has
+    one, the members on ``workers`` threads (:func:`~ridechaos.control.common.in_threads`: a target orbit's
+    search and OGY's linearisation integrate without the GIL).  A member without a design gets None for both:
+    its design raised :class:`~ridechaos.errors.DesignError` (no target orbit), or
+    :class:`~ridechaos.analysis.orbits.RunFailed` (the car's own run failed in the search); ``strict``: the
+    error is raised.  (loops, designs or None for a controller without per-period decisions)."""
     from . import plugin
     from .closedloop import closed_loop
     from .common import in_threads
+    from ..analysis.orbits import RunFailed
     from ..errors import DesignError
 
     ctl = plugin.get(controller)
@@ -148,22 +154,21 @@ def _member_loops(config: Config, controller: str, updates: list[dict], plants, 
         try:
             plant = None if plants is None else config.replace({**updates[i], **plants[i]})
             lp = closed_loop(cfg, controller) if plant is None else closed_loop(cfg, controller, plant=plant)
-            if design is not None:
-                design(cfg)
-        except DesignError:
+            return lp, (design(cfg) if design is not None else None)
+        except (DesignError, RunFailed):
             if strict:
                 raise
-            return None
-        return lp
+            return None, None
 
-    loops = in_threads(build, list(range(len(updates))))
-    return loops, any(lp is None for lp in loops)
+    built = in_threads(build, list(range(len(updates))), workers)
+    return [b[0] for b in built], (None if design is None else [b[1] for b in built])
 
 
 def _undesigned_result(config: Config, controller: str, updates, plants, on_periods: int,
                        periods: int) -> ControlledEnsembleResult:
     """A controlled ensemble's result whose every member is :data:`~ridechaos.integrate.rk.STATUS_NO_DESIGN`:
-    NaN samples and statistics, not converged, no period run."""
+    NaN samples and statistics, not converged, no period run (the members that have one overwrite theirs, and
+    the kernel, in :func:`controlled_ensemble`)."""
     from . import plugin
     from .common import CL_OUTPUT_NAMES
     from ..integrate.rk import STATUS_NO_DESIGN
@@ -175,14 +180,15 @@ def _undesigned_result(config: Config, controller: str, updates, plants, on_peri
         list(updates), controller, np.full(N, STATUS_NO_DESIGN, dtype=np.int64),
         np.full((N, on_periods + periods + 1, 8), np.nan), np.full((N, 8 + n_mon), np.nan),
         np.full((N, 8 + n_mon), np.nan), STATE_NAMES + CL_OUTPUT_NAMES, on_periods, periods,
-        np.zeros(N, dtype=bool), np.full((N, n_mon), np.nan), plants=None if plants is None else list(plants),
+        np.zeros(N, dtype=bool), np.full((N, n_mon), np.nan), kernel="none (no member has a design)",
+        plants=None if plants is None else list(plants),
         active=np.full((N, periods), -1, dtype=np.int8) if per_period else None)
 
 
 def _run_members(config: Config, controller: str, updates, plants, loops, fast, on_periods: int,
-                 periods: int) -> ControlledEnsembleResult:
+                 periods: int, designs=None) -> ControlledEnsembleResult:
     """:func:`controlled_ensemble` on the members' built ``loops`` (``fast``: :func:`_road_members`'s packed
-    arrays, or None to stack the loops')."""
+    arrays, or None to stack the loops'); ``designs``: the members' per-period designs, or None to make them."""
     from . import plugin
     from .common import CL_OUTPUT_NAMES, N_CL_OUTPUTS
     from .history import DELAY, history_start
@@ -213,7 +219,7 @@ def _run_members(config: Config, controller: str, updates, plants, loops, fast, 
     L = _loop_lanes(config, loops, n, RP, rtag, float(np.max((on_periods + periods) * spp * Hstep)))
     if L is not None:
         res = _controlled_lanes(config, controller, list(updates), loops, P, CP, RP, rtag, Hstep, spp, on_periods,
-                                periods, L)
+                                periods, L, designs)
         res.plants = None if plants is None else list(plants)
         return res
     if Hs is None:
@@ -250,8 +256,8 @@ def _run_members(config: Config, controller: str, updates, plants, loops, fast, 
     if per_period is None:
         c2 = run(t_on, np.where(codes == 0, n_ctrl, 0))  # a member that failed before stays as it stopped
     else:  # the input set from the stroboscopic state and held over each period, as simulate_controlled does
-        c2, active = _period_by_period(config, plugin.get(controller), updates, codes, periods, t_on, spp * Hstep,
-                                       lambda i: loops[i].cp, lambda i: Y[i],
+        c2, active = _period_by_period(config, plugin.get(controller), updates, designs, codes, periods, t_on,
+                                       spp * Hstep, lambda i: loops[i].cp, lambda i: Y[i],
                                        lambda k, live, t: run(t, np.where(live, spp, 0)))
     codes = np.where(codes == 0, c2, codes)
     strobe = np.full((N, on_periods + periods + 1, 8), np.nan)
@@ -358,7 +364,8 @@ def _loop_lanes(config: Config, loops, n: int, RP, rtag, t_end: float) -> int | 
     return lane_width()
 
 
-def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep, spp, on_periods, periods, L):
+def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep, spp, on_periods, periods, L,
+                      designs=None):
     """:func:`controlled_ensemble` in SIMD lanes (:mod:`ridechaos.control.lane_loop`,
     :mod:`ridechaos.control.sliding_lanes`): the two stretches are two lane-kernel calls sharing each member's
     delay history (:class:`ridechaos.integrate.lanes.LaneHistory`); between them the switch-on: the
@@ -401,8 +408,8 @@ def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep
                            n_strobe=periods + 1, window=window, bound=bound, y0=one["y"], t0=t_on, nbound=8, lanes=L,
                            history=hist)
     else:
-        two, active = _per_period_lanes(config, ctl, updates, X, c0, CP.shape[1], codes, one["y"], rtag, RP, Hstep,
-                                        spp, periods, t_on, window, bound, L, hist, tag)
+        two, active = _per_period_lanes(config, ctl, updates, designs, X, c0, CP.shape[1], codes, one["y"], rtag, RP,
+                                        Hstep, spp, periods, t_on, window, bound, L, hist, tag)
     codes = np.where(codes == 0, two["codes"], codes)
     strobe = np.concatenate([one["strobe"], two["strobe"][:, 1:]], axis=1)[:, :, :8]
     span = two["time"][:, None]
@@ -417,15 +424,17 @@ def _controlled_lanes(config, controller, updates, loops, P, CP, RP, rtag, Hstep
                                     on_periods, periods, conv, nonpos, provenance(L), active=active)
 
 
-def _period_by_period(config, ctl, updates, codes, periods: int, t_on, T, cp_of, state_of, run_period):
+def _period_by_period(config, ctl, updates, designs, codes, periods: int, t_on, T, cp_of, state_of, run_period):
     """The controlled stretch of a controller that sets its input once per period (its ``per_period`` hook, OGY),
     as simulate_controlled runs it: before each period, each live member's decision on its stroboscopic state
     ``state_of(i)`` written into its parameters ``cp_of(i)`` (the design on its nominal configuration), then
     ``run_period(k, live, t) -> codes`` runs period k from the times t [s] (the live members only).  ``T`` [s]
     the members' periods (spp steps each, the start times by repeated addition, as the kernels' grids).
-    Returns the stretch's codes and ``active`` (N, periods): 1 active, 0 waiting, -1 not run (stopped)."""
+    ``designs``: the members' designs (None: made here, cached per configuration).  Returns the stretch's codes
+    and ``active`` (N, periods): 1 active, 0 waiting, -1 not run (stopped)."""
     N = len(updates)
-    designs = [ctl.design(config.replace(u)) for u in updates]  # cached per configuration
+    if designs is None:
+        designs = [ctl.design(config.replace(u)) for u in updates]
     active = np.full((N, periods), -1, dtype=np.int8)
     c2 = np.zeros(N, dtype=np.int64)
     t = np.array(t_on, dtype=float)
@@ -440,8 +449,8 @@ def _period_by_period(config, ctl, updates, codes, periods: int, t_on, T, cp_of,
     return c2, active
 
 
-def _per_period_lanes(config, ctl, updates, X, c0, ncp, codes, y0, rtag, RP, Hstep, spp, periods, t_on, window, bound,
-                      L, hist, tag):
+def _per_period_lanes(config, ctl, updates, designs, X, c0, ncp, codes, y0, rtag, RP, Hstep, spp, periods, t_on,
+                      window, bound, L, hist, tag):
     """:func:`_period_by_period` in lanes: a lane-kernel call per period over the live members, the decisions
     written into their lane rows of cp between the calls (the lanes re-pack them at each call).  Returns the
     stretch's observers as one :func:`~ridechaos.integrate.lanes.run_ensemble` call gives them (the window
@@ -468,6 +477,6 @@ def _per_period_lanes(config, ctl, updates, X, c0, ncp, codes, y0, rtag, RP, Hst
             out[key] += r[key]
         return r["codes"]
 
-    c2, active = _period_by_period(config, ctl, updates, codes, periods, t_on, spp * Hstep,
+    c2, active = _period_by_period(config, ctl, updates, designs, codes, periods, t_on, spp * Hstep,
                                    lambda i: X[i, c0:c0 + ncp], lambda i: state["y"][i], run_period)
     return out | {"codes": c2, "y": state["y"], "strobe": strobe}, active

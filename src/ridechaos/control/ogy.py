@@ -22,6 +22,8 @@ with multipliers l_u, l_s (OGY 1990): tests/test_ogy.py checks both on the Henon
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -103,14 +105,19 @@ class CarOGY:
     multipliers: np.ndarray
 
 
-_DESIGNS: dict = {}
+#: the latest designs by configuration digest (a controlled ensemble passes its members' designs on itself)
+_DESIGNS: OrderedDict = OrderedDict()
+_DESIGNS_KEPT = 64
+_DESIGNS_LOCK = threading.Lock()  # designs are made on threads (controlled_ensemble)
 
 
 def design(config) -> CarOGY:
     """Linearise the stroboscopic map at the period-1 UPO (:func:`ridechaos.control.sliding.target_orbit`)."""
     key = config.digest()
-    if key in _DESIGNS:
-        return _DESIGNS[key]
+    with _DESIGNS_LOCK:
+        if key in _DESIGNS:
+            _DESIGNS.move_to_end(key)
+            return _DESIGNS[key]
     from ..analysis.orbits import flow_map
     from ..models.halfcar import HalfCar
     from .sliding import target_orbit
@@ -137,7 +144,10 @@ def design(config) -> CarOGY:
             cols.append(y[:8].copy())
         B[:, j] = (cols[0] - cols[1]) / (2 * dp)
     d = CarOGY(orb.x0.copy(), A, B, ogy_gain(A, B), config.control.ogy_force_max, orb.multipliers)
-    _DESIGNS[key] = d
+    with _DESIGNS_LOCK:
+        _DESIGNS[key] = d
+        while len(_DESIGNS) > _DESIGNS_KEPT:
+            _DESIGNS.popitem(last=False)
     return d
 
 

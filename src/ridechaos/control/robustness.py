@@ -298,7 +298,8 @@ def check_ensemble(config: Config, lle: bool) -> None:
         raise ConfigError(f"road.kind: --ensemble needs a periodic road (sine or wavelength), got {config.road.kind}")
 
 
-def _ensemble_cases(config: Config, name: str, plants: list[dict]) -> tuple[list[dict], str]:
+def _ensemble_cases(config: Config, name: str, plants: list[dict],
+                    workers: int | None = None) -> tuple[list[dict], str]:
     """The Monte Carlo's cases as one controlled ensemble (module docstring): their verdicts and the kernel."""
     from .ensemble import controlled_ensemble
     from ..integrate.rk import _message
@@ -306,7 +307,7 @@ def _ensemble_cases(config: Config, name: str, plants: list[dict]) -> tuple[list
 
     c = config.control
     res = controlled_ensemble(config, name, [{}] * len(plants), on_periods=c.on_periods, periods=c.periods,
-                              plants=plants)
+                              plants=plants, workers=workers)
     T = HalfCar.from_config(config).road.period  # 1 / road.frequency, or v / wavelength
     iu = [res.names.index(k) for k in ("u_f", "u_r")]
     tol = c.settle_tolerance
@@ -329,22 +330,6 @@ def _ensemble_cases(config: Config, name: str, plants: list[dict]) -> tuple[list
             undefined["settling_time_strobe_s"] = "the stroboscopic samples never settled"
         cases.append(out | {"undefined": undefined})
     return cases, res.kernel
-
-
-    from concurrent.futures import ThreadPoolExecutor, as_completed
-
-    with ThreadPoolExecutor(max_workers=min(workers, len(items))) as pool:
-        futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
-        out = [None] * len(items)
-        try:
-            for f in as_completed(futures):
-                out[futures[f]] = f.result()
-                done()
-        except BaseException:  # an error or an interrupt: no new case starts, the running ones end
-            for f in futures:
-                f.cancel()
-            raise
-    return out
 
 
 def robustness(config: Config, controller: str | None = None, *, samples: int | None = None,
@@ -400,7 +385,7 @@ def robustness(config: Config, controller: str | None = None, *, samples: int | 
         cases = []
         updates = [{k: config[k] * f for k, f in zip(PERTURBED_KEYS, row)} for row in factors]
         for i0 in range(0, samples, ENSEMBLE_CHUNK):  # a member does not depend on its block (tests/test_lanes.py)
-            part, kernel = _ensemble_cases(config, name, updates[i0:i0 + ENSEMBLE_CHUNK])
+            part, kernel = _ensemble_cases(config, name, updates[i0:i0 + ENSEMBLE_CHUNK], workers)
             cases += part
             count[0] += len(part) - 1
             done()

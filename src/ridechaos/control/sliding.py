@@ -109,15 +109,18 @@ def law(t, y, system, dz):
 @functools.lru_cache(maxsize=8)
 def target_orbit(config):
     """The period-1 orbit the controller tracks (a :class:`~ridechaos.analysis.orbits.PeriodicOrbit`):
-    the first unstable one found in the chaotic run, else the stable one the run settles on."""
+    the first unstable one found in the chaotic run, else the stable one the run settles on.  Raises
+    :class:`~ridechaos.errors.DesignError` when Newton finds none (it does not converge, or its iterate's flow
+    cannot be integrated); :class:`~ridechaos.analysis.orbits.RunFailed` when the car's own run fails."""
     from ..analysis.orbits import find_periodic_orbit, find_upos
+    from ..errors import DesignError
 
     upos = [o for o in find_upos(config, periods_max=1) if o.k == 1]
-    orb = upos[0] if upos else find_periodic_orbit(config)
+    if upos:
+        return upos[0]
+    orb = find_periodic_orbit(config, shooting_fails=False)
     if not orb.success:
-        from ..errors import DesignError
-
-        raise DesignError(f"road.frequency: no period-1 target orbit found for control.kind = sliding "
+        raise DesignError(f"road.frequency: no period-1 target orbit found for the controller to track "
                           f"({orb.message})")
     return orb
 

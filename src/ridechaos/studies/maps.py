@@ -49,6 +49,7 @@ from ..config import Config, ConfigError, SCHEMA
 from ..io import CODE_DIGEST, provenance
 from ..analysis.classify import LABELS, classify_samples
 from ..analysis.ensemble import ensemble
+from ..analysis.orbits import RunFailed
 from ..control.ensemble import controlled_ensemble
 from ..errors import DesignError
 from ..integrate.rk import STATUS_NO_DESIGN
@@ -205,6 +206,10 @@ def ride_quantities(config: Config, updates: list[dict], controller: str | None 
     from ..control.common import in_threads
     from ..simulation import simulate
 
+    if controller is not None:
+        from ..control import plugin
+
+        plugin.get(controller)  # loaded once here, not by the threads at once
     out = {q: np.full(len(updates), np.nan) for q in RIDE}
     r = config.ride
 
@@ -239,7 +244,7 @@ def _controlled_ride(cfg: Config, controller: str, transient: int, periods: int)
     try:
         run = simulate_controlled(cfg, controller, on_periods=transient, periods=periods, output_stride=1,
                                   metrics=False)
-    except DesignError:  # no design at this point: no figures (the regime says no-design)
+    except (DesignError, RunFailed):  # no design at this point: no figures (the regime says no-design)
         return {}
     if not run.success:
         return {}
@@ -280,8 +285,9 @@ def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient, co
             data[q] = (("y", "x"), np.full(shape, -1, dtype=np.int8), attrs)
         else:
             data[q] = (("y", "x"), np.full(shape, np.nan),
-                       {"units": _UNITS[q], "nan_meaning": "not computed yet (done = 0), or the run failed "
-                                                            "(regime = diverged)"})
+                       {"units": _UNITS[q], "nan_meaning": "not computed yet (done = 0), the run failed "
+                                                            "(regime = diverged), or not run: the controller has "
+                                                            "no design there (regime = no-design)"})
     data["done"] = (("y", "x"), np.zeros(shape, dtype=np.int8), {"long_name": "point computed (1)"})
     return xr.Dataset(data, coords={"x": ("x", x.values, {"key": x.key, "units": x.units}),
                                     "y": ("y", y.values, {"key": y.key, "units": y.units})},
