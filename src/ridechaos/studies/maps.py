@@ -277,7 +277,9 @@ def _template(config, x: MapAxis, y: MapAxis, quantities, periods, transient, co
                 attrs.update(flag_values=list(range(len(LABELS))), flag_meanings=" ".join(LABELS))
             if q == "validity":
                 attrs.update(flag_masks=[1 << i for i in range(len(validity.FLAG_NAMES))],
-                             flag_meanings=" ".join(validity.FLAG_NAMES))
+                             flag_meanings=" ".join(validity.FLAG_NAMES),
+                             comment="checked where the point ran; 0 also where it did not (regime diverged or "
+                                     "no-design)")
             if q == "control_success":
                 attrs.update(flag_values=[0, 1], flag_meanings="failed converged")
             if q == "converging":
