@@ -153,8 +153,7 @@ def _member_loops(config: Config, controller: str, updates: list[dict], plants, 
         cfg = config.replace(updates[i])
         try:
             plant = None if plants is None else config.replace({**updates[i], **plants[i]})
-            lp = closed_loop(cfg, controller) if plant is None else closed_loop(cfg, controller, plant=plant)
-            return lp, (design(cfg) if design is not None else None)
+            return closed_loop(cfg, controller, plant=plant), (design(cfg) if design is not None else None)
         except (DesignError, RunFailed):
             if strict:
                 raise
@@ -463,14 +462,15 @@ def _per_period_lanes(config, ctl, updates, designs, X, c0, ncp, codes, y0, rtag
     m = spec.n_states + spec.n_outputs
     out = {"max_abs": np.zeros((N, m)), "sumsq": np.zeros((N, m)), "nonpositive": np.zeros((N, spec.n_outputs)),
            "time": np.zeros(N)}
-    state = {"y": np.array(y0, dtype=float)}
-    strobe = np.full((N, periods + 1, state["y"].shape[1]), np.nan)
-    strobe[:, 0] = np.where((codes == 0)[:, None], state["y"], np.nan)
+    y = np.array(y0, dtype=float)
+    strobe = np.full((N, periods + 1, y.shape[1]), np.nan)
+    strobe[:, 0] = np.where((codes == 0)[:, None], y, np.nan)
 
     def run_period(k, live, t):
+        nonlocal y
         r = run_ensemble(tag, X, rtag, RP, Hstep, np.where(live, spp, 0), every=spp, n_strobe=2, window=window,
-                         bound=bound, y0=state["y"], t0=t, nbound=8, lanes=L, history=hist)
-        state["y"] = r["y"]
+                         bound=bound, y0=y, t0=t, nbound=8, lanes=L, history=hist)
+        y = r["y"]
         strobe[live, k + 1] = r["strobe"][live, 1]
         out["max_abs"] = np.maximum(out["max_abs"], r["max_abs"])
         for key in ("sumsq", "nonpositive", "time"):
@@ -478,5 +478,5 @@ def _per_period_lanes(config, ctl, updates, designs, X, c0, ncp, codes, y0, rtag
         return r["codes"]
 
     c2, active = _period_by_period(config, ctl, updates, designs, codes, periods, t_on, spp * Hstep,
-                                   lambda i: X[i, c0:c0 + ncp], lambda i: state["y"][i], run_period)
-    return out | {"codes": c2, "y": state["y"], "strobe": strobe}, active
+                                   lambda i: X[i, c0:c0 + ncp], lambda i: y[i], run_period)
+    return out | {"codes": c2, "y": y, "strobe": strobe}, active
